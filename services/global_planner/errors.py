@@ -1,0 +1,33 @@
+"""Typed planning failures. A node turns each into a status code on the wire, as Nav2 does."""
+
+from __future__ import annotations
+
+
+class PlanningError(Exception):
+    """Base of every planning failure; ``code`` is the stable status name."""
+
+    code = "error"
+
+
+class StartBlocked(PlanningError):
+    """The start cell is blocked or off the map."""
+
+    code = "start_blocked"
+
+
+class GoalBlocked(PlanningError):
+    """The goal cell is blocked or off the map."""
+
+    code = "goal_blocked"
+
+
+class NoPath(PlanningError):
+    """Start and goal are free but not connected under the chosen diagonal rule."""
+
+    code = "no_path"
+
+
+class Cancelled(PlanningError):
+    """The search was cancelled before it finished."""
+
+    code = "cancelled"

@@ -1,0 +1,262 @@
+"""Traditional and improved A* on an :class:`~common.grid.OccupancyGrid`: the planner's core.
+
+Plain data in, plain data out: no bus, no files. One compiled search serves both planners;
+the improvements are options so each can be measured alone:
+
+1. ``weight="paper"``: the obstacle-rate weighted heuristic of eq. 3-4;
+2. ``diagonal=NO_CORNER_CUTTING``: the child-node constraint of section 3.3;
+3. ``remove_redundant=True``: collinear nodes merged, then safe line-of-sight shortcuts (3.4);
+4. the key turning points: what remains of 3, start and goal included.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass, field, replace
+from enum import StrEnum
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from common.grid import OccupancyGrid
+from services.global_planner import astar, smoothing
+from services.global_planner.errors import Cancelled, GoalBlocked, NoPath, StartBlocked
+
+Cell = tuple[int, int]  # (x = column, y = row), (0, 0) the top-left cell
+CellArray = npt.NDArray[np.int64]  # (n, 2) rows of (x, y)
+
+
+class Diagonal(StrEnum):
+    CORNER_CUTTING = "corner-cutting"  # the paper's traditional A*: L1/L2 of Figure 3 allowed
+    NO_CORNER_CUTTING = "no-corner-cutting"  # a diagonal step needs both orthogonals free
+
+
+class Heuristic(StrEnum):
+    EUCLIDEAN = "euclidean"  # the paper's eq. 2
+    OCTILE = "octile"  # exact on an empty 8-connected grid
+
+
+PAPER: Literal["paper"] = "paper"
+Weight = float | Literal["paper"]
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """One search's options. The defaults are the improved A* (all four improvements)."""
+
+    diagonal: Diagonal = Diagonal.NO_CORNER_CUTTING
+    heuristic: Heuristic = Heuristic.EUCLIDEAN
+    weight: Weight = PAPER  # [-] heuristic weight, or "paper" for eq. 4
+    remove_redundant: bool = True  # section 3.4; False keeps the cell path's turning points
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "diagonal", Diagonal(self.diagonal))
+        object.__setattr__(self, "heuristic", Heuristic(self.heuristic))
+        w = self.weight
+        if w != PAPER and not (isinstance(w, int | float) and math.isfinite(w) and w >= 1.0):
+            raise ValueError(f"weight must be a number >= 1 or 'paper', got {w!r}")
+
+
+IMPROVED = PlannerOptions()
+TRADITIONAL = PlannerOptions(
+    diagonal=Diagonal.CORNER_CUTTING,
+    heuristic=Heuristic.EUCLIDEAN,
+    weight=1.0,
+    remove_redundant=False,
+)
+ALGORITHMS = {"astar": TRADITIONAL, "improved": IMPROVED}
+
+
+def paper_weight(obstacle_rate: float) -> float:
+    """Eq. 4's weight on h: 1 + 1 / (1 + e^K), from 1.5 on open ground down toward 1.27."""
+    return 1.0 + 1.0 / (1.0 + math.exp(obstacle_rate))
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A found path and what it cost. Lengths are in metres (cells x resolution)."""
+
+    start: Cell
+    goal: Cell
+    path: CellArray  # the searched cell path, start to goal
+    key_points: CellArray  # the final polyline: key turning points, start and goal included
+    raw_length: float  # [m] the cell path
+    length: float  # [m] the key-point polyline
+    expanded: int  # nodes closed
+    generated: int  # nodes pushed onto the open list (an improved g counts as a push)
+    turns: int  # changes of direction along the final polyline
+    plan_ms: float  # [ms] search and post-processing, not loading or compiling
+    weight: float  # [-] the heuristic weight used
+    obstacle_rate: float  # [-] eq. 3's K over the start-goal rectangle
+
+
+class CancelToken:
+    """Set from any thread to stop a running search within a few thousand expansions."""
+
+    def __init__(self) -> None:
+        self._flag = np.zeros(1, dtype=np.uint8)
+
+    def cancel(self) -> None:
+        self._flag[0] = 1
+
+    @property
+    def cancelled(self) -> bool:
+        return bool(self._flag[0])
+
+
+@dataclass
+class GridPlanner:
+    """A planner bound to one grid: the padded grid, move masks and buffers are made once.
+
+    One search at a time per instance (the buffers are shared between queries).
+    """
+
+    grid: OccupancyGrid
+    _padded: npt.NDArray[np.uint8] = field(init=False, repr=False)
+    _stride: int = field(init=False, repr=False)
+    _masks: dict[Diagonal, npt.NDArray[np.uint8]] = field(init=False, repr=False)
+    _integral: npt.NDArray[np.int64] = field(init=False, repr=False)
+    _ws: astar.Workspace = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        b = self.grid.blocked
+        self._padded = astar.pad_blocked(b)
+        self._stride = self.grid.width + 2
+        self._masks = {}
+        # Summed-area table: eq. 3's obstacle count over any rectangle in O(1).
+        self._integral = np.zeros((b.shape[0] + 1, b.shape[1] + 1), dtype=np.int64)
+        self._integral[1:, 1:] = np.cumsum(np.cumsum(b, axis=0, dtype=np.int64), axis=1)
+        self._ws = astar.Workspace.for_size(self._padded.size)
+        ensure_compiled()
+
+    def obstacle_rate(self, start: Cell, goal: Cell) -> float:
+        """Eq. 3: blocked cells / all cells in the inclusive start-goal rectangle.
+
+        The paper writes the denominator (G_x+1 - S_x)(G_y+1 - S_y), which is this count when
+        the goal lies right of and below the start; we take the rectangle whichever way round.
+        """
+        x0, x1 = sorted((start[0], goal[0]))
+        y0, y1 = sorted((start[1], goal[1]))
+        s = self._integral
+        blocked = s[y1 + 1, x1 + 1] - s[y0, x1 + 1] - s[y1 + 1, x0] + s[y0, x0]
+        return float(blocked) / float((x1 - x0 + 1) * (y1 - y0 + 1))
+
+    def _moves(self, diagonal: Diagonal) -> npt.NDArray[np.uint8]:
+        if diagonal not in self._masks:
+            cutting = diagonal is Diagonal.CORNER_CUTTING
+            self._masks[diagonal] = astar.move_masks(self.grid.blocked, cutting)
+        return self._masks[diagonal]
+
+    def plan(
+        self,
+        start: Cell,
+        goal: Cell,
+        options: PlannerOptions = IMPROVED,
+        cancel: CancelToken | None = None,
+    ) -> PlanResult:
+        """Plan from ``start`` to ``goal`` (cells). Raises a :class:`PlanningError` subclass."""
+        start = (int(start[0]), int(start[1]))
+        goal = (int(goal[0]), int(goal[1]))
+        if self.grid.is_blocked(*start):
+            where = "off the map" if not self.grid.in_bounds(*start) else "blocked"
+            raise StartBlocked(f"start {start} is {where}")
+        if self.grid.is_blocked(*goal):
+            where = "off the map" if not self.grid.in_bounds(*goal) else "blocked"
+            raise GoalBlocked(f"goal {goal} is {where}")
+        moves = self._moves(options.diagonal)
+        flag = cancel._flag if cancel is not None else np.zeros(1, dtype=np.uint8)
+
+        t0 = time.perf_counter()
+        k = self.obstacle_rate(start, goal)
+        weight = paper_weight(k) if options.weight == PAPER else float(options.weight)
+        heuristic = astar.OCTILE if options.heuristic is Heuristic.OCTILE else astar.EUCLIDEAN
+        stride = self._stride
+        s_node = (start[1] + 1) * stride + start[0] + 1
+        g_node = (goal[1] + 1) * stride + goal[0] + 1
+        ws = self._ws
+        sid = ws.next_id()
+        status, expanded, generated = astar.search(
+            moves,
+            stride,
+            s_node,
+            g_node,
+            heuristic,
+            weight,
+            ws.g,
+            ws.parent,
+            ws.state,
+            ws.heap_pos,
+            sid,
+            flag,
+        )
+        if status == astar.CANCELLED:
+            raise Cancelled(f"cancelled after {expanded} expansions")
+        if status == astar.NO_PATH:
+            raise NoPath(f"no path from {start} to {goal} ({expanded} cells searched)")
+        path = astar.trace_path(ws.parent, stride, g_node)
+        corners = smoothing.turning_points(path)
+        if options.remove_redundant:
+            key_points = smoothing.shortcut(self._padded, stride, corners)
+        else:
+            key_points = corners
+        raw_cells = float(ws.g[g_node])
+        length_cells = smoothing.polyline_length(key_points)
+        turns = smoothing.count_turns(key_points)
+        plan_ms = (time.perf_counter() - t0) * 1e3
+
+        res = self.grid.resolution
+        return PlanResult(
+            start=start,
+            goal=goal,
+            path=path,
+            key_points=key_points,
+            raw_length=raw_cells * res,
+            length=length_cells * res,
+            expanded=int(expanded),
+            generated=int(generated),
+            turns=int(turns),
+            plan_ms=plan_ms,
+            weight=weight,
+            obstacle_rate=k,
+        )
+
+    def searched_cells(self) -> npt.NDArray[np.bool_]:
+        """The cells the latest search expanded, (height, width), for drawing."""
+        return self._ws.closed_mask(self.grid.height, self.grid.width)
+
+
+def with_overrides(
+    base: PlannerOptions,
+    *,
+    diagonal: str | None = None,
+    heuristic: str | None = None,
+    weight: str | None = None,
+) -> PlannerOptions:
+    """``base`` with the command line's explicit options applied (``None`` keeps ``base``'s)."""
+    out = base
+    if diagonal is not None:
+        out = replace(out, diagonal=Diagonal(diagonal))
+    if heuristic is not None:
+        out = replace(out, heuristic=Heuristic(heuristic))
+    if weight is not None:
+        out = replace(out, weight=PAPER if weight == PAPER else float(weight))
+    return out
+
+
+@functools.cache
+def ensure_compiled() -> None:
+    """Load (or compile, the first time) every kernel once per process, so that no plan_ms
+    includes the JIT. numba caches the machine code beside the sources."""
+    grid = OccupancyGrid(np.zeros((3, 3), dtype=np.bool_))
+    padded = astar.pad_blocked(grid.blocked)
+    ws = astar.Workspace.for_size(padded.size)
+    moves = astar.move_masks(grid.blocked, corner_cutting=False)
+    args = (ws.g, ws.parent, ws.state, ws.heap_pos, ws.next_id(), np.zeros(1, dtype=np.uint8))
+    astar.search(moves, 5, 6, 18, astar.EUCLIDEAN, 1.0, *args)
+    path = astar.trace_path(ws.parent, 5, 18)
+    pts = smoothing.shortcut(padded, 5, smoothing.turning_points(path))
+    smoothing.polyline_length(pts)
+    smoothing.count_turns(pts)

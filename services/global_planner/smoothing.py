@@ -1,0 +1,161 @@
+"""Redundant-node removal (the paper's section 3.4) and path measures, compiled like the search.
+
+Points are cell centres in cell units: (x, y) = (column, row), so a blocked cell is the unit
+square around its integer centre.
+
+Where the paper is ambiguous we chose, once, here:
+
+* "the distance L from the center to the obstacle": L is the distance from a blocked cell's
+  *centre* to the candidate segment. A segment with L > D_st = sqrt(2)/2 cells (the cell's
+  half-diagonal, the paper's R_grid * sqrt(2)/2) for every blocked cell cannot touch any
+  blocked square, which is the point of the safety distance.
+* "a binary search is performed from the starting point to the target point": we read it as
+  the greedy line-of-sight pass its next sentences describe. From the last kept node, reach
+  as far along the path as a safe straight segment allows; "when an obstacle is encountered,
+  the last selected node is retained" and becomes the next anchor. This is linear in the
+  number of turning points, and every kept segment is safe by construction.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+# The safety distance D_st, squared, in cells^2 (R_grid = 1 cell). The epsilon makes a segment
+# that exactly grazes a blocked corner (L == D_st in exact arithmetic) count as touching.
+D_ST = float(np.sqrt(2.0) / 2.0)
+_D_ST2 = D_ST * D_ST + 1e-9
+
+
+@numba.njit(cache=True, nogil=True)
+def turning_points(path: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    """Step 1: keep only the start, the goal and the cells where the step direction changes."""
+    n = path.shape[0]
+    if n <= 2:
+        return path.copy()
+    keep = np.zeros(n, dtype=np.bool_)
+    keep[0] = True
+    keep[n - 1] = True
+    for i in range(1, n - 1):
+        dx0 = path[i, 0] - path[i - 1, 0]
+        dy0 = path[i, 1] - path[i - 1, 1]
+        dx1 = path[i + 1, 0] - path[i, 0]
+        dy1 = path[i + 1, 1] - path[i, 1]
+        if dx0 != dx1 or dy0 != dy1:
+            keep[i] = True
+    return path[keep]
+
+
+@numba.njit(cache=True, nogil=True)
+def segment_is_safe(
+    padded: npt.NDArray[np.uint8], stride: int, x0: float, y0: float, x1: float, y1: float
+) -> bool:
+    """True when every blocked cell centre is farther than D_st from segment (x0,y0)-(x1,y1).
+
+    Only the cells within D_st of the segment can fail, so we walk the segment's major axis and
+    look at a band of at most a few cells across it: cost linear in the segment's length.
+    Off-map cells count as blocked (the padding ring).
+    """
+    dx = x1 - x0
+    dy = y1 - y0
+    ll = dx * dx + dy * dy
+    swap = abs(dy) > abs(dx)
+    # Walk along u (the major axis), the band spans v.
+    u0, v0, u1, v1 = (y0, x0, y1, x1) if swap else (x0, y0, x1, y1)
+    if u1 < u0:
+        u0, v0, u1, v1 = u1, v1, u0, v0
+    du = u1 - u0
+    dv = v1 - v0
+    slope = dv / du if du > 0.0 else 0.0
+    ulo = int(np.floor(u0 - D_ST))
+    uhi = int(np.ceil(u1 + D_ST))
+    for u in range(ulo, uhi + 1):
+        # The segment's v over [u - D_ST, u + D_ST], clamped to the segment, widened by D_ST.
+        ua = max(u0, u - D_ST)
+        ub = min(u1, u + D_ST)
+        if ua > ub:
+            ua = ub = u0 if u < u0 else u1
+        va = v0 + slope * (ua - u0)
+        vb = v0 + slope * (ub - u0)
+        vlo = int(np.floor(min(va, vb) - D_ST))
+        vhi = int(np.ceil(max(va, vb) + D_ST))
+        for v in range(vlo, vhi + 1):
+            cx = v if swap else u
+            cy = u if swap else v
+            if cx < -1 or cy < -1 or cx > stride - 2:
+                continue  # beyond the padding ring: farther than D_st from any map point
+            idx = (cy + 1) * stride + (cx + 1)
+            if idx >= padded.shape[0] or padded[idx] == 0:
+                continue
+            # Exact squared distance from the blocked centre to the segment.
+            px = cx - x0
+            py = cy - y0
+            t = (px * dx + py * dy) / ll if ll > 0.0 else 0.0
+            t = min(1.0, max(0.0, t))
+            ex = px - t * dx
+            ey = py - t * dy
+            if ex * ex + ey * ey <= _D_ST2:
+                return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def shortcut(
+    padded: npt.NDArray[np.uint8], stride: int, points: npt.NDArray[np.int64]
+) -> npt.NDArray[np.int64]:
+    """Step 2: greedy line-of-sight over the turning points, keeping D_st from every obstacle.
+
+    A segment between consecutive turning points of a no-corner-cutting cell path is always
+    safe (it runs through cell centres and never past a blocked corner), so the anchor always
+    advances and the result keeps the start and the goal.
+    """
+    n = points.shape[0]
+    if n <= 2:
+        return points.copy()
+    keep = np.zeros(n, dtype=np.bool_)
+    keep[0] = True
+    anchor = 0
+    while anchor < n - 1:
+        j = anchor + 1
+        ax = float(points[anchor, 0])
+        ay = float(points[anchor, 1])
+        while j + 1 < n and segment_is_safe(
+            padded, stride, ax, ay, float(points[j + 1, 0]), float(points[j + 1, 1])
+        ):
+            j += 1
+        keep[j] = True
+        anchor = j
+    return points[keep]
+
+
+@numba.njit(cache=True, nogil=True)
+def polyline_length(points: npt.NDArray[np.int64]) -> float:
+    """Sum of the segment lengths [cells]."""
+    total = 0.0
+    for i in range(1, points.shape[0]):
+        dx = float(points[i, 0] - points[i - 1, 0])
+        dy = float(points[i, 1] - points[i - 1, 1])
+        total += np.sqrt(dx * dx + dy * dy)
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def count_turns(points: npt.NDArray[np.int64]) -> int:
+    """Changes of direction along a polyline (collinear vertices and repeats do not count)."""
+    turns = 0
+    px = 0
+    py = 0
+    have = False
+    for i in range(1, points.shape[0]):
+        dx = points[i, 0] - points[i - 1, 0]
+        dy = points[i, 1] - points[i - 1, 1]
+        if dx == 0 and dy == 0:
+            continue
+        # Integer cross and dot products: a turn is any change of direction, exactly.
+        if have and (px * dy - py * dx != 0 or px * dx + py * dy < 0):
+            turns += 1
+        px = dx
+        py = dy
+        have = True
+    return turns

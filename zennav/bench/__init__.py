@@ -1,0 +1,13 @@
+"""`zennav bench ...`: speed measurements. Tests never time anything; these do."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def add_parser(sub: Any) -> None:
+    from zennav.bench import astar
+
+    p = sub.add_parser("bench", help="measure speed")
+    b = p.add_subparsers(dest="bench", required=True, parser_class=type(p))
+    astar.add_parser(b)

@@ -1,0 +1,53 @@
+"""The `zennav` command: one entry point, one subcommand per job.
+
+Bad arguments or files print one line on stderr and exit 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from common.maps.errors import MapFormatError
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        # argparse prints usage plus the message; we keep the one line the contract asks for.
+        raise CliError(f"{message} (see '{self.prog} --help')")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from zennav import bench, experiments, plan_cmd
+
+    parser = _Parser(prog="zennav", description="Improved A* + DWA navigation stack.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    plan_cmd.add_parser(sub)
+    experiments.add_parser(sub)
+    bench.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        code: int = args.func(args)
+        return code
+    except (CliError, MapFormatError) as exc:
+        print(f"zennav: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("zennav: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
