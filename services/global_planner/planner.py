@@ -223,6 +223,10 @@ class GridPlanner:
             obstacle_rate=k,
         )
 
+    def padded_grid(self) -> tuple[npt.NDArray[np.uint8], int]:
+        """The flat padded grid (1 = blocked) and its row stride, for segment checks."""
+        return self._padded, self._stride
+
     def searched_cells(self) -> npt.NDArray[np.bool_]:
         """The cells the latest search expanded, (height, width), for drawing."""
         return self._ws.closed_mask(self.grid.height, self.grid.width)
