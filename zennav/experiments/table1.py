@@ -16,9 +16,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from common.maps import generate_paper_map, to_ascii
 from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner, PlanResult
 from zennav.draw import ComparisonPanel, draw_comparison
+from zennav.progress import Progress
 
 
 @dataclass(frozen=True)
@@ -67,7 +70,57 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("table1", help="Table 1 / Figure 5: traditional vs improved A*")
     p.add_argument("--out", type=Path, default=Path("out/table1"), help="where files go")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    p.add_argument(
+        "--sweep",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also run the comparison on seeds 0..N-1 of each map's size and rate",
+    )
     p.set_defaults(func=run)
+
+
+@dataclass(frozen=True)
+class SweepRow:
+    spec: MapSpec
+    seeds: int
+    saved_quartiles: tuple[float, float, float]  # [%] nodes saved: 25th, 50th, 75th percentile
+    fewer_nodes: int  # maps saving at least the paper's percentage
+    no_more_turns: int
+    no_longer: int
+    all_three: int
+
+
+def sweep(spec: MapSpec, n: int) -> SweepRow:
+    """The Table 1 comparison on seeds 0..n-1 at the spec's size and obstacle rate."""
+    saved, nodes, turns, length, every = [], 0, 0, 0, 0
+    for seed in range(n):
+        r = run_map(MapSpec(spec.name, spec.size, spec.obstacle_rate, seed, spec.paper_reduction))
+        t, i = r.panel.traditional, r.panel.improved
+        ok = (r.reduction >= spec.paper_reduction, i.turns <= t.turns, i.length <= t.length)
+        saved.append(r.reduction)
+        nodes += ok[0]
+        turns += ok[1]
+        length += ok[2]
+        every += all(ok)
+    q = np.percentile(saved, [25, 50, 75])
+    return SweepRow(spec, n, (float(q[0]), float(q[1]), float(q[2])), nodes, turns, length, every)
+
+
+def sweep_markdown(rows: list[SweepRow]) -> str:
+    lines = [
+        "| map | rate | seeds | nodes saved, median (quartiles) | saving >= paper's "
+        "| no more turns | no longer path | all three |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        q = r.saved_quartiles
+        lines.append(
+            f"| {r.spec.name} | {r.spec.obstacle_rate:.2f} | {r.seeds} "
+            f"| {q[1]:.1f}% ({q[0]:.1f}-{q[2]:.1f}%) | {r.fewer_nodes} | {r.no_more_turns} "
+            f"| {r.no_longer} | {r.all_three} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -80,11 +133,36 @@ def run(args: argparse.Namespace) -> int:
     (out / "table1.md").write_text(markdown(rows))
     write_csv(out / "table1.csv", rows)
     draw_comparison(out / "figure5.png", [r.panel for r in rows])
+    swept = []
+    if args.sweep > 0:
+        progress = Progress("table1 sweep", len(MAPS))
+        for spec in MAPS:
+            swept.append(sweep(spec, args.sweep))
+            progress.step(spec.name)
+        progress.done()
+        (out / "sweep.md").write_text(sweep_markdown(swept))
     if args.json:
-        json.dump({"maps": [row_json(r) for r in rows]}, sys.stdout, separators=(",", ":"))
+        doc: dict[str, Any] = {"maps": [row_json(r) for r in rows]}
+        if swept:
+            doc["sweep"] = [
+                {
+                    "name": r.spec.name,
+                    "obstacle_rate": r.spec.obstacle_rate,
+                    "seeds": r.seeds,
+                    "saved_pct_quartiles": [round(v, 3) for v in r.saved_quartiles],
+                    "fewer_nodes": r.fewer_nodes,
+                    "no_more_turns": r.no_more_turns,
+                    "no_longer": r.no_longer,
+                    "all_three": r.all_three,
+                }
+                for r in swept
+            ]
+        json.dump(doc, sys.stdout, separators=(",", ":"))
         sys.stdout.write("\n")
     else:
         print(markdown(rows))
+        if swept:
+            print(sweep_markdown(swept))
         print(f"wrote {out / 'table1.md'}, {out / 'table1.csv'}, {out / 'figure5.png'}")
     return 0
 

@@ -1,0 +1,147 @@
+"""The key-point manager: walks the robot along the global path's key turning points.
+
+It holds the key points in world metres, gives the local planner the current one, advances
+when the robot is within ``switch_radius`` of it or has passed it, reports progress along the
+path, and says BLOCKED when the path ahead runs into newly sensed obstacles or the robot makes
+no progress for ``no_progress_time``, so that the global planner replans.
+
+"Passed": the robot's projection on the segment into the key point lies beyond it and the
+robot is nearer the outgoing segment than ``pass_tolerance``; this catches a key point the
+local planner swung wide of (to dodge an obstacle) without skipping one it has not reached.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+import numpy.typing as npt
+
+Point = tuple[float, float]
+
+
+class KeypointState(StrEnum):
+    FOLLOWING = "following"
+    BLOCKED = "blocked"
+    ARRIVED = "arrived"
+
+
+@dataclass(frozen=True)
+class KeypointConfig:
+    """These defaults are the only defaults."""
+
+    switch_radius: float = 0.6  # [m] a key point this near counts as reached
+    goal_tolerance: float = 0.3  # [m] the final key point (the goal) needs this
+    pass_tolerance: float = 1.0  # [m] lateral distance within which a point counts as passed
+    lookahead: int = 2  # [-] path segments ahead checked for new obstacles
+    blocked_clearance: float = 0.3  # [m] a new obstacle this near a segment blocks it
+    no_progress_time: float = 10.0  # [s] without getting closer along the path: blocked
+    min_progress: float = 0.3  # [m] what counts as getting closer
+
+
+@dataclass(frozen=True)
+class KeypointStatus:
+    state: KeypointState
+    index: int  # current key point
+    target: Point  # [m] the current key point
+    progress: float  # [-] share of the path length covered, 0..1
+    remaining: float  # [m] along the key points from the robot to the goal
+    reason: str  # why BLOCKED, else ""
+
+
+def _segment_distance(p: npt.NDArray[np.float64], a: Point, b: Point) -> npt.NDArray[np.float64]:
+    """Distance [m] from each of the (k, 2) points to segment a-b."""
+    ax, ay = a
+    dx, dy = b[0] - ax, b[1] - ay
+    ll = dx * dx + dy * dy
+    px, py = p[:, 0] - ax, p[:, 1] - ay
+    t = np.clip((px * dx + py * dy) / ll, 0.0, 1.0) if ll > 0 else np.zeros(p.shape[0])
+    out: npt.NDArray[np.float64] = np.hypot(px - t * dx, py - t * dy)
+    return out
+
+
+@dataclass
+class KeypointManager:
+    key_points: list[Point]  # [m] world ENU, start first, goal last
+    config: KeypointConfig = field(default_factory=KeypointConfig)
+    index: int = field(default=1, init=False)
+    _best_remaining: float = field(default=math.inf, init=False)
+    _best_time: float = field(default=0.0, init=False)
+
+    def __post_init__(self) -> None:
+        if len(self.key_points) < 1:
+            raise ValueError("a key-point path needs at least the goal")
+        self.key_points = [(float(x), float(y)) for x, y in self.key_points]
+        if len(self.key_points) == 1:
+            self.index = 0
+        seg = [math.dist(a, b) for a, b in zip(self.key_points, self.key_points[1:], strict=False)]
+        self._suffix = [sum(seg[i:]) for i in range(len(seg) + 1)]  # [m] from key point i on
+
+    @property
+    def goal(self) -> Point:
+        return self.key_points[-1]
+
+    def remaining(self, pose: Point) -> float:
+        """[m] from the robot via the current key point and the rest to the goal."""
+        return math.dist(pose, self.key_points[self.index]) + self._suffix[self.index]
+
+    def _advance(self, pose: Point) -> None:
+        last = len(self.key_points) - 1
+        while self.index < last:
+            kp = self.key_points[self.index]
+            if math.dist(pose, kp) <= self.config.switch_radius:
+                self.index += 1
+                continue
+            prev = self.key_points[self.index - 1] if self.index > 0 else kp
+            nxt = self.key_points[self.index + 1]
+            dx, dy = kp[0] - prev[0], kp[1] - prev[1]
+            beyond = (pose[0] - kp[0]) * dx + (pose[1] - kp[1]) * dy > 0
+            near_next = (
+                _segment_distance(np.array([pose]), kp, nxt)[0] <= self.config.pass_tolerance
+            )
+            if beyond and near_next and (dx or dy):
+                self.index += 1
+                continue
+            break
+
+    def update(
+        self, t: float, pose: Point, new_obstacles: npt.NDArray[np.float64] | None = None
+    ) -> KeypointStatus:
+        """Where the robot stands at time ``t`` [s]. ``new_obstacles``: sensed world points
+        [m] that the global planner's map did not have (neither known walls nor movers)."""
+        self._advance(pose)
+        remaining = self.remaining(pose)
+        total = max(self._suffix[0], 1e-9)
+        progress = min(1.0, max(0.0, 1.0 - remaining / total)) if self._suffix[0] > 0 else 1.0
+        target = self.key_points[self.index]
+        last = self.index == len(self.key_points) - 1
+        if last and math.dist(pose, target) <= self.config.goal_tolerance:
+            return KeypointStatus(KeypointState.ARRIVED, self.index, target, 1.0, 0.0, "")
+
+        if remaining < self._best_remaining - self.config.min_progress:
+            self._best_remaining, self._best_time = remaining, t
+        reason = ""
+        if t - self._best_time >= self.config.no_progress_time:
+            reason = f"no progress for {t - self._best_time:.1f} s"
+        elif new_obstacles is not None and len(new_obstacles):
+            pts = np.asarray(new_obstacles, dtype=np.float64).reshape(-1, 2)
+            path = [pose, *self.key_points[self.index : self.index + self.config.lookahead]]
+            for a, b in itertools.pairwise(path):
+                d = _segment_distance(pts, a, b)
+                if d.min() <= self.config.blocked_clearance:
+                    reason = (
+                        f"new obstacle {d.min():.2f} m from the path toward {b[0]:.1f},{b[1]:.1f}"
+                    )
+                    break
+        state = KeypointState.BLOCKED if reason else KeypointState.FOLLOWING
+        return KeypointStatus(state, self.index, target, progress, remaining, reason)
+
+    def replace_path(self, key_points: list[Point], t: float) -> None:
+        """A new global path (after a replan): start over along it."""
+        self.key_points = [(float(x), float(y)) for x, y in key_points]
+        self.index = 1 if len(self.key_points) > 1 else 0
+        self.__post_init__()
+        self._best_remaining, self._best_time = math.inf, t

@@ -1,0 +1,136 @@
+"""Cheap static clearance for the DWA: a distance field over the known map, plus the scan.
+
+The known map's distance field is computed once (an exact Euclidean distance transform on a
+fine raster). Each control cycle copies the window the rollouts can reach and stamps the
+scan's points into it, so a rollout pose costs one array lookup however many obstacles there
+are. Distances saturate at ``reach``: beyond it every pose counts as equally clear.
+
+Field layout: ``values[row, col]`` with row growing with ENU y (north), unlike the map's
+top-down rows, so lookups are ``row = (y - origin_y) / resolution``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+
+from common.grid import OccupancyGrid
+
+FloatGrid = npt.NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class DistanceField:
+    """Distance [m] from each fine cell to the nearest obstacle, never an overestimate."""
+
+    values: FloatGrid  # (rows, cols), row 0 at the south edge
+    origin: tuple[float, float]  # [m] ENU of the south-west corner of values[0, 0]
+    resolution: float  # [m/cell]
+
+
+def known_map_field(
+    grid: OccupancyGrid, resolution: float = 0.05, margin: float = 2.0
+) -> DistanceField:
+    """The field of the known map on a raster ``resolution`` [m] fine, with ``margin`` [m] of
+    blocked ground around it (off the map is blocked, as for the planners).
+
+    The value at a fine cell is its centre's distance to the nearest blocked fine cell's
+    centre minus one fine cell: a lower bound on the distance from any point of the cell to
+    the nearest blocked square, so a rollout that looks clear is clear.
+    """
+    k = max(1, math.ceil(grid.resolution / resolution - 1e-9))
+    fine = grid.resolution / k
+    pad = math.ceil(margin / fine)
+    blocked = np.repeat(np.repeat(grid.blocked[::-1], k, axis=0), k, axis=1)  # south row first
+    raster = np.ones((blocked.shape[0] + 2 * pad, blocked.shape[1] + 2 * pad), dtype=np.bool_)
+    raster[pad:-pad, pad:-pad] = blocked
+    dist = ndimage.distance_transform_edt(~raster).astype(np.float32) * np.float32(fine)
+    values = np.maximum(dist - np.float32(fine), np.float32(0.0)).astype(np.float32)
+    origin = (grid.origin[0] - pad * fine, grid.origin[1] - pad * fine)
+    return DistanceField(values, origin, fine)
+
+
+@numba.njit(cache=True, nogil=True)
+def _window_with_points(
+    values: FloatGrid,
+    r0: int,
+    c0: int,
+    rows: int,
+    cols: int,
+    res: float,
+    ox: float,
+    oy: float,
+    points: npt.NDArray[np.float64],
+    reach: float,
+) -> tuple[FloatGrid, int]:
+    out = np.zeros((rows, cols), dtype=np.float32)  # outside the known field: blocked
+    vr, vc = values.shape
+    for r in range(rows):
+        sr = r0 + r
+        if sr < 0 or sr >= vr:
+            continue
+        for c in range(cols):
+            sc = c0 + c
+            if 0 <= sc < vc:
+                out[r, c] = min(values[sr, sc], reach)
+            else:
+                out[r, c] = 0.0
+    stamped = 0
+    n = math.ceil(reach / res) + 1
+    for i in range(points.shape[0]):
+        px = points[i, 0]
+        py = points[i, 1]
+        pr = math.floor((py - oy) / res)
+        pc = math.floor((px - ox) / res)
+        if pr < -n or pc < -n or pr >= rows + n or pc >= cols + n:
+            continue
+        if 0 <= pr < rows and 0 <= pc < cols and out[pr, pc] <= res:
+            continue  # already an obstacle there (a known wall): nothing to add
+        stamped += 1
+        for r in range(max(0, pr - n), min(rows, pr + n + 1)):
+            cy = oy + (r + 0.5) * res
+            for c in range(max(0, pc - n), min(cols, pc + n + 1)):
+                cx = ox + (c + 0.5) * res
+                # Point obstacles: the cell centre's distance less half a cell diagonal.
+                d = math.sqrt((cx - px) ** 2 + (cy - py) ** 2) - 0.7072 * res
+                if d < out[r, c]:
+                    out[r, c] = max(d, 0.0)
+    return out, stamped
+
+
+def local_field(
+    known: DistanceField,
+    center: tuple[float, float],
+    half_size: float,
+    points: npt.NDArray[np.float64],
+    reach: float,
+) -> tuple[DistanceField, int]:
+    """The window of ``known`` within ``half_size`` [m] of ``center``, capped at ``reach`` [m],
+    with the (k, 2) world ``points`` [m] stamped in. Returns the field and how many points were
+    new obstacles (not on a known wall)."""
+    res = known.resolution
+    c0 = math.floor((center[0] - half_size - known.origin[0]) / res)
+    r0 = math.floor((center[1] - half_size - known.origin[1]) / res)
+    size = math.ceil(2 * half_size / res) + 1
+    ox = known.origin[0] + c0 * res
+    oy = known.origin[1] + r0 * res
+    pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    values, stamped = _window_with_points(
+        known.values, r0, c0, size, size, res, ox, oy, pts, float(reach)
+    )
+    return DistanceField(values, (ox, oy), res), int(stamped)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def lookup(values: FloatGrid, ox: float, oy: float, res: float, x: float, y: float) -> float:
+    """The field at a world point [m]; 0 (blocked) outside the window."""
+    r = math.floor((y - oy) / res)
+    c = math.floor((x - ox) / res)
+    if r < 0 or c < 0 or r >= values.shape[0] or c >= values.shape[1]:
+        return 0.0
+    return float(values[r, c])

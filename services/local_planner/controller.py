@@ -1,0 +1,132 @@
+"""The local planner a robot runs each control cycle: DWA plus the stuck handling users expect.
+
+Progress is judged against the current target: if the robot has not come ``min_progress``
+closer within ``stuck_time``, or no command is admissible, it recovers by rotating in place
+(the disc footprint makes that safe from static obstacles), alternating sides, like Nav2's
+spin behaviour. After ``max_recoveries`` in a row without progress it reports STUCK, which the
+key-point manager turns into a replan request.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+import numpy.typing as npt
+
+from common.kinematics import RobotParams, RobotState, wrap_angle
+from services.local_planner.clearance import DistanceField, local_field
+from services.local_planner.dwa import (
+    DwaConfig,
+    DwaResult,
+    Evaluation,
+    MovingObstacleEstimate,
+    evaluate,
+)
+
+
+class LocalStatus(StrEnum):
+    OK = "ok"
+    NO_COMMAND = "no_command"  # nothing admissible: braking
+    RECOVERING = "recovering"
+    STUCK = "stuck"
+
+
+@dataclass(frozen=True)
+class RecoveryConfig:
+    """Stuck detection and recovery. These defaults are the only defaults."""
+
+    stuck_time: float = 4.0  # [s] window over which progress is judged
+    min_progress: float = 0.3  # [m] the target must come this much closer per window
+    rotate_time: float = 1.5  # [s] one in-place rotation
+    rotate_rate: float = 1.0  # [rad/s] its yaw rate
+    max_recoveries: int = 3  # [-] in a row without progress, then STUCK
+
+
+@dataclass(frozen=True)
+class LocalCommand:
+    v: float  # [m/s]
+    w: float  # [rad/s]
+    status: LocalStatus
+    dwa: DwaResult | None  # None while rotating in recovery
+
+
+@dataclass
+class LocalPlanner:
+    """Stateful wrapper of :func:`evaluate`; one per robot."""
+
+    robot: RobotParams
+    known: DistanceField  # the known map's field (clearance.known_map_field)
+    mode: Evaluation = Evaluation.IMPROVED
+    dwa: DwaConfig = field(default_factory=DwaConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    _target: tuple[float, float] | None = field(default=None, init=False)
+    _window_start: float = field(default=0.0, init=False)
+    _window_best: float = field(default=math.inf, init=False)
+    _recoveries: int = field(default=0, init=False)
+    _rotate_until: float = field(default=-math.inf, init=False)
+    _rotate_sign: float = field(default=1.0, init=False)
+
+    def reset(self) -> None:
+        self._target = None
+        self._recoveries = 0
+        self._rotate_until = -math.inf
+
+    def step(
+        self,
+        t: float,
+        state: RobotState,
+        target: tuple[float, float],
+        scan_points: npt.NDArray[np.float64],
+        moving: list[MovingObstacleEstimate],
+    ) -> LocalCommand:
+        """The command for time ``t`` [s] toward ``target`` [m]. ``scan_points`` are the world
+        points the scan hit; for the improved mode, leave out those on tracked movers (see
+        :func:`static_points`) since ``moving`` accounts for them with their motion."""
+        dist = math.hypot(target[0] - state.x, target[1] - state.y)
+        if self._target != target:
+            self._target = target
+            self._window_start, self._window_best = t, dist
+            self._recoveries = 0
+        if t < self._rotate_until:
+            return LocalCommand(0.0, self._rotate_sign * self.recovery.rotate_rate,
+                                LocalStatus.RECOVERING, None)  # fmt: skip
+
+        half = self.robot.max_speed * self.dwa.horizon + self.dwa.reach + self.robot.radius
+        fld, _ = local_field(self.known, (state.x, state.y), half, scan_points, self.dwa.reach)
+        result = evaluate(state, target, self.robot, self.dwa, fld, moving, self.mode)
+
+        if dist < self._window_best - self.recovery.min_progress:
+            self._window_start, self._window_best = t, dist
+            self._recoveries = 0
+        elif not result.found or t - self._window_start >= self.recovery.stuck_time:
+            if self._recoveries >= self.recovery.max_recoveries:
+                return LocalCommand(0.0, 0.0, LocalStatus.STUCK, result)
+            self._recoveries += 1
+            bearing = wrap_angle(math.atan2(target[1] - state.y, target[0] - state.x) - state.yaw)
+            # First toward the target's side, then alternate.
+            side = 1.0 if bearing >= 0 else -1.0
+            self._rotate_sign = side if self._recoveries % 2 == 1 else -side
+            self._rotate_until = t + self.recovery.rotate_time
+            self._window_start, self._window_best = t + self.recovery.rotate_time, dist
+            return LocalCommand(0.0, self._rotate_sign * self.recovery.rotate_rate,
+                                LocalStatus.RECOVERING, result)  # fmt: skip
+        if not result.found:
+            return LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, result)
+        return LocalCommand(result.v, result.w, LocalStatus.OK, result)
+
+
+def static_points(
+    points: npt.NDArray[np.float64], moving: list[MovingObstacleEstimate], margin: float = 0.15
+) -> npt.NDArray[np.float64]:
+    """The scan points not on any tracked moving obstacle's disc (+ ``margin`` [m])."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if not moving or pts.shape[0] == 0:
+        return pts
+    keep = np.ones(pts.shape[0], dtype=np.bool_)
+    for o in moving:
+        d2 = (pts[:, 0] - o.x) ** 2 + (pts[:, 1] - o.y) ** 2
+        keep &= d2 > (o.radius + margin) ** 2
+    return pts[keep]

@@ -1,0 +1,258 @@
+"""The Dynamic Window Approach of the paper's section 4, traditional (eq. 9) and improved (eq. 10).
+
+One step: sample (v, w) over V_m ∩ V_d (eq. 5-6), roll each pair out as an exact arc over the
+horizon, drop those that break the braking constraint V_a (eq. 7), score the rest and pick the
+best. The terms, each divided by its sum over the admissible candidates (the normalisation the
+DWA literature uses, so the weights compare like with like):
+
+* head: pi - |bearing error| at the rollout's end pose, toward the final goal (traditional)
+  or the current key turning point (improved, the paper's Chead);
+* vel: forward speed v;
+* dist: the static clearance along the rollout (known map and scan), capped at ``reach``;
+* dist_m (improved only): the clearance to moving obstacles along their predicted
+  constant-velocity motion, time-synchronised with the rollout, capped at ``reach``.
+
+V_a as eq. 7 writes it, after Fox et al. 1997: v <= sqrt(2 dist(v, w) v'_b) and
+|w| <= sqrt(2 dist(v, w) w'_b), dist(v, w) the arc length the rollout travels before its
+first collision (infinite when it has none within the horizon). A rollout that would collide
+late in the horizon stays admissible while the robot could still stop short of it, as in Fox
+et al.; its clearance term is then 0, and V_a slows the robot as the obstacle nears.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+from common.kinematics import RobotParams, RobotState
+from services.local_planner.clearance import DistanceField, FloatGrid, lookup
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class Evaluation(StrEnum):
+    TRADITIONAL = "traditional"  # eq. 9: heading to the final goal, no moving-obstacle term
+    IMPROVED = "improved"  # eq. 10: heading to the key point, plus dist_m
+
+
+@dataclass(frozen=True)
+class DwaConfig:
+    """The local planner's parameters. These defaults are the only defaults."""
+
+    v_samples: int = 21  # [-] linear speeds sampled across the window
+    w_samples: int = 21  # [-] yaw rates sampled across the window
+    horizon: float = 3.0  # [s] rollout length
+    dt: float = 0.1  # [s] rollout step
+    control_period: float = 0.1  # [s] the dynamic window's Δt of eq. 6
+    heading_weight: float = 0.05  # [-] α
+    velocity_weight: float = 0.2  # [-] β
+    clearance_weight: float = 0.1  # [-] γ
+    moving_weight: float = 0.1  # [-] ε (improved only)
+    reach: float = 1.5  # [m] clearances beyond this score the same
+    safety_margin: float = 0.05  # [m] added to the robot's radius in rollouts
+
+    def __post_init__(self) -> None:
+        if self.v_samples < 1 or self.w_samples < 1:
+            raise ValueError("dwa.v_samples and dwa.w_samples must be at least 1")
+        for name in ("horizon", "dt", "control_period", "reach"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"dwa.{name} must be positive, got {getattr(self, name)!r}")
+        if self.dt > self.horizon:
+            raise ValueError("dwa.dt must not exceed dwa.horizon")
+
+    @property
+    def steps(self) -> int:
+        return max(1, round(self.horizon / self.dt))
+
+
+@dataclass(frozen=True)
+class MovingObstacleEstimate:
+    """A tracked moving obstacle: its disc now and its velocity, assumed constant."""
+
+    x: float  # [m] ENU
+    y: float  # [m]
+    vx: float  # [m/s]
+    vy: float  # [m/s]
+    radius: float  # [m]
+
+
+@dataclass(frozen=True)
+class DwaResult:
+    """The chosen command and everything that led to it, for drawing and tests."""
+
+    v: float  # [m/s] chosen
+    w: float  # [rad/s] chosen
+    best: int  # index of the chosen candidate, -1 when none was admissible
+    candidates: FloatArray  # (n, 2) sampled (v, w)
+    admissible: npt.NDArray[np.bool_]  # (n,) inside V_a and collision-free
+    scores: FloatArray  # (n,) G or G_new; -inf where not admissible
+    terms: FloatArray  # (n, 4) raw head, vel, dist, dist_m before normalisation
+    trajectories: FloatArray  # (n, steps, 2) rollout positions [m]
+
+    @property
+    def found(self) -> bool:
+        return self.best >= 0
+
+
+def dynamic_window(
+    state: RobotState, robot: RobotParams, cfg: DwaConfig
+) -> tuple[float, float, float, float]:
+    """V_m ∩ V_d (eq. 5-6) as (v_lo, v_hi, w_lo, w_hi)."""
+    dt = cfg.control_period
+    # Slowing toward zero uses the brake limit, speeding up the acceleration limit.
+    if state.v >= 0:
+        v_lo = state.v - robot.max_brake * dt
+        v_hi = state.v + robot.max_accel * dt
+    else:
+        v_lo = state.v - robot.max_accel * dt
+        v_hi = state.v + robot.max_brake * dt
+    v_lo = max(robot.min_speed, v_lo)
+    v_hi = min(robot.max_speed, v_hi)
+    if v_lo > v_hi:  # outside V_m already (e.g. limits lowered): brake as hard as allowed
+        v_lo = v_hi = min(max(state.v, robot.min_speed), robot.max_speed)
+    w_lo = max(-robot.max_yaw_rate, state.w - robot.max_yaw_accel * dt)
+    w_hi = min(robot.max_yaw_rate, state.w + robot.max_yaw_accel * dt)
+    if w_lo > w_hi:
+        w_lo = w_hi = min(max(state.w, -robot.max_yaw_rate), robot.max_yaw_rate)
+    return v_lo, v_hi, w_lo, w_hi
+
+
+def sample_window(state: RobotState, robot: RobotParams, cfg: DwaConfig) -> FloatArray:
+    """The (n, 2) grid of (v, w) over the dynamic window, ends included; w = 0 kept if inside."""
+    v_lo, v_hi, w_lo, w_hi = dynamic_window(state, robot, cfg)
+    vs = np.linspace(v_lo, v_hi, cfg.v_samples) if cfg.v_samples > 1 else np.array([v_hi])
+    ws = np.linspace(w_lo, w_hi, cfg.w_samples) if cfg.w_samples > 1 else np.array([0.0])
+    if w_lo <= 0.0 <= w_hi and not np.any(ws == 0.0):
+        ws[np.argmin(np.abs(ws))] = 0.0  # driving straight must be a candidate
+    vv, ww = np.meshgrid(vs, ws, indexing="ij")
+    return np.stack([vv.ravel(), ww.ravel()], axis=1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _rollouts(
+    x0: float,
+    y0: float,
+    yaw0: float,
+    cand: FloatArray,
+    steps: int,
+    dt: float,
+    radius: float,
+    field: FloatGrid,
+    fox: float,
+    foy: float,
+    fres: float,
+    movers: FloatArray,
+    tx: float,
+    ty: float,
+    reach: float,
+    traj: FloatArray,
+    terms: FloatArray,
+    coll_dist: FloatArray,
+) -> None:
+    n = cand.shape[0]
+    m = movers.shape[0]
+    for i in range(n):
+        v = cand[i, 0]
+        w = cand[i, 1]
+        c = math.cos(yaw0)
+        s = math.sin(yaw0)
+        cw = math.cos(w * dt)
+        sw = math.sin(w * dt)
+        straight = abs(w) < 1e-9
+        r = v / w if not straight else 0.0
+        x = x0
+        y = y0
+        min_static = reach
+        min_moving = reach
+        collided_at = -1
+        for k in range(steps):
+            # Exact arc for one step, by rotating the heading vector (no trig in the loop).
+            if straight:
+                x += v * dt * c
+                y += v * dt * s
+            else:
+                c1 = c * cw - s * sw
+                s1 = s * cw + c * sw
+                x += r * (s1 - s)
+                y -= r * (c1 - c)
+                c = c1
+                s = s1
+            traj[i, k, 0] = x
+            traj[i, k, 1] = y
+            if collided_at >= 0:
+                continue
+            cs = lookup(field, fox, foy, fres, x, y) - radius
+            if cs < min_static:
+                min_static = cs
+            t = (k + 1) * dt
+            for j in range(m):
+                ox = movers[j, 0] + movers[j, 2] * t
+                oy = movers[j, 1] + movers[j, 3] * t
+                cm = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius
+                if cm < min_moving:
+                    min_moving = cm
+            if cs <= 0.0 or min_moving <= 0.0:
+                collided_at = k
+        # The heading term at the end pose: pi - |bearing error to the target|.
+        bearing = math.atan2(ty - y, tx - x)
+        err = math.atan2(math.sin(bearing - math.atan2(s, c)), math.cos(bearing - math.atan2(s, c)))
+        terms[i, 0] = math.pi - abs(err)
+        terms[i, 1] = max(v, 0.0)
+        terms[i, 2] = max(min_static, 0.0)
+        terms[i, 3] = max(min_moving, 0.0)
+        # Arc length travelled before the first pose in collision (inf: none in the horizon).
+        coll_dist[i] = abs(v) * collided_at * dt if collided_at >= 0 else np.inf
+
+
+def evaluate(
+    state: RobotState,
+    target: tuple[float, float],
+    robot: RobotParams,
+    cfg: DwaConfig,
+    field: DistanceField,
+    moving: list[MovingObstacleEstimate],
+    mode: Evaluation,
+) -> DwaResult:
+    """One DWA step. ``field`` holds the static obstacles (see clearance.local_field);
+    ``moving`` is used by the improved evaluation only (the traditional one sees moving
+    obstacles as the scan points already stamped in ``field``)."""
+    cand = sample_window(state, robot, cfg)
+    n = cand.shape[0]
+    steps = cfg.steps
+    traj = np.empty((n, steps, 2))
+    terms = np.empty((n, 4))
+    coll = np.empty(n)
+    if mode is Evaluation.IMPROVED and moving:
+        movers = np.array([[o.x, o.y, o.vx, o.vy, o.radius] for o in moving], dtype=np.float64)
+    else:
+        movers = np.zeros((0, 5))
+    _rollouts(
+        state.x, state.y, state.yaw, cand, steps, cfg.dt, robot.radius + cfg.safety_margin,
+        field.values, field.origin[0], field.origin[1], field.resolution, movers,
+        float(target[0]), float(target[1]), cfg.reach, traj, terms, coll,
+    )  # fmt: skip
+    # V_a (eq. 7): able to stop, in speed and in turn rate, before the first collision.
+    admissible = (np.abs(cand[:, 0]) <= np.sqrt(2.0 * coll * robot.max_brake)) & (
+        np.abs(cand[:, 1]) <= np.sqrt(2.0 * coll * robot.max_yaw_accel)
+    )
+    scores = np.full(n, -np.inf)
+    best = -1
+    if admissible.any():
+        weights = [cfg.heading_weight, cfg.velocity_weight, cfg.clearance_weight]
+        if mode is Evaluation.IMPROVED:
+            weights.append(cfg.moving_weight)
+        g = np.zeros(int(admissible.sum()))
+        sub = terms[admissible]
+        for j, wgt in enumerate(weights):
+            total = sub[:, j].sum()
+            if total > 0:
+                g += wgt * sub[:, j] / total
+        scores[admissible] = g
+        best = int(np.argmax(scores))
+    v, w = (float(cand[best, 0]), float(cand[best, 1])) if best >= 0 else (0.0, 0.0)
+    return DwaResult(v, w, best, cand, admissible, scores, terms, traj)
