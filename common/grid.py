@@ -82,6 +82,14 @@ class OccupancyGrid:
         y = self.height - 1 - int(np.floor((wy - self.origin[1]) / self.resolution))
         return x, y
 
+    def world_to_cells(self, points: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
+        """:meth:`world_to_cell` for (k, 2) world points [m]: (k, 2) rows of (x, y) cells."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        out = np.empty(pts.shape, dtype=np.int64)
+        out[:, 0] = np.floor((pts[:, 0] - self.origin[0]) / self.resolution)
+        out[:, 1] = self.height - 1 - np.floor((pts[:, 1] - self.origin[1]) / self.resolution)
+        return out
+
     def with_blocked(self, blocked: BoolGrid) -> OccupancyGrid:
         """The same placement with other cells blocked (e.g. an obstacle layer added)."""
         if blocked.shape != self.blocked.shape:

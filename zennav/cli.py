@@ -9,11 +9,9 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from common.config import ConfigError
 from common.maps.errors import MapFormatError
-
-
-class CliError(Exception):
-    """A user error: printed as one line, exit status 2."""
+from zennav.errors import CliError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -39,8 +37,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
         code: int = args.func(args)
         return code
-    except (CliError, MapFormatError) as exc:
+    except (CliError, MapFormatError, ConfigError) as exc:
         print(f"zennav: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an output path that cannot be written, a vanished input
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"zennav: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("zennav: interrupted", file=sys.stderr)
@@ -50,4 +52,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run as ``python -m zennav.cli``: hand over to the package's own module so that the
+    # exception classes caught above are the ones the subcommands raise.
+    from zennav.cli import main as package_main
+
+    sys.exit(package_main())

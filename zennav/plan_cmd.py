@@ -20,7 +20,7 @@ from services.global_planner.planner import (
     PlanResult,
     with_overrides,
 )
-from zennav.cli import CliError
+from zennav.errors import CliError
 from zennav.progress import Progress
 
 
@@ -51,7 +51,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--png",
         metavar="OUT.png",
-        type=Path,
+        type=parse_png,
         help="draw the map, searched cells and path (the first query)",
     )
     p.set_defaults(func=run)
@@ -65,6 +65,14 @@ def parse_cell(text: str) -> Cell:
         return int(parts[0]), int(parts[1])
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected X,Y in whole cells, got {text!r}") from None
+
+
+def parse_png(text: str) -> Path:
+    if not text.lower().endswith(".png"):
+        raise argparse.ArgumentTypeError(
+            f"the picture is written as PNG: name it *.png, not {text!r}"
+        )
+    return Path(text)
 
 
 def parse_weight(text: str) -> str:

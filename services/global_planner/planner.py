@@ -168,6 +168,8 @@ class GridPlanner:
             raise GoalBlocked(f"goal {goal} is {where}")
         moves = self._moves(options.diagonal)
         flag = cancel._flag if cancel is not None else np.zeros(1, dtype=np.uint8)
+        if flag[0]:  # the kernel looks only every few thousand expansions
+            raise Cancelled("cancelled before the search started")
 
         t0 = time.perf_counter()
         k = self.obstacle_rate(start, goal)

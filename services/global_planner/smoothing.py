@@ -13,7 +13,9 @@ Where the paper is ambiguous we chose, once, here:
   the greedy line-of-sight pass its next sentences describe. From the last kept node, reach
   as far along the path as a safe straight segment allows; "when an obstacle is encountered,
   the last selected node is retained" and becomes the next anchor. This is linear in the
-  number of turning points, and every kept segment is safe by construction.
+  number of turning points. On a no-corner-cutting cell path every kept segment is safe by
+  construction; on a corner-cutting one (an option, not the improved A*) a raw step the
+  pass cannot shortcut is kept as the search made it, and may graze a corner.
 """
 
 from __future__ import annotations

@@ -30,13 +30,18 @@ from services.local_planner.dwa import (
 class LocalStatus(StrEnum):
     OK = "ok"
     NO_COMMAND = "no_command"  # nothing admissible: braking
+    ROTATING = "rotating"  # turning on the spot toward a target behind the robot
     RECOVERING = "recovering"
     STUCK = "stuck"
 
 
 @dataclass(frozen=True)
-class RecoveryConfig:
-    """Stuck detection and recovery. These defaults are the only defaults."""
+class ControllerConfig:
+    """Turning on the spot, stuck detection and recovery. These defaults are the only defaults."""
+
+    rotate_above: float = 1.2  # [rad] bearing error to the target above which the robot first
+    # turns on the spot (as Nav2's rotation shim does) instead of looping round at speed ...
+    rotate_below: float = 0.3  # [rad] ... until the error is this small (hysteresis)
 
     stuck_time: float = 4.0  # [s] window over which progress is judged
     min_progress: float = 0.3  # [m] the target must come this much closer per window
@@ -61,18 +66,30 @@ class LocalPlanner:
     known: DistanceField  # the known map's field (clearance.known_map_field)
     mode: Evaluation = Evaluation.IMPROVED
     dwa: DwaConfig = field(default_factory=DwaConfig)
-    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    control: ControllerConfig = field(default_factory=ControllerConfig)
     _target: tuple[float, float] | None = field(default=None, init=False)
     _window_start: float = field(default=0.0, init=False)
     _window_best: float = field(default=math.inf, init=False)
     _recoveries: int = field(default=0, init=False)
     _rotate_until: float = field(default=-math.inf, init=False)
     _rotate_sign: float = field(default=1.0, init=False)
+    _turning: bool = field(default=False, init=False)
 
     def reset(self) -> None:
         self._target = None
         self._recoveries = 0
         self._rotate_until = -math.inf
+
+    def _threatened(self, state: RobotState, moving: list[MovingObstacleEstimate]) -> bool:
+        """A mover predicted to come within a metre of the robot's disc in the next 2 s: no time
+        to turn on the spot blind."""
+        for o in moving:
+            for k in range(0, 21):
+                t = 0.1 * k
+                d = math.hypot(o.x + o.vx * t - state.x, o.y + o.vy * t - state.y)
+                if d < o.radius + self.robot.radius + 1.0:
+                    return True
+        return False
 
     def step(
         self,
@@ -90,29 +107,37 @@ class LocalPlanner:
             self._target = target
             self._window_start, self._window_best = t, dist
             self._recoveries = 0
-        if t < self._rotate_until:
-            return LocalCommand(0.0, self._rotate_sign * self.recovery.rotate_rate,
-                                LocalStatus.RECOVERING, None)  # fmt: skip
+        if t < self._rotate_until and not self._threatened(state, moving):
+            return LocalCommand(
+                0.0, self._rotate_sign * self.control.rotate_rate, LocalStatus.RECOVERING, None
+            )
+
+        bearing = wrap_angle(math.atan2(target[1] - state.y, target[0] - state.x) - state.yaw)
+        limit = self.control.rotate_below if self._turning else self.control.rotate_above
+        self._turning = abs(bearing) > limit and not self._threatened(state, moving)
+        if self._turning:
+            rate = math.copysign(self.control.rotate_rate, bearing)
+            return LocalCommand(0.0, rate, LocalStatus.ROTATING, None)
 
         half = self.robot.max_speed * self.dwa.horizon + self.dwa.reach + self.robot.radius
         fld, _ = local_field(self.known, (state.x, state.y), half, scan_points, self.dwa.reach)
         result = evaluate(state, target, self.robot, self.dwa, fld, moving, self.mode)
 
-        if dist < self._window_best - self.recovery.min_progress:
+        if dist < self._window_best - self.control.min_progress:
             self._window_start, self._window_best = t, dist
             self._recoveries = 0
-        elif not result.found or t - self._window_start >= self.recovery.stuck_time:
-            if self._recoveries >= self.recovery.max_recoveries:
+        elif not result.found or t - self._window_start >= self.control.stuck_time:
+            if self._recoveries >= self.control.max_recoveries:
                 return LocalCommand(0.0, 0.0, LocalStatus.STUCK, result)
             self._recoveries += 1
-            bearing = wrap_angle(math.atan2(target[1] - state.y, target[0] - state.x) - state.yaw)
             # First toward the target's side, then alternate.
             side = 1.0 if bearing >= 0 else -1.0
             self._rotate_sign = side if self._recoveries % 2 == 1 else -side
-            self._rotate_until = t + self.recovery.rotate_time
-            self._window_start, self._window_best = t + self.recovery.rotate_time, dist
-            return LocalCommand(0.0, self._rotate_sign * self.recovery.rotate_rate,
-                                LocalStatus.RECOVERING, result)  # fmt: skip
+            self._rotate_until = t + self.control.rotate_time
+            self._window_start, self._window_best = t + self.control.rotate_time, dist
+            return LocalCommand(
+                0.0, self._rotate_sign * self.control.rotate_rate, LocalStatus.RECOVERING, result
+            )
         if not result.found:
             return LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, result)
         return LocalCommand(result.v, result.w, LocalStatus.OK, result)

@@ -6,7 +6,9 @@ best. The terms, each divided by its sum over the admissible candidates (the nor
 DWA literature uses, so the weights compare like with like):
 
 * head: pi - |bearing error| at the rollout's end pose, toward the final goal (traditional)
-  or the current key turning point (improved, the paper's Chead);
+  or the current key turning point (improved, the paper's Chead). A rollout that passes within
+  ``target_radius`` of the target scores pi: its end pose lies beyond a target it has reached,
+  and scoring that end's bearing would reward circling short of the key point;
 * vel: forward speed v;
 * dist: the static clearance along the rollout (known map and scan), capped at ``reach``;
 * dist_m (improved only): the clearance to moving obstacles along their predicted
@@ -50,10 +52,11 @@ class DwaConfig:
     dt: float = 0.1  # [s] rollout step
     control_period: float = 0.1  # [s] the dynamic window's Δt of eq. 6
     heading_weight: float = 0.05  # [-] α
-    velocity_weight: float = 0.2  # [-] β
-    clearance_weight: float = 0.1  # [-] γ
-    moving_weight: float = 0.1  # [-] ε (improved only)
-    reach: float = 1.5  # [m] clearances beyond this score the same
+    velocity_weight: float = 0.1  # [-] β
+    clearance_weight: float = 0.2  # [-] γ
+    moving_weight: float = 0.4  # [-] ε (improved only)
+    target_radius: float = 0.5  # [m] a rollout passing this near the target has reached it
+    reach: float = 0.6  # [m] clearances beyond this score the same
     safety_margin: float = 0.05  # [m] added to the robot's radius in rollouts
 
     def __post_init__(self) -> None:
@@ -149,10 +152,12 @@ def _rollouts(
     movers: FloatArray,
     tx: float,
     ty: float,
+    target_radius: float,
     reach: float,
     traj: FloatArray,
     terms: FloatArray,
     coll_dist: FloatArray,
+    hit_time: FloatArray,
 ) -> None:
     n = cand.shape[0]
     m = movers.shape[0]
@@ -170,6 +175,8 @@ def _rollouts(
         min_static = reach
         min_moving = reach
         collided_at = -1
+        moving_at = -1
+        reached = False
         for k in range(steps):
             # Exact arc for one step, by rotating the heading vector (no trig in the loop).
             if straight:
@@ -186,6 +193,8 @@ def _rollouts(
             traj[i, k, 1] = y
             if collided_at >= 0:
                 continue
+            if (x - tx) ** 2 + (y - ty) ** 2 <= target_radius * target_radius:
+                reached = True
             cs = lookup(field, fox, foy, fres, x, y) - radius
             if cs < min_static:
                 min_static = cs
@@ -196,17 +205,20 @@ def _rollouts(
                 cm = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius
                 if cm < min_moving:
                     min_moving = cm
-            if cs <= 0.0 or min_moving <= 0.0:
+            if min_moving <= 0.0 and moving_at < 0:
+                moving_at = k
+            if cs <= 0.0:
                 collided_at = k
         # The heading term at the end pose: pi - |bearing error to the target|.
         bearing = math.atan2(ty - y, tx - x)
         err = math.atan2(math.sin(bearing - math.atan2(s, c)), math.cos(bearing - math.atan2(s, c)))
-        terms[i, 0] = math.pi - abs(err)
+        terms[i, 0] = math.pi if reached else math.pi - abs(err)
         terms[i, 1] = max(v, 0.0)
         terms[i, 2] = max(min_static, 0.0)
         terms[i, 3] = max(min_moving, 0.0)
         # Arc length travelled before the first pose in collision (inf: none in the horizon).
         coll_dist[i] = abs(v) * collided_at * dt if collided_at >= 0 else np.inf
+        hit_time[i] = (moving_at + 1) * dt if moving_at >= 0 else np.inf
 
 
 def evaluate(
@@ -227,19 +239,43 @@ def evaluate(
     traj = np.empty((n, steps, 2))
     terms = np.empty((n, 4))
     coll = np.empty(n)
+    hit = np.empty(n)
     if mode is Evaluation.IMPROVED and moving:
         movers = np.array([[o.x, o.y, o.vx, o.vy, o.radius] for o in moving], dtype=np.float64)
     else:
         movers = np.zeros((0, 5))
     _rollouts(
-        state.x, state.y, state.yaw, cand, steps, cfg.dt, robot.radius + cfg.safety_margin,
-        field.values, field.origin[0], field.origin[1], field.resolution, movers,
-        float(target[0]), float(target[1]), cfg.reach, traj, terms, coll,
-    )  # fmt: skip
+        state.x,
+        state.y,
+        state.yaw,
+        cand,
+        steps,
+        cfg.dt,
+        robot.radius + cfg.safety_margin,
+        field.values,
+        field.origin[0],
+        field.origin[1],
+        field.resolution,
+        movers,
+        float(target[0]),
+        float(target[1]),
+        cfg.target_radius,
+        cfg.reach,
+        traj,
+        terms,
+        coll,
+        hit,
+    )
     # V_a (eq. 7): able to stop, in speed and in turn rate, before the first collision.
     admissible = (np.abs(cand[:, 0]) <= np.sqrt(2.0 * coll * robot.max_brake)) & (
         np.abs(cand[:, 1]) <= np.sqrt(2.0 * coll * robot.max_yaw_accel)
     )
+    # Braking does not help against an obstacle that moves into the robot, so a rollout that
+    # meets a predicted mover is out; if every one does, keep those that meet it latest.
+    if np.isfinite(hit[admissible]).all() and admissible.any():
+        admissible &= hit == hit[admissible].max()
+    else:
+        admissible &= ~np.isfinite(hit)
     scores = np.full(n, -np.inf)
     best = -1
     if admissible.any():

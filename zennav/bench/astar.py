@@ -23,7 +23,7 @@ import numpy as np
 
 from common.maps import load_movingai_map, load_scenarios
 from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner
-from zennav.cli import CliError
+from zennav.errors import CliError
 from zennav.paths import default_movingai_dir, movingai_maps
 from zennav.progress import Progress
 

@@ -34,7 +34,7 @@ from services.global_planner.planner import (
     GridPlanner,
     Heuristic,
 )
-from zennav.cli import CliError
+from zennav.errors import CliError
 from zennav.paths import default_movingai_dir, movingai_maps
 from zennav.progress import Progress
 

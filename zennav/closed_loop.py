@@ -1,0 +1,255 @@
+"""One navigation run in process: the world sim, and the planners wired as the services will be.
+
+Three arms:
+
+* ``fusion``: improved A* on the known map; its key points guide the improved DWA (eq. 10);
+  new obstacles on the path ahead, or no progress, make the global planner replan on the map
+  with the sensed cells added (the map server's obstacle layer, in process);
+* ``fusion_astar``: the same over the traditional A*'s turning points;
+* ``dwa_goal``: the paper's traditional DWA (eq. 9), guided by the final goal alone.
+
+Every arm sees the world only through the scan and the tracker, and every arm gets the same
+stuck handling (services.local_planner.controller).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+import numpy.typing as npt
+
+from common.grid import OccupancyGrid
+from common.kinematics import RobotState
+from services.global_planner.errors import PlanningError
+from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner, PlannerOptions
+from services.keypoint_manager.manager import KeypointManager, KeypointState
+from services.local_planner.clearance import known_map_field
+from services.local_planner.controller import LocalPlanner, LocalStatus, static_points
+from services.local_planner.dwa import Evaluation, MovingObstacleEstimate
+from sim.sensors import Scan
+from sim.world import World
+from zennav.scenario import Scenario
+
+
+class Arm(StrEnum):
+    FUSION = "fusion"
+    FUSION_ASTAR = "fusion_astar"
+    DWA_GOAL = "dwa_goal"
+
+
+class Outcome(StrEnum):
+    REACHED = "reached"
+    COLLISION = "collision"
+    TIMEOUT = "timeout"
+    STUCK = "stuck"
+
+
+# How often the fusion may replan [s]: a blocked path is re-checked each cycle, and a new plan
+# takes a few cycles to change what the scan sees.
+REPLAN_INTERVAL = 1.0
+
+
+@dataclass
+class RunResult:
+    outcome: Outcome
+    time_s: float  # [s] simulated time at the end
+    path_length: float  # [m] driven
+    min_clearance: float  # [m] closest approach of the robot's disc to any obstacle
+    collisions: int  # 0 or 1: a collision ends the run
+    hit: str | None  # what was hit
+    replans: int
+    recoveries: int  # control cycles spent rotating in recovery
+    trajectory: npt.NDArray[np.float64]  # (n, 3) x [m], y [m], t [s]
+    global_paths: list[npt.NDArray[np.float64]] = field(default_factory=list)  # key points [m]
+    obstacle_trails: dict[int, npt.NDArray[np.float64]] = field(default_factory=dict)
+
+
+def key_points_world(
+    grid: OccupancyGrid, cells: npt.NDArray[np.int64]
+) -> list[tuple[float, float]]:
+    return [grid.cell_to_world(float(x), float(y)) for x, y in cells]
+
+
+def _free_cell_near(blocked: npt.NDArray[np.bool_], cell: tuple[int, int]) -> tuple[int, int]:
+    """``cell`` if free, else the nearest free cell (the robot's centre cell can be marked when
+    a scan point lands in it while the robot brushes past an obstacle)."""
+    x, y = cell
+    h, w = blocked.shape
+    if 0 <= x < w and 0 <= y < h and not blocked[y, x]:
+        return cell
+    free = np.argwhere(~blocked)
+    d = (free[:, 1] - x) ** 2 + (free[:, 0] - y) ** 2
+    r, c = free[int(np.argmin(d))]
+    return int(c), int(r)
+
+
+def _plan(
+    grid: OccupancyGrid,
+    start_xy: tuple[float, float],
+    goal_xy: tuple[float, float],
+    options: PlannerOptions,
+) -> list[tuple[float, float]]:
+    planner = GridPlanner(grid)
+    s = _free_cell_near(grid.blocked, grid.world_to_cell(*start_xy))
+    g = grid.world_to_cell(*goal_xy)
+    result = planner.plan(s, g, options)
+    pts = key_points_world(grid, result.key_points)
+    # The robot starts where it is and stops where it was asked to, not at cell centres.
+    pts[0] = start_xy
+    pts[-1] = goal_xy
+    return pts
+
+
+def run(sc: Scenario, arm: Arm) -> RunResult:
+    """Drive one scenario to the goal, a collision, the stuck limit or the timeout."""
+    spec = sc.spec
+    robot = spec.robot
+    world = World(
+        sc.grid,
+        sc.unknown,
+        sc.moving,
+        robot=robot,
+        start=RobotState(sc.start[0], sc.start[1], sc.start_yaw),
+        dt=spec.dt,
+    )
+    fusion = arm is not Arm.DWA_GOAL
+    mode = Evaluation.IMPROVED if fusion else Evaluation.TRADITIONAL
+    local = LocalPlanner(robot, known_map_field(sc.grid), mode, spec.dwa, spec.controller)
+    options = IMPROVED if arm is Arm.FUSION else TRADITIONAL
+    sensed = np.array(sc.grid.blocked, copy=True)  # the planners' map plus sensed cells
+    global_paths: list[npt.NDArray[np.float64]] = []
+    manager: KeypointManager | None = None
+    if fusion:
+        try:
+            path = _plan(sc.grid, sc.start, sc.goal, options)
+        except PlanningError:
+            return _result(world, Outcome.STUCK, [], 0, 0, global_paths, math.inf)
+        global_paths.append(np.array(path))
+        manager = KeypointManager(path, spec.keypoints)
+    last_replan = -math.inf
+    replans = 0
+    recoveries = 0
+    min_clear = world.clearance(world.state, 0.0)
+    trail: list[tuple[float, float, float]] = [(sc.start[0], sc.start[1], 0.0)]
+    outcome = Outcome.TIMEOUT
+    goal_tol = spec.keypoints.goal_tolerance
+
+    while world.time < sc.timeout - 1e-9:
+        t = world.time
+        st = world.state
+        scan, tracked = world.sense()
+        pts = scan.points_world()
+        moving = [MovingObstacleEstimate(o.x, o.y, o.vx, o.vy, o.radius) for o in tracked]
+        if manager is not None:
+            static = static_points(pts, moving)
+            new = _new_obstacle_points(static, scan, sensed, sc.grid)
+            status = manager.update(t, (st.x, st.y), new)
+            if status.state is KeypointState.ARRIVED:
+                outcome = Outcome.REACHED
+                break
+            want_replan = status.state is KeypointState.BLOCKED
+            target = status.target
+            cmd = local.step(t, st, target, static, moving)
+            if cmd.status is LocalStatus.STUCK:
+                want_replan = True
+            if want_replan and t - last_replan >= REPLAN_INTERVAL:
+                _mark(static, scan, sensed, sc.grid)
+                last_replan = t
+                try:
+                    path = _plan(sc.grid.with_blocked(sensed), (st.x, st.y), sc.goal, options)
+                except PlanningError:
+                    outcome = Outcome.STUCK
+                    break
+                replans += 1
+                global_paths.append(np.array(path))
+                manager.replace_path(path, t)
+                local.reset()
+                cmd = local.step(t, st, manager.update(t, (st.x, st.y)).target, static, moving)
+        else:
+            if math.dist((st.x, st.y), sc.goal) <= goal_tol:
+                outcome = Outcome.REACHED
+                break
+            cmd = local.step(t, st, sc.goal, pts, [])
+            if cmd.status is LocalStatus.STUCK:
+                outcome = Outcome.STUCK
+                break
+        recoveries += cmd.status is LocalStatus.RECOVERING
+        res = world.step(cmd.v, cmd.w)
+        trail.append((res.state.x, res.state.y, res.time))
+        if res.collided:
+            outcome = Outcome.COLLISION
+            min_clear = min(min_clear, world.clearance(res.state, res.time))
+            break
+        min_clear = min(min_clear, world.clearance(res.state, res.time))
+    return _result(world, outcome, trail, replans, recoveries, global_paths, min_clear)
+
+
+def _nudged_cells(
+    points: npt.NDArray[np.float64], scan: Scan, grid: OccupancyGrid
+) -> npt.NDArray[np.int64]:
+    """The cell each hit point lies in, judged a hair beyond the point along its beam, since a
+    hit lands exactly on the obstacle's boundary. Only cells on the map."""
+    if points.shape[0] == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    d = points - np.array([scan.x, scan.y])
+    n = np.hypot(d[:, 0], d[:, 1])[:, None]
+    cells = grid.world_to_cells(points + 1e-3 * grid.resolution * d / np.maximum(n, 1e-12))
+    on_map = (cells[:, 0] >= 0) & (cells[:, 0] < grid.width)
+    on_map &= (cells[:, 1] >= 0) & (cells[:, 1] < grid.height)
+    return cells[on_map]
+
+
+def _new_obstacle_points(
+    points: npt.NDArray[np.float64], scan: Scan, sensed: npt.NDArray[np.bool_], grid: OccupancyGrid
+) -> npt.NDArray[np.float64]:
+    """The static hit points in cells the planners' map does not have blocked yet."""
+    if points.shape[0] == 0:
+        return points
+    d = points - np.array([scan.x, scan.y])
+    n = np.hypot(d[:, 0], d[:, 1])[:, None]
+    cells = grid.world_to_cells(points + 1e-3 * grid.resolution * d / np.maximum(n, 1e-12))
+    x, y = cells[:, 0], cells[:, 1]
+    on_map = (x >= 0) & (x < grid.width) & (y >= 0) & (y < grid.height)
+    new = on_map.copy()
+    new[on_map] = ~sensed[y[on_map], x[on_map]]
+    return points[new]
+
+
+def _mark(
+    points: npt.NDArray[np.float64], scan: Scan, sensed: npt.NDArray[np.bool_], grid: OccupancyGrid
+) -> None:
+    cells = _nudged_cells(points, scan, grid)
+    sensed[cells[:, 1], cells[:, 0]] = True
+
+
+def _result(
+    world: World,
+    outcome: Outcome,
+    trail: list[tuple[float, float, float]],
+    replans: int,
+    recoveries: int,
+    global_paths: list[npt.NDArray[np.float64]],
+    min_clear: float,
+) -> RunResult:
+    traj = np.array(trail) if trail else np.zeros((0, 3))
+    length = float(np.hypot(*np.diff(traj[:, :2], axis=0).T).sum()) if len(traj) > 1 else 0.0
+    times = traj[:, 2] if len(traj) else np.zeros(1)
+    trails = {}
+    for ob in world.moving:
+        trails[ob.id] = np.array([ob.position_velocity(float(t))[0] for t in times[::5]])
+    return RunResult(
+        outcome=outcome,
+        time_s=world.time,
+        path_length=length,
+        min_clearance=float(min_clear),
+        collisions=int(outcome is Outcome.COLLISION),
+        hit=world.hit,
+        replans=replans,
+        recoveries=recoveries,
+        trajectory=traj,
+        global_paths=global_paths,
+        obstacle_trails=trails,
+    )

@@ -1,0 +1,237 @@
+"""The scenario file: one navigation run, written down so that it can be replayed and shared.
+
+```yaml
+# Either a map file (any format `zennav plan` reads, relative to this file) ...
+map: maps/office.yaml
+# ... or an inline grid: rows of '.' free and '@' (or '#') blocked, row 0 at the top.
+grid: |
+  ....@....
+  ....@....
+resolution: 1.0            # [m/cell], inline grids only
+origin: [0.0, 0.0]         # [m] ENU of the bottom-left corner, inline grids only
+start: [1.5, 1.5]          # [m] ENU
+start_yaw: 0.0             # [rad] CCW from east
+goal: [8.5, 7.5]           # [m] ENU
+unknown_obstacles:         # blocked cells the planners do not know: x, y (top-left cell), w, h
+  - {x: 4, y: 2, width: 1, height: 2}
+moving_obstacles:
+  - {id: 0, radius: 0.3, waypoints: [[3.0, 5.0], [6.0, 5.0]], speed: 0.4, loop: false}
+  - {id: 1, radius: 0.3, start: [2.0, 8.0], velocity: [0.3, 0.0]}   # bounces off the map edge
+timeout: 60.0              # [s] of simulated time; omitted: see default_timeout()
+dt: 0.1                    # [s] world step
+robot: {radius: 0.25, max_speed: 1.0}   # overrides of common.kinematics.RobotParams
+dwa: {heading_weight: 0.05}             # overrides of services.local_planner.dwa.DwaConfig
+controller: {}                          # overrides of ...local_planner.controller.ControllerConfig
+keypoints: {}                           # overrides of ...keypoint_manager.manager.KeypointConfig
+```
+
+Unknown keys are errors, as are values the dataclasses reject; every error is one line naming
+the file and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from common.config import ConfigError, build, load_yaml
+from common.grid import OccupancyGrid
+from common.kinematics import RobotParams
+from common.maps import load_map, parse_ascii_grid, to_ascii
+from common.maps.errors import MapFormatError
+from services.keypoint_manager.manager import KeypointConfig
+from services.local_planner.controller import ControllerConfig
+from services.local_planner.dwa import DwaConfig
+from sim.obstacles import (
+    ConstantVelocityMotion,
+    MovingObstacle,
+    UnknownObstacle,
+    WaypointMotion,
+    map_bounds,
+)
+
+
+@dataclass(frozen=True)
+class MovingSpec:
+    """A moving obstacle as written in the file: waypoints + speed, or start + velocity."""
+
+    id: int
+    radius: float  # [m]
+    waypoints: tuple[tuple[float, float], ...] = ()  # [m] ENU; with speed
+    speed: float = 0.0  # [m/s] along the waypoints
+    loop: bool = False  # waypoints: loop instead of going back and forth
+    start: tuple[float, float] | None = None  # [m] ENU; with velocity
+    velocity: tuple[float, float] = (0.0, 0.0)  # [m/s] ENU, bouncing off the map's edge
+
+    def __post_init__(self) -> None:
+        if bool(self.waypoints) == (self.start is not None):
+            raise ValueError(f"moving obstacle {self.id}: give either waypoints or start")
+
+
+@dataclass(frozen=True)
+class UnknownSpec:
+    x: int  # [cell] column of the top-left cell
+    y: int  # [cell] row of the top-left cell
+    width: int = 1  # [cells]
+    height: int = 1  # [cells]
+
+
+@dataclass(frozen=True)
+class ScenarioFile:
+    """The file's schema; see the module docstring."""
+
+    start: tuple[float, float]  # [m]
+    goal: tuple[float, float]  # [m]
+    map: str | None = None
+    grid: str | None = None
+    resolution: float = 1.0  # [m/cell]
+    origin: tuple[float, float] = (0.0, 0.0)  # [m]
+    start_yaw: float = 0.0  # [rad]
+    unknown_obstacles: tuple[UnknownSpec, ...] = ()
+    moving_obstacles: tuple[MovingSpec, ...] = ()
+    timeout: float | None = None  # [s]
+    dt: float = 0.1  # [s]
+    name: str = ""
+    robot: RobotParams = field(default_factory=RobotParams)
+    dwa: DwaConfig = field(default_factory=DwaConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    keypoints: KeypointConfig = field(default_factory=KeypointConfig)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A scenario ready to run: the map loaded, obstacles built."""
+
+    name: str
+    grid: OccupancyGrid  # the known map
+    start: tuple[float, float]  # [m] ENU
+    start_yaw: float  # [rad]
+    goal: tuple[float, float]  # [m] ENU
+    unknown: tuple[UnknownObstacle, ...]
+    moving: tuple[MovingObstacle, ...]
+    spec: ScenarioFile  # as read (or as made), for writing back out
+
+    @property
+    def timeout(self) -> float:
+        return self.spec.timeout if self.spec.timeout is not None else default_timeout(self)
+
+
+def default_timeout(sc: Scenario) -> float:
+    """[s] 30 s plus four times the straight-line time at full speed."""
+    d = math.dist(sc.start, sc.goal)
+    return 30.0 + 4.0 * d / sc.spec.robot.max_speed
+
+
+def _moving(spec: MovingSpec, grid: OccupancyGrid) -> MovingObstacle:
+    if spec.waypoints:
+        return MovingObstacle(
+            spec.id, spec.radius, WaypointMotion(spec.waypoints, spec.speed, spec.loop)
+        )
+    assert spec.start is not None
+    bounds = map_bounds(grid, spec.radius)
+    return MovingObstacle(
+        spec.id, spec.radius, ConstantVelocityMotion(spec.start, spec.velocity, bounds)
+    )
+
+
+def from_file_spec(spec: ScenarioFile, base: Path, where: str) -> Scenario:
+    if (spec.map is None) == (spec.grid is None):
+        raise ConfigError(f"{where}: give exactly one of 'map' and 'grid'")
+    try:
+        if spec.map is not None:
+            grid = load_map(base / spec.map)
+        else:
+            assert spec.grid is not None
+            grid = parse_ascii_grid(
+                spec.grid, source=f"{where}:grid", resolution=spec.resolution, origin=spec.origin
+            ).grid
+    except MapFormatError:
+        raise
+    try:
+        unknown = tuple(
+            UnknownObstacle(u.x, u.y, u.width, u.height) for u in spec.unknown_obstacles
+        )
+        moving = tuple(_moving(m, grid) for m in spec.moving_obstacles)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    for label, p in (("start", spec.start), ("goal", spec.goal)):
+        if grid.is_blocked(*grid.world_to_cell(*p)):
+            raise ConfigError(f"{where}: {label} {p} is in a blocked cell or off the map")
+    name = spec.name or Path(where).stem
+    return Scenario(name, grid, spec.start, spec.start_yaw, spec.goal, unknown, moving, spec)
+
+
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    p = Path(path)
+    spec = build(ScenarioFile, load_yaml(p), where=str(p))
+    return from_file_spec(spec, p.parent, str(p))
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, tuple | list):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, str):  # StrEnum values too
+        return str(value)
+    return value
+
+
+def to_yaml(sc: Scenario) -> str:
+    """The scenario as a self-contained file (the grid inline), minimal: defaults left out."""
+    spec = sc.spec
+    doc: dict[str, Any] = {"name": sc.name}
+    doc["grid"] = "\n".join(to_ascii(sc.grid.blocked)) + "\n"
+    doc["resolution"] = sc.grid.resolution
+    doc["origin"] = list(sc.grid.origin)
+    doc["start"] = list(spec.start)
+    doc["start_yaw"] = spec.start_yaw
+    doc["goal"] = list(spec.goal)
+    doc["unknown_obstacles"] = [asdict(u) for u in spec.unknown_obstacles]
+    moving = []
+    for m in spec.moving_obstacles:
+        entry: dict[str, Any] = {"id": m.id, "radius": m.radius}
+        if m.waypoints:
+            entry.update(waypoints=_plain(m.waypoints), speed=m.speed, loop=m.loop)
+        else:
+            entry.update(start=_plain(m.start), velocity=_plain(m.velocity))
+        moving.append(entry)
+    doc["moving_obstacles"] = moving
+    if spec.timeout is not None:
+        doc["timeout"] = spec.timeout
+    doc["dt"] = spec.dt
+    for key, default in (
+        ("robot", RobotParams()),
+        ("dwa", DwaConfig()),
+        ("controller", ControllerConfig()),
+        ("keypoints", KeypointConfig()),
+    ):
+        ours, theirs = asdict(getattr(spec, key)), asdict(default)
+        diff = {k: _plain(v) for k, v in ours.items() if v != theirs[k]}
+        if diff:
+            doc[key] = diff
+    return yaml.dump(doc, Dumper=_Dumper, sort_keys=False, default_flow_style=None, width=100)
+
+
+class _Dumper(yaml.SafeDumper):
+    """Writes multi-line strings (the grid) as literal blocks, readable as a picture."""
+
+
+def _str(dumper: yaml.SafeDumper, value: str) -> yaml.ScalarNode:
+    style = "|" if "\n" in value else None
+    return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
+
+
+_Dumper.add_representer(str, _str)
+
+
+def save_scenario(sc: Scenario, path: str | os.PathLike[str]) -> Path:
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(to_yaml(sc))
+    return p
