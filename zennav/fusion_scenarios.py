@@ -3,8 +3,9 @@
 For a seed: a paper-like map (20x20 to 45x45 cells of 1 m, 15-30% blocked, start and goal near
 opposite corners); 2-4 unknown static obstacles, about half of them across the improved A*'s
 path and the rest beside it; 1-3 moving obstacles going back and forth across that path
-through free ground, over lanes at least 2.5 m long, crossing it at least 4 m apart. Every scenario stays solvable with the unknown obstacles in place, and
-nothing starts within 3 m of the robot or stands within 2.5 m of the goal.
+through free ground, over lanes at least 2.5 m long, crossing it at least 4 m apart. Every
+scenario stays solvable with the unknown obstacles in place, and nothing starts within 3 m of
+the robot or stands within 2.5 m of the goal.
 """
 
 from __future__ import annotations
