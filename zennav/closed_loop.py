@@ -187,42 +187,49 @@ def run(sc: Scenario, arm: Arm) -> RunResult:
     return _result(world, outcome, trail, replans, recoveries, global_paths, min_clear)
 
 
-def _nudged_cells(
-    points: npt.NDArray[np.float64], scan: Scan, grid: OccupancyGrid
-) -> npt.NDArray[np.int64]:
-    """The cell each hit point lies in, judged a hair beyond the point along its beam, since a
-    hit lands exactly on the obstacle's boundary. Only cells on the map."""
+def _unexplained(
+    points: npt.NDArray[np.float64], scan: Scan, sensed: npt.NDArray[np.bool_], grid: OccupancyGrid
+) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
+    """Which hit points no blocked cell of the planners' map accounts for, and the cell each
+    lies in.
+
+    A hit lands on an obstacle's boundary, so the cell it belongs to is one of the (up to four)
+    cells touching it. If any of those is already blocked, the hit is explained; a beam that
+    grazes a known corner must not mark the free cell beside it. Otherwise the point's cell is
+    judged a hair beyond it along its beam.
+    """
     if points.shape[0] == 0:
-        return np.zeros((0, 2), dtype=np.int64)
+        return np.zeros(0, dtype=np.bool_), np.zeros((0, 2), dtype=np.int64)
+    h, w = sensed.shape
+    eps = 1e-6 * grid.resolution
+    explained = np.zeros(points.shape[0], dtype=np.bool_)
+    for dx in (-eps, eps):
+        for dy in (-eps, eps):
+            c = grid.world_to_cells(points + np.array([dx, dy]))
+            off = (c[:, 0] < 0) | (c[:, 0] >= w) | (c[:, 1] < 0) | (c[:, 1] >= h)
+            cx, cy = np.clip(c[:, 0], 0, w - 1), np.clip(c[:, 1], 0, h - 1)
+            explained |= off | sensed[cy, cx]
     d = points - np.array([scan.x, scan.y])
     n = np.hypot(d[:, 0], d[:, 1])[:, None]
     cells = grid.world_to_cells(points + 1e-3 * grid.resolution * d / np.maximum(n, 1e-12))
-    on_map = (cells[:, 0] >= 0) & (cells[:, 0] < grid.width)
-    on_map &= (cells[:, 1] >= 0) & (cells[:, 1] < grid.height)
-    return cells[on_map]
+    return ~explained, cells
 
 
 def _new_obstacle_points(
     points: npt.NDArray[np.float64], scan: Scan, sensed: npt.NDArray[np.bool_], grid: OccupancyGrid
 ) -> npt.NDArray[np.float64]:
-    """The static hit points in cells the planners' map does not have blocked yet."""
-    if points.shape[0] == 0:
-        return points
-    d = points - np.array([scan.x, scan.y])
-    n = np.hypot(d[:, 0], d[:, 1])[:, None]
-    cells = grid.world_to_cells(points + 1e-3 * grid.resolution * d / np.maximum(n, 1e-12))
-    x, y = cells[:, 0], cells[:, 1]
-    on_map = (x >= 0) & (x < grid.width) & (y >= 0) & (y < grid.height)
-    new = on_map.copy()
-    new[on_map] = ~sensed[y[on_map], x[on_map]]
+    """The static hit points that the planners' map does not account for yet."""
+    new, _ = _unexplained(points, scan, sensed, grid)
     return points[new]
 
 
 def _mark(
     points: npt.NDArray[np.float64], scan: Scan, sensed: npt.NDArray[np.bool_], grid: OccupancyGrid
 ) -> None:
-    cells = _nudged_cells(points, scan, grid)
-    sensed[cells[:, 1], cells[:, 0]] = True
+    """Block the cells of the unexplained hit points (the map server's obstacle layer)."""
+    new, cells = _unexplained(points, scan, sensed, grid)
+    c = cells[new]
+    sensed[c[:, 1], c[:, 0]] = True
 
 
 def _result(

@@ -33,9 +33,9 @@ class KeypointState(StrEnum):
 class KeypointConfig:
     """These defaults are the only defaults."""
 
-    switch_radius: float = 0.6  # [m] a key point this near counts as reached
+    switch_radius: float = 0.35  # [m] a key point this near counts as reached
     goal_tolerance: float = 0.3  # [m] the final key point (the goal) needs this
-    pass_tolerance: float = 1.0  # [m] lateral distance within which a point counts as passed
+    pass_tolerance: float = 0.5  # [m] lateral distance within which a point counts as passed
     lookahead: int = 2  # [-] path segments ahead checked for new obstacles
     blocked_clearance: float = 0.3  # [m] a new obstacle this near a segment blocks it
     no_progress_time: float = 10.0  # [s] without getting closer along the path: blocked

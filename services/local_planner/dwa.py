@@ -55,7 +55,7 @@ class DwaConfig:
     velocity_weight: float = 0.1  # [-] β
     clearance_weight: float = 0.2  # [-] γ
     moving_weight: float = 0.4  # [-] ε (improved only)
-    target_radius: float = 0.5  # [m] a rollout passing this near the target has reached it
+    target_radius: float = 0.3  # [m] a rollout passing this near the target has reached it
     reach: float = 0.6  # [m] clearances beyond this score the same
     safety_margin: float = 0.05  # [m] added to the robot's radius in rollouts
 
@@ -161,6 +161,9 @@ def _rollouts(
 ) -> None:
     n = cand.shape[0]
     m = movers.shape[0]
+    # Already inside the safety margin (the field is conservative by design): then only poses
+    # that come closer still count as collisions, so the robot can always back out of it.
+    cs0 = min(lookup(field, fox, foy, fres, x0, y0) - radius, 0.0)
     for i in range(n):
         v = cand[i, 0]
         w = cand[i, 1]
@@ -207,7 +210,7 @@ def _rollouts(
                     min_moving = cm
             if min_moving <= 0.0 and moving_at < 0:
                 moving_at = k
-            if cs <= 0.0:
+            if cs <= 0.0 and cs < cs0:
                 collided_at = k
         # The heading term at the end pose: pi - |bearing error to the target|.
         bearing = math.atan2(ty - y, tx - x)
