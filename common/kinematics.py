@@ -70,16 +70,33 @@ def arc_pose(
     return x + r * (math.sin(yaw1) - math.sin(yaw)), y - r * (math.cos(yaw1) - math.cos(yaw)), yaw1
 
 
+def speed_range(v: float, dt: float, params: RobotParams) -> tuple[float, float]:
+    """The forward speeds [m/s] reachable from v within dt: falling |v| is braking (max_brake),
+    rising |v| is accelerating (max_accel), and a change through zero brakes to rest first."""
+
+    def toward(sign: float) -> float:
+        # The speed reached after dt pushing in direction `sign` (+1 faster forward, -1 back).
+        if v * sign >= 0:  # speeding up in that direction
+            return v + sign * params.max_accel * dt
+        t_stop = abs(v) / params.max_brake
+        if t_stop >= dt:
+            return v + sign * params.max_brake * dt
+        return sign * params.max_accel * (dt - t_stop)
+
+    lo = max(params.min_speed, toward(-1.0))
+    hi = min(params.max_speed, toward(1.0))
+    if lo > hi:  # outside the limits already (e.g. they were lowered): slow as fast as allowed
+        lo = hi = min(max(v, params.min_speed), params.max_speed)
+    return lo, hi
+
+
 def limit_command(
     state: RobotState, v_cmd: float, w_cmd: float, dt: float, params: RobotParams
 ) -> tuple[float, float]:
     """The velocity the robot reaches in dt toward (v_cmd, w_cmd) under its limits."""
-    v_target = min(max(v_cmd, params.min_speed), params.max_speed)
+    lo, hi = speed_range(state.v, dt, params)
+    v = min(max(v_cmd, lo), hi)
     w_target = min(max(w_cmd, -params.max_yaw_rate), params.max_yaw_rate)
-    # Braking is a fall in |v|; anything else is accelerating.
-    slowing = abs(v_target) < abs(state.v) and v_target * state.v >= 0.0
-    dv_max = (params.max_brake if slowing else params.max_accel) * dt
-    v = state.v + min(max(v_target - state.v, -dv_max), dv_max)
     dw_max = params.max_yaw_accel * dt
     w = state.w + min(max(w_target - state.w, -dw_max), dw_max)
     return v, w

@@ -29,7 +29,7 @@ from services.keypoint_manager.manager import KeypointManager, KeypointState
 from services.local_planner.clearance import known_map_field
 from services.local_planner.controller import LocalPlanner, LocalStatus, static_points
 from services.local_planner.dwa import Evaluation, MovingObstacleEstimate
-from sim.sensors import Scan
+from sim.sensors import RangeScanner, Scan
 from sim.world import World
 from zennav.scenario import Scenario
 
@@ -114,6 +114,12 @@ def run(sc: Scenario, arm: Arm) -> RunResult:
         robot=robot,
         start=RobotState(sc.start[0], sc.start[1], sc.start_yaw),
         dt=spec.dt,
+        scanner=RangeScanner(
+            spec.scanner.beams,
+            spec.scanner.max_range,
+            noise_std=spec.scanner.noise_std,
+            seed=spec.scanner.seed,
+        ),
     )
     fusion = arm is not Arm.DWA_GOAL
     mode = Evaluation.IMPROVED if fusion else Evaluation.TRADITIONAL

@@ -23,6 +23,7 @@ robot: {radius: 0.25, max_speed: 1.0}   # overrides of common.kinematics.RobotPa
 dwa: {heading_weight: 0.05}             # overrides of services.local_planner.dwa.DwaConfig
 controller: {}                          # overrides of ...local_planner.controller.ControllerConfig
 keypoints: {}                           # overrides of ...keypoint_manager.manager.KeypointConfig
+scanner: {beams: 180, max_range: 6.0, noise_std: 0.0, seed: 0}
 ```
 
 Unknown keys are errors, as are values the dataclasses reject; every error is one line naming
@@ -82,6 +83,16 @@ class UnknownSpec:
 
 
 @dataclass(frozen=True)
+class ScannerSpec:
+    """The simulated range scanner (sim.sensors.RangeScanner)."""
+
+    beams: int = 180  # [-] over the full circle
+    max_range: float = 6.0  # [m]
+    noise_std: float = 0.0  # [m] Gaussian range noise on hits; 0 = exact
+    seed: int = 0  # seeds the noise
+
+
+@dataclass(frozen=True)
 class ScenarioFile:
     """The file's schema; see the module docstring."""
 
@@ -101,6 +112,7 @@ class ScenarioFile:
     dwa: DwaConfig = field(default_factory=DwaConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     keypoints: KeypointConfig = field(default_factory=KeypointConfig)
+    scanner: ScannerSpec = field(default_factory=ScannerSpec)
 
 
 @dataclass(frozen=True)
@@ -159,6 +171,12 @@ def from_file_spec(spec: ScenarioFile, base: Path, where: str) -> Scenario:
         moving = tuple(_moving(m, grid) for m in spec.moving_obstacles)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: {exc}") from None
+    for i, u in enumerate(unknown):
+        if u.x < 0 or u.y < 0 or u.x + u.width > grid.width or u.y + u.height > grid.height:
+            raise ConfigError(
+                f"{where}: unknown_obstacles[{i}] ({u.x}, {u.y}, {u.width} x {u.height}) "
+                f"reaches off the {grid.width} x {grid.height} map"
+            )
     for label, p in (("start", spec.start), ("goal", spec.goal)):
         if grid.is_blocked(*grid.world_to_cell(*p)):
             raise ConfigError(f"{where}: {label} {p} is in a blocked cell or off the map")
@@ -210,6 +228,7 @@ def to_yaml(sc: Scenario) -> str:
         ("dwa", DwaConfig()),
         ("controller", ControllerConfig()),
         ("keypoints", KeypointConfig()),
+        ("scanner", ScannerSpec()),
     ):
         ours, theirs = asdict(getattr(spec, key)), asdict(default)
         diff = {k: _plain(v) for k, v in ours.items() if v != theirs[k]}

@@ -40,8 +40,9 @@ def known_map_field(
     blocked ground around it (off the map is blocked, as for the planners).
 
     The value at a fine cell is its centre's distance to the nearest blocked fine cell's
-    centre minus one fine cell: a lower bound on the distance from any point of the cell to
-    the nearest blocked square, so a rollout that looks clear is clear.
+    centre minus sqrt(2) fine cells (half a diagonal for the point's place in its cell, half
+    for the blocked cell's extent): a lower bound on the distance from any point of the cell
+    to the nearest blocked square, so a rollout that looks clear is clear.
     """
     k = max(1, math.ceil(grid.resolution / resolution - 1e-9))
     fine = grid.resolution / k
@@ -50,7 +51,8 @@ def known_map_field(
     raster = np.ones((blocked.shape[0] + 2 * pad, blocked.shape[1] + 2 * pad), dtype=np.bool_)
     raster[pad:-pad, pad:-pad] = blocked
     dist = ndimage.distance_transform_edt(~raster).astype(np.float32) * np.float32(fine)
-    values = np.maximum(dist - np.float32(fine), np.float32(0.0)).astype(np.float32)
+    values = np.maximum(dist - np.float32(math.sqrt(2.0) * fine), np.float32(0.0))
+    values = values.astype(np.float32)
     origin = (grid.origin[0] - pad * fine, grid.origin[1] - pad * fine)
     return DistanceField(values, origin, fine)
 

@@ -77,6 +77,7 @@ class LocalPlanner:
 
     def reset(self) -> None:
         self._target = None
+        self._turning = False
         self._recoveries = 0
         self._rotate_until = -math.inf
 
@@ -116,6 +117,8 @@ class LocalPlanner:
         limit = self.control.rotate_below if self._turning else self.control.rotate_above
         self._turning = abs(bearing) > limit and not self._threatened(state, moving)
         if self._turning:
+            # Turning to face the target is progress of a kind: it must not count as stuck.
+            self._window_start = t
             rate = math.copysign(self.control.rotate_rate, bearing)
             return LocalCommand(0.0, rate, LocalStatus.ROTATING, None)
 
@@ -126,6 +129,10 @@ class LocalPlanner:
         if dist < self._window_best - self.control.min_progress:
             self._window_start, self._window_best = t, dist
             self._recoveries = 0
+        elif not result.found and abs(state.v) > 0.05:
+            # Nothing admissible while moving: brake first (straight, as little sweep as
+            # possible); turning on the spot waits until the robot has stopped.
+            return LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, result)
         elif not result.found or t - self._window_start >= self.control.stuck_time:
             if self._recoveries >= self.control.max_recoveries:
                 return LocalCommand(0.0, 0.0, LocalStatus.STUCK, result)

@@ -31,7 +31,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from common.kinematics import RobotParams, RobotState
+from common.kinematics import RobotParams, RobotState, speed_range
 from services.local_planner.clearance import DistanceField, FloatGrid, lookup
 
 FloatArray = npt.NDArray[np.float64]
@@ -58,6 +58,7 @@ class DwaConfig:
     target_radius: float = 0.3  # [m] a rollout passing this near the target has reached it
     reach: float = 0.6  # [m] clearances beyond this score the same
     safety_margin: float = 0.05  # [m] added to the robot's radius in rollouts
+    moving_margin: float = 0.3  # [m] more room kept from movers: their future is a guess
 
     def __post_init__(self) -> None:
         if self.v_samples < 1 or self.w_samples < 1:
@@ -106,18 +107,8 @@ def dynamic_window(
     state: RobotState, robot: RobotParams, cfg: DwaConfig
 ) -> tuple[float, float, float, float]:
     """V_m ∩ V_d (eq. 5-6) as (v_lo, v_hi, w_lo, w_hi)."""
+    v_lo, v_hi = speed_range(state.v, cfg.control_period, robot)
     dt = cfg.control_period
-    # Slowing toward zero uses the brake limit, speeding up the acceleration limit.
-    if state.v >= 0:
-        v_lo = state.v - robot.max_brake * dt
-        v_hi = state.v + robot.max_accel * dt
-    else:
-        v_lo = state.v - robot.max_accel * dt
-        v_hi = state.v + robot.max_brake * dt
-    v_lo = max(robot.min_speed, v_lo)
-    v_hi = min(robot.max_speed, v_hi)
-    if v_lo > v_hi:  # outside V_m already (e.g. limits lowered): brake as hard as allowed
-        v_lo = v_hi = min(max(state.v, robot.min_speed), robot.max_speed)
     w_lo = max(-robot.max_yaw_rate, state.w - robot.max_yaw_accel * dt)
     w_hi = min(robot.max_yaw_rate, state.w + robot.max_yaw_accel * dt)
     if w_lo > w_hi:
@@ -129,7 +120,10 @@ def sample_window(state: RobotState, robot: RobotParams, cfg: DwaConfig) -> Floa
     """The (n, 2) grid of (v, w) over the dynamic window, ends included; w = 0 kept if inside."""
     v_lo, v_hi, w_lo, w_hi = dynamic_window(state, robot, cfg)
     vs = np.linspace(v_lo, v_hi, cfg.v_samples) if cfg.v_samples > 1 else np.array([v_hi])
-    ws = np.linspace(w_lo, w_hi, cfg.w_samples) if cfg.w_samples > 1 else np.array([0.0])
+    if cfg.w_samples > 1:
+        ws = np.linspace(w_lo, w_hi, cfg.w_samples)
+    else:  # one yaw rate: straight ahead if the window allows it, else the nearest to it
+        ws = np.array([min(max(0.0, w_lo), w_hi)])
     if w_lo <= 0.0 <= w_hi and not np.any(ws == 0.0):
         ws[np.argmin(np.abs(ws))] = 0.0  # driving straight must be a candidate
     vv, ww = np.meshgrid(vs, ws, indexing="ij")
@@ -158,12 +152,20 @@ def _rollouts(
     terms: FloatArray,
     coll_dist: FloatArray,
     hit_time: FloatArray,
+    moving_margin: float,
+    raw_moving: FloatArray,
+    hard_radius: float,
 ) -> None:
     n = cand.shape[0]
     m = movers.shape[0]
-    # Already inside the safety margin (the field is conservative by design): then only poses
-    # that come closer still count as collisions, so the robot can always back out of it.
-    cs0 = min(lookup(field, fox, foy, fres, x0, y0) - radius, 0.0)
+    # The safety margin is soft: a robot already inside it (a late-seen obstacle, a swerve
+    # round a mover) plans against its bare radius, so it can always move out again; the field
+    # is a lower bound, so that still never lets it touch. Only a start pose inside even the
+    # bare radius falls back to "no pose closer than now".
+    f0 = lookup(field, fox, foy, fres, x0, y0)
+    if f0 - radius < 0.0:
+        radius = hard_radius
+    floor = min(f0 - radius, 0.0)
     for i in range(n):
         v = cand[i, 0]
         w = cand[i, 1]
@@ -180,6 +182,7 @@ def _rollouts(
         collided_at = -1
         moving_at = -1
         reached = False
+        violation = 0.0  # [m s / dt] how deep and how long the rollout stays too near a mover
         for k in range(steps):
             # Exact arc for one step, by rotating the heading vector (no trig in the loop).
             if straight:
@@ -202,15 +205,22 @@ def _rollouts(
             if cs < min_static:
                 min_static = cs
             t = (k + 1) * dt
+            closest = reach
             for j in range(m):
                 ox = movers[j, 0] + movers[j, 2] * t
                 oy = movers[j, 1] + movers[j, 3] * t
-                cm = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius
-                if cm < min_moving:
-                    min_moving = cm
+                cm = (
+                    math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius - moving_margin
+                )
+                if cm < closest:
+                    closest = cm
+            if closest < min_moving:
+                min_moving = closest
+            if closest < 0.0:
+                violation += -closest
             if min_moving <= 0.0 and moving_at < 0:
                 moving_at = k
-            if cs <= 0.0 and cs < cs0:
+            if cs <= 0.0 and cs < floor:
                 collided_at = k
         # The heading term at the end pose: pi - |bearing error to the target|.
         bearing = math.atan2(ty - y, tx - x)
@@ -222,6 +232,7 @@ def _rollouts(
         # Arc length travelled before the first pose in collision (inf: none in the horizon).
         coll_dist[i] = abs(v) * collided_at * dt if collided_at >= 0 else np.inf
         hit_time[i] = (moving_at + 1) * dt if moving_at >= 0 else np.inf
+        raw_moving[i] = violation
 
 
 def evaluate(
@@ -243,6 +254,7 @@ def evaluate(
     terms = np.empty((n, 4))
     coll = np.empty(n)
     hit = np.empty(n)
+    raw_moving = np.empty(n)
     if mode is Evaluation.IMPROVED and moving:
         movers = np.array([[o.x, o.y, o.vx, o.vy, o.radius] for o in moving], dtype=np.float64)
     else:
@@ -268,15 +280,22 @@ def evaluate(
         terms,
         coll,
         hit,
+        cfg.moving_margin,
+        raw_moving,
+        robot.radius,
     )
-    # V_a (eq. 7): able to stop, in speed and in turn rate, before the first collision.
-    admissible = (np.abs(cand[:, 0]) <= np.sqrt(2.0 * coll * robot.max_brake)) & (
+    # V_a (eq. 7): able to stop, in speed and in turn rate, before the first collision. We
+    # take the distance left after one control period at (v, w), since the next command can
+    # only start braking then: v <= sqrt(2 (dist - |v| Δt) v'_b).
+    room = np.maximum(coll - np.abs(cand[:, 0]) * cfg.control_period, 0.0)
+    admissible = (np.abs(cand[:, 0]) <= np.sqrt(2.0 * room * robot.max_brake)) & (
         np.abs(cand[:, 1]) <= np.sqrt(2.0 * coll * robot.max_yaw_accel)
     )
     # Braking does not help against an obstacle that moves into the robot, so a rollout that
-    # meets a predicted mover is out; if every one does, keep those that meet it latest.
+    # meets a predicted mover is out; if every one does (the robot is already too near one),
+    # keep those that get out of its way soonest: the least depth x time too near it.
     if np.isfinite(hit[admissible]).all() and admissible.any():
-        admissible &= hit == hit[admissible].max()
+        admissible &= raw_moving <= raw_moving[admissible].min() + 1e-9
     else:
         admissible &= ~np.isfinite(hit)
     scores = np.full(n, -np.inf)

@@ -6,8 +6,9 @@ from typing import Any
 
 
 def add_parser(sub: Any) -> None:
-    from zennav.bench import astar
+    from zennav.bench import astar, dwa
 
     p = sub.add_parser("bench", help="measure speed")
     b = p.add_subparsers(dest="bench", required=True, parser_class=type(p))
     astar.add_parser(b)
+    dwa.add_parser(b)

@@ -1,0 +1,212 @@
+"""The DWA's static clearance: the known map's distance field and the per-cycle scan window.
+
+Truth is computed by brute force in world metres: a blocked cell is its closed square, off the
+map is blocked, and a scan point is a point obstacle.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+from common.grid import OccupancyGrid
+from services.local_planner.clearance import DistanceField, known_map_field, local_field, lookup
+
+
+def value_at(f: DistanceField, x: float, y: float) -> float:
+    return lookup(f.values, f.origin[0], f.origin[1], f.resolution, x, y)
+
+
+def true_distance(grid: OccupancyGrid, x: float, y: float) -> float:
+    """[m] from (x, y) to the nearest blocked square or the map's outside (0 inside either)."""
+    res = grid.resolution
+    x0, y0 = grid.origin
+    x1, y1 = x0 + grid.width * res, y0 + grid.height * res
+    if not (x0 < x < x1 and y0 < y < y1):
+        return 0.0
+    best = min(x - x0, x1 - x, y - y0, y1 - y)
+    for row, col in np.argwhere(grid.blocked):
+        sx0 = x0 + col * res
+        sy0 = y0 + (grid.height - 1 - row) * res
+        dx = max(sx0 - x, 0.0, x - (sx0 + res))
+        dy = max(sy0 - y, 0.0, y - (sy0 + res))
+        best = min(best, math.hypot(dx, dy))
+    return best
+
+
+def random_grid(seed: int, shape: tuple[int, int], rate: float) -> npt.NDArray[np.bool_]:
+    return np.random.default_rng(seed).random(shape) < rate
+
+
+# ---------------------------------------------------------------- known_map_field
+
+
+CASES = [(1, 1.0, (0.0, 0.0), 0.25), (2, 0.5, (1.0, -2.0), 0.125), (3, 1.0, (-3.5, 2.25), 0.2)]
+
+
+def field_errors(
+    seed: int, res: float, origin: tuple[float, float], fine: float
+) -> tuple[float, npt.NDArray[np.float64]]:
+    """(fine resolution, field - true distance) at 1500 random points of a random 7 x 5 map
+    and its 1 m margin."""
+    grid = OccupancyGrid(random_grid(seed, (5, 7), 0.3), res, origin)
+    assert grid.blocked.any()
+    assert not grid.blocked.all()
+    margin = 1.0
+    f = known_map_field(grid, resolution=fine, margin=margin)
+    rng = np.random.default_rng(100 + seed)
+    x0, y0 = origin
+    xs = rng.uniform(x0 - margin, x0 + grid.width * res + margin, 1500)
+    ys = rng.uniform(y0 - margin, y0 + grid.height * res + margin, 1500)
+    err = [value_at(f, x, y) - true_distance(grid, x, y) for x, y in zip(xs, ys, strict=True)]
+    return f.resolution, np.array(err)
+
+
+@pytest.mark.parametrize(("seed", "res", "origin", "fine"), CASES)
+def test_known_field_is_a_lower_bound(
+    seed: int, res: float, origin: tuple[float, float], fine: float
+) -> None:
+    _, err = field_errors(seed, res, origin, fine)
+    assert err.max() <= 1e-6
+
+
+@pytest.mark.parametrize(("seed", "res", "origin", "fine"), CASES)
+def test_known_field_is_within_a_cell_of_the_true_distance(
+    seed: int, res: float, origin: tuple[float, float], fine: float
+) -> None:
+    """What does hold today: never more than sqrt(2) - 1 fine cells high (see the xfail
+    above) and never much more than a fine cell (plus a diagonal) low."""
+    fine_res, err = field_errors(seed, res, origin, fine)
+    assert fine_res == fine
+    assert err.max() <= (math.sqrt(2.0) - 1.0) * fine_res + 1e-6
+    assert err.min() >= -2.2 * fine_res
+
+
+def test_known_field_resolution_divides_the_cell() -> None:
+    grid = OccupancyGrid(np.zeros((2, 2), dtype=np.bool_), 1.0)
+    assert known_map_field(grid, resolution=0.3).resolution == 0.25  # 1 / ceil(1 / 0.3)
+    assert known_map_field(grid, resolution=0.25).resolution == 0.25
+    assert known_map_field(grid, resolution=2.0).resolution == 1.0  # never coarser than a cell
+
+
+def test_known_field_layout_row_zero_is_south() -> None:
+    # one blocked cell in the map's top-left corner (row 0, column 0): the north-west
+    blocked = np.zeros((4, 4), dtype=np.bool_)
+    blocked[0, 0] = True
+    grid = OccupancyGrid(blocked, 1.0, (10.0, 20.0))
+    f = known_map_field(grid, resolution=0.25, margin=1.0)
+    assert f.origin == (9.0, 19.0)
+    assert f.values.shape == (4 * 4 + 8, 4 * 4 + 8)
+    assert value_at(f, 10.5, 23.5) == 0.0  # inside the blocked cell
+    assert value_at(f, 10.5, 20.5) > 0.0  # its mirror image in the south is free
+    np.testing.assert_array_equal(f.values[::-1, :][4:8, 4:8], 0.0)  # rows flipped: the cell
+
+
+def test_off_map_counts_as_blocked() -> None:
+    grid = OccupancyGrid(np.zeros((6, 6), dtype=np.bool_), 1.0)
+    f = known_map_field(grid, resolution=0.125, margin=1.0)
+    for x, y in [(-0.3, 3.0), (6.2, 3.0), (3.0, -0.01), (3.0, 6.5), (-0.5, -0.5)]:
+        assert value_at(f, x, y) == 0.0
+    # beyond the margin, outside the field altogether: 0 as well
+    assert value_at(f, -5.0, 3.0) == 0.0
+    # 0.5 m in from the west edge of an empty map
+    assert 0.5 - 1.75 * 0.125 <= value_at(f, 0.5, 3.0) <= 0.5
+    # the centre: 3 m from every edge
+    assert 3.0 - 1.75 * 0.125 <= value_at(f, 3.0, 3.0) <= 3.0
+
+
+# ---------------------------------------------------------------- local_field
+
+
+def empty_known(size: int = 12, fine: float = 0.125) -> tuple[OccupancyGrid, DistanceField]:
+    grid = OccupancyGrid(np.zeros((size, size), dtype=np.bool_), 1.0)
+    return grid, known_map_field(grid, resolution=fine, margin=1.0)
+
+
+def test_local_field_stamps_scan_points() -> None:
+    _, known = empty_known()
+    reach = 1.0
+    p = (6.3, 5.8)
+    fld, stamped = local_field(known, (6.0, 6.0), 2.0, np.array([p]), reach)
+    assert stamped == 1
+    res = fld.resolution
+    assert res == known.resolution
+    rng = np.random.default_rng(7)
+    for x, y in rng.uniform(4.0, 8.0, (2000, 2)):
+        truth = min(math.hypot(x - p[0], y - p[1]), reach)  # the map edges are >= 2 m away
+        got = value_at(fld, x, y)
+        assert got <= truth + 1e-6, (x, y)
+        assert got >= truth - 1.5 * res, (x, y)
+    assert value_at(fld, *p) == 0.0
+
+
+def test_local_field_window_placement() -> None:
+    _, known = empty_known()
+    fld, _ = local_field(known, (6.0, 6.0), 2.0, np.zeros((0, 2)), 1.0)
+    res = known.resolution
+    size = math.ceil(4.0 / res) + 1
+    assert fld.values.shape == (size, size)
+    ox, oy = fld.origin
+    assert ox <= 4.0 < ox + res
+    assert oy <= 4.0 < oy + res
+    assert ox + size * res >= 8.0
+    # the window's cells hold the known field's values (capped at reach)
+    for x, y in [(4.1, 4.1), (6.0, 6.0), (7.9, 5.3)]:
+        assert value_at(fld, x, y) == min(value_at(known, x, y), np.float32(1.0))
+
+
+def test_local_field_values_are_capped_at_reach() -> None:
+    _, known = empty_known(20)
+    for reach in (0.6, 1.5):
+        fld, _ = local_field(known, (10.0, 10.0), 3.0, np.zeros((0, 2)), reach)
+        assert fld.values.max() == np.float32(reach)
+        assert (fld.values == np.float32(reach)).all()  # nothing within reach of the window
+        fld, _ = local_field(known, (10.0, 10.0), 3.0, np.array([[10.0, 10.0]]), reach)
+        assert fld.values.max() == np.float32(reach)
+        assert fld.values.min() == 0.0
+
+
+def test_points_on_known_walls_are_not_counted() -> None:
+    blocked = np.zeros((12, 12), dtype=np.bool_)
+    blocked[5, 6] = True  # the cell [6, 7] x [6, 7] in world metres
+    grid = OccupancyGrid(blocked, 1.0)
+    known = known_map_field(grid, resolution=0.125, margin=1.0)
+    assert value_at(known, 6.5, 6.5) == 0.0
+    base, n0 = local_field(known, (6.0, 6.0), 2.0, np.zeros((0, 2)), 1.0)
+    assert n0 == 0
+    on_wall = np.array([[6.5, 6.5], [6.25, 6.9]])
+    fld, n = local_field(known, (6.0, 6.0), 2.0, on_wall, 1.0)
+    assert n == 0
+    np.testing.assert_array_equal(fld.values, base.values)
+    free = np.array([[6.5, 6.5], [4.5, 4.5], [6.25, 6.9]])
+    fld, n = local_field(known, (6.0, 6.0), 2.0, free, 1.0)
+    assert n == 1
+    assert value_at(fld, 4.5, 4.5) == 0.0
+
+
+def test_points_far_outside_the_window_are_ignored_near_ones_stamped() -> None:
+    _, known = empty_known(20)
+    reach = 1.0
+    far = np.array([[10.0, 16.0]])  # 4 m beyond a window that ends at y = 12
+    base, _ = local_field(known, (10.0, 10.0), 2.0, np.zeros((0, 2)), reach)
+    fld, n = local_field(known, (10.0, 10.0), 2.0, far, reach)
+    assert n == 0
+    np.testing.assert_array_equal(fld.values, base.values)
+    near = np.array([[10.0, 12.5]])  # just north of the window, within reach of its edge
+    fld, n = local_field(known, (10.0, 10.0), 2.0, near, reach)
+    assert n == 1
+    got = value_at(fld, 10.0, 11.95)
+    assert 0.55 - 1.5 * fld.resolution <= got <= 0.55
+
+
+def test_local_field_outside_the_known_field_is_blocked() -> None:
+    grid, known = empty_known(6)
+    # a window around the map's corner: reaches past the known field's 1 m margin
+    fld, _ = local_field(known, (0.0, 0.0), 2.5, np.zeros((0, 2)), 1.0)
+    assert value_at(fld, -2.0, -2.0) == 0.0  # outside the known field
+    assert value_at(fld, -0.5, 1.0) == 0.0  # off the map, inside the margin
+    assert value_at(fld, 1.5, 1.5) > 0.0
+    assert true_distance(grid, 1.5, 1.5) == 1.5

@@ -1,0 +1,312 @@
+"""LocalPlanner: turning on the spot, stuck detection and recovery, driven by explicit times.
+
+The robot never moves between calls unless a test moves it: the planner only sees the states
+it is given. Times are binary fractions so that window arithmetic is exact.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from common.grid import OccupancyGrid
+from common.kinematics import RobotParams, RobotState
+from services.local_planner.clearance import DistanceField, known_map_field
+from services.local_planner.controller import (
+    ControllerConfig,
+    LocalPlanner,
+    LocalStatus,
+    static_points,
+)
+from services.local_planner.dwa import DwaConfig, Evaluation, MovingObstacleEstimate
+
+ROBOT = RobotParams(
+    radius=0.25,
+    max_speed=1.0,
+    min_speed=0.0,
+    max_yaw_rate=1.5,
+    max_accel=1.0,
+    max_brake=1.0,
+    max_yaw_accel=3.0,
+)
+DWA = DwaConfig(
+    v_samples=5,
+    w_samples=5,
+    horizon=2.0,
+    dt=0.125,
+    control_period=0.125,
+    heading_weight=1.0,
+    velocity_weight=1.0,
+    clearance_weight=1.0,
+    moving_weight=1.0,
+    target_radius=0.25,
+    reach=0.5,
+    safety_margin=0.05,
+    moving_margin=0.0,
+)
+NO_POINTS = np.zeros((0, 2))
+
+
+def control(**kw: float) -> ControllerConfig:
+    base: dict[str, float] = {
+        "rotate_above": 1.25,
+        "rotate_below": 0.25,
+        "stuck_time": 1.0,
+        "min_progress": 0.25,
+        "rotate_time": 0.5,
+        "rotate_rate": 0.75,
+        "max_recoveries": 2,
+    }
+    base.update(kw)
+    return ControllerConfig(**base)  # type: ignore[arg-type]
+
+
+_KNOWN: DistanceField | None = None
+
+
+def known() -> DistanceField:
+    global _KNOWN
+    if _KNOWN is None:
+        grid = OccupancyGrid(np.zeros((20, 20), dtype=np.bool_), 1.0)
+        _KNOWN = known_map_field(grid, resolution=0.125, margin=1.0)
+    return _KNOWN
+
+
+def planner(**kw: float) -> LocalPlanner:
+    return LocalPlanner(ROBOT, known(), Evaluation.IMPROVED, DWA, control(**kw))
+
+
+AT = RobotState(x=10.0, y=10.0, yaw=0.0)
+AHEAD = (15.0, 10.0)  # bearing 0 from AT
+
+
+def at_yaw(yaw: float) -> RobotState:
+    return RobotState(x=10.0, y=10.0, yaw=yaw)
+
+
+# ---------------------------------------------------------------- turning on the spot
+
+
+@pytest.mark.parametrize(
+    ("target", "sign"), [((5.0, 10.0), 1.0), ((10.0, 5.0), -1.0), ((10.0, 15.0), 1.0)]
+)
+def test_target_behind_rotates_in_place_toward_it(target: tuple[float, float], sign: float) -> None:
+    lp = planner()
+    cmd = lp.step(0.0, AT, target, NO_POINTS, [])
+    assert cmd.status is LocalStatus.ROTATING
+    assert (cmd.v, cmd.w) == (0.0, sign * 0.75)
+    assert cmd.dwa is None
+
+
+def test_rotation_hysteresis() -> None:
+    lp = planner(stuck_time=100.0)
+    # target due east; the robot's bearing error to it is -yaw
+    assert lp.step(0.0, at_yaw(-1.0), AHEAD, NO_POINTS, []).status is LocalStatus.OK  # < 1.25
+    cmd = lp.step(0.125, at_yaw(-1.5), AHEAD, NO_POINTS, [])  # > rotate_above
+    assert cmd.status is LocalStatus.ROTATING
+    assert cmd.w == 0.75  # target to the left
+    for t, yaw in [(0.25, -1.0), (0.375, -0.5), (0.5, -0.3)]:  # between the thresholds
+        assert lp.step(t, at_yaw(yaw), AHEAD, NO_POINTS, []).status is LocalStatus.ROTATING
+    cmd = lp.step(0.625, at_yaw(-0.2), AHEAD, NO_POINTS, [])  # < rotate_below: drive
+    assert cmd.status is LocalStatus.OK
+    assert cmd.dwa is not None
+    # and back above rotate_below but below rotate_above: keeps driving
+    assert lp.step(0.75, at_yaw(-1.0), AHEAD, NO_POINTS, []).status is LocalStatus.OK
+
+
+def test_no_blind_rotation_with_a_mover_close() -> None:
+    lp = planner()
+    # a mover heading at the robot, 1.5 m off, coming at 0.5 m/s
+    mover = MovingObstacleEstimate(11.5, 10.0, -0.5, 0.0, 0.25)
+    cmd = lp.step(0.0, AT, (5.0, 10.0), NO_POINTS, [mover])
+    assert cmd.status is not LocalStatus.ROTATING
+    assert cmd.dwa is not None
+    # far away and moving off: rotation as usual
+    far = MovingObstacleEstimate(16.0, 10.0, 0.5, 0.0, 0.25)
+    assert planner().step(0.0, AT, (5.0, 10.0), NO_POINTS, [far]).status is LocalStatus.ROTATING
+
+
+# ---------------------------------------------------------------- stuck handling
+
+
+def test_no_progress_recovers_alternating_then_stuck() -> None:
+    lp = planner()  # stuck_time 1, rotate_time 0.5, max_recoveries 2
+    statuses: dict[float, tuple[LocalStatus, float]] = {}
+    for k in range(0, 21):
+        t = k * 0.25
+        cmd = lp.step(t, AT, AHEAD, NO_POINTS, [])
+        statuses[t] = (cmd.status, cmd.w)
+    # 0 .. 0.75: driving (the robot just does not move)
+    for t in (0.0, 0.25, 0.5, 0.75):
+        assert statuses[t][0] is LocalStatus.OK
+    # 1.0: a second without progress -> first recovery, toward the target's side (bearing 0
+    # counts as left), for 0.5 s
+    assert statuses[1.0] == (LocalStatus.RECOVERING, 0.75)
+    assert statuses[1.25] == (LocalStatus.RECOVERING, 0.75)
+    # the window restarts when the rotation ends (1.5)
+    for t in (1.5, 1.75, 2.0, 2.25):
+        assert statuses[t][0] is LocalStatus.OK, t
+    # 2.5: second recovery, the other side
+    assert statuses[2.5] == (LocalStatus.RECOVERING, -0.75)
+    assert statuses[2.75] == (LocalStatus.RECOVERING, -0.75)
+    for t in (3.0, 3.25, 3.5, 3.75):
+        assert statuses[t][0] is LocalStatus.OK, t
+    # 4.0: max_recoveries used up -> STUCK, and it stays so
+    for t in (4.0, 4.25, 5.0):
+        assert statuses[t] == (LocalStatus.STUCK, 0.0), t
+
+
+def test_first_recovery_turns_toward_a_target_on_the_right() -> None:
+    lp = planner()
+    target = (15.0, 9.5)  # slightly right: bearing < 0
+    for t in (0.0, 0.5):
+        assert lp.step(t, AT, target, NO_POINTS, []).status is LocalStatus.OK
+    cmd = lp.step(1.0, AT, target, NO_POINTS, [])
+    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, 0.0, -0.75)
+    lp.step(1.5, AT, target, NO_POINTS, [])
+    cmd = lp.step(2.5, AT, target, NO_POINTS, [])
+    assert (cmd.status, cmd.w) == (LocalStatus.RECOVERING, 0.75)
+
+
+def test_recovery_rotation_commands_have_no_dwa_result() -> None:
+    lp = planner()
+    lp.step(0.0, AT, AHEAD, NO_POINTS, [])
+    lp.step(1.0, AT, AHEAD, NO_POINTS, [])  # starts the recovery
+    cmd = lp.step(1.25, AT, AHEAD, NO_POINTS, [])
+    assert cmd.status is LocalStatus.RECOVERING
+    assert cmd.dwa is None
+
+
+def test_progress_restarts_the_window() -> None:
+    lp = planner()  # min_progress 0.25 per stuck_time 1
+    xs = {0.0: 10.0, 0.5: 10.125, 0.75: 10.3, 1.5: 10.4, 1.75: 10.6}
+    for t, x in xs.items():
+        cmd = lp.step(t, RobotState(x=x, y=10.0), AHEAD, NO_POINTS, [])
+        assert cmd.status is LocalStatus.OK, t
+    # 0.75 (0.3 m closer than at 0) and 1.75 (0.3 m closer than at 0.75) restarted the window;
+    # without the second, 1.75 itself would have been a second without progress
+    cmd = lp.step(2.75, RobotState(x=10.6, y=10.0), AHEAD, NO_POINTS, [])
+    assert cmd.status is LocalStatus.RECOVERING
+
+
+def test_small_steps_add_up_to_progress() -> None:
+    lp = planner()
+    for k in range(0, 12):
+        t = k * 0.25
+        x = 10.0 + 0.125 * k  # 0.5 m/s: 0.125 m per call, 0.5 m per second
+        cmd = lp.step(t, RobotState(x=x, y=10.0), AHEAD, NO_POINTS, [])
+        assert cmd.status is LocalStatus.OK, t
+
+
+def test_new_target_resets_the_recovery_count() -> None:
+    lp = planner()
+    lp.step(0.0, AT, AHEAD, NO_POINTS, [])
+    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).w == 0.75  # recovery 1 of 2
+    lp.step(1.5, AT, AHEAD, NO_POINTS, [])
+    # a new target (also dead ahead) at 1.75: the count and the window start over
+    other = (16.0, 10.0)
+    assert lp.step(1.75, AT, other, NO_POINTS, []).status is LocalStatus.OK
+    assert lp.step(2.5, AT, other, NO_POINTS, []).status is LocalStatus.OK  # window from 1.75
+    cmd = lp.step(2.75, AT, other, NO_POINTS, [])
+    assert (cmd.status, cmd.w) == (LocalStatus.RECOVERING, 0.75)  # the first again, not -0.75
+    lp.step(3.25, AT, other, NO_POINTS, [])
+    assert lp.step(4.25, AT, other, NO_POINTS, []).w == -0.75  # second
+    assert lp.step(5.75, AT, other, NO_POINTS, []).status is LocalStatus.STUCK
+
+
+def test_reset_clears_stuck() -> None:
+    lp = planner(max_recoveries=0)
+    lp.step(0.0, AT, AHEAD, NO_POINTS, [])
+    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).status is LocalStatus.STUCK
+    lp.reset()
+    assert lp.step(1.125, AT, AHEAD, NO_POINTS, []).status is LocalStatus.OK
+    assert lp.step(2.125, AT, AHEAD, NO_POINTS, []).status is LocalStatus.STUCK
+
+
+def test_reset_cancels_a_recovery_rotation() -> None:
+    lp = planner()
+    lp.step(0.0, AT, AHEAD, NO_POINTS, [])
+    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).status is LocalStatus.RECOVERING
+    lp.reset()
+    assert lp.step(1.125, AT, AHEAD, NO_POINTS, []).status is LocalStatus.OK
+
+
+def test_nothing_admissible_while_moving_brakes() -> None:
+    # a wall filling x >= 10.5, each cell holding the distance from its east edge to it
+    east = -5.0 + (np.arange(400) + 1) * 0.125
+    row = np.maximum(10.5 - east, 0.0).astype(np.float32)
+    wall = DistanceField(np.tile(row, (400, 1)), (-5.0, -5.0), 0.125)
+    lp = LocalPlanner(ROBOT, wall, Evaluation.IMPROVED, DWA, control())
+    # 0.875 m/s with 0.3 m of clearance: every rollout meets the wall too soon to stop
+    moving = RobotState(x=10.0, y=10.0, v=0.875)
+    cmd = lp.step(0.0, moving, AHEAD, NO_POINTS, [])
+    assert cmd.dwa is not None
+    assert not cmd.dwa.found
+    # brakes straight first; turning on the spot waits until the robot has stopped
+    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.NO_COMMAND, 0.0, 0.0)
+
+
+def test_dwa_command_is_passed_through() -> None:
+    lp = planner()
+    cmd = lp.step(0.0, AT, AHEAD, NO_POINTS, [])
+    assert cmd.status is LocalStatus.OK
+    assert cmd.dwa is not None
+    assert cmd.dwa.found
+    assert (cmd.v, cmd.w) == (cmd.dwa.v, cmd.dwa.w)
+
+
+def test_traditional_mode_is_passed_to_the_dwa() -> None:
+    lp = LocalPlanner(ROBOT, known(), Evaluation.TRADITIONAL, DWA, control())
+    mover = MovingObstacleEstimate(12.0, 10.0, 0.0, 0.0, 0.25)  # parked ahead
+    cmd = lp.step(0.0, AT, AHEAD, NO_POINTS, [mover])
+    assert cmd.dwa is not None
+    assert (cmd.dwa.terms[:, 3] == DWA.reach).all()  # dist_m not evaluated
+
+
+# ---------------------------------------------------------------- static_points
+
+
+def test_static_points_drops_points_on_tracked_discs() -> None:
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.3, 0.0], [1.5, 0.0], [3.0, 3.0], [1.0, 0.39]])
+    mover = MovingObstacleEstimate(1.0, 0.0, 0.5, 0.0, 0.25)
+    kept = static_points(pts, [mover], margin=0.125)
+    # within 0.375 of (1, 0) goes: (1, 0) and (1.3, 0); (1, 0.39) stays
+    np.testing.assert_array_equal(kept, [[0.0, 0.0], [1.5, 0.0], [3.0, 3.0], [1.0, 0.39]])
+
+
+def test_static_points_several_movers_and_edge_cases() -> None:
+    pts = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]])
+    a = MovingObstacleEstimate(0.0, 0.0, 0.0, 0.0, 0.25)
+    b = MovingObstacleEstimate(4.0, 0.25, 0.0, 0.0, 0.25)
+    np.testing.assert_array_equal(static_points(pts, [a, b], margin=0.0), [[2.0, 0.0]])
+    # a point exactly on the disc + margin boundary goes too; just beyond it stays
+    edge = np.array([[0.5, 0.0], [0.5, 0.125]])
+    np.testing.assert_array_equal(static_points(edge, [a], margin=0.25), [[0.5, 0.125]])
+    np.testing.assert_array_equal(static_points(pts, []), pts)
+    assert static_points(np.zeros((0, 2)), [a]).shape == (0, 2)
+    assert static_points(np.array([1.0, 2.0]), []).shape == (1, 2)
+
+
+def test_threat_interrupts_a_recovery_rotation() -> None:
+    """During a recovery rotation a threatening mover hands control back to the DWA."""
+    lp = planner()
+    lp.step(0.0, AT, AHEAD, NO_POINTS, [])
+    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).status is LocalStatus.RECOVERING
+    mover = MovingObstacleEstimate(11.25, 10.0, -0.5, 0.0, 0.25)
+    cmd = lp.step(1.25, AT, AHEAD, NO_POINTS, [mover])
+    assert cmd.dwa is not None
+    assert cmd.status in (LocalStatus.OK, LocalStatus.NO_COMMAND)
+    assert math.isfinite(cmd.v)
+
+
+def test_turning_on_the_spot_does_not_count_as_being_stuck() -> None:
+    lp = planner(stuck_time=1.0)
+    # target due east, robot facing west: turns on the spot for 2 s (the test turns it)
+    for k in range(0, 8):
+        t = k * 0.25
+        yaw = math.pi - 0.375 * k  # not yet below rotate_below
+        assert lp.step(t, at_yaw(yaw), AHEAD, NO_POINTS, []).status is LocalStatus.ROTATING
+    cmd = lp.step(2.0, at_yaw(0.0), AHEAD, NO_POINTS, [])  # aligned: the DWA's turn
+    assert cmd.status is LocalStatus.OK

@@ -1,0 +1,277 @@
+"""`zennav experiment fusion`: the paper's section 5.2, reproduced and then stress-tested.
+
+1. The paper's scenario (zennav/scenarios/paper_fusion.yaml): a 20 m map with one moving and
+   two unknown static obstacles, where a DWA guided by the goal alone is trapped in a local
+   optimum and the fusion reaches the goal.
+2. N random scenarios from a seed (zennav.fusion_scenarios), each run with every arm.
+
+Rates are shares of the N scenarios; mean_time_s and mean_path_length are over the runs that
+reached the goal; mean_min_clearance over all runs (the robot disc's closest approach to any
+obstacle, negative on a collision).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim.obstacles import rasterize_unknown
+from zennav.closed_loop import Arm, Outcome, RunResult, run
+from zennav.draw import RunPanel, draw_runs
+from zennav.errors import CliError
+from zennav.fusion_scenarios import random_scenario
+from zennav.progress import Progress
+from zennav.scenario import Scenario, load_scenario, save_scenario
+
+DEFAULT_ARMS = (Arm.FUSION, Arm.DWA_GOAL)
+
+
+def paper_scenario() -> Scenario:
+    ref = resources.files("zennav").joinpath("scenarios/paper_fusion.yaml")
+    with resources.as_file(ref) as path:
+        return load_scenario(path)
+
+
+@dataclass(frozen=True)
+class Record:
+    """One run, without its trajectory (cheap to send between processes)."""
+
+    scenario: str
+    arm: str
+    outcome: str
+    time_s: float  # [s]
+    path_length: float  # [m]
+    min_clearance: float  # [m]
+    collisions: int
+    hit: str | None
+    replans: int
+
+
+def record(name: str, arm: Arm, r: RunResult) -> Record:
+    return Record(
+        name,
+        arm.value,
+        r.outcome.value,
+        r.time_s,
+        r.path_length,
+        r.min_clearance,
+        r.collisions,
+        r.hit,
+        r.replans,
+    )
+
+
+def _run_seed(job: tuple[int, tuple[str, ...]]) -> list[Record]:
+    seed, arms = job
+    sc = random_scenario(seed)
+    return [record(sc.name, Arm(a), run(sc, Arm(a))) for a in arms]
+
+
+def summarise(records: list[Record]) -> dict[str, float]:
+    n = max(len(records), 1)
+    reached = [r for r in records if r.outcome == Outcome.REACHED]
+    return {
+        "runs": len(records),
+        "success_rate": len(reached) / n,
+        "collision_rate": sum(r.outcome == Outcome.COLLISION for r in records) / n,
+        "timeout_rate": sum(r.outcome == Outcome.TIMEOUT for r in records) / n,
+        "stuck_rate": sum(r.outcome == Outcome.STUCK for r in records) / n,
+        "mean_time_s": float(np.mean([r.time_s for r in reached])) if reached else float("nan"),
+        "mean_path_length": (
+            float(np.mean([r.path_length for r in reached])) if reached else float("nan")
+        ),
+        "mean_min_clearance": float(np.mean([r.min_clearance for r in records])),
+    }
+
+
+def panel(sc: Scenario, arm: Arm, r: RunResult) -> RunPanel:
+    g = sc.grid
+    return RunPanel(
+        title=f"{sc.name}: {arm.value}, {r.outcome.value} at {r.time_s:.1f} s",
+        blocked=g.blocked,
+        unknown=rasterize_unknown(g, sc.unknown),
+        resolution=g.resolution,
+        origin=g.origin,
+        start=sc.start,
+        goal=sc.goal,
+        trajectory=r.trajectory,
+        global_paths=r.global_paths,
+        trails=list(r.obstacle_trails.values()),
+        radii=[m.radius for m in sc.moving],
+    )
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("fusion", help="Figure 6 and random scenarios: fusion vs goal-only DWA")
+    p.add_argument("--scenarios", type=int, default=200, help="random scenarios (N)")
+    p.add_argument("--seed", type=int, default=0, help="scenario i is random_scenario(S + i)")
+    p.add_argument("--out", type=Path, default=Path("out/fusion"), help="where files go")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument(
+        "--save-scenarios",
+        type=Path,
+        metavar="DIR",
+        help="also write every scenario as a file `zennav simulate` replays",
+    )
+    p.add_argument(
+        "--arms",
+        default=",".join(a.value for a in DEFAULT_ARMS),
+        help=f"comma-separated, of {', '.join(a.value for a in Arm)}",
+    )
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
+    p.add_argument(
+        "--figures",
+        type=int,
+        default=4,
+        help="random scenarios drawn (plus every failure of the first arm, up to 8)",
+    )
+    p.set_defaults(func=run_cmd)
+
+
+def run_cmd(args: argparse.Namespace) -> int:
+    try:
+        arms = tuple(Arm(a.strip()) for a in args.arms.split(",") if a.strip())
+    except ValueError:
+        raise CliError(
+            f"--arms takes {', '.join(a.value for a in Arm)}; got {args.arms!r}"
+        ) from None
+    if not arms or args.scenarios < 0 or args.jobs < 1:
+        raise CliError("--arms must name at least one arm; --scenarios >= 0; --jobs >= 1")
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+
+    paper = paper_scenario()
+    paper_runs = {a: run(paper, a) for a in (Arm.DWA_GOAL, Arm.FUSION)}
+    draw_runs(out / "paper_scenario.png", [panel(paper, a, r) for a, r in paper_runs.items()])
+    print(
+        "paper scenario: "
+        + ", ".join(
+            f"{a.value} {r.outcome.value} at {r.time_s:.1f} s" for a, r in paper_runs.items()
+        ),
+        file=sys.stderr,
+    )
+
+    seeds = [args.seed + i for i in range(args.scenarios)]
+    if args.save_scenarios is not None:
+        for s in seeds:
+            save_scenario(random_scenario(s), args.save_scenarios / f"random_{s:04d}.yaml")
+        save_scenario(paper, args.save_scenarios / "paper_fusion.yaml")
+    progress = Progress("experiment fusion", len(seeds))
+    records: list[Record] = []
+    jobs = [(s, tuple(a.value for a in arms)) for s in seeds]
+    if args.jobs == 1 or len(jobs) <= 1:
+        results = map(_run_seed, jobs)
+        for recs in results:
+            records += recs
+            progress.step(_note(recs))
+    else:
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            for recs in pool.map(_run_seed, jobs, chunksize=1):
+                records += recs
+                progress.step(_note(recs))
+    progress.done()
+
+    by_arm = {a.value: [r for r in records if r.arm == a.value] for a in arms}
+    summary = {a: summarise(rs) for a, rs in by_arm.items()}
+    write_csv(out / "runs.csv", records)
+    (out / "summary.md").write_text(markdown(summary, paper_runs, len(seeds), args.seed))
+    _draw_random(out, seeds, arms, by_arm[arms[0].value], args.figures)
+    if args.json:
+        doc = {
+            "scenarios": len(seeds),
+            "seed": args.seed,
+            "planners": {a: {k: _num(v) for k, v in s.items()} for a, s in summary.items()},
+            "paper_scenario": {
+                a.value: {"outcome": r.outcome.value, "time_s": round(r.time_s, 3)}
+                for a, r in paper_runs.items()
+            },
+        }
+        json.dump(doc, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(markdown(summary, paper_runs, len(seeds), args.seed))
+        print(f"wrote {out}/summary.md, runs.csv and figures")
+    return 0
+
+
+def _num(v: float) -> float | None:
+    return None if v != v else round(v, 6)  # NaN (no run reached) -> null
+
+
+def _note(recs: list[Record]) -> str:
+    return recs[0].scenario + " " + " ".join(f"{r.arm}={r.outcome}" for r in recs)
+
+
+def _draw_random(
+    out: Path, seeds: list[int], arms: tuple[Arm, ...], first: list[Record], n: int
+) -> None:
+    failed = [int(r.scenario.split("_")[-1]) for r in first if r.outcome != Outcome.REACHED]
+    for s in list(dict.fromkeys(seeds[:n] + failed[:8])):
+        sc = random_scenario(s)
+        draw_runs(out / f"{sc.name}.png", [panel(sc, a, run(sc, a)) for a in arms])
+
+
+def write_csv(path: Path, records: list[Record]) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(
+            [
+                "scenario",
+                "arm",
+                "outcome",
+                "time_s",
+                "path_length_m",
+                "min_clearance_m",
+                "collisions",
+                "hit",
+                "replans",
+            ]
+        )
+        for r in records:
+            w.writerow(
+                [
+                    r.scenario,
+                    r.arm,
+                    r.outcome,
+                    f"{r.time_s:.2f}",
+                    f"{r.path_length:.3f}",
+                    f"{r.min_clearance:.4f}",
+                    r.collisions,
+                    r.hit or "",
+                    r.replans,
+                ]
+            )
+
+
+def markdown(
+    summary: dict[str, dict[str, float]], paper: dict[Arm, RunResult], n: int, seed: int
+) -> str:
+    lines = [
+        "Paper scenario: "
+        + ", ".join(
+            f"{a.value} **{r.outcome.value}** at {r.time_s:.1f} s" for a, r in paper.items()
+        ),
+        "",
+        f"{n} random scenarios from seed {seed}:",
+        "",
+        "| planner | success | collision | timeout | stuck | mean time to goal [s] "
+        "| mean path [m] | mean min clearance [m] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for arm, s in summary.items():
+        lines.append(
+            f"| {arm} | {s['success_rate']:.1%} | {s['collision_rate']:.1%} "
+            f"| {s['timeout_rate']:.1%} | {s['stuck_rate']:.1%} | {s['mean_time_s']:.1f} "
+            f"| {s['mean_path_length']:.1f} | {s['mean_min_clearance']:.3f} |"
+        )
+    return "\n".join(lines) + "\n"
