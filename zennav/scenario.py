@@ -89,7 +89,7 @@ class ScannerSpec:
     beams: int = 180  # [-] over the full circle
     max_range: float = 6.0  # [m]
     noise_std: float = 0.0  # [m] Gaussian range noise on hits; 0 = exact
-    seed: int = 0  # seeds the noise
+    seed: int = 0  # [-] seeds the noise
 
 
 @dataclass(frozen=True)

@@ -74,6 +74,7 @@ class LocalPlanner:
     _rotate_until: float = field(default=-math.inf, init=False)
     _rotate_sign: float = field(default=1.0, init=False)
     _turning: bool = field(default=False, init=False)
+    _last_t: float | None = field(default=None, init=False)  # [s] last cycle spent turning
 
     def reset(self) -> None:
         self._target = None
@@ -117,11 +118,16 @@ class LocalPlanner:
         limit = self.control.rotate_below if self._turning else self.control.rotate_above
         self._turning = abs(bearing) > limit and not self._threatened(state, moving)
         if self._turning:
-            # Turning to face the target is progress of a kind: it must not count as stuck.
-            self._window_start = t
+            # Time spent turning to face the target does not count toward being stuck (the
+            # progress clock pauses), but time driving without progress still adds up across
+            # turns, so a robot that keeps turning back and forth is still caught.
+            if self._last_t is not None:
+                self._window_start += t - self._last_t
+            self._last_t = t
             rate = math.copysign(self.control.rotate_rate, bearing)
             return LocalCommand(0.0, rate, LocalStatus.ROTATING, None)
 
+        self._last_t = None
         half = self.robot.max_speed * self.dwa.horizon + self.dwa.reach + self.robot.radius
         fld, _ = local_field(self.known, (state.x, state.y), half, scan_points, self.dwa.reach)
         result = evaluate(state, target, self.robot, self.dwa, fld, moving, self.mode)

@@ -58,7 +58,8 @@ class DwaConfig:
     target_radius: float = 0.3  # [m] a rollout passing this near the target has reached it
     reach: float = 0.6  # [m] clearances beyond this score the same
     safety_margin: float = 0.05  # [m] added to the robot's radius in rollouts
-    moving_margin: float = 0.3  # [m] more room kept from movers: their future is a guess
+    moving_margin: float = 0.3  # [m] more room kept from movers: their future is a guess ...
+    moving_growth: float = 0.0  # [m/s] ... and a guess that grows with time into the rollout
 
     def __post_init__(self) -> None:
         if self.v_samples < 1 or self.w_samples < 1:
@@ -155,6 +156,7 @@ def _rollouts(
     moving_margin: float,
     raw_moving: FloatArray,
     hard_radius: float,
+    moving_growth: float,
 ) -> None:
     n = cand.shape[0]
     m = movers.shape[0]
@@ -206,12 +208,11 @@ def _rollouts(
                 min_static = cs
             t = (k + 1) * dt
             closest = reach
+            margin_t = moving_margin + moving_growth * t
             for j in range(m):
                 ox = movers[j, 0] + movers[j, 2] * t
                 oy = movers[j, 1] + movers[j, 3] * t
-                cm = (
-                    math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius - moving_margin
-                )
+                cm = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius - margin_t
                 if cm < closest:
                     closest = cm
             if closest < min_moving:
@@ -283,6 +284,7 @@ def evaluate(
         cfg.moving_margin,
         raw_moving,
         robot.radius,
+        cfg.moving_growth,
     )
     # V_a (eq. 7): able to stop, in speed and in turn rate, before the first collision. We
     # take the distance left after one control period at (v, w), since the next command can

@@ -1,0 +1,146 @@
+"""common.messages: construction validates and normalises, equality compares arrays.
+
+Some constructions here are mistyped on purpose: they are what a careless caller passes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from common import messages as m
+from common.grid import OccupancyGrid
+
+H = m.Header(stamp=12.5, seq=3)
+
+
+def test_every_message_type_is_listed_and_has_a_header_first() -> None:
+    found: set[type] = {
+        obj
+        for obj in vars(m).values()
+        if isinstance(obj, type) and dataclasses.is_dataclass(obj) and obj.__module__ == m.__name__
+    }
+    assert found == set(m.MESSAGE_TYPES)
+    parts = {m.Header, m.Pose2D, m.TrackedObstacle}
+    for cls in found - parts:
+        first = dataclasses.fields(cls)[0]
+        assert first.name == "header", cls
+    for cls in found:
+        assert issubclass(cls, m.Message)
+        assert cls.__dataclass_params__.frozen  # type: ignore[attr-defined]
+
+
+def test_messages_are_frozen() -> None:
+    twist = m.Twist(H, 0.5, 0.1)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        twist.v = 1.0  # type: ignore[misc]
+
+
+def test_numbers_are_normalised() -> None:
+    pose = m.Pose2D(1, np.float32(2.5), np.int64(0))
+    assert (pose.x, pose.y, pose.yaw) == (1.0, 2.5, 0.0)
+    assert all(type(v) is float for v in (pose.x, pose.y, pose.yaw))
+    header = m.Header(0, np.int64(7))
+    assert type(header.stamp) is float
+    assert type(header.seq) is int
+    goal = m.Goal(H, 1, 2, 0.5)
+    assert goal.yaw == 0.5
+    assert m.Goal(H, 1, 2).yaw is None
+    assert m.MapMsg(H, 1, 1, 1, [2, 3], bytearray(1)).origin == (2.0, 3.0)
+
+
+@pytest.mark.parametrize(
+    ("build", "where"),
+    [
+        (lambda: m.Header(math.nan, 0), "Header.stamp"),
+        (lambda: m.Header(-1.0, 0), "Header.stamp"),
+        (lambda: m.Header(0.0, -1), "Header.seq"),
+        (lambda: m.Header(0.0, 1.5), "Header.seq"),
+        (lambda: m.Header(0.0, True), "Header.seq"),
+        (lambda: m.Pose2D(math.inf, 0, 0), "Pose2D.x"),
+        (lambda: m.Pose2D(0, "1", 0), "Pose2D.y"),
+        (lambda: m.Pose2D(0, 0, None), "Pose2D.yaw"),
+        (lambda: m.PoseStamped(H, m.Twist(H, 0, 0)), "PoseStamped.pose"),  # type: ignore[arg-type]
+        (lambda: m.Twist(H, False, 0), "Twist.v"),
+        (lambda: m.MapMsg(H, 0, 1, 1.0, (0, 0), b""), "MapMsg.width"),
+        (lambda: m.MapMsg(H, 4097, 1, 1.0, (0, 0), bytes(4097)), "MapMsg.width"),
+        (lambda: m.MapMsg(H, 2, 2, 0.0, (0, 0), bytes(4)), "MapMsg.resolution"),
+        (lambda: m.MapMsg(H, 2, 2, 1.0, (0, 0), bytes(3)), "MapMsg.data"),
+        (lambda: m.MapMsg(H, 2, 2, 1.0, (0, 0), bytes([0, 1, 2, 0])), "MapMsg.data"),
+        (lambda: m.MapMsg(H, 2, 2, 1.0, (0,), bytes(4)), "MapMsg.origin"),
+        (lambda: m.MapMsg(H, 2, 2, 1.0, (0, math.nan), bytes(4)), "MapMsg.origin"),
+        (lambda: m.MapMsg(H, 2, 2, 1.0, (0, 0), "abcd"), "MapMsg.data"),
+        (lambda: m.Path(H, np.zeros((3, 3)), np.zeros((0, 2))), "Path.poses"),
+        (lambda: m.Path(H, np.zeros((3, 2)), np.full((1, 2), np.nan)), "Path.key_points"),
+        (lambda: m.Path(H, np.array([["a", "b"]]), np.zeros((0, 2))), "Path.poses"),
+        (lambda: m.KeyPoint(H, 0, 0, 0, 1.5, 0, "tracking"), "KeyPoint.progress"),
+        (lambda: m.KeyPoint(H, -1, 0, 0, 0.5, 0, "tracking"), "KeyPoint.index"),
+        (lambda: m.KeyPoint(H, 0, 0, 0, 0.5, -1, "tracking"), "KeyPoint.remaining"),
+        (lambda: m.KeyPoint(H, 0, 0, 0, 0.5, 0, "x" * 4097), "KeyPoint.state"),
+        (lambda: m.Scan(H, 0, 0.1, 0.0, np.zeros(3)), "Scan.range_max"),
+        (lambda: m.Scan(H, 0, 0.1, 5.0, np.array([1.0, 6.0])), "Scan.ranges"),
+        (lambda: m.Scan(H, 0, 0.1, 5.0, np.array([-1.0])), "Scan.ranges"),
+        (lambda: m.Scan(H, 0, 0.1, 5.0, np.zeros(10_001)), "Scan.ranges"),
+        (lambda: m.Scan(H, 0, 0.1, 5.0, np.zeros((2, 2))), "Scan.ranges"),
+        (lambda: m.TrackedObstacle(-1, 0, 0, 0, 0, 1), "TrackedObstacle.id"),
+        (lambda: m.TrackedObstacle(1, 0, 0, 0, 0, -1), "TrackedObstacle.radius"),
+        (lambda: m.TrackedObstacles(H, (H,)), "TrackedObstacles.obstacles"),  # type: ignore[arg-type]
+        (lambda: m.TrackedObstacles(H, None), "TrackedObstacles.obstacles"),  # type: ignore[arg-type]
+        (lambda: m.PlanResult(H, "maybe", "", 0, 0, 0, []), "PlanResult.status"),  # type: ignore[arg-type]
+        (lambda: m.PlanResult(H, "ok", "", -1, 0, 0, []), "PlanResult.length"),
+        (lambda: m.PlanResult(H, "ok", "", 0, -1, 0, []), "PlanResult.expanded"),
+        (lambda: m.ServiceStatus(H, "", 1, "h", "ready", 0, 0), "ServiceStatus.name"),
+        (lambda: m.ServiceStatus(H, "s", 1, "h", "dead", 0, 0), "ServiceStatus.state"),  # type: ignore[arg-type]
+        (lambda: m.ServiceStatus(H, "s", 1, "h", "ready", 0, -2), "ServiceStatus.dropped"),
+    ],
+)
+def test_bad_fields_are_message_errors_naming_type_and_field(build: object, where: str) -> None:
+    with pytest.raises(m.MessageError) as info:
+        build()  # type: ignore[operator]
+    assert str(info.value).startswith(where + ":")
+    assert "\n" not in str(info.value)
+    assert isinstance(info.value, ValueError)
+
+
+def test_arrays_are_private_read_only_copies_with_the_documented_dtype() -> None:
+    poses = np.array([[0, 0], [1, 1]], dtype=np.int32)
+    path = m.Path(H, poses, [])
+    assert path.poses.dtype == np.float64
+    assert path.poses.shape == (2, 2)
+    assert path.key_points.shape == (0, 2)
+    assert not path.poses.flags.writeable
+    poses[0, 0] = 9
+    assert path.poses[0, 0] == 0.0
+    scan = m.Scan(H, -1.0, 0.5, 4.0, [1.0, 2.0, 4.0])
+    assert scan.ranges.dtype == np.float32
+    assert scan.ranges.shape == (3,)
+
+
+def test_equality() -> None:
+    a = m.Path(H, np.zeros((2, 2)), np.ones((1, 2)))
+    b = m.Path(H, np.zeros((2, 2)), np.ones((1, 2)))
+    c = m.Path(H, np.zeros((2, 2)), np.zeros((1, 2)))
+    assert a == b
+    assert m.messages_equal(a, b)
+    assert a != c
+    assert not m.messages_equal(a, c)
+    assert not m.messages_equal(a, m.Twist(H, 0, 0))
+    assert m.Twist(H, 1, 2) == m.Twist(m.Header(12.5, 3), 1.0, 2.0)
+    assert hash(m.Twist(H, 1, 2)) == hash(m.Twist(H, 1, 2))  # array-free types stay hashable
+    with pytest.raises(TypeError):
+        hash(a)
+
+
+def test_map_round_trips_an_occupancy_grid() -> None:
+    blocked = np.zeros((3, 4), dtype=np.bool_)
+    blocked[0, 3] = True  # top-right
+    grid = OccupancyGrid(blocked, resolution=0.5, origin=(10.0, 20.0))
+    msg = m.MapMsg.from_grid(H, grid)
+    assert (msg.width, msg.height, msg.resolution, msg.origin) == (4, 3, 0.5, (10.0, 20.0))
+    assert msg.data[3] == 1  # row 0 = top, row-major
+    back = msg.to_grid(source="bus")
+    assert np.array_equal(back.blocked, blocked)
+    assert (back.resolution, back.origin, back.source) == (0.5, (10.0, 20.0), "bus")
