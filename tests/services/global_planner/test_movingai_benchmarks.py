@@ -210,3 +210,21 @@ def test_improved_mean_length_is_within_one_percent_of_the_optimum(movingai_dir:
     improved = sum(r.length for _, r in pooled) / len(pooled)
     optimum = sum(sc.optimal_length for sc, _ in pooled) / len(pooled)
     assert improved <= 1.01 * optimum, (improved, optimum)
+
+
+def test_improved_expands_at_most_30_percent_of_traditional(movingai_dir: Path) -> None:
+    """The issue's expansion figure, on an even sample of every map: per map, the improved A*'s
+    median expansions over the traditional A*'s; the median of that ratio over the maps.
+
+    100 scenarios a map: a median of per-map medians is noisy on small samples (0.34 with 30 a
+    map, 0.22-0.26 from 40 to 150, 0.228 over all 19,800 scenarios)."""
+    from zennav.experiments.movingai import Summary, evaluate_map
+    from zennav.paths import movingai_maps
+
+    maps = movingai_maps(movingai_dir)
+    assert len(maps) == 10
+    summary = Summary([evaluate_map(name, m, s, 100) for name, m, s in maps])
+    assert summary.median_expanded_ratio <= 0.30
+    assert sum(m.exact_failures for m in summary.maps) == 0
+    assert sum(m.unsafe_key_paths for m in summary.maps) == 0
+    assert summary.mean_length_ratio <= 1.01
