@@ -125,6 +125,7 @@ def run(sc: Scenario, arm: Arm) -> RunResult:
     mode = Evaluation.IMPROVED if fusion else Evaluation.TRADITIONAL
     local = LocalPlanner(robot, known_map_field(sc.grid), mode, spec.dwa, spec.controller)
     options = IMPROVED if arm is Arm.FUSION else TRADITIONAL
+
     sensed = np.array(sc.grid.blocked, copy=True)  # the planners' map plus sensed cells
     global_paths: list[npt.NDArray[np.float64]] = []
     manager: KeypointManager | None = None

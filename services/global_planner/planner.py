@@ -51,6 +51,9 @@ class PlannerOptions:
     heuristic: Heuristic = Heuristic.EUCLIDEAN
     weight: Weight = PAPER  # [-] heuristic weight, or "paper" for eq. 4
     remove_redundant: bool = True  # section 3.4; False keeps the cell path's turning points
+    safety_distance: float = smoothing.D_ST  # [cells] a shortcut keeps this from blocked
+    # cell centres: the paper's D_st = sqrt(2)/2 for a point robot; a robot of radius r needs
+    # r / resolution + sqrt(2)/2 to fit along every segment
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "diagonal", Diagonal(self.diagonal))
@@ -58,6 +61,8 @@ class PlannerOptions:
         w = self.weight
         if w != PAPER and not (isinstance(w, int | float) and math.isfinite(w) and w >= 1.0):
             raise ValueError(f"weight must be a number >= 1 or 'paper', got {w!r}")
+        if not (math.isfinite(self.safety_distance) and self.safety_distance >= 0.0):
+            raise ValueError(f"safety_distance must be >= 0 cells, got {self.safety_distance!r}")
 
 
 IMPROVED = PlannerOptions()
@@ -201,7 +206,9 @@ class GridPlanner:
         path = astar.trace_path(ws.parent, stride, g_node)
         corners = smoothing.turning_points(path)
         if options.remove_redundant:
-            key_points = smoothing.shortcut(self._padded, stride, corners)
+            key_points = smoothing.shortcut(
+                self._padded, stride, corners, float(options.safety_distance)
+            )
         else:
             key_points = corners
         raw_cells = float(ws.g[g_node])

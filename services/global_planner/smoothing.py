@@ -51,14 +51,22 @@ def turning_points(path: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
 
 @numba.njit(cache=True, nogil=True)
 def segment_is_safe(
-    padded: npt.NDArray[np.uint8], stride: int, x0: float, y0: float, x1: float, y1: float
+    padded: npt.NDArray[np.uint8],
+    stride: int,
+    x0: float,
+    y0: float,
+    x1: float,
+    y1: float,
+    clearance: float = D_ST,
 ) -> bool:
-    """True when every blocked cell centre is farther than D_st from segment (x0,y0)-(x1,y1).
+    """True when every blocked cell centre is farther than ``clearance`` [cells] (the paper's
+    D_st unless a robot needs more) from segment (x0,y0)-(x1,y1).
 
     Only the cells within D_st of the segment can fail, so we walk the segment's major axis and
     look at a band of at most a few cells across it: cost linear in the segment's length.
     Off-map cells count as blocked (the padding ring).
     """
+    limit2 = clearance * clearance + 1e-9
     dx = x1 - x0
     dy = y1 - y0
     ll = dx * dx + dy * dy
@@ -70,18 +78,18 @@ def segment_is_safe(
     du = u1 - u0
     dv = v1 - v0
     slope = dv / du if du > 0.0 else 0.0
-    ulo = int(np.floor(u0 - D_ST))
-    uhi = int(np.ceil(u1 + D_ST))
+    ulo = int(np.floor(u0 - clearance))
+    uhi = int(np.ceil(u1 + clearance))
     for u in range(ulo, uhi + 1):
-        # The segment's v over [u - D_ST, u + D_ST], clamped to the segment, widened by D_ST.
-        ua = max(u0, u - D_ST)
-        ub = min(u1, u + D_ST)
+        # The segment's v over [u - clearance, u + clearance], clamped to it, then widened.
+        ua = max(u0, u - clearance)
+        ub = min(u1, u + clearance)
         if ua > ub:
             ua = ub = u0 if u < u0 else u1
         va = v0 + slope * (ua - u0)
         vb = v0 + slope * (ub - u0)
-        vlo = int(np.floor(min(va, vb) - D_ST))
-        vhi = int(np.ceil(max(va, vb) + D_ST))
+        vlo = int(np.floor(min(va, vb) - clearance))
+        vhi = int(np.ceil(max(va, vb) + clearance))
         for v in range(vlo, vhi + 1):
             cx = v if swap else u
             cy = u if swap else v
@@ -97,14 +105,17 @@ def segment_is_safe(
             t = min(1.0, max(0.0, t))
             ex = px - t * dx
             ey = py - t * dy
-            if ex * ex + ey * ey <= _D_ST2:
+            if ex * ex + ey * ey <= limit2:
                 return False
     return True
 
 
 @numba.njit(cache=True, nogil=True)
 def shortcut(
-    padded: npt.NDArray[np.uint8], stride: int, points: npt.NDArray[np.int64]
+    padded: npt.NDArray[np.uint8],
+    stride: int,
+    points: npt.NDArray[np.int64],
+    clearance: float = D_ST,
 ) -> npt.NDArray[np.int64]:
     """Step 2: greedy line-of-sight over the turning points, keeping D_st from every obstacle.
 
@@ -123,7 +134,7 @@ def shortcut(
         ax = float(points[anchor, 0])
         ay = float(points[anchor, 1])
         while j + 1 < n and segment_is_safe(
-            padded, stride, ax, ay, float(points[j + 1, 0]), float(points[j + 1, 1])
+            padded, stride, ax, ay, float(points[j + 1, 0]), float(points[j + 1, 1]), clearance
         ):
             j += 1
         keep[j] = True
