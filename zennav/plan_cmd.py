@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         if args.goal is not None:
             raise CliError("--goal goes with --start, not with --scen")
         scenarios = load_scenarios(args.scen)
-        for sc in scenarios[:1]:
+        for sc in scenarios:
             if (sc.width, sc.height) != (grid.width, grid.height):
                 raise CliError(
                     f"{args.scen}: scenarios are for a {sc.width}x{sc.height} map, "
@@ -165,6 +165,8 @@ def plan_one(
             "generated": None,
             "turns": None,
             "plan_ms": None,
+            "weight": None,
+            "obstacle_rate": None,
             "path": [],
             "key_points": [],
         }, None

@@ -59,7 +59,8 @@ class PlannerOptions:
         object.__setattr__(self, "diagonal", Diagonal(self.diagonal))
         object.__setattr__(self, "heuristic", Heuristic(self.heuristic))
         w = self.weight
-        if w != PAPER and not (isinstance(w, int | float) and math.isfinite(w) and w >= 1.0):
+        number = isinstance(w, int | float) and not isinstance(w, bool)
+        if w != PAPER and not (number and math.isfinite(w) and w >= 1.0):
             raise ValueError(f"weight must be a number >= 1 or 'paper', got {w!r}")
         if not (math.isfinite(self.safety_distance) and self.safety_distance >= 0.0):
             raise ValueError(f"safety_distance must be >= 0 cells, got {self.safety_distance!r}")

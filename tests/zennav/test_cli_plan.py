@@ -59,6 +59,8 @@ FAILED_KEYS = {
     "generated",
     "turns",
     "plan_ms",
+    "weight",
+    "obstacle_rate",
     "path",
     "key_points",
 }

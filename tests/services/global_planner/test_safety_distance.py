@@ -45,3 +45,8 @@ def test_shortcuts_keep_the_asked_distance(seed: int) -> None:
 def test_negative_safety_distance_is_rejected() -> None:
     with pytest.raises(ValueError, match="safety_distance"):
         PlannerOptions(safety_distance=-0.1)
+
+
+def test_a_bool_is_not_a_weight() -> None:
+    with pytest.raises(ValueError, match="weight"):
+        PlannerOptions(weight=True)
