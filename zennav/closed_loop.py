@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -194,6 +195,39 @@ def run(sc: Scenario, arm: Arm) -> RunResult:
     return _result(world, outcome, trail, replans, recoveries, global_paths, min_clear)
 
 
+@numba.njit(cache=True, nogil=True)
+def _unexplained_kernel(
+    points: npt.NDArray[np.float64],
+    sx: float,
+    sy: float,
+    sensed: npt.NDArray[np.bool_],
+    ox: float,
+    oy: float,
+    res: float,
+) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
+    h, w = sensed.shape
+    n = points.shape[0]
+    new = np.zeros(n, dtype=np.bool_)
+    cells = np.empty((n, 2), dtype=np.int64)
+    eps = 1e-6 * res
+    for i in range(n):
+        px = points[i, 0]
+        py = points[i, 1]
+        explained = False
+        for dx in (-eps, eps):
+            for dy in (-eps, eps):
+                cx = int(np.floor((px + dx - ox) / res))
+                cy = h - 1 - int(np.floor((py + dy - oy) / res))
+                if cx < 0 or cx >= w or cy < 0 or cy >= h or sensed[cy, cx]:
+                    explained = True
+        new[i] = not explained
+        d = np.hypot(px - sx, py - sy)
+        scale = 1e-3 * res / max(d, 1e-12)
+        cells[i, 0] = int(np.floor((px + (px - sx) * scale - ox) / res))
+        cells[i, 1] = h - 1 - int(np.floor((py + (py - sy) * scale - oy) / res))
+    return new, cells
+
+
 def _unexplained(
     points: npt.NDArray[np.float64], scan: Scan, sensed: npt.NDArray[np.bool_], grid: OccupancyGrid
 ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
@@ -201,25 +235,13 @@ def _unexplained(
     lies in.
 
     A hit lands on an obstacle's boundary, so the cell it belongs to is one of the (up to four)
-    cells touching it. If any of those is already blocked, the hit is explained; a beam that
-    grazes a known corner must not mark the free cell beside it. Otherwise the point's cell is
-    judged a hair beyond it along its beam.
+    cells touching it. If any of those is already blocked (or off the map), the hit is
+    explained; a beam that grazes a known corner must not mark the free cell beside it.
+    Otherwise the point's cell is judged a hair beyond it along its beam.
     """
-    if points.shape[0] == 0:
-        return np.zeros(0, dtype=np.bool_), np.zeros((0, 2), dtype=np.int64)
-    h, w = sensed.shape
-    eps = 1e-6 * grid.resolution
-    explained = np.zeros(points.shape[0], dtype=np.bool_)
-    for dx in (-eps, eps):
-        for dy in (-eps, eps):
-            c = grid.world_to_cells(points + np.array([dx, dy]))
-            off = (c[:, 0] < 0) | (c[:, 0] >= w) | (c[:, 1] < 0) | (c[:, 1] >= h)
-            cx, cy = np.clip(c[:, 0], 0, w - 1), np.clip(c[:, 1], 0, h - 1)
-            explained |= off | sensed[cy, cx]
-    d = points - np.array([scan.x, scan.y])
-    n = np.hypot(d[:, 0], d[:, 1])[:, None]
-    cells = grid.world_to_cells(points + 1e-3 * grid.resolution * d / np.maximum(n, 1e-12))
-    return ~explained, cells
+    pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    ox, oy = grid.origin
+    return _unexplained_kernel(pts, scan.x, scan.y, sensed, ox, oy, grid.resolution)
 
 
 def _new_obstacle_points(
