@@ -120,15 +120,40 @@ def dynamic_window(
 def sample_window(state: RobotState, robot: RobotParams, cfg: DwaConfig) -> FloatArray:
     """The (n, 2) grid of (v, w) over the dynamic window, ends included; w = 0 kept if inside."""
     v_lo, v_hi, w_lo, w_hi = dynamic_window(state, robot, cfg)
-    vs = np.linspace(v_lo, v_hi, cfg.v_samples) if cfg.v_samples > 1 else np.array([v_hi])
-    if cfg.w_samples > 1:
-        ws = np.linspace(w_lo, w_hi, cfg.w_samples)
+    return _window_grid(v_lo, v_hi, cfg.v_samples, w_lo, w_hi, cfg.w_samples)
+
+
+@numba.njit(cache=True, nogil=True)
+def _window_grid(
+    v_lo: float, v_hi: float, nv: int, w_lo: float, w_hi: float, nw: int
+) -> FloatArray:
+    # Compiled: numpy's linspace and meshgrid cost more than the rollouts' own bookkeeping.
+    vs = np.empty(nv)
+    if nv > 1:
+        for i in range(nv):
+            vs[i] = v_lo + (v_hi - v_lo) * i / (nv - 1)
+        vs[nv - 1] = v_hi
+    else:
+        vs[0] = v_hi
+    ws = np.empty(nw)
+    if nw > 1:
+        for j in range(nw):
+            ws[j] = w_lo + (w_hi - w_lo) * j / (nw - 1)
+        ws[nw - 1] = w_hi
     else:  # one yaw rate: straight ahead if the window allows it, else the nearest to it
-        ws = np.array([min(max(0.0, w_lo), w_hi)])
-    if w_lo <= 0.0 <= w_hi and not np.any(ws == 0.0):
-        ws[np.argmin(np.abs(ws))] = 0.0  # driving straight must be a candidate
-    vv, ww = np.meshgrid(vs, ws, indexing="ij")
-    return np.stack([vv.ravel(), ww.ravel()], axis=1)
+        ws[0] = min(max(0.0, w_lo), w_hi)
+    if w_lo <= 0.0 <= w_hi:
+        nearest = 0
+        for j in range(nw):
+            if abs(ws[j]) < abs(ws[nearest]):
+                nearest = j
+        ws[nearest] = 0.0  # driving straight must be a candidate
+    out = np.empty((nv * nw, 2))
+    for i in range(nv):
+        for j in range(nw):
+            out[i * nw + j, 0] = vs[i]
+            out[i * nw + j, 1] = ws[j]
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
