@@ -21,7 +21,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from zennav import bench, defaults_cmd, experiments, plan_cmd, simulate_cmd
+    from zennav import bench, defaults_cmd, experiments, plan_cmd, simulate_cmd, up_cmd
 
     parser = _Parser(prog="zennav", description="Improved A* + DWA navigation stack.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -30,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_parser(sub)
     simulate_cmd.add_parser(sub)
     defaults_cmd.add_parser(sub)
+    up_cmd.add_parser(sub)
     return parser
 
 

@@ -1,0 +1,74 @@
+"""`zennav up`: the whole stack as separate processes, on the paper scenario, to the goal."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = REPO_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
+
+
+def run_up(args: list[str], timeout: float) -> subprocess.CompletedProcess[str]:
+    # `zennav up` stops its own children in a finally; the timeout here kills only a hung up.
+    return subprocess.run(
+        [sys.executable, "-m", "zennav", "up", *args],
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+
+
+def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path) -> None:
+    cfg = tmp_path / "stack.yaml"
+    cfg.write_text(f"robot: itest\nscenario: {SCENARIO}\nspeedup: 5.0\ntimeout: 50.0\n")
+    out = tmp_path / "out"
+    r = run_up(
+        ["--config", str(cfg), "--headless", "--until-goal", "--json", "--out", str(out)], 70.0
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    doc = json.loads(r.stdout.strip().splitlines()[-1])
+    assert doc["reached"] is True
+    assert doc["collisions"] == 0
+    assert 20.0 < doc["time_s"] < 80.0
+    services = doc["services"]
+    assert set(services) == {
+        "map_server",
+        "global_planner",
+        "keypoint_manager",
+        "local_planner",
+        "world_sim",
+    }
+    pids = [s["pid"] for s in services.values()]
+    assert len(set(pids)) == len(pids)
+    assert all(isinstance(p, int) for p in pids)
+    assert all(s["restarts"] == 0 for s in services.values())
+    assert doc["recording"] is None
+    assert doc["rerun"] is None
+    assert json.loads((out / "summary.json").read_text()) == doc
+    for name in services:
+        assert "stopped" in (out / "logs" / f"{name}.log").read_text()
+
+
+def test_a_bad_config_stops_up_before_it_starts_anything(tmp_path: Path) -> None:
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(f"scenario: {SCENARIO}\nspeedupp: 5\n")
+    r = run_up(["--config", str(cfg), "--until-goal", "--json"], 30.0)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert "unknown key 'speedupp'" in lines[0]
+    assert r.stdout == ""
+
+
+def test_an_unknown_service_is_a_config_error(tmp_path: Path) -> None:
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(f"scenario: {SCENARIO}\nservices: [map_server, teleporter]\n")
+    r = run_up(["--config", str(cfg)], 30.0)
+    assert r.returncode == 2
+    assert "teleporter" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
