@@ -43,7 +43,6 @@ import numpy as np
 import numpy.typing as npt
 
 from common.bus import Bus, BusError, Subscription, Token, ZenohBus
-from common.grid import OccupancyGrid
 from common.messages import (
     Header,
     PoseStamped,
@@ -199,29 +198,6 @@ def scan_points(pose: PoseStamped, scan: Scan) -> F64:
     a, r = angles[hit], ranges[hit]
     out: F64 = np.column_stack((pose.pose.x + r * np.cos(a), pose.pose.y + r * np.sin(a)))
     return out.reshape(-1, 2)
-
-
-def unexplained(
-    points: F64, origin: tuple[float, float], blocked: npt.NDArray[np.bool_], grid: OccupancyGrid
-) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
-    """Which hit points no blocked cell accounts for, and the cell each lies in (the logic of
-    zennav.closed_loop._unexplained: a hit touching a blocked cell is explained; otherwise its
-    cell is judged a hair beyond it along its beam from ``origin``)."""
-    if points.shape[0] == 0:
-        return np.zeros(0, dtype=np.bool_), np.zeros((0, 2), dtype=np.int64)
-    h, w = blocked.shape
-    eps = 1e-6 * grid.resolution
-    explained = np.zeros(points.shape[0], dtype=np.bool_)
-    for dx in (-eps, eps):
-        for dy in (-eps, eps):
-            c = grid.world_to_cells(points + np.array([dx, dy]))
-            off = (c[:, 0] < 0) | (c[:, 0] >= w) | (c[:, 1] < 0) | (c[:, 1] >= h)
-            cx, cy = np.clip(c[:, 0], 0, w - 1), np.clip(c[:, 1], 0, h - 1)
-            explained |= off | blocked[cy, cx]
-    d = points - np.array(origin)
-    n = np.hypot(d[:, 0], d[:, 1])[:, None]
-    cells = grid.world_to_cells(points + 1e-3 * grid.resolution * d / np.maximum(n, 1e-12))
-    return ~explained, cells
 
 
 class _Status:

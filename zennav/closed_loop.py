@@ -18,7 +18,6 @@ import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -30,6 +29,7 @@ from services.keypoint_manager.manager import KeypointManager, KeypointState
 from services.local_planner.clearance import known_map_field
 from services.local_planner.controller import LocalPlanner, LocalStatus, static_points
 from services.local_planner.dwa import Evaluation, MovingObstacleEstimate
+from services.map_server.obstacle_layer import unexplained_hits
 from sim.sensors import RangeScanner, Scan
 from sim.world import World
 from zennav.scenario import Scenario
@@ -195,60 +195,11 @@ def run(sc: Scenario, arm: Arm) -> RunResult:
     return _result(world, outcome, trail, replans, recoveries, global_paths, min_clear)
 
 
-@numba.njit(cache=True, nogil=True)
-def _unexplained_kernel(
-    points: npt.NDArray[np.float64],
-    sx: float,
-    sy: float,
-    sensed: npt.NDArray[np.bool_],
-    ox: float,
-    oy: float,
-    res: float,
-) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
-    h, w = sensed.shape
-    n = points.shape[0]
-    new = np.zeros(n, dtype=np.bool_)
-    cells = np.empty((n, 2), dtype=np.int64)
-    eps = 1e-6 * res
-    for i in range(n):
-        px = points[i, 0]
-        py = points[i, 1]
-        explained = False
-        for dx in (-eps, eps):
-            for dy in (-eps, eps):
-                cx = int(np.floor((px + dx - ox) / res))
-                cy = h - 1 - int(np.floor((py + dy - oy) / res))
-                if cx < 0 or cx >= w or cy < 0 or cy >= h or sensed[cy, cx]:
-                    explained = True
-        new[i] = not explained
-        d = np.hypot(px - sx, py - sy)
-        scale = 1e-3 * res / max(d, 1e-12)
-        cells[i, 0] = int(np.floor((px + (px - sx) * scale - ox) / res))
-        cells[i, 1] = h - 1 - int(np.floor((py + (py - sy) * scale - oy) / res))
-    return new, cells
-
-
-def _unexplained(
-    points: npt.NDArray[np.float64], scan: Scan, sensed: npt.NDArray[np.bool_], grid: OccupancyGrid
-) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
-    """Which hit points no blocked cell of the planners' map accounts for, and the cell each
-    lies in.
-
-    A hit lands on an obstacle's boundary, so the cell it belongs to is one of the (up to four)
-    cells touching it. If any of those is already blocked (or off the map), the hit is
-    explained; a beam that grazes a known corner must not mark the free cell beside it.
-    Otherwise the point's cell is judged a hair beyond it along its beam.
-    """
-    pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
-    ox, oy = grid.origin
-    return _unexplained_kernel(pts, scan.x, scan.y, sensed, ox, oy, grid.resolution)
-
-
 def _new_obstacle_points(
     points: npt.NDArray[np.float64], scan: Scan, sensed: npt.NDArray[np.bool_], grid: OccupancyGrid
 ) -> npt.NDArray[np.float64]:
     """The static hit points that the planners' map does not account for yet."""
-    new, _ = _unexplained(points, scan, sensed, grid)
+    new, _ = unexplained_hits(points, (scan.x, scan.y), sensed, grid)
     return points[new]
 
 
@@ -256,7 +207,7 @@ def _mark(
     points: npt.NDArray[np.float64], scan: Scan, sensed: npt.NDArray[np.bool_], grid: OccupancyGrid
 ) -> None:
     """Block the cells of the unexplained hit points (the map server's obstacle layer)."""
-    new, cells = _unexplained(points, scan, sensed, grid)
+    new, cells = unexplained_hits(points, (scan.x, scan.y), sensed, grid)
     c = cells[new]
     sensed[c[:, 1], c[:, 0]] = True
 

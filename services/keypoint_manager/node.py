@@ -23,11 +23,11 @@ from services.common_node import (
     plan_map_key,
     run_service,
     scan_points,
-    unexplained,
 )
 from services.keypoint_manager.manager import KeypointManager, KeypointState
 from services.local_planner.controller import static_points
 from services.local_planner.dwa import MovingObstacleEstimate
+from services.map_server.obstacle_layer import unexplained_hits
 
 
 @dataclass(frozen=True)
@@ -119,7 +119,7 @@ class KeypointManagerNode(Node):
             obs = frame.obstacles.obstacles if frame.obstacles is not None else ()
             moving = [MovingObstacleEstimate(o.x, o.y, o.vx, o.vy, o.radius) for o in obs]
             static = static_points(pts, moving)
-            mask, _ = unexplained(static, xy, self.plan_blocked, self.known)
+            mask, _ = unexplained_hits(static, xy, self.plan_blocked, self.known)
             new = static[mask]
         status = self.manager.update(t, xy, new)
         h = self.header(t)

@@ -23,10 +23,10 @@ from services.common_node import (
     NodeContext,
     run_service,
     scan_points,
-    unexplained,
 )
 from services.local_planner.controller import static_points
 from services.local_planner.dwa import MovingObstacleEstimate
+from services.map_server.obstacle_layer import unexplained_hits
 
 
 @dataclass(frozen=True)
@@ -84,7 +84,7 @@ class MapServerNode(Node):
             near = np.hypot(static[:, 0] - xy[0], static[:, 1] - xy[1]) <= self.cfg.mark_range
             static = static[near]
             with self.lock:
-                new, cells = unexplained(static, xy, self.sensed, self.known)
+                new, cells = unexplained_hits(static, xy, self.sensed, self.known)
                 c = cells[new]
                 if len(c):
                     self.sensed[c[:, 1], c[:, 0]] = True
