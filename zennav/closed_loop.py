@@ -22,7 +22,6 @@ import numpy as np
 import numpy.typing as npt
 
 from common.grid import OccupancyGrid
-from common.kinematics import RobotState
 from services.global_planner.errors import PlanningError
 from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner, PlannerOptions
 from services.keypoint_manager.manager import KeypointManager, KeypointState
@@ -30,9 +29,9 @@ from services.local_planner.clearance import known_map_field
 from services.local_planner.controller import LocalPlanner, LocalStatus, static_points
 from services.local_planner.dwa import Evaluation, MovingObstacleEstimate
 from services.map_server.obstacle_layer import unexplained_hits
-from sim.sensors import RangeScanner, Scan
+from sim.sensors import Scan
 from sim.world import World
-from zennav.scenario import Scenario
+from zennav.scenario import Scenario, build_world
 
 
 class Arm(StrEnum):
@@ -108,20 +107,7 @@ def run(sc: Scenario, arm: Arm) -> RunResult:
     """Drive one scenario to the goal, a collision, the stuck limit or the timeout."""
     spec = sc.spec
     robot = spec.robot
-    world = World(
-        sc.grid,
-        sc.unknown,
-        sc.moving,
-        robot=robot,
-        start=RobotState(sc.start[0], sc.start[1], sc.start_yaw),
-        dt=spec.dt,
-        scanner=RangeScanner(
-            spec.scanner.beams,
-            spec.scanner.max_range,
-            noise_std=spec.scanner.noise_std,
-            seed=spec.scanner.seed,
-        ),
-    )
+    world = build_world(sc)
     fusion = arm is not Arm.DWA_GOAL
     mode = Evaluation.IMPROVED if fusion else Evaluation.TRADITIONAL
     local = LocalPlanner(robot, known_map_field(sc.grid), mode, spec.dwa, spec.controller)

@@ -42,7 +42,7 @@ import yaml
 
 from common.config import ConfigError, build, load_yaml
 from common.grid import OccupancyGrid
-from common.kinematics import RobotParams
+from common.kinematics import RobotParams, RobotState
 from common.maps import load_map, parse_ascii_grid, to_ascii
 from common.maps.errors import MapFormatError
 from services.keypoint_manager.manager import KeypointConfig
@@ -55,6 +55,8 @@ from sim.obstacles import (
     WaypointMotion,
     map_bounds,
 )
+from sim.sensors import RangeScanner
+from sim.world import World
 
 
 @dataclass(frozen=True)
@@ -131,6 +133,25 @@ class Scenario:
     @property
     def timeout(self) -> float:
         return self.spec.timeout if self.spec.timeout is not None else default_timeout(self)
+
+
+def build_world(sc: Scenario) -> World:
+    """The kinematic world the scenario describes, at t = 0."""
+    spec = sc.spec
+    return World(
+        sc.grid,
+        sc.unknown,
+        sc.moving,
+        robot=spec.robot,
+        start=RobotState(sc.start[0], sc.start[1], sc.start_yaw),
+        dt=spec.dt,
+        scanner=RangeScanner(
+            spec.scanner.beams,
+            spec.scanner.max_range,
+            noise_std=spec.scanner.noise_std,
+            seed=spec.scanner.seed,
+        ),
+    )
 
 
 def default_timeout(sc: Scenario) -> float:

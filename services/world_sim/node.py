@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.kinematics import RobotState
 from common.messages import (
     Goal,
     Header,
@@ -33,8 +32,7 @@ from common.messages import (
     Twist,
 )
 from services.common_node import Node, NodeContext, odom_key, outcome_key, run_service
-from sim.sensors import RangeScanner
-from sim.world import World
+from zennav.scenario import build_world
 
 
 @dataclass(frozen=True)
@@ -57,20 +55,7 @@ class WorldSimNode(Node):
         self.cfg = ctx.config.world_sim
         sc = ctx.scenario
         spec = sc.spec
-        self.world = World(
-            sc.grid,
-            sc.unknown,
-            sc.moving,
-            robot=spec.robot,
-            start=RobotState(sc.start[0], sc.start[1], sc.start_yaw),
-            dt=spec.dt,
-            scanner=RangeScanner(
-                spec.scanner.beams,
-                spec.scanner.max_range,
-                noise_std=spec.scanner.noise_std,
-                seed=spec.scanner.seed,
-            ),
-        )
+        self.world = build_world(sc)
         self.speedup = ctx.config.speedup
         self.tick_period = min(0.01, spec.dt / self.speedup / 2)
         self.timeout = sc.timeout
