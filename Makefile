@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test lint bench clean
+.PHONY: install demo table1 test lint bench clean
 
 install: $(STAMP)
 
@@ -15,7 +15,12 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -e ".[dev,bench]"
 	touch $(STAMP)
 
+# The full stack, one process per service over Zenoh, on the paper's fusion scenario.
 demo: $(STAMP)
+	$(BIN)/zennav up --headless --until-goal --out out/demo
+
+# The paper's Table 1 and Figure 5 (the global planner alone).
+table1: $(STAMP)
 	$(BIN)/zennav experiment table1 --out out/table1
 
 test: $(STAMP)
