@@ -52,6 +52,17 @@ def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path) -> None:
     assert json.loads((out / "summary.json").read_text()) == doc
     for name in services:
         assert "stopped" in (out / "logs" / f"{name}.log").read_text()
+    # Replanning end to end: the unknown obstacle on the first path is sensed, the key-point
+    # manager reports the path blocked, and the global planner replans on the updated grid;
+    # the robot still reached the goal (above).
+    assert "blocked new obstacle" in (out / "logs" / "keypoint_manager.log").read_text()
+    replans = [
+        line
+        for line in (out / "logs" / "global_planner.log").read_text().splitlines()
+        if "replan:" in line
+    ]
+    assert replans
+    assert any(": ok," in line for line in replans)
 
 
 def test_a_bad_config_stops_up_before_it_starts_anything(tmp_path: Path) -> None:
