@@ -21,7 +21,16 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from zennav import bench, defaults_cmd, experiments, plan_cmd, simulate_cmd, up_cmd
+    from zennav import (
+        bench,
+        defaults_cmd,
+        experiments,
+        goal_cmd,
+        plan_cmd,
+        simulate_cmd,
+        status_cmd,
+        up_cmd,
+    )
 
     parser = _Parser(prog="zennav", description="Improved A* + DWA navigation stack.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -31,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     simulate_cmd.add_parser(sub)
     defaults_cmd.add_parser(sub)
     up_cmd.add_parser(sub)
+    status_cmd.add_parser(sub)
+    goal_cmd.add_parser(sub)
     return parser
 
 

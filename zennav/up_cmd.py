@@ -11,7 +11,8 @@ second; Ctrl-C (or SIGTERM) stops every child.
 With --until-goal it ends when the world_sim reports the robot at the goal (exit 0), a
 collision, the scenario's timeout or --timeout wall seconds (exit 1). --json prints one line
 {"reached", "collisions", "time_s", "services": {name: {"pid", "restarts"}}, "recording",
-"rerun"} at the end (no recorder or viewer yet: both null).
+"rerun"} at the end (no recorder or viewer yet: both null). While it runs, its endpoints are in
+a runtime file (zennav/status_cmd.py), where `zennav status` and `zennav goal` find the mesh.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from services.common_node import outcome_key
 from zennav.errors import CliError
 from zennav.scenario import load_scenario
 from zennav.stack_config import free_port_base, load_stack_config, mesh
+from zennav.status_cmd import remove_runtime, write_runtime
 
 BACKOFF_FIRST = 0.5  # [s] before the first restart of a service
 BACKOFF_MAX = 10.0  # [s]
@@ -151,6 +153,8 @@ def run_cmd(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     watch = Watch()
     bus = ZenohBus.open(*endpoints["up"])
+    # where `zennav status` / `zennav goal` find this stack's mesh (ports may be picked now)
+    runtime = write_runtime(cfg.robot, [ep for lc in endpoints.values() for ep in lc[0]])
     summary: dict[str, Any] = {}
     code = 1
     try:
@@ -161,6 +165,7 @@ def run_cmd(args: argparse.Namespace) -> int:
         if interrupted.is_set():
             code = 130 if args.until_goal else 0
     finally:
+        remove_runtime(runtime)
         _stop_all(children)
         bus.close()
         for s, h in old.items():

@@ -1,0 +1,161 @@
+"""`zennav status` and `zennav goal` against a real `zennav up` stack, and without one."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+from zennav.cli import main
+from zennav.status_cmd import NO_STACK, runtime_path
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = REPO_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
+SERVICES = {"map_server", "global_planner", "keypoint_manager", "local_planner", "world_sim"}
+ROBOT = "stest"
+
+
+def zennav(
+    args: list[str], env: dict[str, str], timeout: float = 30.0
+) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "zennav", *args],
+        cwd=REPO_ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.fixture
+def runtime_env(tmp_path: Path) -> dict[str, str]:
+    """An environment whose runtime folder is this test's own (no other stack is seen)."""
+    run = tmp_path / "run"
+    run.mkdir()
+    return {**os.environ, "XDG_RUNTIME_DIR": str(run)}
+
+
+@dataclass
+class Stack:
+    env: dict[str, str]
+    pids: list[int] = field(default_factory=list)  # the services', for the cleanup
+
+
+@pytest.fixture
+def stack(tmp_path: Path, runtime_env: dict[str, str]) -> Iterator[Stack]:
+    cfg = tmp_path / "stack.yaml"
+    cfg.write_text(f"robot: {ROBOT}\nscenario: {SCENARIO}\nspeedup: 5.0\ntimeout: 60.0\n")
+    log = (tmp_path / "up.log").open("wb")
+    up = subprocess.Popen(
+        [sys.executable, "-m", "zennav", "up", "--config", str(cfg), "--headless"],
+        cwd=REPO_ROOT,
+        env=runtime_env,
+        stdin=subprocess.DEVNULL,
+        stdout=log,
+        stderr=log,
+    )
+    st = Stack(runtime_env)
+    try:
+        yield st
+    finally:
+        if up.poll() is None:
+            up.send_signal(signal.SIGTERM)  # up stops its own children in a finally
+        try:
+            up.wait(20.0)
+        except subprocess.TimeoutExpired:
+            up.kill()
+            up.wait()
+        log.close()
+        for pid in st.pids:  # only if up could not stop them
+            deadline = time.monotonic() + 5.0
+            while not _gone(pid) and time.monotonic() < deadline:
+                time.sleep(0.1)
+            if not _gone(pid):
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
+
+
+def test_status_lists_the_stack_and_goal_reaches_the_planner(stack: Stack) -> None:
+    env = stack.env
+    doc: dict[str, list[dict[str, object]]] = {"services": []}
+    deadline = time.monotonic() + 45.0
+    while time.monotonic() < deadline:
+        r = zennav(["status", "--json", "--robot", ROBOT], env)
+        if r.returncode == 0:
+            doc = json.loads(r.stdout)
+            ready = {s["name"] for s in doc["services"] if s["state"] == "ready"}
+            if ready == SERVICES:
+                break
+        time.sleep(0.5)
+    names = {s["name"] for s in doc["services"]}
+    assert names == SERVICES, doc
+    stack.pids += [int(str(s["pid"])) for s in doc["services"]]
+    for s in doc["services"]:
+        assert set(s) == {"name", "pid", "host", "uptime_s", "state", "dropped"}
+        assert isinstance(s["pid"], int)
+        assert s["pid"] > 0
+        assert isinstance(s["host"], str)
+        assert s["host"]
+        assert isinstance(s["uptime_s"], float)
+        assert s["uptime_s"] >= 0
+        assert s["dropped"] == 0
+    assert len({s["pid"] for s in doc["services"]}) == len(SERVICES)
+    assert (Path(env["XDG_RUNTIME_DIR"]) / "zennav" / f"{ROBOT}.json").is_file()  # up's
+
+    table = zennav(["status", "--robot", ROBOT], env)
+    assert table.returncode == 0, table.stderr
+    lines = table.stdout.strip().splitlines()
+    assert lines[0].split()[:2] == ["NAME", "PID"]
+    assert {line.split()[0] for line in lines[1:]} == SERVICES
+
+    g = zennav(["goal", "10", "10", "--robot", ROBOT], env)
+    assert g.returncode == 0, g.stderr
+    assert g.stdout.strip().startswith("plan ok"), g.stdout
+
+
+def test_status_without_a_stack_is_one_line_and_exit_1(runtime_env: dict[str, str]) -> None:
+    r = zennav(["status", "--robot", "nobody"], runtime_env)
+    assert r.returncode == 1
+    assert r.stderr.strip().splitlines() == [NO_STACK]
+    assert r.stdout == ""
+    g = zennav(["goal", "1", "1", "--robot", "nobody"], runtime_env)
+    assert g.returncode == 1
+    assert g.stderr.strip().splitlines() == [NO_STACK]
+
+
+def test_a_stale_runtime_file_is_no_stack(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    path = runtime_path("stale")
+    path.parent.mkdir(parents=True)
+    path.write_text(
+        json.dumps({"robot": "stale", "pid": int(dead.stdout), "endpoints": ["tcp/127.0.0.1:9"]})
+    )
+    assert main(["status", "--robot", "stale"]) == 1
+    assert capsys.readouterr().err.strip() == NO_STACK

@@ -1,0 +1,266 @@
+"""`zennav bench bus`: the control loop's latency through real Zenoh between two processes.
+
+Why a dedicated harness and not the running services: the local_planner stamps its Twist with
+the frame's sim time and its *own* header seq, so a command cannot be matched by seq to the
+pose that caused it, and the world_sim's rate is the scenario's, not ours. So:
+
+- process A (this one, sim-like) publishes a PoseStamped on ``zennav/<robot>/pose`` every
+  1/--rate s (absolute schedule), header seq = cycle number, and moves the robot by the
+  newest command it got (common.kinematics.step over one period), as the world_sim does;
+- process B (``python -m zennav.bench.bus --worker``, local-planner-like) runs the real
+  :class:`services.local_planner.controller.LocalPlanner` on the paper scenario's known map
+  (improved mode, the key points of an improved A* plan as targets, no scan, no movers) for
+  each pose, with the same store-in-callback / work-in-main-thread pattern as the services,
+  and publishes a Twist on ``cmd_vel`` whose header carries the pose's seq;
+- A records pose->cmd as the time from its publish of seq n to its receipt of the Twist with
+  seq n (one clock, no sync needed). A cycle is late if that exceeds one period or its command
+  never arrives.
+
+The two peers connect to each other over loopback TCP (multicast scouting off), as the stack
+does. Progress goes to stderr; ``--json`` prints {"processes", "rate_hz", "duration_s",
+"cycles", "lost", "pose_to_cmd_ms": {"median", "p99", "max"}, "late_fraction"}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from common.bus import ZenohBus
+from common.kinematics import RobotState, step
+from common.messages import Header, Pose2D, PoseStamped, Twist
+from common.topics import Topics
+from zennav.errors import CliError
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper_fusion.yaml"
+READY_TIMEOUT = 60.0  # [s] for the worker to load, warm up and subscribe
+DRAIN = 0.5  # [s] after the last pose, for its command
+REACH = 0.5  # [m] the worker moves on to the next key point within this
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("bus", help="pose -> cmd_vel latency through Zenoh between processes")
+    p.add_argument("--rate", type=float, default=20.0, help="[Hz] pose rate (default 20)")
+    p.add_argument("--duration", type=float, default=60.0, help="[s] measured (default 60)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def _say(text: str) -> None:
+    sys.stderr.write(f"zennav bench bus: {text}\n")
+    sys.stderr.flush()
+
+
+def _pct(sorted_ms: list[float], q: float) -> float:
+    return sorted_ms[min(len(sorted_ms) - 1, int(q * len(sorted_ms)))]
+
+
+def run(args: argparse.Namespace) -> int:
+    from zennav.scenario import load_scenario
+    from zennav.stack_config import endpoint, free_port_base
+
+    rate, duration = float(args.rate), float(args.duration)
+    if not (math.isfinite(rate) and 0 < rate <= 1000):
+        raise CliError(f"--rate must be in (0, 1000] Hz, got {args.rate}")
+    if not (math.isfinite(duration) and duration > 0):
+        raise CliError(f"--duration must be > 0 s, got {args.duration}")
+    period = 1.0 / rate
+    n_cycles = max(1, round(duration * rate))
+    sc = load_scenario(SCENARIO)
+    robot = f"bench-{os.getpid()}"
+    topics = Topics(robot)
+    base = free_port_base(2)
+    mine, theirs = endpoint(base), endpoint(base + 1)
+
+    sent: dict[int, float] = {}
+    latency: dict[int, float] = {}
+    lock = threading.Lock()
+    cmd = [0.0, 0.0]
+
+    def on_cmd(msg: Twist) -> None:
+        now = time.perf_counter()
+        with lock:
+            t = sent.get(msg.header.seq)
+            if t is not None and msg.header.seq not in latency:
+                latency[msg.header.seq] = now - t
+            cmd[0], cmd[1] = msg.v, msg.w
+
+    worker_argv = [sys.executable, "-m", "zennav.bench.bus", "--worker", "--robot", robot]
+    worker_argv += ["--listen", theirs, "--connect", mine]
+    bus = ZenohBus.open([mine], [theirs])
+    proc: subprocess.Popen[bytes] | None = None
+    try:
+        bus.subscribe(topics.cmd_vel, Twist, on_cmd)
+        proc = subprocess.Popen(worker_argv, stdin=subprocess.DEVNULL, start_new_session=True)
+        _say(f"worker pid {proc.pid}; waiting for it to warm up")
+        ready_by = time.monotonic() + READY_TIMEOUT
+        while not (bus.alive(topics.alive_prefix, 0.2) and bus.has_subscribers(topics.pose)):
+            if proc.poll() is not None:
+                raise CliError(f"the bench worker exited with {proc.returncode}")
+            if time.monotonic() > ready_by:
+                raise CliError(f"the bench worker was not ready within {READY_TIMEOUT:.0f} s")
+            time.sleep(0.05)
+        _say(f"{n_cycles} poses at {rate:g} Hz over {duration:g} s")
+        state = RobotState(sc.start[0], sc.start[1], sc.start_yaw)
+        params = sc.spec.robot
+        t0 = time.perf_counter()
+        last_report = t0
+        for i in range(n_cycles):
+            due = t0 + i * period
+            delay = due - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            if i > 0:
+                with lock:
+                    v, w = cmd
+                state = step(state, v, w, period, params)
+            msg = PoseStamped(Header(i * period, i), Pose2D(state.x, state.y, state.yaw))
+            with lock:
+                sent[i] = time.perf_counter()
+            bus.publish(topics.pose, msg)
+            now = time.perf_counter()
+            if now - last_report >= 5.0:
+                last_report = now
+                with lock:
+                    done = sorted(latency.values())
+                med = 1e3 * statistics.median(done) if done else math.nan
+                _say(f"{i + 1}/{n_cycles} poses, {len(done)} commands, median {med:.2f} ms")
+        time.sleep(DRAIN)
+    finally:
+        bus.close()
+        if proc is not None:
+            _stop(proc)
+    with lock:
+        lat_ms = sorted(1e3 * v for v in latency.values())
+    if not lat_ms:
+        raise CliError("no command came back from the bench worker")
+    lost = n_cycles - len(lat_ms)
+    late = sum(1 for v in lat_ms if v > 1e3 * period) + lost
+    doc: dict[str, Any] = {
+        "processes": 2,
+        "rate_hz": rate,
+        "duration_s": duration,
+        "cycles": n_cycles,
+        "lost": lost,
+        "pose_to_cmd_ms": {
+            "median": round(statistics.median(lat_ms), 4),
+            "p99": round(_pct(lat_ms, 0.99), 4),
+            "max": round(lat_ms[-1], 4),
+        },
+        "late_fraction": round(late / n_cycles, 6),
+    }
+    if args.json:
+        sys.stdout.write(json.dumps(doc) + "\n")
+    else:
+        m = doc["pose_to_cmd_ms"]
+        print(
+            f"pose -> cmd_vel over Zenoh, 2 processes, {rate:g} Hz for {duration:g} s: "
+            f"median {m['median']:.3f} ms, p99 {m['p99']:.3f} ms, max {m['max']:.3f} ms; "
+            f"{100 * doc['late_fraction']:.3f}% late (> {1e3 * period:.1f} ms), {lost} lost"
+        )
+    return 0
+
+
+def _stop(proc: subprocess.Popen[bytes]) -> None:
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(5.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+# --- process B ---------------------------------------------------------------------------
+
+
+def worker(argv: list[str] | None = None) -> int:
+    """Process B: the real LocalPlanner on every pose, the pose's seq on its Twist."""
+    import numpy as np
+
+    from common.grid import OccupancyGrid
+    from services.global_planner.planner import IMPROVED, GridPlanner
+    from services.local_planner.clearance import known_map_field
+    from services.local_planner.controller import LocalPlanner
+    from services.local_planner.dwa import Evaluation
+    from zennav.scenario import load_scenario
+
+    p = argparse.ArgumentParser(prog="python -m zennav.bench.bus --worker")
+    p.add_argument("--worker", action="store_true")
+    p.add_argument("--robot", required=True)
+    p.add_argument("--listen", action="append", required=True)
+    p.add_argument("--connect", action="append", required=True)
+    args = p.parse_args(argv)
+    stop = threading.Event()
+    wake = threading.Event()
+
+    def on_signal(_signum: int, _frame: object) -> None:
+        stop.set()
+        wake.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    sc = load_scenario(SCENARIO)
+    grid: OccupancyGrid = sc.grid
+    spec = sc.spec
+    res = GridPlanner(grid).plan(
+        grid.world_to_cell(*sc.start), grid.world_to_cell(*sc.goal), IMPROVED
+    )
+    targets = [grid.cell_to_world(float(x), float(y)) for x, y in res.key_points][1:]
+    targets[-1] = sc.goal
+    local = LocalPlanner(
+        spec.robot, known_map_field(grid), Evaluation.IMPROVED, spec.dwa, spec.controller
+    )
+    none = np.zeros((0, 2))
+    # warm up: the compiled kernels load before we announce
+    LocalPlanner(spec.robot, local.known, Evaluation.IMPROVED, spec.dwa).step(
+        0.0, RobotState(sc.start[0], sc.start[1], sc.start_yaw), targets[0], none, []
+    )
+    topics = Topics(args.robot)
+    latest: list[PoseStamped | None] = [None]
+    lock = threading.Lock()
+
+    def on_pose(msg: PoseStamped) -> None:
+        with lock:
+            latest[0] = msg
+        wake.set()
+
+    bus = ZenohBus.open(args.listen, args.connect)
+    try:
+        bus.subscribe(topics.pose, PoseStamped, on_pose)
+        bus.announce(topics.alive("bench_worker"))
+        k = 0
+        v = w = 0.0
+        while not stop.is_set():
+            wake.wait(0.1)
+            wake.clear()
+            with lock:
+                msg, latest[0] = latest[0], None
+            if msg is None:
+                continue
+            pose = msg.pose
+            while k < len(targets) - 1 and math.dist((pose.x, pose.y), targets[k]) <= REACH:
+                k += 1
+            state = RobotState(pose.x, pose.y, pose.yaw, v, w)
+            out = local.step(msg.header.stamp, state, targets[k], none, [])
+            v, w = out.v, out.w
+            bus.publish(topics.cmd_vel, Twist(Header(msg.header.stamp, msg.header.seq), v, w))
+    finally:
+        bus.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(worker())

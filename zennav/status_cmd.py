@@ -1,0 +1,227 @@
+"""`zennav status`: the services live on a running stack's bus.
+
+How a separate process joins a stack: `zennav up` runs an explicit full mesh of loopback
+endpoints with multicast scouting off, on ports it may pick at start (``ports_base: 0``), so
+nothing can be discovered without knowing them. `zennav up` therefore writes its endpoints to
+a small runtime file (:func:`runtime_path`: ``$XDG_RUNTIME_DIR/zennav/<robot>.json``, else
+``/tmp/zennav-<robot>.json``) while it runs, and removes it on the way out. `status` (and
+`goal`) read it and connect to every endpoint listed, as one more peer of the mesh (listening
+on nothing). ``--connect`` skips the file.
+
+A service is listed when its liveliness token ``alive/<name>`` is present; its pid, host,
+state, uptime and drop count come from its ServiceStatus heartbeat (once a second). Plain
+output is a table; ``--json`` prints ``{"services": [{"name", "pid", "host", "uptime_s",
+"state", "dropped"}]}``. Nothing seen: one line on stderr, exit 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from common.bus import BusError, ZenohBus
+from common.messages import ServiceStatus
+from common.topics import TopicError, Topics, check_name
+from zennav.errors import CliError
+
+NO_STACK = "no zennav services seen on the bus"
+SETTLE = 0.3  # [s] no new token for this long (and every token has a status): done
+
+
+def runtime_path(robot: str) -> Path:
+    """Where `zennav up` of ``robot`` writes its endpoints while it runs."""
+    check_name("robot", robot)
+    xdg = os.environ.get("XDG_RUNTIME_DIR")
+    if xdg:
+        return Path(xdg) / "zennav" / f"{robot}.json"
+    return Path("/tmp") / f"zennav-{robot}.json"
+
+
+def write_runtime(robot: str, endpoints: list[str]) -> Path | None:
+    """Record this process's stack endpoints (best effort: None if it cannot be written)."""
+    path = runtime_path(robot)
+    doc = {"robot": robot, "pid": os.getpid(), "endpoints": endpoints, "started": time.time()}
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}")
+        tmp.write_text(json.dumps(doc) + "\n")
+        tmp.replace(path)
+    except OSError:
+        return None
+    return path
+
+
+def remove_runtime(path: Path | None) -> None:
+    """Remove the runtime file if it is still this process's."""
+    if path is None:
+        return
+    with contextlib.suppress(OSError, ValueError):
+        if json.loads(path.read_text()).get("pid") == os.getpid():
+            path.unlink()
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def stack_endpoints(robot: str, connect: list[str] | None) -> list[str]:
+    """The endpoints to connect to: ``connect`` if given, else the running stack's (or [])."""
+    if connect:
+        return list(connect)
+    try:
+        doc = json.loads(runtime_path(robot).read_text())
+        pid = int(doc["pid"])
+        endpoints = [str(e) for e in doc["endpoints"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+    return endpoints if _pid_alive(pid) else []
+
+
+def open_client(endpoints: list[str]) -> ZenohBus:
+    """A peer session that connects to ``endpoints`` and listens on nothing."""
+    try:
+        return ZenohBus.open([], endpoints)
+    except (BusError, ValueError) as exc:
+        raise CliError(f"cannot join the bus: {exc}") from None
+
+
+def add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", default="robot0", help="the bus namespace zennav/<robot>")
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=None,
+        metavar="ENDPOINT",
+        help="a stack endpoint, e.g. tcp/127.0.0.1:7447 (default: the running zennav up's)",
+    )
+
+
+def topics_of(args: argparse.Namespace) -> Topics:
+    try:
+        return Topics(args.robot)
+    except TopicError as exc:
+        raise CliError(str(exc)) from None
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser(
+        "status",
+        help="the services live on a running stack's bus",
+        description="List the services seen on the bus: name, pid, host, uptime, state.",
+    )
+    add_common(p)
+    p.add_argument("--timeout", type=float, default=2.0, help="[s] longest listen (default 2)")
+    p.add_argument("--json", action="store_true", help='{"services": [...]} on stdout')
+    p.set_defaults(func=run_cmd)
+
+
+@dataclass
+class Seen:
+    """Tokens and heartbeats heard (callbacks on zenoh threads; guarded by lock)."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    alive: set[str] = field(default_factory=set)
+    last_change: float = field(default_factory=time.monotonic)
+    status: dict[str, tuple[ServiceStatus, float]] = field(default_factory=dict)
+
+
+def listen(bus: ZenohBus, topics: Topics, seen: Seen) -> None:
+    def on_alive(key: str, alive: bool) -> None:
+        with contextlib.suppress(ValueError):
+            name = topics.service_of(key)
+            with seen.lock:
+                (seen.alive.add if alive else seen.alive.discard)(name)
+                seen.last_change = time.monotonic()
+
+    def on_status(msg: ServiceStatus) -> None:
+        with seen.lock:
+            seen.status[msg.name] = (msg, time.monotonic())
+
+    bus.subscribe(topics.status_all, ServiceStatus, on_status)
+    bus.watch_alive(topics.alive_prefix, on_alive)
+
+
+def collect(topics: Topics, endpoints: list[str], timeout: float) -> list[dict[str, Any]]:
+    """The live services, sorted by name (a service without a heartbeat yet: pid None)."""
+    seen = Seen()
+    bus = open_client(endpoints)
+    try:
+        listen(bus, topics, seen)
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            time.sleep(0.05)
+            with seen.lock:
+                settled = time.monotonic() - seen.last_change >= SETTLE
+                complete = bool(seen.alive) and seen.alive <= seen.status.keys()
+            if settled and complete:
+                break
+        now = time.monotonic()
+        with seen.lock:
+            alive = sorted(seen.alive)
+            status = dict(seen.status)
+    finally:
+        bus.close()
+    rows = []
+    for name in alive:
+        st, at = status.get(name, (None, now))
+        rows.append(
+            {
+                "name": name,
+                "pid": st.pid if st is not None else None,
+                "host": st.host if st is not None else None,
+                "uptime_s": round(st.uptime + (now - at), 1) if st is not None else None,
+                "state": st.state if st is not None else "unknown",
+                "dropped": st.dropped if st is not None else None,
+            }
+        )
+    return rows
+
+
+def _table(rows: list[dict[str, Any]]) -> str:
+    head = ["NAME", "PID", "HOST", "UPTIME", "STATE", "DROPPED"]
+    body = [
+        [
+            r["name"],
+            "-" if r["pid"] is None else str(r["pid"]),
+            r["host"] or "-",
+            "-" if r["uptime_s"] is None else f"{r['uptime_s']:.1f} s",
+            r["state"],
+            "-" if r["dropped"] is None else str(r["dropped"]),
+        ]
+        for r in rows
+    ]
+    widths = [max(len(row[i]) for row in [head, *body]) for i in range(len(head))]
+    return "\n".join(
+        "  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip()
+        for row in [head, *body]
+    )
+
+
+def run_cmd(args: argparse.Namespace) -> int:
+    topics = topics_of(args)
+    if not args.timeout > 0:
+        raise CliError(f"--timeout must be > 0 s, got {args.timeout}")
+    endpoints = stack_endpoints(args.robot, args.connect)
+    rows = collect(topics, endpoints, args.timeout) if endpoints else []
+    if not rows:
+        print(NO_STACK, file=sys.stderr)
+        return 1
+    if args.json:
+        sys.stdout.write(json.dumps({"services": rows}) + "\n")
+    else:
+        print(_table(rows))
+    return 0
