@@ -16,7 +16,7 @@ class RobotParams:
 
     radius: float = 0.25  # [m] footprint disc
     max_speed: float = 1.0  # [m/s] forward
-    min_speed: float = 0.0  # [m/s] slowest commanded speed; < 0 allows reversing
+    min_speed: float = -0.2  # [m/s] slowest commanded speed; < 0 allows reversing (backing off)
     max_yaw_rate: float = 1.5  # [rad/s] |w| limit
     max_accel: float = 1.0  # [m/s^2] |dv/dt| limit, speeding up
     max_brake: float = 1.0  # [m/s^2] |dv/dt| limit, slowing down (the paper's v'_b)

@@ -300,7 +300,7 @@ def test_nothing_admissible_gives_a_stop_command() -> None:
 
 
 MOVER_ROBOT = RobotParams(
-    radius=0.125, max_speed=0.5, max_accel=0.5, max_brake=1.0, max_yaw_rate=1.0,
+    radius=0.125, max_speed=0.5, min_speed=0.0, max_accel=0.5, max_brake=1.0, max_yaw_rate=1.0,
     max_yaw_accel=0.5,
 )  # fmt: skip
 
