@@ -25,10 +25,12 @@ def run_up(args: list[str], timeout: float) -> subprocess.CompletedProcess[str]:
 
 def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path) -> None:
     cfg = tmp_path / "stack.yaml"
-    cfg.write_text(f"robot: itest\nscenario: {SCENARIO}\nspeedup: 5.0\ntimeout: 50.0\n")
+    # 3x real time: fast, with room for a loaded machine (a command older than 0.5 s of sim
+    # time stops the robot, which is under 0.2 s of wall time here).
+    cfg.write_text(f"robot: itest\nscenario: {SCENARIO}\nspeedup: 3.0\ntimeout: 80.0\n")
     out = tmp_path / "out"
     r = run_up(
-        ["--config", str(cfg), "--headless", "--until-goal", "--json", "--out", str(out)], 70.0
+        ["--config", str(cfg), "--headless", "--until-goal", "--json", "--out", str(out)], 110.0
     )
     assert r.returncode == 0, r.stderr[-3000:]
     doc = json.loads(r.stdout.strip().splitlines()[-1])
