@@ -39,3 +39,9 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
+
+# docker-compose.yml for real, to the goal (dockerd, a debootstrapped base, no registry):
+# see scripts/compose_test.sh. Skips (exit 0, one line) where dockerd cannot start.
+.PHONY: compose-test
+compose-test: $(STAMP)
+	PYTHON=$(CURDIR)/$(BIN)/python scripts/compose_test.sh

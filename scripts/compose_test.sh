@@ -1,0 +1,371 @@
+#!/usr/bin/env bash
+# `make compose-test`: docker-compose.yml for real, to the goal, with no image registry.
+#
+#  1. dockerd: used if running, else started here (and stopped at the end); where it cannot
+#     start (or cannot run a container) the test is skipped: one line, exit 0.
+#  2. the base image zennav-base:bookworm: a minimal Debian bookworm (python3 3.11, venv, pip)
+#     debootstrapped from the mirror this machine's apt uses, then `docker import`ed. Cached:
+#     kept while the image exists (`docker image rm zennav-base:bookworm` to redo it).
+#  3. the wheelhouse build/wheelhouse: the project and every dependency as wheels, pinned to
+#     the versions in .venv (pip inside a build cannot verify this machine's TLS proxy, and a
+#     robot may have no internet). Cached: only the project's own wheel is rebuilt (offline)
+#     while pyproject.toml and .venv's versions are unchanged.
+#  4. the image zennav:latest (Dockerfile, BASE_IMAGE=zennav-base:bookworm).
+#  5. `docker-compose up -d`: one container per service, host network, fixed loopback ports
+#     (configs/compose.yaml); a one-off container from the same image joins the mesh as the
+#     supervisor (port 7447), waits for every service to be ready, sends the scenario's goal
+#     and waits for world_sim's outcome: exit 0 when the robot reached the goal, 1 otherwise.
+#  6. `docker-compose down`, always; the services' logs are kept in build/compose-test/.
+#
+# Bounded: every step has its own timeout and the whole run gives up after COMPOSE_TEST_TIMEOUT
+# seconds (default 600). Environment: PYTHON (the venv's python, for pip), COMPOSE (the compose
+# command; default docker-compose, else `docker compose`), DEBIAN_MIRROR (overrides the mirror
+# read from /etc/apt), COMPOSE_TEST_TIMEOUT.
+set -euo pipefail
+
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+PYTHON=${PYTHON:-$ROOT/.venv/bin/python}
+BASE_IMAGE=zennav-base:bookworm
+IMAGE=zennav:latest
+PROJECT=zennav
+CONFIG_IN_IMAGE=/opt/zennav/configs/compose.yaml
+PORTS=(7447 7448 7449 7450 7451 7452)
+WHEELHOUSE=$ROOT/build/wheelhouse
+OUT=$ROOT/build/compose-test
+TOTAL=${COMPOSE_TEST_TIMEOUT:-600}
+READY_TIMEOUT=180 # [s] wall, for every container's service to report ready
+RUN_TIMEOUT=240   # [s] wall, from the goal to the outcome
+T0=$SECONDS
+DOCKERD_PID=""
+STACK_UP=0
+
+say() { echo "compose-test: $*" >&2; }
+die() {
+    say "FAILED: $*"
+    exit 1
+}
+skip() {
+    echo "compose-test: skipped: $*"
+    exit 0
+}
+left() { # seconds left of the whole budget (at least 1: a step then times out at once)
+    local n=$((TOTAL - (SECONDS - T0)))
+    ((n > 0)) || n=1
+    echo "$n"
+}
+bounded() { # bounded SECONDS CMD...: CMD within min(SECONDS, what is left)
+    local t=$1
+    shift
+    local l
+    l=$(left)
+    ((t < l)) || t=$l
+    timeout --kill-after=10 "$t" "$@"
+}
+
+COMPOSE_CMD=() # set below: docker-compose (1.29) or docker compose (v2), with -p and -f
+compose() { "${COMPOSE_CMD[@]}" "$@"; }
+
+cleanup() {
+    local rc=$?
+    set +e
+    if ((STACK_UP)); then
+        mkdir -p "$OUT"
+        compose logs --no-color >"$OUT/services.log" 2>&1
+        if ((rc != 0)); then
+            say "the services' last log lines (all of them in build/compose-test/services.log):"
+            tail -n 40 "$OUT/services.log" >&2
+        fi
+        bounded 60 docker rm -f zennav-supervisor >/dev/null 2>&1
+        timeout 90 "${COMPOSE_DOWN[@]}" >/dev/null 2>&1 || say "docker-compose down failed"
+    fi
+    if [[ -n $DOCKERD_PID ]]; then
+        kill "$DOCKERD_PID" 2>/dev/null
+        for _ in $(seq 1 50); do
+            kill -0 "$DOCKERD_PID" 2>/dev/null || break
+            sleep 0.2
+        done
+    fi
+    exit "$rc"
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM
+
+# -- 0. tools ---------------------------------------------------------------------------------
+for tool in docker dockerd debootstrap timeout; do
+    command -v "$tool" >/dev/null ||
+        die "$tool not found (apt-get install docker.io docker-compose debootstrap)"
+done
+command -v docker-compose >/dev/null || docker compose version >/dev/null 2>&1 ||
+    die "neither docker-compose nor docker compose found (apt-get install docker-compose)"
+if [[ -n ${COMPOSE:-} ]]; then
+    read -r -a COMPOSE_CMD <<<"$COMPOSE" # may be two words: "docker compose"
+elif command -v docker-compose >/dev/null; then
+    COMPOSE_CMD=(docker-compose)
+else
+    COMPOSE_CMD=(docker compose)
+fi
+COMPOSE_CMD+=(-p "$PROJECT" -f "$ROOT/docker-compose.yml")
+[[ -x $PYTHON ]] || die "no $PYTHON (make install)"
+((EUID == 0)) || die "needs root (dockerd, debootstrap)"
+
+# -- 1. dockerd -------------------------------------------------------------------------------
+if ! docker info >/dev/null 2>&1; then
+    mkdir -p "$OUT"
+    dockerd >"$OUT/dockerd.log" 2>&1 &
+    DOCKERD_PID=$!
+    for _ in $(seq 1 60); do
+        docker info >/dev/null 2>&1 && break
+        if ! kill -0 "$DOCKERD_PID" 2>/dev/null; then
+            DOCKERD_PID=""
+            why=$(grep -v '^\s*$' "$OUT/dockerd.log" | tail -n 1 | cut -c1-200)
+            skip "dockerd cannot start here: ${why:-it exited}"
+        fi
+        sleep 0.5
+    done
+    docker info >/dev/null 2>&1 || skip "dockerd did not answer within 30 s"
+    say "started dockerd (pid $DOCKERD_PID, log build/compose-test/dockerd.log; stopped at the end)"
+fi
+
+# -- 2. the base image ------------------------------------------------------------------------
+apt_mirror() { # the Debian mirror apt uses here: the first source serving the suite bookworm
+    local f
+    for f in /etc/apt/sources.list /etc/apt/sources.list.d/*.list; do
+        [[ -f $f ]] || continue
+        awk '$1 == "deb" { i = 2; if ($2 ~ /^\[/) { while ($i !~ /\]$/) i++; i++ }
+                           if ($(i + 1) == "bookworm") { print $i; exit } }' "$f"
+    done
+    for f in /etc/apt/sources.list.d/*.sources; do
+        [[ -f $f ]] || continue
+        # deb822: paragraphs of Types/URIs/Suites
+        awk 'BEGIN { RS = ""; FS = "\n" }
+             { t = u = s = ""
+               for (k = 1; k <= NF; k++) {
+                 if ($k ~ /^Types:/) t = $k; if ($k ~ /^URIs:/) u = $k; if ($k ~ /^Suites:/) s = $k }
+               if (t ~ /[ \t]deb([ \t]|$)/ && (s " ") ~ /[ \t]bookworm[ \t]/) {
+                 sub(/^URIs:[ \t]*/, "", u); split(u, a, /[ \t]+/); print a[1]; exit } }' "$f"
+    done
+}
+if docker image inspect "$BASE_IMAGE" >/dev/null 2>&1; then
+    say "base image $BASE_IMAGE: cached"
+else
+    mirror=${DEBIAN_MIRROR:-$(apt_mirror | head -n 1)}
+    [[ -n $mirror ]] || die "no bookworm source in /etc/apt (set DEBIAN_MIRROR=<Debian mirror URL>)"
+    say "base image $BASE_IMAGE: debootstrap bookworm from $mirror"
+    rootfs=$(mktemp -d /var/tmp/zennav-rootfs.XXXXXX)
+    trap 'rm -rf "$rootfs"; cleanup' EXIT
+    mkdir -p "$OUT"
+    bounded 400 debootstrap --variant=minbase \
+        --include=python3,python3-venv,python3-pip,ca-certificates \
+        bookworm "$rootfs" "$mirror" >"$OUT/debootstrap.log" 2>&1 ||
+        die "debootstrap failed (build/compose-test/debootstrap.log): $(tail -n 1 "$OUT/debootstrap.log")"
+    rm -rf "$rootfs"/var/cache/apt/archives/*.deb "$rootfs"/var/lib/apt/lists/* \
+        "$rootfs"/usr/share/doc/* "$rootfs"/usr/share/man/* "$rootfs"/usr/share/locale/*
+    tar -C "$rootfs" -c . | bounded 120 docker import -c 'CMD ["/bin/bash"]' - "$BASE_IMAGE" \
+        >/dev/null || die "docker import failed"
+    rm -rf "$rootfs"
+    trap cleanup EXIT
+fi
+# Can this dockerd run a container at all (cgroups, overlay, host network)?
+if ! probe=$(bounded 60 docker run --rm --network host "$BASE_IMAGE" python3 -c \
+    'import sys, venv; print(sys.version.split()[0])' 2>&1); then
+    skip "dockerd cannot run a container here: $(echo "$probe" | tail -n 1 | cut -c1-200)"
+fi
+say "base image python $probe"
+
+# -- 3. the wheelhouse ------------------------------------------------------------------------
+mkdir -p "$WHEELHOUSE" "$OUT"
+constraints=$OUT/constraints.txt
+"$PYTHON" -m pip freeze --exclude-editable >"$constraints"
+stamp=$(cat pyproject.toml "$constraints" | sha256sum | cut -d' ' -f1)
+export SOURCE_DATE_EPOCH=${SOURCE_DATE_EPOCH:-$(git log -1 --format=%ct 2>/dev/null || echo 315532800)}
+rm -f "$WHEELHOUSE"/zennav-*.whl
+if [[ $(cat "$WHEELHOUSE/.stamp" 2>/dev/null) == "$stamp" ]]; then
+    say "wheelhouse: cached dependencies; the project's wheel again (offline)"
+    bounded 300 "$PYTHON" -m pip wheel -q --no-index --find-links "$WHEELHOUSE" --no-deps \
+        --wheel-dir "$WHEELHOUSE" . >"$OUT/wheel.log" 2>&1 ||
+        die "pip wheel failed (build/compose-test/wheel.log)"
+else
+    say "wheelhouse: the project and its dependencies, as in .venv"
+    rm -f "$WHEELHOUSE"/*.whl "$WHEELHOUSE/.stamp"
+    # setuptools too: the project's build backend, so the wheel can later be rebuilt offline
+    bounded 300 "$PYTHON" -m pip wheel -q -c "$constraints" --wheel-dir "$WHEELHOUSE" \
+        . "setuptools>=68" >"$OUT/wheel.log" 2>&1 ||
+        die "pip wheel failed (build/compose-test/wheel.log): $(tail -n 1 "$OUT/wheel.log")"
+    echo "$stamp" >"$WHEELHOUSE/.stamp"
+fi
+say "wheelhouse: $(find "$WHEELHOUSE" -name '*.whl' | wc -l) wheels, $(du -sh "$WHEELHOUSE" | cut -f1)"
+
+# -- 4. the image -----------------------------------------------------------------------------
+say "image $IMAGE on $BASE_IMAGE (log: build/compose-test/build.log)"
+bounded 400 docker build --build-arg BASE_IMAGE="$BASE_IMAGE" -t "$IMAGE" . \
+    >"$OUT/build.log" 2>&1 || die "docker build failed (build/compose-test/build.log):
+$(tail -n 15 "$OUT/build.log")"
+size=$(docker image inspect -f '{{.Size}}' "$IMAGE")
+say "image $IMAGE: $((size / 1000000)) MB"
+
+# -- 5. the stack -----------------------------------------------------------------------------
+COMPOSE_DOWN=("${COMPOSE_CMD[@]}" down --remove-orphans -t 5)
+# the ports must be free on the host's loopback (host network)
+"$PYTHON" - "${PORTS[@]}" <<'PY' || die "a stack port is taken on 127.0.0.1; stop what uses it"
+import socket, sys
+busy = []
+for p in sys.argv[1:]:
+    with socket.socket() as s:
+        # as a listener binds: connections of a previous run in TIME_WAIT do not count
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", int(p)))
+        except OSError:
+            busy.append(p)
+if busy:
+    print(f"compose-test: ports in use: {' '.join(busy)}", file=sys.stderr)
+    sys.exit(1)
+PY
+STACK_UP=1
+export ZENNAV_IMAGE=$IMAGE
+bounded 60 "${COMPOSE_DOWN[@]}" >/dev/null 2>&1 || true
+say "docker-compose up: $(compose config --services | tr '\n' ' ')"
+bounded 120 "${COMPOSE_CMD[@]}" up -d --no-build >"$OUT/up.log" 2>&1 ||
+    die "docker-compose up failed: $(tail -n 5 "$OUT/up.log")"
+
+budget=$(left)
+((budget > 20)) || die "no time left for the run"
+# The supervisor: joins the mesh as "up" (7447), like `zennav up` without starting anything.
+set +e
+bounded $((READY_TIMEOUT + RUN_TIMEOUT + 30)) docker run --rm -i --network host \
+    --name zennav-supervisor "$IMAGE" python - "$CONFIG_IN_IMAGE" "$READY_TIMEOUT" \
+    "$RUN_TIMEOUT" <<'PY'
+"""Wait until every service is ready, send the goal, report world_sim's outcome."""
+import math
+import sys
+import threading
+import time
+
+from common.bus import ZenohBus
+from common.messages import Goal, Header, KeyPoint, PlanResult, ServiceStatus
+from common.topics import Topics
+from services.common_node import outcome_key
+from zennav.scenario import load_scenario
+from zennav.stack_config import load_stack_config, mesh
+
+config, ready_timeout, run_timeout = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+loaded = load_stack_config(config)
+cfg = loaded.config
+goal = cfg.goal if cfg.goal is not None else load_scenario(loaded.scenario_path).goal
+topics = Topics(cfg.robot)
+listen, connect = mesh(cfg.ports_base, cfg.services)["up"]
+lock = threading.Lock()
+alive: set[str] = set()
+status: dict[str, ServiceStatus] = {}
+seen = {"outcome": None, "plans": 0, "plan": ""}
+
+
+def say(text: str) -> None:
+    print(f"compose-test: supervisor: {text}", file=sys.stderr, flush=True)
+
+
+def on_alive(key: str, up: bool) -> None:
+    try:
+        name = topics.service_of(key)
+    except ValueError:
+        return
+    with lock:
+        (alive.add if up else alive.discard)(name)
+
+
+def on_status(msg: ServiceStatus) -> None:
+    with lock:
+        status[msg.name] = msg
+
+
+def on_outcome(msg: KeyPoint) -> None:
+    with lock:
+        seen["outcome"] = msg
+
+
+def on_plan(msg: PlanResult) -> None:
+    with lock:
+        seen["plans"] += 1
+        seen["plan"] = msg.status
+
+
+bus = ZenohBus.open(listen, connect)
+bus.watch_alive(topics.alive_prefix, on_alive)
+bus.subscribe(topics.status_all, ServiceStatus, on_status)
+bus.subscribe(outcome_key(topics), KeyPoint, on_outcome)
+bus.subscribe(topics.plan_result, PlanResult, on_plan)
+
+
+def ready() -> set[str]:
+    with lock:
+        return {n for n in cfg.services if n in alive and n in status
+                and status[n].state == "ready"}
+
+
+t0 = time.monotonic()
+last = -math.inf
+while ready() != set(cfg.services):
+    now = time.monotonic()
+    if now - t0 > ready_timeout:
+        say(f"not ready after {ready_timeout:.0f} s: {sorted(set(cfg.services) - ready())}")
+        sys.exit(1)
+    if now - last >= 5:
+        last = now
+        say(f"waiting for {sorted(set(cfg.services) - ready()) or 'nothing'}")
+    time.sleep(0.1)
+say(f"all {len(cfg.services)} services ready in {time.monotonic() - t0:.1f} s; goal {goal}")
+
+seq = 0
+sent_at = -math.inf
+plans_at_goal = 0
+
+
+def send_goal() -> None:
+    global seq, sent_at, plans_at_goal
+    with lock:
+        plans_at_goal = seen["plans"]
+    seq += 1
+    bus.publish(topics.goal, Goal(Header(0.0, seq), goal[0], goal[1]))
+    sent_at = time.monotonic()
+
+
+send_goal()
+t1 = time.monotonic()
+was_ready = set(cfg.services)
+last = -math.inf
+while True:
+    now = time.monotonic()
+    is_ready = ready()
+    with lock:
+        o, plans = seen["outcome"], seen["plans"]
+    # a plan result for the goal, or send it again; a service ready again: from here
+    if (plans == plans_at_goal and now - sent_at > 1.0) or (is_ready - was_ready):
+        send_goal()
+    was_ready = is_ready
+    state = o.state if o is not None else "?"
+    if now - last >= 5:
+        last = now
+        t = o.header.stamp if o is not None else 0.0
+        d = o.remaining if o is not None else math.nan
+        say(f"t={t:6.1f} s  dist {d:5.2f} m  {state}  ready {len(is_ready)}/{len(cfg.services)}")
+    if state == "reached":
+        say(f"the robot reached the goal (sim t={o.header.stamp:.1f} s, "
+            f"{now - t1:.1f} s wall after the goal)")
+        bus.close()
+        sys.exit(0)
+    if state.startswith("collision") or state == "timeout":
+        say(f"the run ended without the goal: {state}")
+        sys.exit(1)
+    if now - t1 > run_timeout:
+        say(f"no outcome within {run_timeout:.0f} s (state {state}, last plan {seen['plan']!r})")
+        sys.exit(1)
+    time.sleep(0.05)
+PY
+rc=$?
+set -e
+case $rc in
+0) say "PASSED: the robot reached the goal in containers ($((SECONDS - T0)) s in all)" ;;
+124 | 137) die "the supervisor ran out of time" ;;
+*) die "the robot did not reach the goal (supervisor exit $rc)" ;;
+esac
