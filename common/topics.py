@@ -90,6 +90,21 @@ class Topics:
         return f"{self.root}/candidates"
 
     @property
+    def odom(self) -> str:
+        """Twist: the robot's measured body velocity (the DWA starts its window from it)."""
+        return f"{self.root}/odom"
+
+    @property
+    def sim_outcome(self) -> str:
+        """KeyPoint: the world sim's verdict: paused, running, reached, timeout, collision:*."""
+        return f"{self.root}/sim/outcome"
+
+    @property
+    def plan_map(self) -> str:
+        """MapMsg: the grid the latest plan was made on (header paired with its Path)."""
+        return f"{self.root}/plan_map"
+
+    @property
     def clock(self) -> str:
         return f"{self.root}/clock"
 

@@ -64,18 +64,6 @@ LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s"
 F64 = npt.NDArray[np.float64]
 
 
-def odom_key(topics: Topics) -> str:
-    return f"{topics.root}/odom"
-
-
-def outcome_key(topics: Topics) -> str:
-    return f"{topics.root}/sim/outcome"
-
-
-def plan_map_key(topics: Topics) -> str:
-    return f"{topics.root}/plan_map"
-
-
 def setup_logging(name: str) -> logging.Logger:
     """One format for every service, on stderr."""
     logging.basicConfig(level=logging.INFO, format=LOG_FORMAT, stream=sys.stderr, force=True)
@@ -164,7 +152,7 @@ class FrameSync:
         if scan:
             node.subscribe(t.scan, Scan, lambda m: self._add("scan", m))
         if odom:
-            node.subscribe(odom_key(t), Twist, lambda m: self._add("odom", m))
+            node.subscribe(t.odom, Twist, lambda m: self._add("odom", m))
 
     def _add(self, kind: str, msg: Any) -> None:
         seq = int(msg.header.seq)

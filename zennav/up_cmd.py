@@ -34,7 +34,6 @@ from typing import IO, Any
 from common.bus import ZenohBus
 from common.messages import Goal, Header, KeyPoint, PlanResult, ServiceStatus
 from common.topics import Topics
-from services.common_node import outcome_key
 from zennav.errors import CliError
 from zennav.scenario import load_scenario
 from zennav.stack_config import free_port_base, load_stack_config, mesh
@@ -205,7 +204,7 @@ def _listen(bus: ZenohBus, topics: Topics, watch: Watch) -> None:
 
     bus.watch_alive(topics.alive_prefix, on_alive)
     bus.subscribe(topics.status_all, ServiceStatus, on_status)
-    bus.subscribe(outcome_key(topics), KeyPoint, on_outcome)
+    bus.subscribe(topics.sim_outcome, KeyPoint, on_outcome)
     bus.subscribe(topics.plan_result, PlanResult, on_plan)
 
 

@@ -19,7 +19,7 @@ import numpy.typing as npt
 
 from common.grid import OccupancyGrid
 from common.messages import Goal, MapMsg, Path, PlanResult, PoseStamped, ReplanRequest
-from services.common_node import Node, NodeContext, plan_map_key, run_service
+from services.common_node import Node, NodeContext, run_service
 from services.global_planner.errors import PlanningError
 from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner
 
@@ -145,7 +145,7 @@ class GlobalPlannerNode(Node):
         length = float(np.hypot(*np.diff(key_points, axis=0).T).sum()) if len(kps) > 1 else 0.0
         self.plans += 1
         self.log.info("%s: ok, %d key points, %.2f m, %.1f ms", why, len(kps), length, res.plan_ms)
-        self.bus.publish(plan_map_key(self.topics), MapMsg.from_grid(h, grid))
+        self.bus.publish(self.topics.plan_map, MapMsg.from_grid(h, grid))
         self.bus.publish(self.topics.path, Path(h, np.array(poses), key_points))
         self.bus.publish(
             self.topics.plan_result,

@@ -20,7 +20,6 @@ from services.common_node import (
     FrameSync,
     Node,
     NodeContext,
-    plan_map_key,
     run_service,
     scan_points,
 )
@@ -64,7 +63,7 @@ class KeypointManagerNode(Node):
     def start(self) -> None:
         self.frames = FrameSync(self)
         self.subscribe(self.topics.path, Path, self._on_path)
-        self.subscribe(plan_map_key(self.topics), MapMsg, self._on_plan_map)
+        self.subscribe(self.topics.plan_map, MapMsg, self._on_plan_map)
 
     def _on_path(self, msg: Path) -> None:
         with self.lock:

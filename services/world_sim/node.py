@@ -31,7 +31,7 @@ from common.messages import (
     TrackedObstacles,
     Twist,
 )
-from services.common_node import Node, NodeContext, odom_key, outcome_key, run_service
+from services.common_node import Node, NodeContext, run_service
 from zennav.scenario import build_world
 
 
@@ -146,12 +146,12 @@ class WorldSimNode(Node):
             tp.scan,
             Scan(h, float(scan.angles[0]), inc, scan.max_range, scan.ranges.astype(np.float32)),
         )
-        b.publish(odom_key(tp), Twist(h, st.v, st.w))
+        b.publish(tp.odom, Twist(h, st.v, st.w))
         b.publish(tp.pose, PoseStamped(h, Pose2D(st.x, st.y, st.yaw)))
         b.publish(tp.clock, h)
         d = math.dist((st.x, st.y), self.goal)
         progress = min(1.0, max(0.0, 1.0 - d / self.d0))
-        b.publish(outcome_key(tp), KeyPoint(h, 0, st.x, st.y, progress, d, self.state))
+        b.publish(tp.sim_outcome, KeyPoint(h, 0, st.x, st.y, progress, d, self.state))
         self.last_pub = self.clock()
 
 

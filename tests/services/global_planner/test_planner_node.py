@@ -10,7 +10,7 @@ import pytest
 from common.bus import MemoryBus
 from common.messages import Goal, Header, MapMsg, PlanResult, Pose2D, PoseStamped, ReplanRequest
 from common.messages import Path as PathMsg
-from services.common_node import NodeContext, plan_map_key
+from services.common_node import NodeContext
 from services.global_planner.node import GlobalPlannerNode
 from zennav.scenario import load_scenario
 from zennav.stack_config import StackConfig
@@ -47,7 +47,7 @@ def collect(node: GlobalPlannerNode) -> tuple[list[PlanResult], list[PathMsg], l
     maps: list[MapMsg] = []
     node.bus.subscribe(node.topics.plan_result, PlanResult, results.append)
     node.bus.subscribe(node.topics.path, PathMsg, paths.append)
-    node.bus.subscribe(plan_map_key(node.topics), MapMsg, maps.append)
+    node.bus.subscribe(node.topics.plan_map, MapMsg, maps.append)
     return results, paths, maps
 
 

@@ -21,7 +21,7 @@ from common.messages import (
 )
 from common.messages import Path as PathMsg
 from common.topics import Topics
-from services.common_node import NodeContext, odom_key, plan_map_key
+from services.common_node import NodeContext
 from services.keypoint_manager.node import KeypointManagerNode
 from services.local_planner.node import LocalPlannerNode
 from zennav.scenario import Scenario, load_scenario
@@ -42,7 +42,7 @@ def frame(bus: MemoryBus, seq: int, t: float, x: float, ranges: np.ndarray) -> N
     h = Header(t, seq)
     bus.publish("zennav/robot0/obstacles", TrackedObstacles(h, ()))
     bus.publish("zennav/robot0/scan", Scan(h, 0.0, np.pi / 2, 6.0, ranges))
-    bus.publish(odom_key(Topics()), Twist(h, 0.0, 0.0))
+    bus.publish(Topics().odom, Twist(h, 0.0, 0.0))
     bus.publish("zennav/robot0/pose", PoseStamped(h, Pose2D(x, 1.5, 0.0)))
 
 
@@ -60,7 +60,7 @@ def test_keypoints_then_blocked_by_a_new_obstacle_asks_for_a_replan(scenario: Sc
     )
     node = KeypointManagerNode(ctx)
     node.start()
-    assert plan_map_key(node.topics) == "zennav/robot0/plan_map"
+    assert node.topics.plan_map == "zennav/robot0/plan_map"
     kps: list[KeyPoint] = []
     replans: list[ReplanRequest] = []
     bus.subscribe(node.topics.keypoint, KeyPoint, kps.append)

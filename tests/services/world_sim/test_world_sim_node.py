@@ -6,7 +6,7 @@ from pathlib import Path
 
 from common.bus import MemoryBus
 from common.messages import Goal, Header, KeyPoint, PoseStamped, Twist
-from services.common_node import NodeContext, outcome_key
+from services.common_node import NodeContext
 from services.world_sim.node import WorldSimNode
 from zennav.scenario import load_scenario
 from zennav.stack_config import StackConfig
@@ -76,7 +76,7 @@ def test_stale_commands_stop_the_robot(tmp_path: Path) -> None:
 def test_reached_is_published_and_freezes_the_world(tmp_path: Path) -> None:
     node, bus = make(tmp_path, goal=(2.5, 1.5))
     outcomes: list[KeyPoint] = []
-    bus.subscribe(outcome_key(node.topics), KeyPoint, outcomes.append)
+    bus.subscribe(node.topics.sim_outcome, KeyPoint, outcomes.append)
     bus.publish(node.topics.goal, Goal(Header(0.0, 1), 2.5, 1.5))
     for _ in range(200):
         bus.publish(node.topics.cmd_vel, Twist(Header(node.world.time, 1), 0.5, 0.0))
