@@ -245,7 +245,6 @@ import time
 from common.bus import ZenohBus
 from common.messages import Goal, Header, KeyPoint, PlanResult, ServiceStatus
 from common.topics import Topics
-from services.common_node import outcome_key
 from zennav.scenario import load_scenario
 from zennav.stack_config import load_stack_config, mesh
 
@@ -293,7 +292,7 @@ def on_plan(msg: PlanResult) -> None:
 bus = ZenohBus.open(listen, connect)
 bus.watch_alive(topics.alive_prefix, on_alive)
 bus.subscribe(topics.status_all, ServiceStatus, on_status)
-bus.subscribe(outcome_key(topics), KeyPoint, on_outcome)
+bus.subscribe(topics.sim_outcome, KeyPoint, on_outcome)
 bus.subscribe(topics.plan_result, PlanResult, on_plan)
 
 

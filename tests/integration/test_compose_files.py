@@ -112,3 +112,19 @@ def test_make_compose_test_runs_the_script() -> None:
 def test_ci_runs_compose_test_after_make_test() -> None:
     text = (REPO_ROOT / ".ci" / "run").read_text()
     assert text.index("make test") < text.index("make compose-test")
+
+
+def test_the_supervisor_script_imports_what_exists() -> None:
+    """compose_test.sh runs an inline Python supervisor inside the image; the suite never
+    executes it, so at least check that it compiles and that every name it imports exists."""
+    import ast
+    import importlib
+
+    text = SCRIPT.read_text()
+    body = text.split("<<'PY'\n", 1)[1].split("\nPY\n", 1)[0]
+    tree = ast.parse(body)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            module = importlib.import_module(node.module)
+            for alias in node.names:
+                assert hasattr(module, alias.name), f"{node.module}.{alias.name}"
