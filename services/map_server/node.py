@@ -1,7 +1,8 @@
 """map_server: the known map plus an obstacle layer marked from the scans.
 
 It loads the scenario's map, publishes it on ``map`` and serves it to late joiners (``get``).
-Every sim frame it marks the cells of the static hit points (not on a tracked mover) that no
+Every sim frame it first clears the sensed cells each beam passed through (never the known
+map), then marks the cells of the static hit points (not on a tracked mover) that no
 blocked cell explains yet, within ``mark_range`` of the robot (a mover just beyond the
 tracker's range still returns hits), and publishes the updated grid at most every
 ``publish_period`` sim seconds. ``get`` always answers with the newest layer.
@@ -26,7 +27,7 @@ from services.common_node import (
 )
 from services.local_planner.controller import static_points
 from services.local_planner.dwa import MovingObstacleEstimate
-from services.map_server.obstacle_layer import unexplained_hits
+from services.map_server.obstacle_layer import clear_along_beams, unexplained_hits
 
 
 @dataclass(frozen=True)
@@ -83,11 +84,27 @@ class MapServerNode(Node):
             xy = (frame.pose.pose.x, frame.pose.pose.y)
             near = np.hypot(static[:, 0] - xy[0], static[:, 1] - xy[1]) <= self.cfg.mark_range
             static = static[near]
+            scan = frame.scan
+            ranges = scan.ranges.astype(np.float64)
+            angles = (
+                frame.pose.pose.yaw
+                + scan.angle_min
+                + scan.angle_increment * np.arange(ranges.shape[0])
+            )
+            ends = np.column_stack(
+                (xy[0] + ranges * np.cos(angles), xy[1] + ranges * np.sin(angles))
+            )
+            hit = scan.ranges < np.float32(scan.range_max)
             with self.lock:
+                # Clearing first: what the beams passed through is free now (a mover has gone).
+                freed = clear_along_beams(
+                    self.sensed, self.known.blocked, xy, ends, hit, self.known
+                )
                 new, cells = unexplained_hits(static, xy, self.sensed, self.known)
                 c = cells[new]
                 if len(c):
                     self.sensed[c[:, 1], c[:, 0]] = True
+                if len(c) or freed:
                     self.changed = True
                     self.marked = int((self.sensed & ~self.known.blocked).sum())
             if self.sim_t < self.last_pub_sim:  # the sim restarted

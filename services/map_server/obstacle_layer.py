@@ -62,3 +62,72 @@ def unexplained_hits(
     pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
     ox, oy = grid.origin
     return _kernel(pts, float(sensor_xy[0]), float(sensor_xy[1]), blocked, ox, oy, grid.resolution)
+
+
+@numba.njit(cache=True, nogil=True)
+def _clear_kernel(
+    sensed: npt.NDArray[np.bool_],
+    known: npt.NDArray[np.bool_],
+    sx: float,
+    sy: float,
+    ends: npt.NDArray[np.float64],
+    hit: npt.NDArray[np.bool_],
+    ox: float,
+    oy: float,
+    res: float,
+) -> int:
+    h, w = sensed.shape
+    cleared = 0
+    step = 0.25 * res
+    for i in range(ends.shape[0]):
+        dx = ends[i, 0] - sx
+        dy = ends[i, 1] - sy
+        length = np.hypot(dx, dy)
+        # Stop short of a hit by a cell's half diagonal: the hit's own cell is never cleared.
+        reach = length - 0.7072 * res if hit[i] else length
+        if reach <= 0.0:
+            continue
+        ux = dx / length
+        uy = dy / length
+        s = 0.0
+        while s <= reach:
+            cx = int(np.floor((sx + ux * s - ox) / res))
+            cy = h - 1 - int(np.floor((sy + uy * s - oy) / res))
+            if 0 <= cx < w and 0 <= cy < h and sensed[cy, cx] and not known[cy, cx]:
+                sensed[cy, cx] = False
+                cleared += 1
+            s += step
+    return cleared
+
+
+def clear_along_beams(
+    sensed: npt.NDArray[np.bool_],
+    known: npt.NDArray[np.bool_],
+    sensor_xy: tuple[float, float],
+    ends: npt.NDArray[np.float64],
+    hit: npt.NDArray[np.bool_],
+    grid: OccupancyGrid,
+) -> int:
+    """Clearing: free, in place, the sensed (not known) cells each beam passed through.
+
+    ``ends`` are the (k, 2) world end points [m] of every beam, at its hit or at its range's
+    end, ``hit`` says which ended on something. Cells of the known map are never cleared, and
+    a beam clears nothing within half a cell diagonal of its hit, so a beam grazing an
+    obstacle's corner cannot clear the obstacle. Returns how many cells were freed.
+    """
+    pts = np.ascontiguousarray(ends, dtype=np.float64).reshape(-1, 2)
+    hits = np.ascontiguousarray(hit, dtype=np.bool_).reshape(-1)
+    ox, oy = grid.origin
+    return int(
+        _clear_kernel(
+            sensed,
+            known,
+            float(sensor_xy[0]),
+            float(sensor_xy[1]),
+            pts,
+            hits,
+            ox,
+            oy,
+            grid.resolution,
+        )
+    )

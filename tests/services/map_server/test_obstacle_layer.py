@@ -34,3 +34,33 @@ def test_hits_on_the_map_edge_are_explained() -> None:
     free = np.zeros((4, 4), dtype=np.bool_)
     new, _ = unexplained_hits(np.array([[4.0, 1.5], [0.0, 3.5]]), (2.0, 2.0), free, GRID)
     assert new.tolist() == [False, False]
+
+
+def test_clearing_frees_the_cells_a_beam_passed_through() -> None:
+    from services.map_server.obstacle_layer import clear_along_beams
+
+    known = np.zeros((4, 4), dtype=np.bool_)
+    sensed = known.copy()
+    sensed[3, 1] = True  # world [1, 2] x [0, 1]: marked earlier, now gone
+    sensed[3, 3] = True  # world [3, 4] x [0, 1]: the beam ends on it
+    freed = clear_along_beams(
+        sensed, known, (0.5, 0.5), np.array([[3.0, 0.5]]), np.array([True]), GRID
+    )
+    assert freed == 1
+    assert not sensed[3, 1]
+    assert sensed[3, 3]  # the hit's own cell stays
+
+
+def test_clearing_never_frees_the_known_map_nor_beyond_a_miss() -> None:
+    from services.map_server.obstacle_layer import clear_along_beams
+
+    known = np.zeros((4, 4), dtype=np.bool_)
+    known[3, 2] = True
+    sensed = known.copy()
+    sensed[0, 0] = True  # off the beam
+    freed = clear_along_beams(
+        sensed, known, (0.5, 0.5), np.array([[2.2, 0.5]]), np.array([False]), GRID
+    )
+    assert freed == 0
+    assert sensed[3, 2]
+    assert sensed[0, 0]
