@@ -34,12 +34,14 @@ from common.grid import OccupancyGrid
 
 F64Array: TypeAlias = npt.NDArray[np.float64]
 F32Array: TypeAlias = npt.NDArray[np.float32]
+U8Array: TypeAlias = npt.NDArray[np.uint8]
 
 MAX_STR = 4096  # [chars] longest string field
 MAX_MAP_SIDE = 4096  # [cells] widest / tallest map
 MAX_SCAN_BEAMS = 10_000  # beams in one scan
 MAX_PATH_POINTS = 1_000_000  # poses in one path (and key points)
 MAX_OBSTACLES = 10_000  # tracked obstacles in one message
+MAX_CANDIDATES = 10_000  # local-planner rollouts in one message
 
 PlanStatus: TypeAlias = Literal[
     "ok", "start_blocked", "goal_blocked", "no_path", "cancelled", "error"
@@ -469,6 +471,29 @@ class PlanResult(Message):
         _check(self.plan_ms >= 0.0, self, "plan_ms", f"must be >= 0, got {self.plan_ms}")
 
 
+@dataclass(frozen=True, eq=False)
+class Candidates(Message):
+    """One local-planner cycle's rollouts, for viewers: every sampled (v, w) as a trajectory."""
+
+    header: Header
+    trajectories: F32Array = field(
+        metadata=_array("float32", (-1, -1, 2), MAX_CANDIDATES)
+    )  # (n, steps, 2) [m] ENU positions along each rollout
+    scores: F32Array = field(
+        metadata=_array("float32", (-1,), MAX_CANDIDATES)
+    )  # (n,) [-] G (eq. 9) or G_new (eq. 10); 0 where not admissible
+    admissible: U8Array = field(
+        metadata=_array("uint8", (-1,), MAX_CANDIDATES)
+    )  # (n,) 1 where the rollout is in V_r and clear of predicted movers
+    best: int  # index of the chosen rollout, -1 when none was admissible
+
+    def _validate(self) -> None:
+        n = self.trajectories.shape[0]
+        _check(self.scores.shape[0] == n, self, "scores", f"must have {n} rows")
+        _check(self.admissible.shape[0] == n, self, "admissible", f"must have {n} rows")
+        _check(-1 <= self.best < n, self, "best", f"must be -1..{n - 1}, got {self.best}")
+
+
 @dataclass(frozen=True)
 class ServiceStatus(Message):
     """A service's heartbeat: who it is, where it runs and how it is doing."""
@@ -502,6 +527,7 @@ MESSAGE_TYPES: tuple[type[Message], ...] = (
     Goal,
     ReplanRequest,
     PlanResult,
+    Candidates,
     ServiceStatus,
 )
 """Every wire type (parts included: each is encodable on its own)."""

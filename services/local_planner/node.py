@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.kinematics import RobotState
-from common.messages import KeyPoint, Path, ReplanRequest, Twist
+from common.messages import Candidates, KeyPoint, Path, ReplanRequest, Twist
 from services.common_node import FrameSync, Node, NodeContext, run_service, scan_points
 from services.local_planner.clearance import known_map_field
 from services.local_planner.controller import LocalPlanner, LocalStatus, static_points
@@ -28,10 +28,11 @@ class LocalPlannerConfig:
 
     mode: Evaluation = Evaluation.IMPROVED  # improved (eq. 10) or traditional (eq. 9)
     request_period: float = 0.2  # [s] sim, between replan requests while stuck
+    candidates_period: float = 0.5  # [s] sim, between rollout sets published for viewers
 
     def __post_init__(self) -> None:
-        if not self.request_period >= 0:
-            raise ValueError("request_period must be >= 0")
+        if not (self.request_period >= 0 and self.candidates_period > 0):
+            raise ValueError("request_period must be >= 0 and candidates_period > 0")
 
 
 class LocalPlannerNode(Node):
@@ -48,6 +49,7 @@ class LocalPlannerNode(Node):
         self.path_seen = 0
         self.path_used = 0
         self.last_request = -math.inf
+        self.last_candidates = -math.inf
         self.last_t = 0.0
         self.status = ""
         self._warm_up(ctx)
@@ -105,6 +107,20 @@ class LocalPlannerNode(Node):
             moving = []
         cmd = self.local.step(t, state, (kp.x, kp.y), pts, moving)
         self.bus.publish(self.topics.cmd_vel, Twist(h, cmd.v, cmd.w))
+        if cmd.dwa is not None and t - self.last_candidates >= self.cfg.candidates_period:
+            self.last_candidates = t
+            r = cmd.dwa
+            scores = np.where(r.admissible, r.scores, 0.0).astype(np.float32)
+            self.bus.publish(
+                self.topics.candidates,
+                Candidates(
+                    h,
+                    r.trajectories.astype(np.float32),
+                    scores,
+                    r.admissible.astype(np.uint8),
+                    r.best,
+                ),
+            )
         if cmd.status != self.status:
             if cmd.status in (LocalStatus.STUCK, LocalStatus.RECOVERING):
                 self.log.info("%s at t=%.1f s", cmd.status, t)

@@ -41,6 +41,16 @@ def samples() -> list[m.Message]:
         m.ReplanRequest(H, "obstacle on the path: ünïcödé ✓"),
         m.PlanResult(H, "ok", "", 17.3, 1234, 5.5, rng.normal(size=(6, 2))),
         m.PlanResult(H, "no_path", "goal unreachable", 0.0, 99, 0.1, np.zeros((0, 2))),
+        m.Candidates(
+            H,
+            rng.normal(size=(6, 30, 2)).astype(np.float32),
+            rng.uniform(0, 1, 6).astype(np.float32),
+            np.array([1, 0, 1, 1, 0, 1], dtype=np.uint8),
+            3,
+        ),
+        m.Candidates(
+            H, np.zeros((0, 0, 2), np.float32), np.zeros(0, np.float32), np.zeros(0, np.uint8), -1
+        ),
         m.ServiceStatus(H, "global_planner", 4242, "host-1", "ready", 3.5, 2),
     ]
 

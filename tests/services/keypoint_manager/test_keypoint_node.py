@@ -107,3 +107,28 @@ def test_local_planner_commands_per_frame_toward_the_keypoint(scenario: Scenario
     frame(bus, 3, 0.2, 8.5, free)
     node.tick()
     assert (cmds[-1].v, cmds[-1].w) == (0.0, 0.0)
+
+
+def test_local_planner_publishes_its_rollouts_at_a_lower_rate(scenario: Scenario) -> None:
+    from common.messages import Candidates
+
+    bus = MemoryBus()
+    ctx = NodeContext("local_planner", bus, StackConfig(services=("local_planner",)), scenario)
+    node = LocalPlannerNode(ctx)
+    node.start()
+    sets: list[Candidates] = []
+    bus.subscribe(node.topics.candidates, Candidates, sets.append)
+    free = np.full(4, 6.0, dtype=np.float32)
+    bus.publish(node.topics.keypoint, KeyPoint(Header(0.0, 1), 1, 8.5, 1.5, 0.0, 7.0, "following"))
+    for seq in range(1, 8):  # 0.1 s apart: 0.6 s of sim time
+        frame(bus, seq, 0.1 * seq, 1.5, free)
+        node.tick()
+    period = node.cfg.candidates_period
+    assert len(sets) == 1 + int(0.6 // period)
+    c = sets[0]
+    n = c.trajectories.shape[0]
+    assert n == scenario.spec.dwa.v_samples * scenario.spec.dwa.w_samples
+    assert c.trajectories.shape[2] == 2
+    assert 0 <= c.best < n
+    assert c.admissible[c.best] == 1
+    assert c.scores[c.best] == c.scores.max()
