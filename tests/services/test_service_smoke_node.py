@@ -71,6 +71,29 @@ def test_service_comes_up_and_stops_cleanly_on_sigterm(
             time.sleep(0.05)
         st = next(s for s in statuses if s.state == "ready")
         assert (st.name, st.pid) == (service, proc.pid)
+        # Bad input: garbage on every key a service listens to is dropped and counted (in its
+        # heartbeat), and the service keeps running.
+        keys = [
+            t.pose,
+            t.odom,
+            t.scan,
+            t.obstacles,
+            t.cmd_vel,
+            t.goal,
+            t.replan,
+            t.path,
+            t.keypoint,
+            t.map,
+            t.plan_map,
+        ]
+        deadline = time.monotonic() + TIMEOUT
+        while not any(s.dropped > 0 for s in statuses):
+            assert proc.poll() is None, proc.communicate()[1].decode()[-2000:]
+            assert time.monotonic() < deadline, f"{service} never counted a bad payload"
+            for key in keys:
+                bus.publish_raw(key, b"\x93not a zennav message")
+            time.sleep(0.1)
+        assert proc.poll() is None
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=TIMEOUT)
         assert proc.returncode == 0, err.decode()[-2000:]
