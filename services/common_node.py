@@ -53,6 +53,7 @@ from common.messages import (
     Twist,
 )
 from common.topics import Topics
+from services.local_planner.dwa import MovingObstacleEstimate
 
 if TYPE_CHECKING:
     from zennav.scenario import Scenario
@@ -177,15 +178,27 @@ class FrameSync:
             return frame
 
 
+def scan_ends(pose: PoseStamped, scan: Scan) -> tuple[F64, npt.NDArray[np.bool_]]:
+    """Every beam's (n, 2) ENU end point [m] (its hit, or its range's end) of a scan taken at
+    ``pose``, and which beams hit something."""
+    ranges = scan.ranges.astype(np.float64)
+    angles = pose.pose.yaw + scan.angle_min + scan.angle_increment * np.arange(ranges.shape[0])
+    ends: F64 = np.column_stack(
+        (pose.pose.x + ranges * np.cos(angles), pose.pose.y + ranges * np.sin(angles))
+    ).reshape(-1, 2)
+    return ends, scan.ranges < np.float32(scan.range_max)
+
+
 def scan_points(pose: PoseStamped, scan: Scan) -> F64:
     """(k, 2) ENU hit points [m] of a scan taken at ``pose``."""
-    ranges = scan.ranges.astype(np.float64)
-    n = ranges.shape[0]
-    hit = scan.ranges < np.float32(scan.range_max)
-    angles = pose.pose.yaw + scan.angle_min + scan.angle_increment * np.arange(n)
-    a, r = angles[hit], ranges[hit]
-    out: F64 = np.column_stack((pose.pose.x + r * np.cos(a), pose.pose.y + r * np.sin(a)))
-    return out.reshape(-1, 2)
+    ends, hit = scan_ends(pose, scan)
+    return ends[hit]
+
+
+def movers(msg: TrackedObstacles | None) -> list[MovingObstacleEstimate]:
+    """The tracker's output as the local planner's moving-obstacle estimates."""
+    obs = msg.obstacles if msg is not None else ()
+    return [MovingObstacleEstimate(o.x, o.y, o.vx, o.vy, o.radius) for o in obs]
 
 
 class _Status:

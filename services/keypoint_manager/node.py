@@ -20,12 +20,12 @@ from services.common_node import (
     FrameSync,
     Node,
     NodeContext,
+    movers,
     run_service,
     scan_points,
 )
 from services.keypoint_manager.manager import KeypointManager, KeypointState
 from services.local_planner.controller import static_points
-from services.local_planner.dwa import MovingObstacleEstimate
 from services.map_server.obstacle_layer import unexplained_hits
 
 
@@ -115,8 +115,7 @@ class KeypointManagerNode(Node):
         new = None
         if frame.scan is not None:
             pts = scan_points(frame.pose, frame.scan)
-            obs = frame.obstacles.obstacles if frame.obstacles is not None else ()
-            moving = [MovingObstacleEstimate(o.x, o.y, o.vx, o.vy, o.radius) for o in obs]
+            moving = movers(frame.obstacles)
             static = static_points(pts, moving)
             mask, _ = unexplained_hits(static, xy, self.plan_blocked, self.known)
             new = static[mask]

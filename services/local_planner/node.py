@@ -16,10 +16,10 @@ import numpy as np
 
 from common.kinematics import RobotState
 from common.messages import Candidates, KeyPoint, Path, ReplanRequest, Twist
-from services.common_node import FrameSync, Node, NodeContext, run_service, scan_points
+from services.common_node import FrameSync, Node, NodeContext, movers, run_service, scan_points
 from services.local_planner.clearance import known_map_field
 from services.local_planner.controller import LocalPlanner, LocalStatus, static_points
-from services.local_planner.dwa import Evaluation, MovingObstacleEstimate
+from services.local_planner.dwa import Evaluation
 
 
 @dataclass(frozen=True)
@@ -98,8 +98,7 @@ class LocalPlannerNode(Node):
         p = frame.pose.pose
         v, w = (frame.odom.v, frame.odom.w) if frame.odom is not None else (0.0, 0.0)
         state = RobotState(p.x, p.y, p.yaw, v, w)
-        obs = frame.obstacles.obstacles if frame.obstacles is not None else ()
-        moving = [MovingObstacleEstimate(o.x, o.y, o.vx, o.vy, o.radius) for o in obs]
+        moving = movers(frame.obstacles)
         pts = scan_points(frame.pose, frame.scan) if frame.scan is not None else np.zeros((0, 2))
         if self.cfg.mode is Evaluation.IMPROVED:
             pts = static_points(pts, moving)

@@ -22,11 +22,11 @@ from services.common_node import (
     FrameSync,
     Node,
     NodeContext,
+    movers,
     run_service,
-    scan_points,
+    scan_ends,
 )
 from services.local_planner.controller import static_points
-from services.local_planner.dwa import MovingObstacleEstimate
 from services.map_server.obstacle_layer import clear_along_beams, unexplained_hits
 
 
@@ -77,24 +77,13 @@ class MapServerNode(Node):
         frame = self.frames.take()
         if frame is not None and frame.scan is not None:
             self.sim_t = frame.t
-            pts = scan_points(frame.pose, frame.scan)
-            obs = frame.obstacles.obstacles if frame.obstacles is not None else ()
-            moving = [MovingObstacleEstimate(o.x, o.y, o.vx, o.vy, o.radius) for o in obs]
+            ends, hit = scan_ends(frame.pose, frame.scan)
+            pts = ends[hit]
+            moving = movers(frame.obstacles)
             static = static_points(pts, moving)
             xy = (frame.pose.pose.x, frame.pose.pose.y)
             near = np.hypot(static[:, 0] - xy[0], static[:, 1] - xy[1]) <= self.cfg.mark_range
             static = static[near]
-            scan = frame.scan
-            ranges = scan.ranges.astype(np.float64)
-            angles = (
-                frame.pose.pose.yaw
-                + scan.angle_min
-                + scan.angle_increment * np.arange(ranges.shape[0])
-            )
-            ends = np.column_stack(
-                (xy[0] + ranges * np.cos(angles), xy[1] + ranges * np.sin(angles))
-            )
-            hit = scan.ranges < np.float32(scan.range_max)
             with self.lock:
                 # Clearing first: what the beams passed through is free now (a mover has gone).
                 freed = clear_along_beams(
