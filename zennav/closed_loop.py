@@ -25,7 +25,7 @@ from common.grid import OccupancyGrid
 from services.global_planner.errors import PlanningError
 from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner, PlannerOptions
 from services.keypoint_manager.manager import KeypointManager, KeypointState
-from services.local_planner.clearance import known_map_field
+from services.local_planner.clearance import known_map_field, segment_clear
 from services.local_planner.controller import LocalPlanner, LocalStatus, static_points
 from services.local_planner.dwa import Evaluation, MovingObstacleEstimate
 from services.map_server.obstacle_layer import unexplained_hits
@@ -73,33 +73,14 @@ def key_points_world(
     return [grid.cell_to_world(float(x), float(y)) for x, y in cells]
 
 
-def _free_cell_near(blocked: npt.NDArray[np.bool_], cell: tuple[int, int]) -> tuple[int, int]:
-    """``cell`` if free, else the nearest free cell (the robot's centre cell can be marked when
-    a scan point lands in it while the robot brushes past an obstacle)."""
-    x, y = cell
-    h, w = blocked.shape
-    if 0 <= x < w and 0 <= y < h and not blocked[y, x]:
-        return cell
-    free = np.argwhere(~blocked)
-    d = (free[:, 1] - x) ** 2 + (free[:, 0] - y) ** 2
-    r, c = free[int(np.argmin(d))]
-    return int(c), int(r)
-
-
 def _plan(
     grid: OccupancyGrid,
     start_xy: tuple[float, float],
     goal_xy: tuple[float, float],
     options: PlannerOptions,
+    robot_radius: float,
 ) -> list[tuple[float, float]]:
-    planner = GridPlanner(grid)
-    s = _free_cell_near(grid.blocked, grid.world_to_cell(*start_xy))
-    g = grid.world_to_cell(*goal_xy)
-    result = planner.plan(s, g, options)
-    pts = key_points_world(grid, result.key_points)
-    # The robot starts where it is and stops where it was asked to, not at cell centres.
-    pts[0] = start_xy
-    pts[-1] = goal_xy
+    _, pts = GridPlanner(grid).plan_from_pose(start_xy, goal_xy, options, robot_radius)
     return pts
 
 
@@ -118,11 +99,16 @@ def run(sc: Scenario, arm: Arm) -> RunResult:
     manager: KeypointManager | None = None
     if fusion:
         try:
-            path = _plan(sc.grid, sc.start, sc.goal, options)
+            path = _plan(sc.grid, sc.start, sc.goal, options, robot.radius)
         except PlanningError:
             return _result(world, Outcome.STUCK, [], 0, 0, global_paths, math.inf)
         global_paths.append(np.array(path))
-        manager = KeypointManager(path, spec.keypoints)
+        known = local.known
+
+        def visible(a: tuple[float, float], b: tuple[float, float]) -> bool:
+            return segment_clear(known, a, b, robot.radius)
+
+        manager = KeypointManager(path, spec.keypoints, visible)
     last_replan = -math.inf
     replans = 0
     recoveries = 0
@@ -153,7 +139,9 @@ def run(sc: Scenario, arm: Arm) -> RunResult:
                 _mark(static, scan, sensed, sc.grid)
                 last_replan = t
                 try:
-                    path = _plan(sc.grid.with_blocked(sensed), (st.x, st.y), sc.goal, options)
+                    path = _plan(
+                        sc.grid.with_blocked(sensed), (st.x, st.y), sc.goal, options, robot.radius
+                    )
                 except PlanningError:
                     outcome = Outcome.STUCK
                     break

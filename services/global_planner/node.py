@@ -4,8 +4,8 @@ On a Goal (or a ReplanRequest while a goal is set, at most every ``replan_interv
 seconds) it fetches the map server's newest grid (``get``; the last published one if that
 fails), plans from the robot's cell (the nearest free one when the robot's own cell has been
 marked) to the goal, and publishes the grid it used (``plan_map``), the Path (key points in
-world metres, the first and last replaced by the robot's position and the goal) and a
-PlanResult. A failure is a PlanResult with the error's status code, never silence.
+world metres from GridPlanner.plan_from_pose: the robot's position first, the goal last) and
+a PlanResult. A failure is a PlanResult with the error's status code, never silence.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import numpy.typing as npt
 
 from common.grid import OccupancyGrid
 from common.messages import Goal, MapMsg, Path, PlanResult, PoseStamped, ReplanRequest
@@ -37,26 +36,13 @@ class GlobalPlannerConfig:
             raise ValueError("replan_interval must be >= 0 and map_timeout > 0")
 
 
-def free_cell_near(blocked: npt.NDArray[np.bool_], cell: tuple[int, int]) -> tuple[int, int]:
-    """``cell`` if free, else the nearest free cell (as zennav.closed_loop does)."""
-    x, y = cell
-    h, w = blocked.shape
-    if 0 <= x < w and 0 <= y < h and not blocked[y, x]:
-        return cell
-    free = np.argwhere(~blocked)
-    if free.shape[0] == 0:
-        return cell
-    d = (free[:, 1] - x) ** 2 + (free[:, 0] - y) ** 2
-    r, c = free[int(np.argmin(d))]
-    return int(c), int(r)
-
-
 class GlobalPlannerNode(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
         self.cfg = ctx.config.global_planner
         self.options = IMPROVED if self.cfg.algorithm == "improved" else TRADITIONAL
         self.grid: OccupancyGrid = ctx.scenario.grid  # until the map server says otherwise
+        self.radius = ctx.scenario.spec.robot.radius  # [m]
         self.goal: Goal | None = None
         self.pose: PoseStamped | None = None
         self.pending = ""  # why a plan is due ("" = none)
@@ -127,8 +113,7 @@ class GlobalPlannerNode(Node):
         h = self.header(t)
         planner = GridPlanner(grid)
         try:
-            s = free_cell_near(grid.blocked, grid.world_to_cell(*start_xy))
-            res = planner.plan(s, grid.world_to_cell(*goal_xy), self.options)
+            res, kps = planner.plan_from_pose(start_xy, goal_xy, self.options, self.radius)
         except PlanningError as exc:
             self.log.warning("%s: %s (%s)", why, exc.code, exc)
             empty = np.zeros((0, 2))
@@ -137,8 +122,6 @@ class GlobalPlannerNode(Node):
                 PlanResult(h, exc.code, str(exc), 0.0, 0, 0.0, empty),  # type: ignore[arg-type]
             )
             return
-        kps = [grid.cell_to_world(float(x), float(y)) for x, y in res.key_points]
-        kps[0], kps[-1] = start_xy, goal_xy
         poses = [grid.cell_to_world(float(x), float(y)) for x, y in res.path]
         poses[0], poses[-1] = start_xy, goal_xy
         key_points = np.array(kps, dtype=np.float64).reshape(-1, 2)

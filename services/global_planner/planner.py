@@ -27,6 +27,7 @@ from services.global_planner.errors import Cancelled, GoalBlocked, NoPath, Start
 
 Cell = tuple[int, int]  # (x = column, y = row), (0, 0) the top-left cell
 CellArray = npt.NDArray[np.int64]  # (n, 2) rows of (x, y)
+Point = tuple[float, float]  # [m] world ENU
 
 
 class Diagonal(StrEnum):
@@ -233,6 +234,38 @@ class GridPlanner:
             obstacle_rate=k,
         )
 
+    def plan_from_pose(
+        self,
+        start_xy: Point,
+        goal_xy: Point,
+        options: PlannerOptions = IMPROVED,
+        robot_radius: float = 0.0,
+        cancel: CancelToken | None = None,
+    ) -> tuple[PlanResult, list[Point]]:
+        """Plan from where a robot stands to a world goal [m]; the result and its key points
+        in world metres, the robot's own position first and the goal itself last.
+
+        The robot rarely stands on its cell's centre. When the straight line from where it
+        stands to the second key point would not keep D_st plus ``robot_radius`` [m] from
+        every blocked cell (the robot is off to one side of a corridor's mouth), the start
+        cell's centre stays in as a key point, so the robot lines up before it enters.
+        """
+        grid = self.grid
+        start = free_cell_near(grid.blocked, grid.world_to_cell(*start_xy))
+        result = self.plan(start, grid.world_to_cell(*goal_xy), options, cancel)
+        pts = [grid.cell_to_world(float(x), float(y)) for x, y in result.key_points]
+        pts[-1] = goal_xy  # stop where asked, not at the cell's centre
+        if len(pts) >= 2:
+            res = grid.resolution
+            fx = (start_xy[0] - grid.origin[0]) / res - 0.5
+            fy = grid.height - 1 - ((start_xy[1] - grid.origin[1]) / res - 0.5)
+            nx, ny = (float(c) for c in result.key_points[1])
+            clearance = smoothing.D_ST + robot_radius / res
+            if not smoothing.segment_is_safe(self._padded, self._stride, fx, fy, nx, ny, clearance):
+                return result, [start_xy, *pts]
+        pts[0] = start_xy
+        return result, pts
+
     def padded_grid(self) -> tuple[npt.NDArray[np.uint8], int]:
         """The flat padded grid (1 = blocked) and its row stride, for segment checks."""
         return self._padded, self._stride
@@ -240,6 +273,21 @@ class GridPlanner:
     def searched_cells(self) -> npt.NDArray[np.bool_]:
         """The cells the latest search expanded, (height, width), for drawing."""
         return self._ws.closed_mask(self.grid.height, self.grid.width)
+
+
+def free_cell_near(blocked: npt.NDArray[np.bool_], cell: Cell) -> Cell:
+    """``cell`` if free, else the nearest free cell: a robot's own cell can be marked blocked
+    when a scan point lands in it while it brushes past an obstacle."""
+    x, y = cell
+    h, w = blocked.shape
+    if 0 <= x < w and 0 <= y < h and not blocked[y, x]:
+        return cell
+    free = np.argwhere(~blocked)
+    if free.shape[0] == 0:
+        return cell
+    d = (free[:, 1] - x) ** 2 + (free[:, 0] - y) ** 2
+    r, c = free[int(np.argmin(d))]
+    return int(c), int(r)
 
 
 def with_overrides(

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -21,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 Point = tuple[float, float]
+Visible = Callable[[Point, Point], bool]  # can the robot drive straight from a to b?
 
 
 class KeypointState(StrEnum):
@@ -67,6 +69,7 @@ def _segment_distance(p: npt.NDArray[np.float64], a: Point, b: Point) -> npt.NDA
 class KeypointManager:
     key_points: list[Point]  # [m] world ENU, start first, goal last
     config: KeypointConfig = field(default_factory=KeypointConfig)
+    visible: Visible | None = None  # None: every next key point counts as in sight
     index: int = field(default=1, init=False)
     _best_remaining: float = field(default=math.inf, init=False)
     _best_time: float = field(default=0.0, init=False)
@@ -92,11 +95,18 @@ class KeypointManager:
         last = len(self.key_points) - 1
         while self.index < last:
             kp = self.key_points[self.index]
-            if math.dist(pose, kp) <= self.config.switch_radius:
+            nxt = self.key_points[self.index + 1]
+            d = math.dist(pose, kp)
+            # Cutting a corner early is what the switch radius is for, but not where the robot
+            # cannot drive straight to the next key point (the mouth of a narrow corridor):
+            # there it keeps heading for the key point itself until close to it.
+            in_sight = self.visible is None or self.visible(pose, nxt)
+            if d <= self.config.switch_radius and (in_sight or d <= self.config.switch_radius / 2):
                 self.index += 1
                 continue
+            if not in_sight:
+                break
             prev = self.key_points[self.index - 1] if self.index > 0 else kp
-            nxt = self.key_points[self.index + 1]
             dx, dy = kp[0] - prev[0], kp[1] - prev[1]
             beyond = (pose[0] - kp[0]) * dx + (pose[1] - kp[1]) * dy > 0
             near_next = (

@@ -25,6 +25,7 @@ from services.common_node import (
     scan_points,
 )
 from services.keypoint_manager.manager import KeypointManager, KeypointState
+from services.local_planner.clearance import known_map_field, segment_clear
 from services.local_planner.controller import static_points
 from services.map_server.obstacle_layer import unexplained_hits
 
@@ -51,6 +52,8 @@ class KeypointManagerNode(Node):
         self.cfg = ctx.config.keypoint_manager
         self.kp_cfg = ctx.scenario.spec.keypoints
         self.known = ctx.scenario.grid
+        self.field = known_map_field(self.known)
+        self.radius = ctx.scenario.spec.robot.radius  # [m]
         self.plan_blocked: npt.NDArray[np.bool_] = np.array(self.known.blocked, copy=True)
         self.manager: KeypointManager | None = None
         self.pending: tuple[Path, float] | None = None  # a path waiting for its plan_map
@@ -97,10 +100,13 @@ class KeypointManagerNode(Node):
         if not kps:
             return
         if self.manager is None:
-            self.manager = KeypointManager(kps, self.kp_cfg)
+            self.manager = KeypointManager(kps, self.kp_cfg, self._visible)
         else:
             self.manager.replace_path(kps, self.last_t)
         self.log.info("new path: %d key points", len(kps))
+
+    def _visible(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
+        return segment_clear(self.field, a, b, self.radius)
 
     def tick(self) -> None:
         self._adopt_path()

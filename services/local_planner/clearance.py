@@ -136,3 +136,35 @@ def lookup(values: FloatGrid, ox: float, oy: float, res: float, x: float, y: flo
     if r < 0 or c < 0 or r >= values.shape[0] or c >= values.shape[1]:
         return 0.0
     return float(values[r, c])
+
+
+def segment_clear(
+    field: DistanceField, a: tuple[float, float], b: tuple[float, float], radius: float
+) -> bool:
+    """True when a disc of ``radius`` [m] sweeping the segment a-b [m] stays clear of the
+    field's obstacles (sampled every half fine cell; the field is a lower bound)."""
+    return bool(
+        _segment_clear(
+            field.values, field.origin[0], field.origin[1], field.resolution, *a, *b, radius
+        )
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_clear(
+    values: FloatGrid,
+    ox: float,
+    oy: float,
+    res: float,
+    ax: float,
+    ay: float,
+    bx: float,
+    by: float,
+    radius: float,
+) -> bool:
+    n = max(1, math.ceil(math.hypot(bx - ax, by - ay) / (0.5 * res)))
+    for i in range(n + 1):
+        f = i / n
+        if lookup(values, ox, oy, res, ax + f * (bx - ax), ay + f * (by - ay)) < radius:
+            return False
+    return True

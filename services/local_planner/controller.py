@@ -22,7 +22,9 @@ from services.local_planner.dwa import (
     DwaConfig,
     DwaResult,
     Evaluation,
+    Evasion,
     MovingObstacleEstimate,
+    evade,
     evaluate,
 )
 
@@ -31,6 +33,7 @@ class LocalStatus(StrEnum):
     OK = "ok"
     NO_COMMAND = "no_command"  # nothing admissible: braking
     ROTATING = "rotating"  # turning on the spot toward a target behind the robot
+    EVADING = "evading"  # getting out of a mover's way (dwa.evade)
     RECOVERING = "recovering"
     STUCK = "stuck"
 
@@ -56,6 +59,7 @@ class LocalCommand:
     w: float  # [rad/s]
     status: LocalStatus
     dwa: DwaResult | None  # None while rotating in recovery
+    evasion: Evasion | None = None  # the ramp followed while EVADING
 
 
 @dataclass
@@ -132,9 +136,17 @@ class LocalPlanner:
         fld, _ = local_field(self.known, (state.x, state.y), half, scan_points, self.dwa.reach)
         result = evaluate(state, target, self.robot, self.dwa, fld, moving, self.mode)
 
-        if dist < self._window_best - self.control.min_progress:
+        progressed = dist < self._window_best - self.control.min_progress
+        if progressed:
             self._window_start, self._window_best = t, dist
             self._recoveries = 0
+        if result.threatened:
+            # Braking or turning on the spot would wait for the mover to arrive.
+            ev = evade(state, target, self.robot, self.dwa, fld, moving)
+            if ev is not None:
+                return LocalCommand(ev.v, ev.w, LocalStatus.EVADING, result, ev)
+        if progressed:
+            pass
         elif not result.found and abs(state.v) > 0.05:
             # Nothing admissible while moving: brake first (straight, as little sweep as
             # possible); turning on the spot waits until the robot has stopped.

@@ -12,13 +12,21 @@ DWA literature uses, so the weights compare like with like):
 * vel: forward speed v;
 * dist: the static clearance along the rollout (known map and scan), capped at ``reach``;
 * dist_m (improved only): the clearance to moving obstacles along their predicted
-  constant-velocity motion, time-synchronised with the rollout, capped at ``reach``.
+  constant-velocity motion, time-synchronised with the rollout, capped at ``reach``; and, for
+  ``moving_lookahead`` seconds past the horizon, of the rollout's end pose held there. The
+  paper scores the rollout alone; we add the held end pose because V_a lets the robot plan to
+  stop where a rollout ends, and a robot that stops in a mover's lane is run over a moment
+  after the horizon (our random scenarios' collisions before this were all of that kind).
 
 V_a as eq. 7 writes it, after Fox et al. 1997: v <= sqrt(2 dist(v, w) v'_b) and
 |w| <= sqrt(2 dist(v, w) w'_b), dist(v, w) the arc length the rollout travels before its
 first collision (infinite when it has none within the horizon). A rollout that would collide
 late in the horizon stays admissible while the robot could still stop short of it, as in Fox
 et al.; its clearance term is then 0, and V_a slows the robot as the obstacle nears.
+
+Braking does not help against a mover, so a rollout that meets one's predicted disc, or whose
+held end pose is overlapped by it, is out. When that leaves nothing, :func:`evade` looks
+beyond the window for a way out (see :class:`Evasion`).
 """
 
 from __future__ import annotations
@@ -60,13 +68,26 @@ class DwaConfig:
     safety_margin: float = 0.05  # [m] added to the robot's radius in rollouts
     moving_margin: float = 0.3  # [m] more room kept from movers: their future is a guess ...
     moving_growth: float = 0.0  # [m/s] ... and a guess that grows with time into the rollout
+    moving_lookahead: float = 3.0  # [s] dist_m also holds the rollout's end pose this long
+    evade_v_samples: int = 9  # [-] target speeds over the whole speed range, for evasion
+    evade_w_samples: int = 13  # [-] target yaw rates over the whole yaw-rate range
+    evade_headings: int = 16  # [-] headings to turn to on the spot and drive off along
 
     def __post_init__(self) -> None:
-        if self.v_samples < 1 or self.w_samples < 1:
-            raise ValueError("dwa.v_samples and dwa.w_samples must be at least 1")
+        for name in (
+            "v_samples",
+            "w_samples",
+            "evade_v_samples",
+            "evade_w_samples",
+            "evade_headings",
+        ):
+            if getattr(self, name) < 1:
+                raise ValueError(f"dwa.{name} must be at least 1, got {getattr(self, name)!r}")
         for name in ("horizon", "dt", "control_period", "reach"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"dwa.{name} must be positive, got {getattr(self, name)!r}")
+        if not self.moving_lookahead >= 0:
+            raise ValueError(f"dwa.moving_lookahead must be >= 0, got {self.moving_lookahead!r}")
         if self.dt > self.horizon:
             raise ValueError("dwa.dt must not exceed dwa.horizon")
 
@@ -98,10 +119,19 @@ class DwaResult:
     scores: FloatArray  # (n,) G or G_new; -inf where not admissible
     terms: FloatArray  # (n, 4) raw head, vel, dist, dist_m before normalisation
     trajectories: FloatArray  # (n, steps, 2) rollout positions [m]
+    threatened: bool = False  # every rollout clear of static obstacles meets a predicted mover
 
     @property
     def found(self) -> bool:
         return self.best >= 0
+
+
+def predict_movers(movers: FloatArray, steps: int, dt: float) -> FloatArray:
+    """Where each mover (rows of x, y, vx, vy, radius) will be after each rollout step, at
+    constant velocity (the paper's prediction): (m, steps, 2) [m]."""
+    t = dt * np.arange(1, steps + 1)
+    out: FloatArray = movers[:, None, 0:2] + movers[:, None, 2:4] * t[None, :, None]
+    return out
 
 
 def dynamic_window(
@@ -170,6 +200,7 @@ def _rollouts(
     foy: float,
     fres: float,
     movers: FloatArray,
+    predicted: FloatArray,
     tx: float,
     ty: float,
     target_radius: float,
@@ -182,6 +213,7 @@ def _rollouts(
     raw_moving: FloatArray,
     hard_radius: float,
     moving_growth: float,
+    held_steps: int,
 ) -> None:
     n = cand.shape[0]
     m = movers.shape[0]
@@ -235,8 +267,8 @@ def _rollouts(
             closest = reach
             margin_t = moving_margin + moving_growth * t
             for j in range(m):
-                ox = movers[j, 0] + movers[j, 2] * t
-                oy = movers[j, 1] + movers[j, 3] * t
+                ox = predicted[j, k, 0]
+                oy = predicted[j, k, 1]
                 cm = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius - margin_t
                 if cm < closest:
                     closest = cm
@@ -248,6 +280,20 @@ def _rollouts(
                 moving_at = k
             if cs <= 0.0 and cs < floor:
                 collided_at = k
+        # The end pose held: a robot that stops where the rollout ends must not be in a
+        # mover's way then either.
+        for q in range(1, held_steps + 1):
+            for j in range(m):
+                ox = predicted[j, steps - 1, 0] + movers[j, 2] * q * dt
+                oy = predicted[j, steps - 1, 1] + movers[j, 3] * q * dt
+                cm = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius
+                cm -= moving_margin
+                if cm < min_moving:
+                    min_moving = cm
+                if cm + moving_margin < 0.0:
+                    violation += -cm
+                    if moving_at < 0:
+                        moving_at = steps - 1 + q
         # The heading term at the end pose: pi - |bearing error to the target|.
         bearing = math.atan2(ty - y, tx - x)
         err = math.atan2(math.sin(bearing - math.atan2(s, c)), math.cos(bearing - math.atan2(s, c)))
@@ -298,6 +344,7 @@ def evaluate(
         field.origin[1],
         field.resolution,
         movers,
+        predict_movers(movers, steps, cfg.dt),
         float(target[0]),
         float(target[1]),
         cfg.target_radius,
@@ -310,6 +357,7 @@ def evaluate(
         raw_moving,
         robot.radius,
         cfg.moving_growth,
+        round(cfg.moving_lookahead / cfg.dt),
     )
     # V_a (eq. 7): able to stop, in speed and in turn rate, before the first collision. We
     # take the distance left after one control period at (v, w), since the next command can
@@ -321,6 +369,7 @@ def evaluate(
     # Braking does not help against an obstacle that moves into the robot, so a rollout that
     # meets a predicted mover is out; if every one does (the robot is already too near one),
     # keep those that get out of its way soonest: the least depth x time too near it.
+    threatened = bool(np.isfinite(hit).any() and not (admissible & ~np.isfinite(hit)).any())
     if np.isfinite(hit[admissible]).all() and admissible.any():
         admissible &= raw_moving <= raw_moving[admissible].min() + 1e-9
     else:
@@ -340,4 +389,237 @@ def evaluate(
         scores[admissible] = g
         best = int(np.argmax(scores))
     v, w = (float(cand[best, 0]), float(cand[best, 1])) if best >= 0 else (0.0, 0.0)
-    return DwaResult(v, w, best, cand, admissible, scores, terms, traj)
+    return DwaResult(v, w, best, cand, admissible, scores, terms, traj, threatened)
+
+
+RAMP = 0  # an evasion goal (v, w) reached at the acceleration limits
+TURN_THEN_DRIVE = 1  # an evasion goal: face a heading on the spot, then drive at a speed
+
+
+@dataclass(frozen=True)
+class Evasion:
+    """A way out from a mover that every rollout of the dynamic window meets.
+
+    The window's rollouts hold one (v, w) for the whole horizon, so from a standstill they
+    reach only a few centimetres a second: a robot can see a mover coming and find nothing
+    in the window that gets it out of the way, although it could drive off at full speed a
+    second later. Evasion rolls out ramps instead: from the current velocity toward each
+    target (v, w) of the whole velocity space, at the acceleration limits, step by step as
+    the robot's kinematics do. The command now is the ramp's first step, which lies inside
+    the dynamic window by construction.
+    """
+
+    v: float  # [m/s] the command now
+    w: float  # [rad/s]
+    goal: tuple[int, float, float]  # (RAMP, v [m/s], w [rad/s]) or (TURN_THEN_DRIVE,
+    # heading [rad], speed [m/s])
+    violation: float  # [m s] depth x time inside the robot's margin round the movers
+    trajectory: FloatArray  # (steps, 2) the ramp's positions [m]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _toward(v: float, sign: float, dt: float, acc: float, brake: float) -> float:
+    # common.kinematics.speed_range's toward(), compiled.
+    if v * sign >= 0:
+        return v + sign * acc * dt
+    t_stop = abs(v) / brake
+    if t_stop >= dt:
+        return v + sign * brake * dt
+    return sign * acc * (dt - t_stop)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _speed_after(
+    v: float, goal: float, dt: float, v_min: float, v_max: float, acc: float, brake: float
+) -> float:
+    """common.kinematics.limit_command's speed, compiled: toward ``goal`` for one step."""
+    lo = max(v_min, _toward(v, -1.0, dt, acc, brake))
+    hi = min(v_max, _toward(v, 1.0, dt, acc, brake))
+    if lo > hi:
+        lo = hi = min(max(v, v_min), v_max)
+    return min(max(goal, lo), hi)
+
+
+@numba.njit(cache=True, nogil=True)
+def _ramps(
+    x0: float,
+    y0: float,
+    yaw0: float,
+    v0: float,
+    w0: float,
+    goals: FloatArray,
+    steps: int,
+    dt: float,
+    limits: FloatArray,
+    radius: float,
+    hard_radius: float,
+    field: FloatGrid,
+    fox: float,
+    foy: float,
+    fres: float,
+    movers: FloatArray,
+    predicted: FloatArray,
+    moving_margin: float,
+    tx: float,
+    ty: float,
+    traj: FloatArray,
+    first: FloatArray,
+    static_ok: npt.NDArray[np.bool_],
+    violation: FloatArray,
+    bare: FloatArray,
+    heading: FloatArray,
+) -> None:
+    v_min, v_max, w_max, acc, brake, w_acc = (
+        limits[0],
+        limits[1],
+        limits[2],
+        limits[3],
+        limits[4],
+        limits[5],
+    )
+    f0 = lookup(field, fox, foy, fres, x0, y0)
+    if f0 - radius < 0.0:
+        radius = hard_radius
+    floor = min(f0 - radius, 0.0)
+    m = movers.shape[0]
+    for i in range(goals.shape[0]):
+        x, y, yaw, v, w = x0, y0, yaw0, v0, w0
+        ok = True
+        viol = 0.0
+        deep = 0.0
+        driving = False
+        for k in range(steps):
+            if goals[i, 0] == RAMP:
+                vg = goals[i, 1]
+                wg = goals[i, 2]
+            else:
+                # Turn on the spot toward the heading, then drive along it; the yaw rate
+                # follows the fastest profile that can still stop on the heading.
+                err = math.atan2(math.sin(goals[i, 1] - yaw), math.cos(goals[i, 1] - yaw))
+                wg = math.copysign(min(w_max, math.sqrt(2.0 * w_acc * abs(err))), err)
+                driving = driving or (abs(err) < 0.1 and abs(w) <= w_acc * dt)
+                vg = goals[i, 2] if driving else 0.0
+            v = _speed_after(v, vg, dt, v_min, v_max, acc, brake)
+            wg = min(max(wg, -w_max), w_max)
+            w = w + min(max(wg - w, -w_acc * dt), w_acc * dt)
+            if k == 0:
+                first[i, 0] = v
+                first[i, 1] = w
+            if abs(w) < 1e-9:
+                x += v * dt * math.cos(yaw)
+                y += v * dt * math.sin(yaw)
+            else:
+                r = v / w
+                yaw1 = yaw + w * dt
+                x += r * (math.sin(yaw1) - math.sin(yaw))
+                y -= r * (math.cos(yaw1) - math.cos(yaw))
+                yaw = yaw1
+            traj[i, k, 0] = x
+            traj[i, k, 1] = y
+            cs = lookup(field, fox, foy, fres, x, y) - radius
+            if cs <= 0.0 and cs < floor:
+                ok = False
+            for j in range(m):
+                ox = predicted[j, k, 0]
+                oy = predicted[j, k, 1]
+                d = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - hard_radius
+                if d < moving_margin:
+                    viol += (moving_margin - d) * dt
+                if d < 0.0:
+                    deep += -d * dt
+        bearing = math.atan2(ty - y, tx - x)
+        err = math.atan2(math.sin(bearing - yaw), math.cos(bearing - yaw))
+        static_ok[i] = ok
+        violation[i] = viol
+        bare[i] = deep
+        heading[i] = math.pi - abs(err)
+
+
+def evade(
+    state: RobotState,
+    target: tuple[float, float],
+    robot: RobotParams,
+    cfg: DwaConfig,
+    field: DistanceField,
+    moving: list[MovingObstacleEstimate],
+) -> Evasion | None:
+    """The ramp that keeps farthest out of the movers' predicted way without touching a static
+    obstacle over the horizon: least predicted overlap first, then least time inside the
+    margin, then the best heading toward ``target``. None when every ramp meets a static
+    obstacle (then braking is all that is left)."""
+    vs = np.linspace(robot.min_speed, robot.max_speed, cfg.evade_v_samples)
+    ws = np.linspace(-robot.max_yaw_rate, robot.max_yaw_rate, cfg.evade_w_samples)
+    ramps = np.stack(np.meshgrid(vs, ws, indexing="ij"), axis=-1).reshape(-1, 2)
+    # Arcs alone cannot leave a tight corner (slow and sharp, they circle on the spot), so
+    # the robot may also turn to face a heading first and then drive off along it.
+    headings = np.linspace(-math.pi, math.pi, cfg.evade_headings, endpoint=False)
+    cruise = robot.max_speed * np.array([0.3, 0.6, 1.0])
+    turns = np.stack(np.meshgrid(headings, cruise, indexing="ij"), axis=-1).reshape(-1, 2)
+    goals = np.concatenate(
+        [
+            np.column_stack([np.full(len(ramps), RAMP), ramps]),
+            np.column_stack([np.full(len(turns), TURN_THEN_DRIVE), turns]),
+        ]
+    )
+    n = goals.shape[0]
+    steps = cfg.steps
+    traj = np.empty((n, steps, 2))
+    first = np.empty((n, 2))
+    static_ok = np.empty(n, dtype=np.bool_)
+    violation = np.empty(n)
+    bare = np.empty(n)
+    heading = np.empty(n)
+    movers = np.array([[o.x, o.y, o.vx, o.vy, o.radius] for o in moving], dtype=np.float64)
+    movers = movers.reshape(-1, 5)
+    limits = np.array(
+        [
+            robot.min_speed,
+            robot.max_speed,
+            robot.max_yaw_rate,
+            robot.max_accel,
+            robot.max_brake,
+            robot.max_yaw_accel,
+        ]
+    )
+    _ramps(
+        state.x,
+        state.y,
+        state.yaw,
+        state.v,
+        state.w,
+        goals,
+        steps,
+        cfg.dt,
+        limits,
+        robot.radius + cfg.safety_margin,
+        robot.radius,
+        field.values,
+        field.origin[0],
+        field.origin[1],
+        field.resolution,
+        movers,
+        predict_movers(movers, steps, cfg.dt),
+        cfg.safety_margin + cfg.moving_margin,
+        float(target[0]),
+        float(target[1]),
+        traj,
+        first,
+        static_ok,
+        violation,
+        bare,
+        heading,
+    )
+    if not static_ok.any():
+        return None
+    # Lexicographic, with a small tolerance so that near-ties go to the better heading.
+    idx = np.flatnonzero(static_ok)
+    idx = idx[bare[idx] <= bare[idx].min() + 1e-6]
+    idx = idx[violation[idx] <= violation[idx].min() + 0.01]
+    i = int(idx[np.argmax(heading[idx])])
+    return Evasion(
+        float(first[i, 0]),
+        float(first[i, 1]),
+        (int(goals[i, 0]), float(goals[i, 1]), float(goals[i, 2])),
+        float(violation[i]),
+        traj[i],
+    )

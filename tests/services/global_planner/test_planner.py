@@ -486,3 +486,47 @@ def test_overridden_weight_is_used() -> None:
     planner = GridPlanner(m.grid)
     r = planner.plan(m.start, m.goal, with_overrides(IMPROVED, weight="3"))
     assert r.weight == 3.0
+
+
+# ---------------------------------------------------------------- planning from a robot's pose
+
+# A room (rows 3-4), a one-cell corridor north out of it (column 1), then east along row 1.
+# 6 rows of 1 m: row r has its centre at y = 5.5 - r.
+MOUTH = """
+########
+#......#
+#.######
+#...####
+#...####
+########
+"""
+
+
+def test_plan_from_pose_starts_at_the_robot_and_ends_at_the_goal() -> None:
+    p = planner_of(MOUTH)
+    result, pts = p.plan_from_pose((1.5, 2.4), (6.3, 4.6), IMPROVED, robot_radius=0.25)
+    np.testing.assert_array_equal(result.key_points, [[1, 3], [1, 1], [6, 1]])
+    assert pts == [(1.5, 2.4), (1.5, 4.5), (6.3, 4.6)]
+
+
+def test_plan_from_pose_keeps_the_start_cell_when_the_robot_is_off_to_one_side() -> None:
+    """The robot stands 0.35 m east of its cell's centre, below the corridor's mouth: the line
+    from there to the corridor's far end passes 0.83 m from the wall cell (2, 2)'s centre, under
+    D_st + 0.25 m, so the cell's centre stays in to line the robot up first. A point robot
+    (radius 0) could take that line, and gets no extra key point."""
+    p = planner_of(MOUTH)
+    _, pts = p.plan_from_pose((1.85, 2.3), (6.5, 4.5), IMPROVED, robot_radius=0.25)
+    assert pts == [(1.85, 2.3), (1.5, 2.5), (1.5, 4.5), (6.5, 4.5)]
+    _, pts = p.plan_from_pose((1.85, 2.3), (6.5, 4.5), IMPROVED, robot_radius=0.0)
+    assert pts == [(1.85, 2.3), (1.5, 4.5), (6.5, 4.5)]
+
+
+def test_plan_from_pose_starts_from_the_nearest_free_cell() -> None:
+    # the robot's own cell marked blocked (a scan point landed in it): plan from its neighbour
+    text = MOUTH.replace("#...####\n#...####", "#.#.####\n#...####")
+    p = planner_of(text)
+    result, pts = p.plan_from_pose((2.5, 2.5), (6.5, 4.5), IMPROVED, robot_radius=0.0)
+    assert tuple(result.key_points[0]) in {(1, 3), (3, 3), (2, 4)}
+    assert pts[0] == (2.5, 2.5)
+    with pytest.raises(NoPath):
+        planner_of(MOUTH.replace("#.######", "########")).plan_from_pose((1.5, 2.5), (6.5, 4.5))

@@ -9,6 +9,7 @@ from services.keypoint_manager.manager import (
     KeypointConfig,
     KeypointManager,
     KeypointState,
+    Visible,
 )
 
 
@@ -259,3 +260,42 @@ def test_key_points_are_stored_as_floats() -> None:
     assert m.key_points == [(0.0, 0.0), (3.0, 4.0)]
     assert all(isinstance(c, float) for p in m.key_points for c in p)
     assert m.update(0.0, (0.0, 0.0)).remaining == 5.0
+
+
+# ---------------------------------------------------------------- the next key point in sight
+
+
+def _sight(blocked_from: float) -> Visible:
+    """A 'visible' predicate for L_PATH: from (4, 3) it sees everything; elsewhere only where
+    the robot stands at y <= blocked_from (a corridor mouth it must square up to)."""
+
+    def visible(a: tuple[float, float], b: tuple[float, float]) -> bool:
+        return b == (6.0, 3.0) or a[1] <= blocked_from
+
+    return visible
+
+
+def test_no_early_switch_when_the_next_key_point_is_out_of_sight() -> None:
+    # 0.447 m from (4, 0): within the 0.5 m switch radius, but the robot cannot drive straight
+    # to (4, 3) from there; at 0.2 m (under half the radius) it switches all the same
+    m = KeypointManager(list(L_PATH), config(), _sight(blocked_from=0.1))
+    assert m.update(0.0, (3.6, 0.2)).index == 1
+    assert m.update(1.0, (3.8, 0.05)).index == 2  # in sight: 0.206 m away
+    m = KeypointManager(list(L_PATH), config(), _sight(blocked_from=-1.0))
+    assert m.update(0.0, (3.6, 0.2)).index == 1
+    assert m.update(1.0, (3.8, 0.2)).index == 1  # 0.283 m: still out of sight
+    assert m.update(2.0, (3.85, 0.15)).index == 2  # 0.212 m < 0.25 m: close enough
+
+
+def test_passing_a_key_point_needs_the_next_in_sight_too() -> None:
+    # beyond (4, 0) and 0.8 m from the outgoing segment, but not in sight of (4, 3)
+    m = KeypointManager(list(L_PATH), config(), _sight(blocked_from=-1.0))
+    assert m.update(0.0, (4.8, 0.6)).index == 1
+    m = KeypointManager(list(L_PATH), config())
+    assert m.update(0.0, (4.8, 0.6)).index == 2
+
+
+def test_a_new_path_keeps_the_sight_test() -> None:
+    m = KeypointManager(list(L_PATH), config(), _sight(blocked_from=-1.0))
+    m.replace_path(list(L_PATH), 1.0)
+    assert m.update(1.0, (3.6, 0.2)).index == 1

@@ -13,7 +13,13 @@ import numpy.typing as npt
 import pytest
 
 from common.grid import OccupancyGrid
-from services.local_planner.clearance import DistanceField, known_map_field, local_field, lookup
+from services.local_planner.clearance import (
+    DistanceField,
+    known_map_field,
+    local_field,
+    lookup,
+    segment_clear,
+)
 
 
 def value_at(f: DistanceField, x: float, y: float) -> float:
@@ -210,3 +216,17 @@ def test_local_field_outside_the_known_field_is_blocked() -> None:
     assert value_at(fld, -0.5, 1.0) == 0.0  # off the map, inside the margin
     assert value_at(fld, 1.5, 1.5) > 0.0
     assert true_distance(grid, 1.5, 1.5) == 1.5
+
+
+def test_segment_clear_sweeps_a_disc_along_the_segment() -> None:
+    # a wall filling x >= 2 m; each cell holds its east edge's distance to it (a lower bound)
+    res = 0.125
+    n = 64
+    east = (np.arange(n) + 1) * res
+    values = np.tile(np.maximum(2.0 - east, 0.0), (n, 1)).astype(np.float32)
+    f = DistanceField(values, (0.0, 0.0), res)
+    assert segment_clear(f, (0.5, 1.0), (1.5, 6.0), 0.375)  # 1.5 + 0.375 is 0.125 short of it
+    assert not segment_clear(f, (0.5, 1.0), (1.75, 6.0), 0.375)  # the far end touches it
+    assert not segment_clear(f, (1.75, 1.0), (0.5, 6.0), 0.375)  # so does the near end
+    assert segment_clear(f, (1.0, 1.0), (1.0, 1.0), 0.5)  # a point
+    assert not segment_clear(f, (1.0, 1.0), (1.0, 9.0), 0.5)  # off the window is blocked

@@ -45,6 +45,10 @@ DWA = DwaConfig(
     reach=0.5,
     safety_margin=0.05,
     moving_margin=0.0,
+    moving_lookahead=0.0,
+    evade_v_samples=5,
+    evade_w_samples=5,
+    evade_headings=8,
 )
 NO_POINTS = np.zeros((0, 2))
 
@@ -290,14 +294,15 @@ def test_static_points_several_movers_and_edge_cases() -> None:
 
 
 def test_threat_interrupts_a_recovery_rotation() -> None:
-    """During a recovery rotation a threatening mover hands control back to the DWA."""
+    """During a recovery rotation a threatening mover hands control back to the DWA (or to
+    evasion, when the window has no way out of its path)."""
     lp = planner()
     lp.step(0.0, AT, AHEAD, NO_POINTS, [])
     assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).status is LocalStatus.RECOVERING
     mover = MovingObstacleEstimate(11.25, 10.0, -0.5, 0.0, 0.25)
     cmd = lp.step(1.25, AT, AHEAD, NO_POINTS, [mover])
     assert cmd.dwa is not None
-    assert cmd.status in (LocalStatus.OK, LocalStatus.NO_COMMAND)
+    assert cmd.status in (LocalStatus.OK, LocalStatus.NO_COMMAND, LocalStatus.EVADING)
     assert math.isfinite(cmd.v)
 
 
@@ -310,3 +315,18 @@ def test_turning_on_the_spot_does_not_count_as_being_stuck() -> None:
         assert lp.step(t, at_yaw(yaw), AHEAD, NO_POINTS, []).status is LocalStatus.ROTATING
     cmd = lp.step(2.0, at_yaw(0.0), AHEAD, NO_POINTS, [])  # aligned: the DWA's turn
     assert cmd.status is LocalStatus.OK
+
+
+def test_a_mover_no_window_rollout_escapes_makes_the_robot_evade() -> None:
+    """At rest facing a target 4 m ahead, a disc coming head-on: the window's slow rollouts all
+    stay in its way, so the planner follows dwa.evade's manoeuvre instead of braking."""
+    lp = planner()
+    at = RobotState(10.0, 10.0, 0.0)
+    mover = MovingObstacleEstimate(12.0, 10.0, -0.75, 0.0, 0.3)
+    cmd = lp.step(0.0, at, (14.0, 10.0), NO_POINTS, [mover])
+    assert cmd.status is LocalStatus.EVADING
+    assert cmd.dwa is not None
+    assert cmd.dwa.threatened
+    assert cmd.evasion is not None
+    assert (cmd.v, cmd.w) == (cmd.evasion.v, cmd.evasion.w)
+    assert cmd.w != 0.0  # it turns out of the lane

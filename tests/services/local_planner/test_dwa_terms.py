@@ -39,6 +39,7 @@ def cfg(**kw: float) -> DwaConfig:
         "reach": 0.6,
         "safety_margin": 0.1,
         "moving_margin": 0.0,
+        "moving_lookahead": 0.0,  # the held end pose has its own tests
     }
     base.update(kw)
     return DwaConfig(**base)  # type: ignore[arg-type]

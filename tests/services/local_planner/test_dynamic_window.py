@@ -18,6 +18,7 @@ from services.local_planner.dwa import (
     MovingObstacleEstimate,
     dynamic_window,
     evaluate,
+    predict_movers,
     sample_window,
 )
 
@@ -38,6 +39,7 @@ def cfg(**kw: float) -> DwaConfig:
         "reach": 1.0,
         "safety_margin": 0.1,
         "moving_margin": 0.0,  # radius + margin = 0.225: never a tie with the fields' values
+        "moving_lookahead": 0.0,  # the held end pose has its own tests
     }
     base.update(kw)
     return DwaConfig(**base)  # type: ignore[arg-type]
@@ -374,3 +376,61 @@ def test_mover_rule_applies_after_braking_rule() -> None:
     assert hits[0] < hits[1] < math.inf
     np.testing.assert_array_equal(r.admissible, [True, False])
     assert (r.v, r.w) == (0.25, 0.0)
+
+
+# ---------------------------------------------------------------- the held end pose
+
+
+def _parked_robot_cfg(lookahead: float) -> DwaConfig:
+    # from rest the window reaches 0.125 m/s (0.5 m/s^2 x 0.25 s): every rollout ends within
+    # 0.25 m of the start after the 2 s horizon
+    return cfg(v_samples=2, w_samples=1, horizon=2.0, dt=0.125, moving_lookahead=lookahead)
+
+
+def test_a_mover_that_runs_over_the_held_end_pose_excludes_the_rollout() -> None:
+    """A mover 3 m off, crossing the robot's spot at t = 3 s, after the 2 s horizon: the
+    rollouts alone never meet it, but a robot that stops where they end is run over."""
+    mover = MovingObstacleEstimate(0.125, -3.0, 0.0, 1.0, 0.25)
+    field = open_field()
+    blind = evaluate(
+        RobotState(), (5.0, 0.0), MOVER_ROBOT, _parked_robot_cfg(0.0), field, [mover],
+        Evaluation.IMPROVED,
+    )  # fmt: skip
+    np.testing.assert_array_equal(blind.candidates, [[0.0, 0.0], [0.125, 0.0]])
+    assert blind.admissible.all()
+    assert not blind.threatened
+    held = evaluate(
+        RobotState(), (5.0, 0.0), MOVER_ROBOT, _parked_robot_cfg(2.0), field, [mover],
+        Evaluation.IMPROVED,
+    )  # fmt: skip
+    assert held.threatened  # nothing clear of statics is clear of the mover
+    np.testing.assert_array_equal(held.terms[:, 3], [0.0, 0.0])
+
+
+def test_the_held_end_pose_counts_in_dist_m() -> None:
+    """A mover crossing 1 m ahead at the end of the lookahead: dist_m is the held end pose's closest
+    approach to it, 1 - x_end - (0.25 + 0.125 + 0.1) m, no longer the capped reach."""
+    mover = MovingObstacleEstimate(1.0, -4.0, 0.0, 1.0, 0.25)
+    field = open_field()
+    blind = evaluate(
+        RobotState(), (5.0, 0.0), MOVER_ROBOT, _parked_robot_cfg(0.0), field, [mover],
+        Evaluation.IMPROVED,
+    )  # fmt: skip
+    np.testing.assert_allclose(blind.terms[:, 3], [1.0, 1.0])  # capped at reach
+    held = evaluate(
+        RobotState(), (5.0, 0.0), MOVER_ROBOT, _parked_robot_cfg(2.0), field, [mover],
+        Evaluation.IMPROVED,
+    )  # fmt: skip
+    # the mover reaches y = 0 at t = 4 s, the last held step (horizon 2 s + 16 x 0.125 s)
+    np.testing.assert_allclose(held.terms[:, 3], [0.525, 0.275], atol=1e-12)
+    assert held.admissible.all()
+    assert not held.threatened
+
+
+def test_predicted_movers_keep_constant_velocity() -> None:
+    movers = np.array([[1.0, 2.0, 0.5, -0.25, 0.3], [0.0, 0.0, 0.0, 0.0, 0.2]])
+    out = predict_movers(movers, 4, 0.5)
+    assert out.shape == (2, 4, 2)
+    np.testing.assert_array_equal(out[0], [[1.25, 1.875], [1.5, 1.75], [1.75, 1.625], [2.0, 1.5]])
+    np.testing.assert_array_equal(out[1], np.zeros((4, 2)))
+    assert predict_movers(np.zeros((0, 5)), 3, 0.1).shape == (0, 3, 2)

@@ -1,0 +1,150 @@
+"""dwa.evade: ramps and turn-then-drive manoeuvres beyond the dynamic window, for a robot that
+every window rollout leaves in a mover's way. Hand-made scenes; every config given in full."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from common.kinematics import RobotParams, RobotState, step, wrap_angle
+from services.local_planner.clearance import DistanceField
+from services.local_planner.dwa import (
+    RAMP,
+    TURN_THEN_DRIVE,
+    DwaConfig,
+    Evaluation,
+    Evasion,
+    MovingObstacleEstimate,
+    dynamic_window,
+    evade,
+    evaluate,
+)
+
+ROBOT = RobotParams(
+    radius=0.125, max_speed=1.0, min_speed=0.0, max_yaw_rate=2.0, max_accel=0.5, max_brake=1.0,
+    max_yaw_accel=4.0,
+)  # fmt: skip
+
+
+def cfg(**kw: float) -> DwaConfig:
+    base: dict[str, float] = {
+        "v_samples": 5,
+        "w_samples": 5,
+        "horizon": 3.0,
+        "dt": 0.125,
+        "control_period": 0.25,
+        "heading_weight": 1.0,
+        "velocity_weight": 1.0,
+        "clearance_weight": 1.0,
+        "moving_weight": 1.0,
+        "target_radius": 0.25,
+        "reach": 1.0,
+        "safety_margin": 0.1,
+        "moving_margin": 0.0,
+        "moving_lookahead": 0.0,
+        "evade_v_samples": 5,
+        "evade_w_samples": 5,
+        "evade_headings": 8,
+    }
+    base.update(kw)
+    return DwaConfig(**base)  # type: ignore[arg-type]
+
+
+def open_field(res: float = 0.125, value: float = 10.0) -> DistanceField:
+    n = round(16.0 / res)
+    return DistanceField(np.full((n, n), value, dtype=np.float32), (-8.0, -8.0), res)
+
+
+def wall_ahead(wall_x: float, res: float = 0.125) -> DistanceField:
+    """x >= wall_x blocked; each cell holds the distance from its east edge to the wall."""
+    n = round(16.0 / res)
+    east = -8.0 + (np.arange(n) + 1) * res
+    row = np.maximum(wall_x - east, 0.0).astype(np.float32)
+    return DistanceField(np.tile(row, (n, 1)), (-8.0, -8.0), res)
+
+
+def replay(state: RobotState, ev: Evasion, c: DwaConfig, robot: RobotParams) -> np.ndarray:
+    """The evasion's manoeuvre driven through common.kinematics.step, the world sim's model."""
+    out = []
+    s = state
+    driving = False
+    for _ in range(c.steps):
+        kind, a, b = ev.goal
+        if kind == RAMP:
+            v_cmd, w_cmd = a, b
+        else:
+            err = wrap_angle(a - s.yaw)
+            w_cmd = math.copysign(
+                min(robot.max_yaw_rate, math.sqrt(2 * robot.max_yaw_accel * abs(err))), err
+            )
+            driving = driving or (abs(err) < 0.1 and abs(s.w) <= robot.max_yaw_accel * c.dt)
+            v_cmd = b if driving else 0.0
+        s = step(s, v_cmd, w_cmd, c.dt, robot)
+        out.append((s.x, s.y))
+    return np.array(out)
+
+
+def clearance_to(traj: np.ndarray, mover: MovingObstacleEstimate, c: DwaConfig) -> float:
+    t = c.dt * np.arange(1, len(traj) + 1)
+    d = np.hypot(traj[:, 0] - (mover.x + mover.vx * t), traj[:, 1] - (mover.y + mover.vy * t))
+    return float((d - mover.radius - ROBOT.radius).min())
+
+
+def test_a_robot_at_rest_drives_out_of_a_head_on_movers_way() -> None:
+    """At rest, the window reaches 0.125 m/s: every rollout is still in the lane when a disc
+    coming head-on at 0.75 m/s arrives. Evasion finds a manoeuvre that keeps farther from it
+    than any of them and never touches it; its first command lies inside the dynamic window,
+    and it is what the robot's own kinematics would drive."""
+    c = cfg()
+    state = RobotState()
+    mover = MovingObstacleEstimate(2.5, 0.0, -0.75, 0.0, 0.3)
+    field = open_field()
+    r = evaluate(state, (5.0, 0.0), ROBOT, c, field, [mover], Evaluation.IMPROVED)
+    assert r.threatened
+    ev = evade(state, (5.0, 0.0), ROBOT, c, field, [mover])
+    assert ev is not None
+    v_lo, v_hi, w_lo, w_hi = dynamic_window(state, ROBOT, cfg(control_period=c.dt))
+    assert v_lo <= ev.v <= v_hi
+    assert w_lo <= ev.w <= w_hi
+    traj = replay(state, ev, c, ROBOT)
+    np.testing.assert_allclose(ev.trajectory, traj, atol=1e-9)
+    window_best = max(clearance_to(tr, mover, c) for tr in r.trajectories)
+    assert clearance_to(traj, mover, c) > max(window_best, 0.0)
+
+
+def test_a_ramp_is_the_robots_kinematics_at_constant_command() -> None:
+    """A robot already at speed, a mover closing from behind: the chosen ramp is the world
+    sim's step() under a constant command, step for step."""
+    c = cfg()
+    state = RobotState(x=0.0, y=0.0, yaw=0.0, v=0.5, w=0.25)
+    mover = MovingObstacleEstimate(-1.5, 0.0, 1.5, 0.0, 0.3)
+    ev = evade(state, (5.0, 0.0), ROBOT, c, open_field(), [mover])
+    assert ev is not None
+    np.testing.assert_allclose(ev.trajectory, replay(state, ev, c, ROBOT), atol=1e-9)
+
+
+def test_a_robot_facing_a_wall_turns_on_the_spot_then_drives_off() -> None:
+    """Facing a wall 0.45 m ahead, with a mover coming down the line it stands on: any forward
+    arc runs into the wall or circles on the spot in the mover's way, so the way out is to
+    face south (away from the mover) and drive."""
+    c = cfg()
+    state = RobotState()
+    mover = MovingObstacleEstimate(0.0, 1.8, 0.0, -0.5, 0.3)
+    field = wall_ahead(0.45)
+    ev = evade(state, (5.0, 0.0), ROBOT, c, field, [mover])
+    assert ev is not None
+    assert ev.goal[0] == TURN_THEN_DRIVE
+    assert ev.goal[1] == -math.pi / 2
+    assert ev.violation == 0.0
+    traj = replay(state, ev, c, ROBOT)
+    np.testing.assert_allclose(ev.trajectory, traj, atol=1e-9)
+    assert traj[:, 0].max() <= 0.45 - ROBOT.radius - c.safety_margin
+
+
+def test_no_evasion_when_every_manoeuvre_meets_a_wall() -> None:
+    """At 1 m/s with a wall 0.45 m ahead the robot cannot stop in time whatever it does."""
+    c = cfg()
+    state = RobotState(v=1.0)
+    mover = MovingObstacleEstimate(-1.0, 0.0, 0.5, 0.0, 0.3)
+    assert evade(state, (5.0, 0.0), ROBOT, c, wall_ahead(0.45), [mover]) is None
