@@ -35,6 +35,7 @@ from sim.obstacles import (
 from sim.sensors import RangeScanner, Scan, TrackedObstacle, Tracker
 
 Labels = npt.NDArray[np.int8]
+FloatArray = npt.NDArray[np.float64]
 
 
 class WorldError(ValueError):
@@ -180,6 +181,9 @@ class World:
         self._steps = 0
         self._state = start
         self._hit: str | None = None
+        # The movers' discs at the latest time asked for: a step asks three times.
+        self._discs_t = math.nan
+        self._discs = np.empty((0, 3))
         hit = self.collision_at(self._state, 0.0)
         if hit is not None:
             raise WorldError(f"the start state {self._state} collides with {hit}")
@@ -227,11 +231,16 @@ class World:
             return "static"
         if code == UNKNOWN:
             return "unknown"
-        for ob in self.moving:
-            (x, y), _ = ob.position_velocity(t)
-            if math.hypot(x - state.x, y - state.y) < r + ob.radius:
+        for ob, (x, y, radius) in zip(self.moving, self._discs_at(t), strict=True):
+            if math.hypot(x - state.x, y - state.y) < r + radius:
                 return f"moving:{ob.id}"
         return None
+
+    def _discs_at(self, t: float) -> FloatArray:
+        if t != self._discs_t:
+            self._discs = discs_at(self.moving, t)
+            self._discs_t = t
+        return self._discs
 
     def clearance(self, state: RobotState, t: float) -> float:
         """[m] from the robot's disc edge to the nearest obstacle at time t [s].
@@ -241,14 +250,13 @@ class World:
         """
         ox, oy = self.known.origin
         d = float(_static_distance(self._labels, self.known.resolution, ox, oy, state.x, state.y))
-        for ob in self.moving:
-            (x, y), _ = ob.position_velocity(t)
-            d = min(d, math.hypot(x - state.x, y - state.y) - ob.radius)
+        for x, y, radius in self._discs_at(t):
+            d = min(d, math.hypot(x - state.x, y - state.y) - radius)
         return d - self.robot.radius
 
     def sense(self) -> tuple[Scan, list[TrackedObstacle]]:
         """A scan and the tracked obstacles at the current time and pose."""
         t = self.time
         s = self._state
-        scan = self.scanner.scan(self.true_grid, (s.x, s.y), s.yaw, discs_at(self.moving, t))
+        scan = self.scanner.scan(self.true_grid, (s.x, s.y), s.yaw, self._discs_at(t))
         return scan, self.tracker.track((s.x, s.y), self.moving, t)

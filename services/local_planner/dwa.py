@@ -282,8 +282,20 @@ def _rollouts(
                 collided_at = k
         # The end pose held: a robot that stops where the rollout ends must not be in a
         # mover's way then either.
-        for q in range(1, held_steps + 1):
-            for j in range(m):
+        for j in range(m):
+            # The held samples lie on one segment; a mover whose segment stays beyond reach
+            # of the end pose changes nothing (most do), so skip it. Same result, less work.
+            ex = predicted[j, steps - 1, 0]
+            ey = predicted[j, steps - 1, 1]
+            sx = movers[j, 2] * held_steps * dt
+            sy = movers[j, 3] * held_steps * dt
+            ss = sx * sx + sy * sy
+            u = ((x - ex) * sx + (y - ey) * sy) / ss if ss > 0.0 else 0.0
+            u = min(max(u, 0.0), 1.0)
+            gap = math.sqrt((x - ex - u * sx) ** 2 + (y - ey - u * sy) ** 2)
+            if gap - movers[j, 4] - radius - moving_margin > reach + 1e-9:
+                continue
+            for q in range(1, held_steps + 1):
                 ox = predicted[j, steps - 1, 0] + movers[j, 2] * q * dt
                 oy = predicted[j, steps - 1, 1] + movers[j, 3] * q * dt
                 cm = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius

@@ -71,10 +71,19 @@ def record(name: str, arm: Arm, r: RunResult) -> Record:
     )
 
 
-def _run_seed(job: tuple[int, tuple[str, ...]]) -> list[Record]:
-    seed, arms = job
+def _run_seed(job: tuple[int, tuple[str, ...], Path | None]) -> list[Record]:
+    """One random scenario under every arm; drawn into ``draw`` (a directory) if given, so that
+    the figures need no second run."""
+    seed, arms, draw = job
     sc = random_scenario(seed)
-    return [record(sc.name, Arm(a), run(sc, Arm(a))) for a in arms]
+    runs = {Arm(a): run(sc, Arm(a)) for a in arms}
+    if draw is not None:
+        draw_runs(draw / f"{sc.name}.png", [panel(sc, a, r) for a, r in runs.items()])
+    return [record(sc.name, a, r) for a, r in runs.items()]
+
+
+def _run_paper(arm: Arm) -> RunResult:
+    return run(paper_scenario(), arm)
 
 
 def summarise(records: list[Record]) -> dict[str, float]:
@@ -151,7 +160,30 @@ def run_cmd(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     paper = paper_scenario()
-    paper_runs = {a: run(paper, a) for a in (Arm.DWA_GOAL, Arm.FUSION)}
+    seeds = [args.seed + i for i in range(args.scenarios)]
+    if args.save_scenarios is not None:
+        for s in seeds:
+            save_scenario(random_scenario(s), args.save_scenarios / f"random_{s:04d}.yaml")
+        save_scenario(paper, args.save_scenarios / "paper_fusion.yaml")
+    drawn = set(seeds[: args.figures])
+    jobs = [(s, tuple(a.value for a in arms), out if s in drawn else None) for s in seeds]
+    progress = Progress("experiment fusion", len(seeds))
+    records: list[Record] = []
+    paper_arms = (Arm.DWA_GOAL, Arm.FUSION)
+    if args.jobs == 1:
+        paper_runs = {a: _run_paper(a) for a in paper_arms}
+        for recs in map(_run_seed, jobs):
+            records += recs
+            progress.step(_note(recs))
+    else:
+        # The paper's scenario runs in the pool beside the random ones.
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            paper_futures = {a: pool.submit(_run_paper, a) for a in paper_arms}
+            for recs in pool.map(_run_seed, jobs, chunksize=1):
+                records += recs
+                progress.step(_note(recs))
+            paper_runs = {a: f.result() for a, f in paper_futures.items()}
+    progress.done()
     draw_runs(out / "paper_scenario.png", [panel(paper, a, r) for a, r in paper_runs.items()])
     print(
         "paper scenario: "
@@ -161,31 +193,11 @@ def run_cmd(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
 
-    seeds = [args.seed + i for i in range(args.scenarios)]
-    if args.save_scenarios is not None:
-        for s in seeds:
-            save_scenario(random_scenario(s), args.save_scenarios / f"random_{s:04d}.yaml")
-        save_scenario(paper, args.save_scenarios / "paper_fusion.yaml")
-    progress = Progress("experiment fusion", len(seeds))
-    records: list[Record] = []
-    jobs = [(s, tuple(a.value for a in arms)) for s in seeds]
-    if args.jobs == 1 or len(jobs) <= 1:
-        results = map(_run_seed, jobs)
-        for recs in results:
-            records += recs
-            progress.step(_note(recs))
-    else:
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            for recs in pool.map(_run_seed, jobs, chunksize=1):
-                records += recs
-                progress.step(_note(recs))
-    progress.done()
-
     by_arm = {a.value: [r for r in records if r.arm == a.value] for a in arms}
     summary = {a: summarise(rs) for a, rs in by_arm.items()}
     write_csv(out / "runs.csv", records)
     (out / "summary.md").write_text(markdown(summary, paper_runs, len(seeds), args.seed))
-    _draw_random(out, seeds, arms, by_arm[arms[0].value], args.figures)
+    _draw_failures(out, drawn, arms, by_arm[arms[0].value])
     if args.json:
         doc = {
             "scenarios": len(seeds),
@@ -212,11 +224,10 @@ def _note(recs: list[Record]) -> str:
     return recs[0].scenario + " " + " ".join(f"{r.arm}={r.outcome}" for r in recs)
 
 
-def _draw_random(
-    out: Path, seeds: list[int], arms: tuple[Arm, ...], first: list[Record], n: int
-) -> None:
+def _draw_failures(out: Path, drawn: set[int], arms: tuple[Arm, ...], first: list[Record]) -> None:
+    """The first arm's failures (up to 8) not drawn already: run again, with trajectories."""
     failed = [int(r.scenario.split("_")[-1]) for r in first if r.outcome != Outcome.REACHED]
-    for s in list(dict.fromkeys(seeds[:n] + failed[:8])):
+    for s in [s for s in failed[:8] if s not in drawn]:
         sc = random_scenario(s)
         draw_runs(out / f"{sc.name}.png", [panel(sc, a, run(sc, a)) for a in arms])
 
