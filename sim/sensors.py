@@ -267,13 +267,19 @@ class Tracker:
         self.max_range = float(max_range)  # [m]
 
     def track(
-        self, robot_xy: tuple[float, float], moving: Sequence[MovingObstacle], t: float
+        self,
+        robot_xy: tuple[float, float],
+        moving: Sequence[MovingObstacle],
+        t: float,
+        states: Sequence[tuple[tuple[float, float], tuple[float, float]]] | None = None,
     ) -> list[TrackedObstacle]:
-        """The obstacles in range at time t [s], in the order given; the range is inclusive."""
+        """The obstacles in range at time t [s], in the order given; the range is inclusive.
+        ``states``: their (position, velocity) at t, if the caller has them already."""
         out = []
         r2 = self.max_range * self.max_range
-        for ob in moving:
-            (x, y), (vx, vy) = ob.position_velocity(t)
+        if states is None:
+            states = [ob.position_velocity(t) for ob in moving]
+        for ob, ((x, y), (vx, vy)) in zip(moving, states, strict=True):
             ddx = x - robot_xy[0]
             ddy = y - robot_xy[1]
             if ddx * ddx + ddy * ddy <= r2:

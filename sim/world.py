@@ -28,7 +28,6 @@ from sim.obstacles import (
     UNKNOWN,
     MovingObstacle,
     UnknownObstacle,
-    discs_at,
     label_grid,
     true_grid,
 )
@@ -184,6 +183,7 @@ class World:
         # The movers' discs at the latest time asked for: a step asks three times.
         self._discs_t = math.nan
         self._discs = np.empty((0, 3))
+        self._states: list[tuple[tuple[float, float], tuple[float, float]]] = []
         hit = self.collision_at(self._state, 0.0)
         if hit is not None:
             raise WorldError(f"the start state {self._state} collides with {hit}")
@@ -238,7 +238,11 @@ class World:
 
     def _discs_at(self, t: float) -> FloatArray:
         if t != self._discs_t:
-            self._discs = discs_at(self.moving, t)
+            self._states = [ob.position_velocity(t) for ob in self.moving]
+            discs = np.empty((len(self.moving), 3), dtype=np.float64)
+            for i, (ob, ((x, y), _)) in enumerate(zip(self.moving, self._states, strict=True)):
+                discs[i] = (x, y, ob.radius)
+            self._discs = discs
             self._discs_t = t
         return self._discs
 
@@ -259,4 +263,4 @@ class World:
         t = self.time
         s = self._state
         scan = self.scanner.scan(self.true_grid, (s.x, s.y), s.yaw, self._discs_at(t))
-        return scan, self.tracker.track((s.x, s.y), self.moving, t)
+        return scan, self.tracker.track((s.x, s.y), self.moving, t, self._states)

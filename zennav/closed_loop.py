@@ -25,7 +25,7 @@ from common.grid import OccupancyGrid
 from services.global_planner.errors import PlanningError
 from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner, PlannerOptions
 from services.keypoint_manager.manager import KeypointManager, KeypointState
-from services.local_planner.clearance import known_map_field, segment_clear
+from services.local_planner.clearance import DistanceField, known_map_field, segment_clear
 from services.local_planner.controller import LocalPlanner, LocalStatus, static_points
 from services.local_planner.dwa import Evaluation, MovingObstacleEstimate
 from services.map_server.obstacle_layer import unexplained_hits
@@ -84,14 +84,17 @@ def _plan(
     return pts
 
 
-def run(sc: Scenario, arm: Arm) -> RunResult:
-    """Drive one scenario to the goal, a collision, the stuck limit or the timeout."""
+def run(sc: Scenario, arm: Arm, known: DistanceField | None = None) -> RunResult:
+    """Drive one scenario to the goal, a collision, the stuck limit or the timeout. ``known``:
+    the known map's distance field, if already made (it depends on the map alone, and costs
+    as much as a few hundred control cycles)."""
     spec = sc.spec
     robot = spec.robot
     world = build_world(sc)
     fusion = arm is not Arm.DWA_GOAL
     mode = Evaluation.IMPROVED if fusion else Evaluation.TRADITIONAL
-    local = LocalPlanner(robot, known_map_field(sc.grid), mode, spec.dwa, spec.controller)
+    field = known if known is not None else known_map_field(sc.grid)
+    local = LocalPlanner(robot, field, mode, spec.dwa, spec.controller)
     options = IMPROVED if arm is Arm.FUSION else TRADITIONAL
 
     sensed = np.array(sc.grid.blocked, copy=True)  # the planners' map plus sensed cells

@@ -129,9 +129,18 @@ class DwaResult:
 def predict_movers(movers: FloatArray, steps: int, dt: float) -> FloatArray:
     """Where each mover (rows of x, y, vx, vy, radius) will be after each rollout step, at
     constant velocity (the paper's prediction): (m, steps, 2) [m]."""
-    t = dt * np.arange(1, steps + 1)
-    out: FloatArray = movers[:, None, 0:2] + movers[:, None, 2:4] * t[None, :, None]
+    out = np.empty((movers.shape[0], steps, 2))
+    _predict(movers, steps, dt, out)
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _predict(movers: FloatArray, steps: int, dt: float, out: FloatArray) -> None:
+    for j in range(movers.shape[0]):
+        for k in range(steps):
+            t = dt * (k + 1)
+            out[j, k, 0] = movers[j, 0] + movers[j, 2] * t
+            out[j, k, 1] = movers[j, 1] + movers[j, 3] * t
 
 
 def dynamic_window(
@@ -371,21 +380,9 @@ def evaluate(
         cfg.moving_growth,
         round(cfg.moving_lookahead / cfg.dt),
     )
-    # V_a (eq. 7): able to stop, in speed and in turn rate, before the first collision. We
-    # take the distance left after one control period at (v, w), since the next command can
-    # only start braking then: v <= sqrt(2 (dist - |v| Δt) v'_b).
-    room = np.maximum(coll - np.abs(cand[:, 0]) * cfg.control_period, 0.0)
-    admissible = (np.abs(cand[:, 0]) <= np.sqrt(2.0 * room * robot.max_brake)) & (
-        np.abs(cand[:, 1]) <= np.sqrt(2.0 * coll * robot.max_yaw_accel)
+    admissible, threatened = _admissible(
+        cand, coll, hit, raw_moving, cfg.control_period, robot.max_brake, robot.max_yaw_accel
     )
-    # Braking does not help against an obstacle that moves into the robot, so a rollout that
-    # meets a predicted mover is out; if every one does (the robot is already too near one),
-    # keep those that get out of its way soonest: the least depth x time too near it.
-    threatened = bool(np.isfinite(hit).any() and not (admissible & ~np.isfinite(hit)).any())
-    if np.isfinite(hit[admissible]).all() and admissible.any():
-        admissible &= raw_moving <= raw_moving[admissible].min() + 1e-9
-    else:
-        admissible &= ~np.isfinite(hit)
     scores = np.full(n, -np.inf)
     best = -1
     if admissible.any():
@@ -402,6 +399,52 @@ def evaluate(
         best = int(np.argmax(scores))
     v, w = (float(cand[best, 0]), float(cand[best, 1])) if best >= 0 else (0.0, 0.0)
     return DwaResult(v, w, best, cand, admissible, scores, terms, traj, threatened)
+
+
+@numba.njit(cache=True, nogil=True)
+def _admissible(
+    cand: FloatArray,
+    coll: FloatArray,
+    hit: FloatArray,
+    raw_moving: FloatArray,
+    control_period: float,
+    max_brake: float,
+    max_yaw_accel: float,
+) -> tuple[npt.NDArray[np.bool_], bool]:
+    """Which candidates may be chosen, and whether a mover leaves none clear of it."""
+    n = cand.shape[0]
+    ok = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        v = abs(cand[i, 0])
+        # V_a (eq. 7): able to stop, in speed and in turn rate, before the first collision.
+        # We take the distance left after one control period at (v, w), since the next
+        # command can only start braking then: v <= sqrt(2 (dist - |v| Δt) v'_b).
+        room = max(coll[i] - v * control_period, 0.0)
+        ok[i] = v <= math.sqrt(2.0 * room * max_brake) and abs(cand[i, 1]) <= math.sqrt(
+            2.0 * coll[i] * max_yaw_accel
+        )
+    # Braking does not help against an obstacle that moves into the robot, so a rollout that
+    # meets a predicted mover is out; if every one does (the robot is already too near one),
+    # keep those that get out of its way soonest: the least depth x time too near it.
+    any_hit = False
+    clear = False  # some admissible rollout meets no mover
+    least = np.inf
+    for i in range(n):
+        meets = math.isfinite(hit[i])
+        any_hit = any_hit or meets
+        if ok[i]:
+            if meets:
+                least = min(least, raw_moving[i])
+            else:
+                clear = True
+    threatened = any_hit and not clear
+    any_ok = least < np.inf or clear
+    for i in range(n):
+        if not clear and any_ok:
+            ok[i] = ok[i] and raw_moving[i] <= least + 1e-9
+        else:
+            ok[i] = ok[i] and not math.isfinite(hit[i])
+    return ok, threatened
 
 
 RAMP = 0  # an evasion goal (v, w) reached at the acceleration limits
