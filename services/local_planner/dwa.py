@@ -66,8 +66,7 @@ class DwaConfig:
     target_radius: float = 0.3  # [m] a rollout passing this near the target has reached it
     reach: float = 0.6  # [m] clearances beyond this score the same
     safety_margin: float = 0.05  # [m] added to the robot's radius in rollouts
-    moving_margin: float = 0.3  # [m] more room kept from movers: their future is a guess ...
-    moving_growth: float = 0.0  # [m/s] ... and a guess that grows with time into the rollout
+    moving_margin: float = 0.3  # [m] more room kept from movers: their future is a guess
     moving_lookahead: float = 3.0  # [s] dist_m also holds the rollout's end pose this long
     evade_v_samples: int = 9  # [-] target speeds over the whole speed range, for evasion
     evade_w_samples: int = 13  # [-] target yaw rates over the whole yaw-rate range
@@ -221,7 +220,6 @@ def _rollouts(
     moving_margin: float,
     raw_moving: FloatArray,
     hard_radius: float,
-    moving_growth: float,
     held_steps: int,
 ) -> None:
     n = cand.shape[0]
@@ -272,13 +270,13 @@ def _rollouts(
             cs = lookup(field, fox, foy, fres, x, y) - radius
             if cs < min_static:
                 min_static = cs
-            t = (k + 1) * dt
             closest = reach
-            margin_t = moving_margin + moving_growth * t
             for j in range(m):
                 ox = predicted[j, k, 0]
                 oy = predicted[j, k, 1]
-                cm = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius - margin_t
+                cm = (
+                    math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius - moving_margin
+                )
                 if cm < closest:
                     closest = cm
             if closest < min_moving:
@@ -377,7 +375,6 @@ def evaluate(
         cfg.moving_margin,
         raw_moving,
         robot.radius,
-        cfg.moving_growth,
         round(cfg.moving_lookahead / cfg.dt),
     )
     admissible, threatened = _admissible(
