@@ -224,10 +224,16 @@ class MovingObstacle:
         return self.motion.position_velocity(t)
 
 
-def discs_at(moving: Sequence[MovingObstacle], t: float) -> FloatArray:
-    """(k, 3) rows of (x [m], y [m], radius [m]) at time t: what the scanner casts against."""
+def discs_at(
+    moving: Sequence[MovingObstacle],
+    t: float,
+    states: Sequence[tuple[Vec2, Vec2]] | None = None,
+) -> FloatArray:
+    """(k, 3) rows of (x [m], y [m], radius [m]) at time t: what the scanner casts against.
+    ``states``: their (position, velocity) at t, if the caller has them already."""
+    if states is None:
+        states = [ob.position_velocity(t) for ob in moving]
     out = np.empty((len(moving), 3), dtype=np.float64)
-    for i, ob in enumerate(moving):
-        (x, y), _ = ob.position_velocity(t)
+    for i, (ob, ((x, y), _)) in enumerate(zip(moving, states, strict=True)):
         out[i] = (x, y, ob.radius)
     return out

@@ -28,6 +28,7 @@ from sim.obstacles import (
     UNKNOWN,
     MovingObstacle,
     UnknownObstacle,
+    discs_at,
     label_grid,
     true_grid,
 )
@@ -180,7 +181,7 @@ class World:
         self._steps = 0
         self._state = start
         self._hit: str | None = None
-        # The movers' discs at the latest time asked for: a step asks three times.
+        # The movers' states and discs at the latest time asked for: a step asks three times.
         self._discs_t = math.nan
         self._discs = np.empty((0, 3))
         self._states: list[tuple[tuple[float, float], tuple[float, float]]] = []
@@ -239,10 +240,7 @@ class World:
     def _discs_at(self, t: float) -> FloatArray:
         if t != self._discs_t:
             self._states = [ob.position_velocity(t) for ob in self.moving]
-            discs = np.empty((len(self.moving), 3), dtype=np.float64)
-            for i, (ob, ((x, y), _)) in enumerate(zip(self.moving, self._states, strict=True)):
-                discs[i] = (x, y, ob.radius)
-            self._discs = discs
+            self._discs = discs_at(self.moving, t, self._states)
             self._discs_t = t
         return self._discs
 

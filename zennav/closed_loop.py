@@ -67,12 +67,6 @@ class RunResult:
     obstacle_trails: dict[int, npt.NDArray[np.float64]] = field(default_factory=dict)
 
 
-def key_points_world(
-    grid: OccupancyGrid, cells: npt.NDArray[np.int64]
-) -> list[tuple[float, float]]:
-    return [grid.cell_to_world(float(x), float(y)) for x, y in cells]
-
-
 def _plan(
     grid: OccupancyGrid,
     start_xy: tuple[float, float],
@@ -106,10 +100,9 @@ def run(sc: Scenario, arm: Arm, known: DistanceField | None = None) -> RunResult
         except PlanningError:
             return _result(world, Outcome.STUCK, [], 0, 0, global_paths, math.inf)
         global_paths.append(np.array(path))
-        known = local.known
 
         def visible(a: tuple[float, float], b: tuple[float, float]) -> bool:
-            return segment_clear(known, a, b, robot.radius)
+            return segment_clear(field, a, b, robot.radius)
 
         manager = KeypointManager(path, spec.keypoints, visible)
     last_replan = -math.inf

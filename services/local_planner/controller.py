@@ -145,13 +145,13 @@ class LocalPlanner:
             ev = evade(state, target, self.robot, self.dwa, fld, moving)
             if ev is not None:
                 return LocalCommand(ev.v, ev.w, LocalStatus.EVADING, result, ev)
-        if progressed:
-            pass
-        elif not result.found and abs(state.v) > 0.05:
+        if not progressed and not result.found and abs(state.v) > 0.05:
             # Nothing admissible while moving: brake first (straight, as little sweep as
             # possible); turning on the spot waits until the robot has stopped.
             return LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, result)
-        elif not result.found or t - self._window_start >= self.control.stuck_time:
+        if not progressed and (
+            not result.found or t - self._window_start >= self.control.stuck_time
+        ):
             if self._recoveries >= self.control.max_recoveries:
                 return LocalCommand(0.0, 0.0, LocalStatus.STUCK, result)
             self._recoveries += 1

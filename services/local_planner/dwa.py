@@ -194,6 +194,35 @@ def _window_grid(
     return out
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _soft_radius(
+    field: FloatGrid,
+    fox: float,
+    foy: float,
+    fres: float,
+    x0: float,
+    y0: float,
+    radius: float,
+    hard_radius: float,
+) -> tuple[float, float]:
+    """The radius to plan with from (x0, y0) and the clearance below which a pose collides.
+
+    The safety margin is soft: a robot already inside it (a late-seen obstacle, a swerve round
+    a mover) plans against its bare radius, so it can always move out again; the field is a
+    lower bound, so that still never lets it touch. Only a start pose inside even the bare
+    radius falls back to "no pose closer than now"."""
+    f0 = lookup(field, fox, foy, fres, x0, y0)
+    if f0 - radius < 0.0:
+        radius = hard_radius
+    return radius, min(f0 - radius, 0.0)
+
+
+def _movers_array(moving: list[MovingObstacleEstimate]) -> FloatArray:
+    """(m, 5) rows of x, y, vx, vy, radius, as the kernels take them."""
+    out = np.array([[o.x, o.y, o.vx, o.vy, o.radius] for o in moving], dtype=np.float64)
+    return out.reshape(-1, 5)
+
+
 @numba.njit(cache=True, nogil=True)
 def _rollouts(
     x0: float,
@@ -224,14 +253,7 @@ def _rollouts(
 ) -> None:
     n = cand.shape[0]
     m = movers.shape[0]
-    # The safety margin is soft: a robot already inside it (a late-seen obstacle, a swerve
-    # round a mover) plans against its bare radius, so it can always move out again; the field
-    # is a lower bound, so that still never lets it touch. Only a start pose inside even the
-    # bare radius falls back to "no pose closer than now".
-    f0 = lookup(field, fox, foy, fres, x0, y0)
-    if f0 - radius < 0.0:
-        radius = hard_radius
-    floor = min(f0 - radius, 0.0)
+    radius, floor = _soft_radius(field, fox, foy, fres, x0, y0, radius, hard_radius)
     for i in range(n):
         v = cand[i, 0]
         w = cand[i, 1]
@@ -346,10 +368,7 @@ def evaluate(
     coll = np.empty(n)
     hit = np.empty(n)
     raw_moving = np.empty(n)
-    if mode is Evaluation.IMPROVED and moving:
-        movers = np.array([[o.x, o.y, o.vx, o.vy, o.radius] for o in moving], dtype=np.float64)
-    else:
-        movers = np.zeros((0, 5))
+    movers = _movers_array(moving if mode is Evaluation.IMPROVED else [])
     _rollouts(
         state.x,
         state.y,
@@ -529,10 +548,7 @@ def _ramps(
         limits[4],
         limits[5],
     )
-    f0 = lookup(field, fox, foy, fres, x0, y0)
-    if f0 - radius < 0.0:
-        radius = hard_radius
-    floor = min(f0 - radius, 0.0)
+    radius, floor = _soft_radius(field, fox, foy, fres, x0, y0, radius, hard_radius)
     m = movers.shape[0]
     for i in range(goals.shape[0]):
         x, y, yaw, v, w = x0, y0, yaw0, v0, w0
@@ -621,8 +637,7 @@ def evade(
     violation = np.empty(n)
     bare = np.empty(n)
     heading = np.empty(n)
-    movers = np.array([[o.x, o.y, o.vx, o.vy, o.radius] for o in moving], dtype=np.float64)
-    movers = movers.reshape(-1, 5)
+    movers = _movers_array(moving)
     limits = np.array(
         [
             robot.min_speed,
