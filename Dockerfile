@@ -28,10 +28,14 @@ ENV PYTHONUNBUFFERED=1 \
     PATH=/opt/zennav/venv/bin:$PATH
 COPY --from=venv /opt/zennav/venv/ /opt/zennav/venv/
 
-# The stack configs (configs/compose.yaml: fixed loopback ports for containers) and the
+# The stack configs (configs/compose.yaml: explicit loopback endpoints for containers) and the
 # scenario they name (../zennav/scenarios/, relative to the config file).
 COPY configs/ /opt/zennav/configs/
 COPY zennav/scenarios/ /opt/zennav/zennav/scenarios/
+# The default stack config (configs/stack.yaml, which `zennav up` and `zennav simulate` read
+# beside the installed packages, as in a checkout) is the copied one.
+RUN ln -s /opt/zennav/configs \
+    "$(python -c 'import pathlib, zennav; print(pathlib.Path(zennav.__file__).resolve().parents[1])')/configs"
 
 # Compile the numba kernels once, into the image (cached beside the installed sources), so a
 # container is ready in seconds instead of compiling them on start.

@@ -1,10 +1,13 @@
 # The stack of `zennav up`, one container per service, all from one image (Dockerfile).
 #
-# Same service names and the same stack config as `zennav up`, except that the ports are fixed
-# (configs/compose.yaml, ports_base 7447): every container is on the host network and Zenoh
-# runs as an explicit full mesh of loopback peers (multicast scouting off), exactly the mesh
-# zennav/stack_config.mesh gives `zennav up`: 7447 is the goal sender / supervisor ("up"),
-# then one port per service in the order of `services`. No router is needed.
+# Same service names and the same stack config as `zennav up` (configs/stack.yaml), except that
+# the endpoints are explicit (configs/compose.yaml): every container is on the host network and
+# Zenoh runs as an explicit full mesh of loopback peers (multicast scouting off), each service
+# listening on its own endpoint of the config and connecting to all the others': 7447 is the
+# supervisor and the command-line tools ("up"), map_server 7448, global_planner 7449,
+# keypoint_manager 7450, local_planner 7451, world_sim 7452. No router is needed, and a
+# container is `python -m services.<name> --config FILE` and nothing more: the same command
+# runs the service on a robot with that robot's config.
 #
 #   .venv/bin/pip wheel --wheel-dir build/wheelhouse .   # once: the image installs offline
 #   docker-compose up -d            # or `docker compose up -d` (compose v2)
@@ -33,12 +36,6 @@ services:
       - -m
       - services.map_server
       - --config=/opt/zennav/configs/compose.yaml
-      - --listen=tcp/127.0.0.1:7448
-      - --connect=tcp/127.0.0.1:7447
-      - --connect=tcp/127.0.0.1:7449
-      - --connect=tcp/127.0.0.1:7450
-      - --connect=tcp/127.0.0.1:7451
-      - --connect=tcp/127.0.0.1:7452
 
   global_planner:
     <<: *zennav
@@ -47,12 +44,6 @@ services:
       - -m
       - services.global_planner
       - --config=/opt/zennav/configs/compose.yaml
-      - --listen=tcp/127.0.0.1:7449
-      - --connect=tcp/127.0.0.1:7447
-      - --connect=tcp/127.0.0.1:7448
-      - --connect=tcp/127.0.0.1:7450
-      - --connect=tcp/127.0.0.1:7451
-      - --connect=tcp/127.0.0.1:7452
 
   keypoint_manager:
     <<: *zennav
@@ -61,12 +52,6 @@ services:
       - -m
       - services.keypoint_manager
       - --config=/opt/zennav/configs/compose.yaml
-      - --listen=tcp/127.0.0.1:7450
-      - --connect=tcp/127.0.0.1:7447
-      - --connect=tcp/127.0.0.1:7448
-      - --connect=tcp/127.0.0.1:7449
-      - --connect=tcp/127.0.0.1:7451
-      - --connect=tcp/127.0.0.1:7452
 
   local_planner:
     <<: *zennav
@@ -75,12 +60,6 @@ services:
       - -m
       - services.local_planner
       - --config=/opt/zennav/configs/compose.yaml
-      - --listen=tcp/127.0.0.1:7451
-      - --connect=tcp/127.0.0.1:7447
-      - --connect=tcp/127.0.0.1:7448
-      - --connect=tcp/127.0.0.1:7449
-      - --connect=tcp/127.0.0.1:7450
-      - --connect=tcp/127.0.0.1:7452
 
   world_sim:
     <<: *zennav
@@ -89,9 +68,3 @@ services:
       - -m
       - services.world_sim
       - --config=/opt/zennav/configs/compose.yaml
-      - --listen=tcp/127.0.0.1:7452
-      - --connect=tcp/127.0.0.1:7447
-      - --connect=tcp/127.0.0.1:7448
-      - --connect=tcp/127.0.0.1:7449
-      - --connect=tcp/127.0.0.1:7450
-      - --connect=tcp/127.0.0.1:7451

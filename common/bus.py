@@ -1,44 +1,55 @@
-"""The one bus wrapper every service uses: publish/subscribe, serve/get, liveliness.
+"""The one bus every service uses: publish/subscribe, serve/get, liveliness.
 
-:class:`Bus` is the interface. :class:`ZenohBus` runs it over Eclipse Zenoh (zenoh-python 1.x);
-:class:`MemoryBus` runs it in-process with synchronous delivery for unit tests, still through
-the codec so codec problems show up there too.
+:class:`Bus` does all of it over a :class:`Transport`, which only moves bytes:
+:class:`ZenohTransport` over an Eclipse Zenoh session (zenoh-python 1.x), and
+:class:`MemoryTransport` in-process with synchronous delivery, for unit tests (still through the
+codec, so codec problems show up there too). :class:`ZenohBus` and :class:`MemoryBus` are the
+Bus over each, built the way the services and the tests build them.
 
-Both share the receiving rules: a payload that fails to decode is dropped, counted in
-``bus.dropped`` (per key it arrived on, once per subscription it reached) and logged at most
-once per key per 5 s; the callback never sees it. An exception raised by a callback or a
-provider is logged (rate-limited the same way, with its traceback) and the subscription keeps
-working.
+Receiving rules: a payload that fails to decode is dropped, counted in ``bus.dropped`` (per key
+it arrived on, once per subscription it reached) and logged at most once per key per 5 s; the
+callback never sees it. A payload of the right type from another release of zennav (another
+codec wire version) is dropped too, but counted apart in ``bus.other_release`` and logged once
+per key for the bus's lifetime: it is a deployment mistake, not noise. An exception raised by a
+callback or a provider is logged (rate-limited the same way, with its traceback) and the
+subscription keeps working.
 
-Threading (ZenohBus): each subscription's callback runs on its own Python thread created by
-zenoh-python, so one subscription's callbacks never overlap, but different subscriptions' do.
+QoS: the Bus asks its ``qos`` function once per key, when that key's publisher is declared
+(:data:`RELIABLE` for every key by default); ZenohTransport declares the publisher with it.
+
+Threading (ZenohTransport): each subscription's callback runs on its own Python thread created
+by zenoh-python, so one subscription's callbacks never overlap, but different subscriptions' do.
 A callback must not block for long, and must not close the bus it is called from. Those
-threads are not daemons, so an open ZenohBus closes itself at interpreter exit (otherwise the
-process would hang there); still, close() it.
+threads are not daemons, so an open ZenohTransport closes itself at interpreter exit (otherwise
+the process would hang there); still, close() the bus.
 """
 
 from __future__ import annotations
 
 import atexit
 import contextlib
+import enum
 import json
 import logging
+import os
+import re
 import threading
 import time
 import weakref
-from collections.abc import Callable
-from typing import Protocol, TypeVar
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Protocol, Self, TypeVar
 
 import zenoh
 
-from common.codec import DecodeError, decode, encode
+from common.codec import WIRE_VERSION, DecodeError, ReleaseMismatch, decode, encode
 from common.messages import Message
 
 M = TypeVar("M", bound=Message)
 Provider = Callable[[], Message | None]
 
 LOG_PERIOD = 5.0  # [s] at most one log line per key and kind of trouble in this period
-ENCODING = "application/msgpack"
+ENCODING = "application/msgpack"  # what ZenohTransport labels every payload (the codec's)
 
 
 class BusError(RuntimeError):
@@ -57,51 +68,78 @@ class Token(Protocol):
     def undeclare(self) -> None: ...
 
 
-class Bus(Protocol):
-    """What services use to talk to each other. Keys come from :class:`common.topics.Topics`."""
+class Priority(enum.IntEnum):
+    """Zenoh's priorities, most urgent first; under load a higher one goes out first."""
 
-    @property
-    def dropped(self) -> dict[str, int]:
-        """Bad payloads dropped so far, per key they arrived on (a copy)."""
+    REAL_TIME = 1
+    INTERACTIVE_HIGH = 2
+    INTERACTIVE_LOW = 3
+    DATA_HIGH = 4
+    DATA = 5  # zenoh's default
+    DATA_LOW = 6
+    BACKGROUND = 7
+
+
+@dataclass(frozen=True)
+class QoS:
+    """How a key's publications travel (ZenohTransport; MemoryTransport has no network)."""
+
+    reliable: bool = True  # zenoh Reliability RELIABLE, else BEST_EFFORT (may use a lossy link)
+    block: bool = True  # CongestionControl BLOCK: wait for a full queue; else DROP the sample
+    express: bool = False  # send at once instead of batching with other samples
+    priority: Priority = Priority.DATA
+
+
+RELIABLE = QoS()
+# High-rate state that the next sample supersedes (pose, cmd_vel): under congestion drop it
+# (zenoh's own default for publications, and what rmw_zenoh does for best-effort topics) rather
+# than stall the control loop for a sample that will be stale anyway; express, so it is never
+# held back to fill a batch; best effort, which zenoh uses to pick a lossy link where one exists.
+DROPPABLE = QoS(reliable=False, block=False, express=True)
+
+
+class Transport(Protocol):
+    """Moves bytes between buses: no codec, no message types. Key checks raise ValueError;
+    transport failures and use after close() raise BusError."""
+
+    def put(self, key: str, payload: bytes, qos: QoS) -> None:
+        """Send ``payload`` to every subscriber of ``key``. ``qos`` counts when the key's
+        publisher is declared (its first put); later puts on the key reuse that publisher."""
         ...
 
-    @property
-    def dropped_total(self) -> int:
-        """All bad payloads dropped so far (ServiceStatus.dropped)."""
+    def declare_subscriber(
+        self, key: str, on_payload: Callable[[str, bytes], None]
+    ) -> Subscription:
+        """Call ``on_payload(key it was published on, payload)`` for every put matching
+        ``key`` (a key expression)."""
         ...
 
-    def publish(self, key: str, msg: Message) -> None:
-        """Send ``msg`` to every subscriber of ``key``."""
+    def declare_queryable(self, key: str, answer: Callable[[], bytes | None]) -> Subscription:
+        """Answer queries on ``key`` with ``answer()``, or not at all when it returns None."""
         ...
 
-    def subscribe(self, key: str, cls: type[M], callback: Callable[[M], None]) -> Subscription:
-        """Call ``callback`` with every valid ``cls`` message published on ``key`` (may be a
-        key expression with wildcards)."""
+    def get(self, key: str, timeout: float) -> Iterator[tuple[str, bytes]]:
+        """The answers ``(key of the queryable, payload)`` to a query on ``key``, as they come
+        within ``timeout`` [s]."""
         ...
 
-    def serve(self, key: str, provider: Provider) -> Subscription:
-        """Answer get(key) with ``provider()`` (no answer while it returns None)."""
+    def declare_token(self, key: str) -> Token:
+        """A liveliness token at ``key``; it vanishes when undeclared or the transport dies."""
         ...
 
-    def get(self, key: str, cls: type[M], timeout: float = 1.0) -> M | None:
-        """The first valid ``cls`` answer of a server of ``key``, or None within ``timeout`` [s]."""
+    def liveliness_get(self, key_expr: str, timeout: float) -> list[str]:
+        """The keys of the live tokens matching ``key_expr``, waiting up to ``timeout`` [s]."""
         ...
 
-    def announce(self, key: str) -> Token:
-        """Declare a liveliness token at ``key``; it vanishes when withdrawn or the bus dies."""
-        ...
-
-    def alive(self, prefix: str, timeout: float = 1.0) -> list[str]:
-        """The keys of the liveliness tokens at or under ``prefix``, sorted."""
-        ...
-
-    def watch_alive(self, prefix: str, callback: Callable[[str, bool], None]) -> Subscription:
-        """Call ``callback(key, alive)`` for tokens under ``prefix``: the present ones at once
+    def watch_liveliness(
+        self, key_expr: str, on_change: Callable[[str, bool], None]
+    ) -> Subscription:
+        """Call ``on_change(key, alive)`` for tokens matching ``key_expr``: the present ones
         (alive=True), then every appearance and disappearance."""
         ...
 
     def close(self) -> None:
-        """Undeclare everything and leave the bus (idempotent)."""
+        """Undeclare everything this transport declared and leave (idempotent)."""
         ...
 
 
@@ -119,24 +157,237 @@ class _Handle:
             fn()
 
 
-class _Receiving:
-    """Decoding, drop counting and rate-limited logging shared by both buses."""
+class _Declarations:
+    """What one transport declared: close() undeclares all of it, and nothing comes after."""
 
-    def __init__(self, logger: logging.Logger, clock: Callable[[], float]) -> None:
-        self.log = logger
-        self._clock = clock
+    def __init__(self) -> None:
         self._lock = threading.Lock()
+        self._live: set[_Handle] = set()
+        self.closed = False
+
+    def check_open(self) -> None:
+        if self.closed:
+            raise BusError("the bus is closed")
+
+    def track(self, undeclare: Callable[[], None]) -> _Handle:
+        """The handle of a declaration just made; BusError (the declaration undone) if the
+        transport closed meanwhile."""
+
+        def forget_and_undeclare() -> None:
+            with self._lock:
+                self._live.discard(handle)
+            undeclare()
+
+        handle = _Handle(forget_and_undeclare)
+        with self._lock:
+            if not self.closed:
+                self._live.add(handle)
+                return handle
+        handle.undeclare()  # close() has passed: nothing may outlive it
+        raise BusError("the bus is closed")
+
+    def close(self) -> bool:
+        """Undeclare everything; False if already closed."""
+        with self._lock:
+            if self.closed:
+                return False
+            self.closed = True
+            handles, self._live = list(self._live), set()
+        for handle in handles:
+            handle.undeclare()
+        return True
+
+
+# --- the bus ---------------------------------------------------------------------------------
+
+
+class Bus:
+    """What services use to talk to each other. Keys come from :class:`common.topics.Topics`.
+
+    ``qos(key)`` gives the QoS of the key's publications; it is asked once per key, at the
+    first publication there (None: :data:`RELIABLE` everywhere).
+    """
+
+    def __init__(
+        self,
+        transport: Transport,
+        *,
+        logger: logging.Logger | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        qos: Callable[[str], QoS] | None = None,
+    ) -> None:
+        self._transport = transport
+        self._log = logger or logging.getLogger("zennav.bus")
+        self._clock = clock
+        self._qos_of = qos
+        self._qos: dict[str, QoS] = {}
+        self._lock = threading.Lock()
+        self._closed = False
         self._dropped: dict[str, int] = {}
+        self._other_release: dict[str, int] = {}
         self._last_log: dict[tuple[str, str], float] = {}
         self._suppressed: dict[tuple[str, str], int] = {}
 
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    @property
+    def transport(self) -> Transport:
+        """What this bus runs on."""
+        return self._transport
+
+    @property
     def dropped(self) -> dict[str, int]:
+        """Bad payloads dropped so far, per key they arrived on (a copy)."""
         with self._lock:
             return dict(self._dropped)
 
+    @property
     def dropped_total(self) -> int:
+        """All bad payloads dropped so far (ServiceStatus.dropped)."""
         with self._lock:
             return sum(self._dropped.values())
+
+    @property
+    def other_release(self) -> dict[str, int]:
+        """Payloads dropped for coming from another release of zennav, per key (a copy); not
+        in :attr:`dropped`."""
+        with self._lock:
+            return dict(self._other_release)
+
+    @property
+    def other_release_total(self) -> int:
+        """All payloads dropped for coming from another release so far."""
+        with self._lock:
+            return sum(self._other_release.values())
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BusError("the bus is closed")
+
+    def _qos_for(self, key: str) -> QoS:
+        qos = self._qos.get(key)
+        if qos is None:
+            qos = QoS() if self._qos_of is None else self._qos_of(key)
+            if not isinstance(qos, QoS):
+                raise TypeError(f"qos({key!r}) must return a QoS, got {type(qos).__name__}")
+            with self._lock:
+                qos = self._qos.setdefault(key, qos)
+        return qos
+
+    def publish(self, key: str, msg: Message) -> None:
+        """Send ``msg`` to every subscriber of ``key``."""
+        self.publish_raw(key, encode(msg))
+
+    def publish_raw(self, key: str, payload: bytes) -> None:
+        """Publish bytes as they are (a test hook for bad payloads)."""
+        self._check_open()
+        self._transport.put(key, bytes(payload), self._qos_for(key))
+
+    def subscribe(self, key: str, cls: type[M], callback: Callable[[M], None]) -> Subscription:
+        """Call ``callback`` with every valid ``cls`` message published on ``key`` (may be a
+        key expression with wildcards)."""
+        self._check_open()
+
+        def on_payload(sample_key: str, payload: bytes) -> None:
+            msg = self._decode(sample_key, payload, cls)
+            if msg is None:
+                return
+            try:
+                callback(msg)
+            except Exception:
+                self._error("callback", sample_key, f"subscriber callback {_name(callback)}")
+
+        return self._transport.declare_subscriber(key, on_payload)
+
+    def serve(self, key: str, provider: Provider) -> Subscription:
+        """Answer get(key) with ``provider()`` (no answer while it returns None)."""
+
+        def answer() -> bytes | None:
+            msg = provider()
+            return None if msg is None else encode(msg)
+
+        return self._serve(key, answer, provider)
+
+    def serve_raw(self, key: str, answer: Callable[[], bytes | None]) -> Subscription:
+        """Serve bytes as they are (a test hook for bad replies)."""
+        return self._serve(key, answer, answer)
+
+    def _serve(self, key: str, answer: Callable[[], bytes | None], named: object) -> Subscription:
+        """Serve ``answer()``; its exceptions are logged as ``named``'s."""
+        self._check_open()
+
+        def guarded() -> bytes | None:
+            try:
+                return answer()
+            except Exception:
+                self._error("provider", key, f"provider {_name(named)}")
+                return None
+
+        return self._transport.declare_queryable(key, guarded)
+
+    def get(self, key: str, cls: type[M], timeout: float = 1.0) -> M | None:
+        """The first valid ``cls`` answer of a server of ``key``, or None within ``timeout`` [s]."""
+        self._check_open()
+        for reply_key, payload in self._transport.get(key, _check_timeout(timeout)):
+            msg = self._decode(reply_key, payload, cls)
+            if msg is not None:
+                return msg
+        return None
+
+    def announce(self, key: str) -> Token:
+        """Declare a liveliness token at ``key``; it vanishes when withdrawn or the bus dies."""
+        self._check_open()
+        return self._transport.declare_token(key)
+
+    def alive(self, prefix: str, timeout: float = 1.0) -> list[str]:
+        """The keys of the liveliness tokens at or under ``prefix``, sorted."""
+        self._check_open()
+        keys = self._transport.liveliness_get(_under(prefix), _check_timeout(timeout))
+        return sorted(set(keys))
+
+    def watch_alive(self, prefix: str, callback: Callable[[str, bool], None]) -> Subscription:
+        """Call ``callback(key, alive)`` for tokens under ``prefix``: the present ones at once
+        (alive=True), then every appearance and disappearance."""
+        self._check_open()
+
+        def on_change(key: str, alive: bool) -> None:
+            try:
+                callback(key, alive)
+            except Exception:
+                self._error("callback", key, f"liveliness callback {_name(callback)}")
+
+        return self._transport.watch_liveliness(_under(prefix), on_change)
+
+    def close(self) -> None:
+        """Undeclare everything and leave the bus (idempotent); other buses' declarations
+        stay."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        self._transport.close()
+
+    # --- receiving -----------------------------------------------------------------------
+
+    def _decode(self, key: str, payload: bytes, cls: type[M]) -> M | None:
+        memo = payload.memo if isinstance(payload, SharedPayload) else None
+        if memo is not None and cls in memo:
+            cached: M = memo[cls]  # type: ignore[assignment]  # memo holds cls instances
+            return cached
+        try:
+            msg = decode(cls, payload)
+            if memo is not None:
+                memo[cls] = msg
+            return msg
+        except ReleaseMismatch as exc:
+            self._from_other_release(key, exc)
+        except DecodeError as exc:
+            self._drop(key, str(exc))
+        return None
 
     def _may_log(self, kind: str, key: str) -> int | None:
         """None if this (kind, key) logged less than LOG_PERIOD ago, else the number of events
@@ -154,47 +405,33 @@ class _Receiving:
     def _more(suppressed: int) -> str:
         return f" (+{suppressed} more since the last report)" if suppressed else ""
 
-    def drop(self, key: str, reason: str) -> None:
+    def _drop(self, key: str, reason: str) -> None:
         with self._lock:
             self._dropped[key] = self._dropped.get(key, 0) + 1
         suppressed = self._may_log("drop", key)
         if suppressed is not None:
-            self.log.warning(
+            self._log.warning(
                 "dropped a bad payload on %s: %s%s", key, reason, self._more(suppressed)
             )
 
-    def error(self, kind: str, key: str, what: str) -> None:
+    def _from_other_release(self, key: str, exc: ReleaseMismatch) -> None:
+        with self._lock:
+            count = self._other_release.get(key, 0) + 1
+            self._other_release[key] = count
+        if count == 1:  # once per key: it will not fix itself while both releases run
+            self._log.warning(
+                "messages on %s come from another release of zennav (wire version %d, ours %d);"
+                " dropping them",
+                key,
+                exc.version,
+                WIRE_VERSION,
+            )
+
+    def _error(self, kind: str, key: str, what: str) -> None:
         """Log the exception being handled (call from an except block), rate-limited."""
         suppressed = self._may_log(kind, key)
         if suppressed is not None:
-            self.log.error("%s on %s raised%s", what, key, self._more(suppressed), exc_info=True)
-
-    def deliver(
-        self, key: str, payload: bytes, cls: type[M], callback: Callable[[M], None]
-    ) -> None:
-        try:
-            msg = decode(cls, payload)
-        except DecodeError as exc:
-            self.drop(key, str(exc))
-            return
-        try:
-            callback(msg)
-        except Exception:
-            self.error("callback", key, f"subscriber callback {_name(callback)}")
-
-    def decode_reply(self, key: str, payload: bytes, cls: type[M]) -> M | None:
-        try:
-            return decode(cls, payload)
-        except DecodeError as exc:
-            self.drop(key, str(exc))
-            return None
-
-    def provide(self, key: str, provider: Provider) -> Message | None:
-        try:
-            return provider()
-        except Exception:
-            self.error("provider", key, f"provider {_name(provider)}")
-            return None
+            self._log.error("%s on %s raised%s", what, key, self._more(suppressed), exc_info=True)
 
 
 def _name(fn: object) -> str:
@@ -254,8 +491,8 @@ _E = TypeVar("_E", bound=_Entry)
 
 
 class MemoryNetwork:
-    """What several MemoryBus instances share, like one Zenoh network: each bus sees the
-    others' publications, servers and tokens; closing one bus withdraws only its own."""
+    """What several MemoryTransports share, like one Zenoh network: each sees the others'
+    publications, servers and tokens; closing one withdraws only its own."""
 
     def __init__(self) -> None:
         self.lock = threading.RLock()
@@ -263,18 +500,31 @@ class MemoryNetwork:
         self.servers: list[_ServeEntry] = []
         self.tokens: list[_Entry] = []
         self.watchers: list[_WatchEntry] = []
+        self._matching: dict[str, list[_SubEntry]] = {}  # key -> its subscribers, until a change
 
     def add(self, entries: list[_E], entry: _E) -> None:
         with self.lock:
             entries.append(entry)
+            self._matching.clear()
 
     def remove(self, entries: list[_E], entry: _E) -> bool:
         """Take ``entry`` out; False if it was not there."""
         with self.lock:
             if entry in entries:
                 entries.remove(entry)
+                self._matching.clear()
                 return True
             return False
+
+    def subscribers(self, key: str) -> list[_SubEntry]:
+        """The subscriptions whose key expression intersects ``key`` (cached per key)."""
+        with self.lock:
+            subs = self._matching.get(key)
+            if subs is None:
+                ke = _keyexpr(key)
+                subs = [s for s in self.subs if s.key.intersects(ke)]
+                self._matching[key] = subs
+            return subs
 
     def token_keys(self, ke: zenoh.KeyExpr) -> list[str]:
         with self.lock:
@@ -287,8 +537,102 @@ class MemoryNetwork:
             w.on_change(key, alive)
 
 
-class MemoryBus:
-    """An in-process bus: synchronous delivery on the publishing thread, through the codec.
+class SharedPayload(bytes):
+    """One in-process put's payload, handed to every subscriber on the network: the first
+    subscriber that decodes it as a type keeps the (immutable) message for the others, so a
+    payload decodes once per type, not once per subscriber. A failed decode is not kept: each
+    bus still counts its own drops."""
+
+    memo: dict[type[Message], Message]
+
+
+class MemoryTransport:
+    """In-process bytes: synchronous delivery on the putting thread.
+
+    Transports on the same :class:`MemoryNetwork` talk to each other; without one, a transport
+    gets a private network (it still hears its own puts, as a Zenoh session does). ``get`` and
+    ``liveliness_get`` answer at once; QoS and timeouts do not apply.
+    """
+
+    def __init__(self, network: MemoryNetwork | None = None) -> None:
+        self.network = network if network is not None else MemoryNetwork()
+        self._decl = _Declarations()
+
+    def _declare(
+        self, entries: list[_E], entry: _E, on_removed: Callable[[], None] | None = None
+    ) -> _Handle:
+        """Add ``entry`` to the network; the handle takes it out again."""
+
+        def undeclare() -> None:
+            if self.network.remove(entries, entry) and on_removed is not None:
+                on_removed()
+
+        self._decl.check_open()
+        self.network.add(entries, entry)
+        return self._decl.track(undeclare)
+
+    def put(self, key: str, payload: bytes, qos: QoS) -> None:
+        self._decl.check_open()
+        subs = self.network.subscribers(key)
+        shared = SharedPayload(payload)
+        shared.memo = {}
+        for s in subs:
+            s.on_payload(key, shared)
+
+    def declare_subscriber(
+        self, key: str, on_payload: Callable[[str, bytes], None]
+    ) -> Subscription:
+        return self._declare(self.network.subs, _SubEntry(_keyexpr(key), on_payload))
+
+    def declare_queryable(self, key: str, answer: Callable[[], bytes | None]) -> Subscription:
+        return self._declare(self.network.servers, _ServeEntry(_keyexpr(key), answer))
+
+    def get(self, key: str, timeout: float) -> Iterator[tuple[str, bytes]]:
+        self._decl.check_open()
+        ke = _keyexpr(key)
+        with self.network.lock:
+            servers = [s for s in self.network.servers if s.key.intersects(ke)]
+
+        def answers() -> Iterator[tuple[str, bytes]]:
+            for s in servers:  # one at a time: the caller may stop at the first good one
+                payload = s.answer()
+                if payload is not None:
+                    yield str(s.key), payload
+
+        return answers()
+
+    def declare_token(self, key: str) -> Token:
+        handle = self._declare(
+            self.network.tokens,
+            _Entry(_keyexpr(key)),
+            lambda: self.network.token_changed(key, False),
+        )
+        self.network.token_changed(key, True)
+        return handle
+
+    def liveliness_get(self, key_expr: str, timeout: float) -> list[str]:
+        self._decl.check_open()
+        return self.network.token_keys(_keyexpr(key_expr))
+
+    def watch_liveliness(
+        self, key_expr: str, on_change: Callable[[str, bool], None]
+    ) -> Subscription:
+        ke = _keyexpr(key_expr)
+        with self.network.lock:  # no token may come or go between the history and the watch
+            handle = self._declare(self.network.watchers, _WatchEntry(ke, on_change))
+            present = self.network.token_keys(ke)
+        for key in present:
+            on_change(key, True)
+        return handle
+
+    def close(self) -> None:
+        """Withdraw this transport's subscriptions, servers and tokens (others' stay)."""
+        self._decl.close()
+
+
+class MemoryBus(Bus):
+    """The Bus over a :class:`MemoryTransport`, for unit tests: synchronous delivery on the
+    publishing thread, through the codec.
 
     Buses built on the same :class:`MemoryNetwork` talk to each other; without one, a bus gets
     a private network (it still hears its own publications, as a Zenoh session does).
@@ -301,157 +645,57 @@ class MemoryBus:
         *,
         logger: logging.Logger | None = None,
         clock: Callable[[], float] = time.monotonic,
+        qos: Callable[[str], QoS] | None = None,
     ) -> None:
-        self.network = network if network is not None else MemoryNetwork()
-        self._rx = _Receiving(logger or logging.getLogger("zennav.bus"), clock)
-        self._lock = threading.Lock()
-        self._closed = False
-        self._handles: set[_Handle] = set()
-
-    def __enter__(self) -> MemoryBus:
-        return self
-
-    def __exit__(self, *_exc: object) -> None:
-        self.close()
+        self._memory = MemoryTransport(network)
+        super().__init__(self._memory, logger=logger, clock=clock, qos=qos)
 
     @property
-    def dropped(self) -> dict[str, int]:
-        return self._rx.dropped()
-
-    @property
-    def dropped_total(self) -> int:
-        return self._rx.dropped_total()
-
-    def _check_open(self) -> None:
-        if self._closed:
-            raise BusError("the bus is closed")
-
-    def _declare(
-        self, entries: list[_E], entry: _E, on_removed: Callable[[], None] | None = None
-    ) -> _Handle:
-        """Add ``entry`` to the network; the handle takes it out again."""
-
-        def undeclare() -> None:
-            with self._lock:
-                self._handles.discard(handle)
-            if self.network.remove(entries, entry) and on_removed is not None:
-                on_removed()
-
-        handle = _Handle(undeclare)
-        with self._lock:
-            self._check_open()
-            self._handles.add(handle)
-        self.network.add(entries, entry)
-        return handle
-
-    def publish(self, key: str, msg: Message) -> None:
-        self.publish_raw(key, encode(msg))
-
-    def publish_raw(self, key: str, payload: bytes) -> None:
-        """Publish bytes as they are (a test hook for bad payloads)."""
-        self._check_open()
-        ke = _keyexpr(key)
-        with self.network.lock:
-            subs = [s for s in self.network.subs if s.key.intersects(ke)]
-        for s in subs:
-            s.on_payload(key, bytes(payload))
-
-    def subscribe(self, key: str, cls: type[M], callback: Callable[[M], None]) -> Subscription:
-        def on_payload(sample_key: str, payload: bytes) -> None:
-            self._rx.deliver(sample_key, payload, cls, callback)
-
-        return self._declare(self.network.subs, _SubEntry(_keyexpr(key), on_payload))
-
-    def serve(self, key: str, provider: Provider) -> Subscription:
-        def answer() -> bytes | None:
-            msg = self._rx.provide(key, provider)
-            return None if msg is None else encode(msg)
-
-        return self.serve_raw(key, answer)
-
-    def serve_raw(self, key: str, answer: Callable[[], bytes | None]) -> Subscription:
-        """Serve bytes as they are (a test hook for bad replies)."""
-
-        def guarded() -> bytes | None:
-            try:
-                return answer()
-            except Exception:
-                self._rx.error("provider", key, f"provider {_name(answer)}")
-                return None
-
-        return self._declare(self.network.servers, _ServeEntry(_keyexpr(key), guarded))
-
-    def get(self, key: str, cls: type[M], timeout: float = 1.0) -> M | None:
-        self._check_open()
-        _check_timeout(timeout)
-        ke = _keyexpr(key)
-        with self.network.lock:
-            servers = [s for s in self.network.servers if s.key.intersects(ke)]
-        for s in servers:
-            payload = s.answer()
-            if payload is not None:
-                msg = self._rx.decode_reply(str(s.key), payload, cls)
-                if msg is not None:
-                    return msg
-        return None
-
-    def announce(self, key: str) -> Token:
-        entry = _Entry(_keyexpr(key))
-        handle = self._declare(
-            self.network.tokens, entry, lambda: self.network.token_changed(key, False)
-        )
-        self.network.token_changed(key, True)
-        return handle
-
-    def alive(self, prefix: str, timeout: float = 1.0) -> list[str]:
-        self._check_open()
-        _check_timeout(timeout)
-        return self.network.token_keys(_keyexpr(_under(prefix)))
-
-    def watch_alive(self, prefix: str, callback: Callable[[str, bool], None]) -> Subscription:
-        ke = _keyexpr(_under(prefix))
-
-        def on_change(key: str, alive: bool) -> None:
-            try:
-                callback(key, alive)
-            except Exception:
-                self._rx.error("callback", key, f"liveliness callback {_name(callback)}")
-
-        with self.network.lock:  # no token may come or go between the history and the watch
-            handle = self._declare(self.network.watchers, _WatchEntry(ke, on_change))
-            present = self.network.token_keys(ke)
-        for key in present:
-            on_change(key, True)
-        return handle
-
-    def close(self) -> None:
-        """Withdraw this bus's subscriptions, servers and tokens (others' stay)."""
-        with self._lock:
-            if self._closed:
-                return
-            self._closed = True
-            handles, self._handles = list(self._handles), set()
-        for handle in handles:
-            handle.undeclare()
+    def network(self) -> MemoryNetwork:
+        return self._memory.network
 
 
 # --- zenoh -----------------------------------------------------------------------------------
 
+_RS_LOCATION = re.compile(r"\s+at\s+\S+\.rs:\d+\.?$")  # where in zenoh's Rust source it failed
+
+
+def _one_line(exc: BaseException) -> str:
+    """A zenoh error as one line, without the Rust source location."""
+    return _RS_LOCATION.sub("", " ".join(str(exc).split()))
+
 
 def zenoh_config(
-    endpoints_listen: list[str], endpoints_connect: list[str], mode: str = "peer"
+    endpoints_listen: list[str],
+    endpoints_connect: list[str],
+    mode: str = "peer",
+    *,
+    config_file: str | os.PathLike[str] | None = None,
 ) -> zenoh.Config:
     """A Zenoh config with explicit endpoints only: multicast scouting off, shared memory off.
 
-    Gossip stays on (the default): it travels only over links already made, and lets peers
-    that connect to one common peer find each other (peers need a full mesh to exchange data).
+    ``config_file`` (JSON5, zenoh's own format) is the base when given: it carries what the
+    deployment decides (TLS, authentication, access control, timeouts). The stack's settings go
+    on top of it whatever it says: ``mode``, the endpoints (they come from the stack config),
+    multicast scouting off and shared memory off. A file that cannot be read or parsed is a
+    one-line :class:`BusError` naming it.
+
+    Gossip stays on (unless the file turns it off): it travels only over links already made,
+    and lets peers that connect to one common peer find each other (peers need a full mesh to
+    exchange data).
     """
     if mode not in ("peer", "client", "router"):
         raise ValueError(f"mode must be peer, client or router, got {mode!r}")
     for name, endpoints in (("listen", endpoints_listen), ("connect", endpoints_connect)):
         if not isinstance(endpoints, list) or not all(isinstance(e, str) for e in endpoints):
             raise ValueError(f"endpoints_{name} must be a list of strings, got {endpoints!r}")
-    config = zenoh.Config()
+    if config_file is None:
+        config = zenoh.Config()
+    else:
+        try:
+            config = zenoh.Config.from_file(os.fspath(config_file))
+        except (zenoh.ZError, OSError) as exc:
+            raise BusError(f"zenoh config file {config_file}: {_one_line(exc)}") from None
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("listen/endpoints", json.dumps(endpoints_listen))
     config.insert_json5("connect/endpoints", json.dumps(endpoints_connect))
@@ -460,16 +704,16 @@ def zenoh_config(
     return config
 
 
-def _close_before_thread_join(bus: ZenohBus) -> None:
-    """Close ``bus`` when the interpreter exits, before it joins non-daemon threads.
+def _close_before_thread_join(transport: ZenohTransport) -> None:
+    """Close ``transport`` when the interpreter exits, before it joins non-daemon threads.
 
     zenoh-python runs each subscriber/queryable callback on a non-daemon Python thread that
     ends only when the declaration (or its session) goes away. An interpreter exiting with a
-    bus still open would wait for those threads forever, and plain ``atexit`` hooks run only
-    after that wait. ``threading._register_atexit`` (what concurrent.futures uses) runs before
-    it. The hook holds the bus weakly.
+    session still open would wait for those threads forever, and plain ``atexit`` hooks run
+    only after that wait. ``threading._register_atexit`` (what concurrent.futures uses) runs
+    before it. The hook holds the transport weakly.
     """
-    ref = weakref.ref(bus)
+    ref = weakref.ref(transport)
 
     def hook() -> None:
         live = ref()
@@ -483,22 +727,26 @@ def _close_before_thread_join(bus: ZenohBus) -> None:
         register(hook)
 
 
-class ZenohBus:
-    """The bus over a Zenoh session (zenoh-python 1.x). Build it with :meth:`open`."""
+_PRIORITY = {p: getattr(zenoh.Priority, p.name) for p in Priority}
 
-    def __init__(
-        self,
-        session: zenoh.Session,
-        *,
-        logger: logging.Logger | None = None,
-        clock: Callable[[], float] = time.monotonic,
-    ) -> None:
+
+def _quietly(entity: Subscription) -> Callable[[], None]:
+    def undeclare() -> None:
+        with contextlib.suppress(zenoh.ZError):  # already gone with its session
+            entity.undeclare()
+
+    return undeclare
+
+
+class ZenohTransport:
+    """Bytes over a Zenoh session (zenoh-python 1.x), which it owns: close() closes it."""
+
+    def __init__(self, session: zenoh.Session) -> None:
         self._session = session
-        self._rx = _Receiving(logger or logging.getLogger("zennav.bus"), clock)
         self._lock = threading.Lock()
-        self._closed = False
         self._publishers: dict[str, zenoh.Publisher] = {}
-        self._handles: set[_Handle] = set()
+        self._closing = False
+        self._decl = _Declarations()
         _close_before_thread_join(self)
 
     @classmethod
@@ -508,165 +756,182 @@ class ZenohBus:
         endpoints_connect: list[str],
         mode: str = "peer",
         *,
-        logger: logging.Logger | None = None,
-    ) -> ZenohBus:
-        """Open a session that listens on ``endpoints_listen`` (e.g. ``tcp/127.0.0.1:7447``) and
-        connects to ``endpoints_connect`` (retrying in the background while they are down)."""
-        config = zenoh_config(endpoints_listen, endpoints_connect, mode)
-        try:
-            session = zenoh.open(config)
-        except zenoh.ZError as exc:
-            raise BusError(f"cannot open a zenoh session: {exc}") from None
-        return cls(session, logger=logger)
-
-    def __enter__(self) -> ZenohBus:
-        return self
-
-    def __exit__(self, *_exc: object) -> None:
-        self.close()
+        config_file: str | os.PathLike[str] | None = None,
+    ) -> ZenohTransport:
+        """A new session; the arguments are :func:`zenoh_config`'s."""
+        config = zenoh_config(endpoints_listen, endpoints_connect, mode, config_file=config_file)
+        return cls(_open_session(config))
 
     @property
     def session(self) -> zenoh.Session:
-        """The underlying session, for what the Bus interface does not cover."""
         return self._session
 
-    @property
-    def dropped(self) -> dict[str, int]:
-        return self._rx.dropped()
-
-    @property
-    def dropped_total(self) -> int:
-        return self._rx.dropped_total()
-
-    def _check_open(self) -> None:
-        if self._closed:
-            raise BusError("the bus is closed")
-
-    def _track(self, entity: Subscription | Token) -> Subscription:
-        def undeclare() -> None:
-            with self._lock:
-                self._handles.discard(handle)
-            with contextlib.suppress(zenoh.ZError):  # already gone with its session
-                entity.undeclare()
-
-        handle = _Handle(undeclare)
+    def _publisher(self, key: str, qos: QoS) -> zenoh.Publisher:
+        pub = self._publishers.get(key)  # no lock on the hot path: a dict read is atomic
+        if pub is not None:
+            return pub
         with self._lock:
-            self._handles.add(handle)
-        return handle
-
-    def _publisher(self, key: str) -> zenoh.Publisher:
-        with self._lock:
-            self._check_open()
+            if self._closing:
+                raise BusError("the bus is closed")
             pub = self._publishers.get(key)
             if pub is None:
-                pub = self._session.declare_publisher(_keyexpr(key), encoding=ENCODING)
+                congestion, reliability = zenoh.CongestionControl, zenoh.Reliability
+                pub = self._session.declare_publisher(
+                    _keyexpr(key),
+                    encoding=ENCODING,
+                    congestion_control=congestion.BLOCK if qos.block else congestion.DROP,
+                    reliability=reliability.RELIABLE if qos.reliable else reliability.BEST_EFFORT,
+                    express=qos.express,
+                    priority=_PRIORITY[qos.priority],
+                )
+                self._decl.track(_quietly(pub))
                 self._publishers[key] = pub
             return pub
 
-    def publish(self, key: str, msg: Message) -> None:
-        self.publish_raw(key, encode(msg))
-
-    def publish_raw(self, key: str, payload: bytes) -> None:
-        """Publish bytes as they are (a test hook for bad payloads)."""
+    def put(self, key: str, payload: bytes, qos: QoS) -> None:
         try:
-            self._publisher(key).put(bytes(payload))
+            self._publisher(key, qos).put(payload)
         except zenoh.ZError as exc:
-            raise BusError(f"publish on {key} failed: {exc}") from None
+            raise BusError(f"publish on {key} failed: {_one_line(exc)}") from None
 
-    def has_subscribers(self, key: str) -> bool:
+    def has_subscribers(self, key: str, qos: QoS) -> bool:
         """Whether any subscriber (here or remote) matches ``key`` now."""
-        return bool(self._publisher(key).matching_status)
+        status: object = self._publisher(key, qos).matching_status
+        # zenoh-python 1.x returns a MatchingStatus (always truthy), though its stub says bool
+        return bool(getattr(status, "matching", status))
 
-    def subscribe(self, key: str, cls: type[M], callback: Callable[[M], None]) -> Subscription:
-        self._check_open()
+    def declare_subscriber(
+        self, key: str, on_payload: Callable[[str, bytes], None]
+    ) -> Subscription:
+        self._decl.check_open()
 
         def on_sample(sample: zenoh.Sample) -> None:
             if sample.kind != zenoh.SampleKind.PUT:
-                return  # the bus never deletes; nothing to decode
-            self._rx.deliver(str(sample.key_expr), sample.payload.to_bytes(), cls, callback)
+                return  # the bus never deletes; nothing to pass on
+            on_payload(str(sample.key_expr), sample.payload.to_bytes())
 
-        return self._track(self._session.declare_subscriber(_keyexpr(key), on_sample))
+        sub = self._session.declare_subscriber(_keyexpr(key), on_sample)
+        return self._decl.track(_quietly(sub))
 
-    def serve(self, key: str, provider: Provider) -> Subscription:
-        def answer() -> bytes | None:
-            msg = self._rx.provide(key, provider)
-            return None if msg is None else encode(msg)
-
-        return self.serve_raw(key, answer)
-
-    def serve_raw(self, key: str, answer: Callable[[], bytes | None]) -> Subscription:
-        """Serve bytes as they are (a test hook for bad replies)."""
-        self._check_open()
+    def declare_queryable(self, key: str, answer: Callable[[], bytes | None]) -> Subscription:
+        self._decl.check_open()
         ke = _keyexpr(key)
 
         def on_query(query: zenoh.Query) -> None:
             with query:  # dropping the query tells the querier this queryable is done
-                try:
-                    payload = answer()
-                except Exception:
-                    self._rx.error("provider", key, f"provider {_name(answer)}")
-                    payload = None
+                payload = answer()
                 if payload is not None:
                     query.reply(ke, payload, encoding=ENCODING)
 
-        return self._track(self._session.declare_queryable(ke, on_query))
+        return self._decl.track(_quietly(self._session.declare_queryable(ke, on_query)))
 
-    def get(self, key: str, cls: type[M], timeout: float = 1.0) -> M | None:
-        self._check_open()
+    def get(self, key: str, timeout: float) -> Iterator[tuple[str, bytes]]:
+        self._decl.check_open()
+        ke = _keyexpr(key)
         try:
-            replies = self._session.get(_keyexpr(key), timeout=_check_timeout(timeout))
-            for reply in replies:
-                sample = reply.ok
-                if sample is None:
-                    continue
-                msg = self._rx.decode_reply(str(sample.key_expr), sample.payload.to_bytes(), cls)
-                if msg is not None:
-                    return msg
+            replies = self._session.get(ke, timeout=timeout)
         except zenoh.ZError as exc:
-            raise BusError(f"get on {key} failed: {exc}") from None
-        return None
+            raise BusError(f"get on {key} failed: {_one_line(exc)}") from None
 
-    def announce(self, key: str) -> Token:
-        self._check_open()
-        return self._track(self._session.liveliness().declare_token(_keyexpr(key)))
+        def answers() -> Iterator[tuple[str, bytes]]:
+            try:
+                for reply in replies:
+                    sample = reply.ok
+                    if sample is not None:
+                        yield str(sample.key_expr), sample.payload.to_bytes()
+            except zenoh.ZError as exc:
+                raise BusError(f"get on {key} failed: {_one_line(exc)}") from None
 
-    def alive(self, prefix: str, timeout: float = 1.0) -> list[str]:
-        self._check_open()
-        ke = _keyexpr(_under(prefix))
-        keys = set()
+        return answers()
+
+    def declare_token(self, key: str) -> Token:
+        self._decl.check_open()
+        token = self._session.liveliness().declare_token(_keyexpr(key))
+        return self._decl.track(_quietly(token))
+
+    def liveliness_get(self, key_expr: str, timeout: float) -> list[str]:
+        self._decl.check_open()
+        ke = _keyexpr(key_expr)
+        keys = []
         try:
-            for reply in self._session.liveliness().get(ke, timeout=_check_timeout(timeout)):
+            for reply in self._session.liveliness().get(ke, timeout=timeout):
                 if reply.ok is not None:
-                    keys.add(str(reply.ok.key_expr))
+                    keys.append(str(reply.ok.key_expr))
         except zenoh.ZError as exc:
-            raise BusError(f"liveliness query on {prefix} failed: {exc}") from None
-        return sorted(keys)
+            raise BusError(f"liveliness query on {key_expr} failed: {_one_line(exc)}") from None
+        return keys
 
-    def watch_alive(self, prefix: str, callback: Callable[[str, bool], None]) -> Subscription:
-        self._check_open()
+    def watch_liveliness(
+        self, key_expr: str, on_change: Callable[[str, bool], None]
+    ) -> Subscription:
+        self._decl.check_open()
 
         def on_sample(sample: zenoh.Sample) -> None:
-            key = str(sample.key_expr)
-            try:
-                callback(key, sample.kind == zenoh.SampleKind.PUT)
-            except Exception:
-                self._rx.error("callback", key, f"liveliness callback {_name(callback)}")
+            on_change(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
 
         sub = self._session.liveliness().declare_subscriber(
-            _keyexpr(_under(prefix)), on_sample, history=True
+            _keyexpr(key_expr), on_sample, history=True
         )
-        return self._track(sub)
+        return self._decl.track(_quietly(sub))
 
     def close(self) -> None:
-        with self._lock:
-            if self._closed:
+        with self._lock:  # no publisher is declared after this
+            if self._closing:
                 return
-            self._closed = True
-            handles, self._handles = list(self._handles), set()
-            publishers, self._publishers = list(self._publishers.values()), {}
-        for handle in handles:
-            handle.undeclare()
-        for pub in publishers:
-            with contextlib.suppress(zenoh.ZError):
-                pub.undeclare()  # type: ignore[no-untyped-call]
+            self._closing = True
+            self._publishers = {}
+        self._decl.close()  # outside the lock: a callback may be publishing
         self._session.close()  # type: ignore[no-untyped-call]
+
+
+def _open_session(config: zenoh.Config) -> zenoh.Session:
+    try:
+        return zenoh.open(config)
+    except zenoh.ZError as exc:
+        raise BusError(f"cannot open a zenoh session: {_one_line(exc)}") from None
+
+
+class ZenohBus(Bus):
+    """The Bus over a :class:`ZenohTransport`. Build it with :meth:`open`."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        *,
+        logger: logging.Logger | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        qos: Callable[[str], QoS] | None = None,
+    ) -> None:
+        self._zenoh = ZenohTransport(session)
+        super().__init__(self._zenoh, logger=logger, clock=clock, qos=qos)
+
+    @classmethod
+    def open(
+        cls,
+        endpoints_listen: list[str],
+        endpoints_connect: list[str],
+        mode: str = "peer",
+        *,
+        logger: logging.Logger | None = None,
+        config_file: str | os.PathLike[str] | None = None,
+        qos: Callable[[str], QoS] | None = None,
+    ) -> ZenohBus:
+        """Open a session that listens on ``endpoints_listen`` (e.g. ``tcp/127.0.0.1:7447``) and
+        connects to ``endpoints_connect`` (retrying in the background while they are down).
+
+        ``config_file`` is a Zenoh JSON5 config for what the deployment decides (TLS,
+        authentication, access control); the endpoints, ``mode``, multicast scouting off and
+        shared memory off are the stack's and go on top of it (see :func:`zenoh_config`).
+        """
+        config = zenoh_config(endpoints_listen, endpoints_connect, mode, config_file=config_file)
+        return cls(_open_session(config), logger=logger, qos=qos)
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The underlying session, for what the Bus interface does not cover."""
+        return self._zenoh.session
+
+    def has_subscribers(self, key: str) -> bool:
+        """Whether any subscriber (here or remote) matches ``key`` now."""
+        self._check_open()
+        return self._zenoh.has_subscribers(key, self._qos_for(key))

@@ -2,7 +2,12 @@
 
 Layout of a payload::
 
-    {"_type": "PoseStamped", "header": {"stamp": 1.5, "seq": 7}, "pose": {"x": .., ...}}
+    {"_type": "PoseStamped/2", "header": {"stamp": 1.5, "seq": 7}, "pose": {"x": .., ...}}
+
+The type tag is ``"<TypeName>/<WIRE_VERSION>"``. WIRE_VERSION goes up whenever a release
+changes the layout of any message, so that a payload from another release is recognised as
+such (:class:`ReleaseMismatch`) rather than failing on some field. Release 1 sent the bare type
+name; such a tag counts as wire version 1.
 
 Field names are the dataclass field names; nested parts are maps without a type tag; a tuple
 of parts is a list of maps; a pair is a 2-list; ``bytes`` is MessagePack bin; an array is the
@@ -10,8 +15,9 @@ map ``{"dtype": "<f8", "shape": [n, 2], "data": <bin, C order, little-endian>}``
 
 :func:`decode` trusts nothing: a payload that is not exactly one well-formed message of the
 asked-for type (type tag, field set, field types, finite numbers, array dtype/shape/size, size
-bounds, enum values) raises :class:`DecodeError` with one line naming the type and the field.
-No other exception escapes it for any bytes.
+bounds, enum values) raises :class:`DecodeError` with one line naming the type and the field;
+the right type from another release raises its subclass :class:`ReleaseMismatch`. No other
+exception escapes it for any bytes.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from common.messages import (
 M = TypeVar("M", bound=Message)
 
 TYPE_KEY = "_type"
+WIRE_VERSION = 2  # bump on any change to any message's layout; 1 = the bare-name tags
 _MAX_BIN = (
     MAX_MAP_SIDE * MAX_MAP_SIDE
 )  # [bytes] largest bin: a full map (a 1e6-point array is less)
@@ -52,6 +59,39 @@ class DecodeError(ValueError):
         self.reason = " ".join(reason.split())  # always one line
         where = f"{type_name}.{self.field_name}" if self.field_name else type_name
         super().__init__(f"{where}: {self.reason}")
+
+
+class ReleaseMismatch(DecodeError):
+    """A payload of the expected type, but from a release with another wire version."""
+
+    def __init__(self, type_name: str, version: int) -> None:
+        self.version = version  # theirs; ours is WIRE_VERSION
+        super().__init__(
+            type_name,
+            TYPE_KEY,
+            f"from another release (wire version {version}, ours {WIRE_VERSION})",
+        )
+
+
+def type_tag(cls: type[Message]) -> str:
+    """The ``_type`` value of ``cls`` on the wire."""
+    return f"{cls.__name__}/{WIRE_VERSION}"
+
+
+def _check_tag(name: str, tag: Any) -> None:
+    """Accept only this release's tag of ``name``; tell another release's apart."""
+    want = f"{name}/{WIRE_VERSION}"
+    if tag == want:
+        return
+    if isinstance(tag, str):
+        tag_name, slash, version = tag.partition("/")
+        if tag_name == name and not slash:
+            raise ReleaseMismatch(name, 1)
+        # canonical decimal only ("3", not "03" or "³"): one version, one tag; short, for int()
+        canonical = version.isascii() and version.isdigit() and len(version) < 10
+        if tag_name == name and canonical and str(int(version)) == version:
+            raise ReleaseMismatch(name, int(version))
+    raise DecodeError(name, TYPE_KEY, f"type tag must be {want!r}, got {str(tag)[:40]!r}")
 
 
 def _wire_dtype(spec: ArraySpec) -> np.dtype[Any]:
@@ -83,7 +123,7 @@ def encode(msg: Message) -> bytes:
     """The MessagePack payload of one message."""
     if not isinstance(msg, Message):
         raise TypeError(f"encode() needs a message from common.messages, got {type(msg).__name__}")
-    doc: dict[str, Any] = {TYPE_KEY: type(msg).__name__}
+    doc: dict[str, Any] = {TYPE_KEY: type_tag(type(msg))}
     doc.update(_encode_fields(msg))
     payload = msgpack.packb(doc, use_bin_type=True)
     assert isinstance(payload, bytes)
@@ -212,9 +252,7 @@ def decode(cls: type[M], payload: bytes) -> M:
         raise DecodeError(name, "", f"not valid MessagePack ({_describe(exc)})") from None
     if not isinstance(doc, dict):
         raise DecodeError(name, "", f"expected a map, got {_kind_name(doc)}")
-    tag = doc.get(TYPE_KEY)
-    if tag != name:
-        raise DecodeError(name, TYPE_KEY, f"type tag must be {name!r}, got {str(tag)[:40]!r}")
+    _check_tag(name, doc.get(TYPE_KEY))
     decoder = _Decoder(name)
     try:
         return decoder.message(cls, doc, "", 0)

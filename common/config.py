@@ -94,6 +94,15 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
     raise ConfigError(f"{where}: unsupported config type {tp!r}")
 
 
+def require_positive(obj: object, *names: str) -> None:
+    """A ValueError naming the first of the fields ``names`` of ``obj`` that is not > 0 (for
+    config dataclasses' ``__post_init__``)."""
+    for name in names:
+        value = getattr(obj, name)
+        if not value > 0:
+            raise ValueError(f"{name} must be > 0, got {value!r}")
+
+
 def build(cls: type[T], data: Mapping[str, Any], where: str = "config") -> T:
     """An instance of the frozen dataclass ``cls`` with ``data``'s keys overriding defaults."""
     hints = typing.get_type_hints(cls)
@@ -104,6 +113,15 @@ def build(cls: type[T], data: Mapping[str, Any], where: str = "config") -> T:
             known = ", ".join(sorted(fields))
             raise ConfigError(f"{where}: unknown key {key!r} (known: {known})")
         kwargs[key] = _convert(hints[key], value, f"{where}.{key}")
+    missing = [
+        name
+        for name, f in fields.items()
+        if name not in kwargs
+        and f.default is dataclasses.MISSING
+        and f.default_factory is dataclasses.MISSING
+    ]
+    if missing:
+        raise ConfigError(f"{where}: missing key {missing[0]!r}")
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:

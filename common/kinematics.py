@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 
 @dataclass(frozen=True)
@@ -21,6 +22,7 @@ class RobotParams:
     max_accel: float = 1.0  # [m/s^2] |dv/dt| limit, speeding up
     max_brake: float = 1.0  # [m/s^2] |dv/dt| limit, slowing down (the paper's v'_b)
     max_yaw_accel: float = 3.0  # [rad/s^2] |dw/dt| limit
+    kinematics: Literal["unicycle"] = "unicycle"  # [-] turns on the spot (differential drive)
 
     def __post_init__(self) -> None:
         for name in (

@@ -47,6 +47,9 @@ PlanStatus: TypeAlias = Literal[
     "ok", "start_blocked", "goal_blocked", "no_path", "cancelled", "error"
 ]
 ServiceState: TypeAlias = Literal["starting", "ready", "stopping", "error"]
+FollowState: TypeAlias = Literal["following", "blocked", "arrived"]
+GoalState: TypeAlias = Literal["accepted", "active", "succeeded", "aborted"]
+SimState: TypeAlias = Literal["paused", "running", "reached", "timeout", "collision"]
 
 
 class MessageError(ValueError):
@@ -283,10 +286,15 @@ def messages_equal(a: object, b: object) -> bool:
 
 @dataclass(frozen=True)
 class Header(Message):
-    """Who-when of a message: the sender's clock and its per-publisher sequence number."""
+    """Who-when of a message: the sender's clock and its sequence number on this key.
+
+    ``seq`` counts per publisher and key (1, 2, 3, ... on each key it publishes), so a
+    receiver or recorder can find gaps per key. ``stamp`` is on the stack's time base (sim
+    time from world_sim's clock, or the sender's wall clock): compare stamps of one sender, or
+    of senders on one clock, never a remote stamp with the local clock."""
 
     stamp: float  # [s] sender's clock (sim time or wall time), >= 0
-    seq: int  # per-publisher sequence number, >= 0, +1 per message
+    seq: int  # per-publisher, per-key sequence number, >= 0, +1 per message
 
     def _validate(self) -> None:
         _check(self.stamp >= 0.0, self, "stamp", f"must be >= 0, got {self.stamp}")
@@ -352,8 +360,10 @@ class MapMsg(Message):
     resolution: float  # [m/cell] > 0
     origin: tuple[float, float]  # [m] ENU (x, y) of the bottom-left cell's corner
     data: bytes = field(metadata={"max_len": MAX_MAP_SIDE * MAX_MAP_SIDE})  # height*width uint8
+    version: int = 0  # the map server's count of changes, >= 0; a Path names the one it used
 
     def _validate(self) -> None:
+        _check(self.version >= 0, self, "version", f"must be >= 0, got {self.version}")
         for name in ("width", "height"):
             side = getattr(self, name)
             _check(1 <= side <= MAX_MAP_SIDE, self, name, f"must be 1..{MAX_MAP_SIDE}, got {side}")
@@ -369,10 +379,10 @@ class MapMsg(Message):
         _check(bool((cells <= 1).all()), self, "data", "cells must be 0 (free) or 1 (blocked)")
 
     @classmethod
-    def from_grid(cls, header: Header, grid: OccupancyGrid) -> MapMsg:
+    def from_grid(cls, header: Header, grid: OccupancyGrid, version: int = 0) -> MapMsg:
         """The message for an occupancy grid."""
         data = grid.blocked.astype(np.uint8).tobytes(order="C")
-        return cls(header, grid.width, grid.height, grid.resolution, grid.origin, data)
+        return cls(header, grid.width, grid.height, grid.resolution, grid.origin, data, version)
 
     def to_grid(self, source: str = "") -> OccupancyGrid:
         """The occupancy grid this message carries."""
@@ -387,6 +397,12 @@ class Path(Message):
     header: Header
     poses: F64Array = field(metadata=_array("float64", (-1, 2), MAX_PATH_POINTS))  # (n, 2) [m]
     key_points: F64Array = field(metadata=_array("float64", (-1, 2), MAX_PATH_POINTS))  # (k, 2) [m]
+    map_version: int = 0  # MapMsg.version of the map this path was planned on, >= 0
+    goal_id: int = 0  # Goal.id this path leads to, >= 0
+
+    def _validate(self) -> None:
+        _check(self.map_version >= 0, self, "map_version", f"must be >= 0, got {self.map_version}")
+        _check(self.goal_id >= 0, self, "goal_id", f"must be >= 0, got {self.goal_id}")
 
 
 @dataclass(frozen=True)
@@ -399,7 +415,7 @@ class KeyPoint(Message):
     y: float  # [m] ENU
     progress: float  # share of the path done, 0..1
     remaining: float  # [m] path length left to the goal, >= 0
-    state: str  # the follower's state, free text (e.g. "tracking", "reached")
+    state: FollowState  # following the path, blocked (a replan is asked for), or arrived
 
     def _validate(self) -> None:
         _check(self.index >= 0, self, "index", f"must be >= 0, got {self.index}")
@@ -437,12 +453,58 @@ class TrackedObstacles(Message):
 
 @dataclass(frozen=True)
 class Goal(Message):
-    """Where to go; with yaw None the final heading is free."""
+    """A request to go somewhere; with yaw None the final heading is free. The sender picks
+    ``id``; the goal's GoalStatus messages carry it back."""
 
     header: Header
     x: float  # [m] ENU
     y: float  # [m] ENU
     yaw: float | None = None  # [rad] CCW from east, or None = any heading
+    id: int = 0  # sender-chosen, >= 0
+
+    def _validate(self) -> None:
+        _check(self.id >= 0, self, "id", f"must be >= 0, got {self.id}")
+
+
+@dataclass(frozen=True)
+class GoalStatus(Message):
+    """The active goal and how it is going, from the service that holds it (keypoint_manager).
+
+    accepted: received, no path yet; active: a path is being followed; succeeded: the robot is
+    within the goal tolerance; aborted: given up, ``reason`` says why (no path, ...)."""
+
+    header: Header
+    id: int  # Goal.id, >= 0
+    x: float  # [m] ENU
+    y: float  # [m] ENU
+    yaw: float | None  # [rad] CCW from east, or None = any heading
+    state: GoalState
+    reason: str  # why aborted ("" otherwise)
+
+    def _validate(self) -> None:
+        _check(self.id >= 0, self, "id", f"must be >= 0, got {self.id}")
+
+    @property
+    def open(self) -> bool:
+        """Whether the goal is still being pursued."""
+        return self.state in ("accepted", "active")
+
+
+@dataclass(frozen=True)
+class SimOutcome(Message):
+    """The world sim's verdict on the run, every step: the sim's own truth, not the stack's."""
+
+    header: Header
+    state: SimState  # paused (waiting for a goal), running, or how the run ended
+    hit: str  # what the robot hit ("" unless collision)
+    x: float  # [m] ENU, the robot's true position
+    y: float  # [m] ENU
+    distance_to_goal: float  # [m] straight line, >= 0
+    progress: float  # share of the start-goal distance covered, 0..1
+
+    def _validate(self) -> None:
+        _check(self.distance_to_goal >= 0.0, self, "distance_to_goal", "must be >= 0")
+        _check(0.0 <= self.progress <= 1.0, self, "progress", f"must be 0..1, got {self.progress}")
 
 
 @dataclass(frozen=True)
@@ -464,8 +526,10 @@ class PlanResult(Message):
     expanded: int  # nodes the search expanded, >= 0
     plan_ms: float  # [ms] planning time, >= 0
     key_points: F64Array = field(metadata=_array("float64", (-1, 2), MAX_PATH_POINTS))  # (k, 2) [m]
+    goal_id: int = 0  # Goal.id planned for, >= 0
 
     def _validate(self) -> None:
+        _check(self.goal_id >= 0, self, "goal_id", f"must be >= 0, got {self.goal_id}")
         _check(self.length >= 0.0, self, "length", f"must be >= 0, got {self.length}")
         _check(self.expanded >= 0, self, "expanded", f"must be >= 0, got {self.expanded}")
         _check(self.plan_ms >= 0.0, self, "plan_ms", f"must be >= 0, got {self.plan_ms}")
@@ -505,6 +569,7 @@ class ServiceStatus(Message):
     state: ServiceState
     uptime: float  # [s] since the service started, >= 0
     dropped: int  # bad messages dropped so far, >= 0
+    detail: str = ""  # what it waits for, or why it holds the robot (e.g. "waiting for: map")
 
     def _validate(self) -> None:
         _check(bool(self.name), self, "name", "must not be empty")
@@ -525,6 +590,8 @@ MESSAGE_TYPES: tuple[type[Message], ...] = (
     Scan,
     TrackedObstacles,
     Goal,
+    GoalStatus,
+    SimOutcome,
     ReplanRequest,
     PlanResult,
     Candidates,

@@ -1,15 +1,25 @@
 """Every key expression on the bus, in one place, under the robot's namespace ``zennav/<robot>``.
 
-Message types per key (common.messages): map MapMsg (also served for late joiners), pose
-PoseStamped, cmd_vel Twist, scan Scan, obstacles TrackedObstacles, goal Goal, replan
-ReplanRequest, path Path, keypoint KeyPoint, plan_result PlanResult, status/<service>
-ServiceStatus. Liveliness tokens live at alive/<service>.
+:data:`REGISTRY` is the topic registry as data: for each topic its name, the key below the
+namespace, the message type and how it is delivered. The bus takes each key's delivery from
+it, and ``zennav topics`` (and the recorder and viewers) list it. Liveliness tokens live at
+``alive/<service>``; ``status/<service>`` carries each service's ServiceStatus.
+
+Delivery: ``reliable`` (never dropped: the publisher waits under congestion) for what must
+arrive once (map, goal, path, plan results); ``droppable`` (express, dropped under congestion)
+for state that the next message replaces (pose, scan, commands), where a late sample is worse
+than a lost one.
 """
 
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Literal, TypeAlias
+
+from common import messages as m
+
+Delivery: TypeAlias = Literal["reliable", "droppable"]
 
 NAMESPACE = "zennav"
 NAME_PATTERN = r"[A-Za-z0-9_-]+"  # one key-expression chunk with no wildcard or special character
@@ -24,6 +34,52 @@ def check_name(kind: str, name: str) -> str:
     if not isinstance(name, str) or re.fullmatch(NAME_PATTERN, name) is None:
         raise TopicError(f"{kind} name must match {NAME_PATTERN}, got {name!r}")
     return name
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic: its name, its key below ``zennav/<robot>/``, its type and its delivery."""
+
+    name: str  # also the attribute of Topics and the recorder's channel name
+    suffix: str  # key below the namespace; "*" stands for a service name
+    type: type[m.Message]
+    delivery: Delivery
+    served: bool  # also answered to get() (late joiners ask for the newest value)
+    doc: str
+
+
+REGISTRY: tuple[TopicSpec, ...] = (
+    TopicSpec("map", "map", m.MapMsg, "reliable", True, "known map plus sensed obstacles"),
+    TopicSpec("pose", "pose", m.PoseStamped, "droppable", False, "the robot's pose, map frame"),
+    TopicSpec("odom", "odom", m.Twist, "droppable", False, "measured body velocity (FLU)"),
+    TopicSpec("cmd_vel", "cmd_vel", m.Twist, "droppable", False, "velocity command (FLU)"),
+    TopicSpec("scan", "scan", m.Scan, "droppable", False, "planar range scan (FLU)"),
+    TopicSpec("obstacles", "obstacles", m.TrackedObstacles, "droppable", False, "tracked movers"),
+    TopicSpec("goal", "goal", m.Goal, "reliable", False, "goal requests"),
+    TopicSpec(
+        "goal_status", "goal_status", m.GoalStatus, "reliable", True, "the active goal's state"
+    ),
+    TopicSpec("replan", "replan", m.ReplanRequest, "reliable", False, "asks for a new path"),
+    TopicSpec("path", "path", m.Path, "reliable", False, "global path and key points"),
+    TopicSpec("keypoint", "keypoint", m.KeyPoint, "droppable", False, "the key point ahead"),
+    TopicSpec("plan_result", "plan_result", m.PlanResult, "reliable", False, "planning outcome"),
+    TopicSpec(
+        "candidates", "candidates", m.Candidates, "droppable", False, "DWA rollouts, for viewers"
+    ),
+    TopicSpec("clock", "clock", m.Header, "droppable", False, "sim time (time_base: sim)"),
+    TopicSpec(
+        "sim_outcome", "sim/outcome", m.SimOutcome, "reliable", False, "the world sim's verdict"
+    ),
+    TopicSpec("status", "status/*", m.ServiceStatus, "reliable", False, "service heartbeats"),
+)
+"""Every topic of a robot."""
+
+_BY_NAME = {t.name: t for t in REGISTRY}
+
+
+def topic(name: str) -> TopicSpec:
+    """The registry entry called ``name``; KeyError for an unknown one."""
+    return _BY_NAME[name]
 
 
 @dataclass(frozen=True)
@@ -91,18 +147,15 @@ class Topics:
 
     @property
     def odom(self) -> str:
-        """Twist: the robot's measured body velocity (the DWA starts its window from it)."""
         return f"{self.root}/odom"
 
     @property
     def sim_outcome(self) -> str:
-        """KeyPoint: the world sim's verdict: paused, running, reached, timeout, collision:*."""
         return f"{self.root}/sim/outcome"
 
     @property
-    def plan_map(self) -> str:
-        """MapMsg: the grid the latest plan was made on (header paired with its Path)."""
-        return f"{self.root}/plan_map"
+    def goal_status(self) -> str:
+        return f"{self.root}/goal_status"
 
     @property
     def clock(self) -> str:
@@ -125,6 +178,25 @@ class Topics:
     def alive_prefix(self) -> str:
         """The prefix of every liveliness token (``Bus.alive(prefix)`` lists them)."""
         return f"{self.root}/alive"
+
+    def key(self, name: str) -> str:
+        """The key of the registry's topic ``name`` (``status`` gives the wildcard key)."""
+        return f"{self.root}/{topic(name).suffix}"
+
+    def spec_of(self, key: str) -> TopicSpec | None:
+        """The registry entry whose key is ``key`` (a status key matches ``status``)."""
+        head = f"{self.root}/"
+        if not key.startswith(head):
+            return None
+        rest = key[len(head) :]
+        for t in REGISTRY:
+            if t.suffix == rest or (
+                t.suffix.endswith("/*")
+                and rest.startswith(t.suffix[:-1])
+                and "/" not in rest[len(t.suffix) - 1 :]
+            ):
+                return t
+        return None
 
     def service_of(self, alive_key: str) -> str:
         """The service name in a liveliness key of this robot; TopicError for another key."""

@@ -1,11 +1,25 @@
-# The stack of docker-compose.yml: configs/stack.yaml with fixed ports, because each service
-# runs in its own container and finds the others by port (see zennav/stack_config.py).
-# On the host network: the goal sender/supervisor listens on tcp/127.0.0.1:7447 ("up" in
-# stack_config.mesh), map_server 7448, global_planner 7449, keypoint_manager 7450,
-# local_planner 7451, world_sim 7452; every process connects to all the others.
-robot: robot0
-scenario: ../zennav/scenarios/paper_fusion.yaml
+# The stack of docker-compose.yml: configs/stack.yaml with explicit endpoints, because each
+# service runs in its own container and finds the others by port (common/stack.py). On the
+# host network every process listens on its own endpoint and connects to all the others (a
+# full mesh, multicast scouting off): the supervisor and the command-line tools ("up") on
+# 7447, then map_server 7448, global_planner 7449, keypoint_manager 7450, local_planner 7451,
+# world_sim 7452. Each container runs `python -m services.<name> --config` this file and
+# reads its endpoints from here.
+namespace: robot0
+time_base: sim
 services: [map_server, global_planner, keypoint_manager, local_planner, world_sim]
-speedup: 1.0
-ports_base: 7447
-timeout: 300.0
+endpoints:
+  up: tcp/127.0.0.1:7447
+  map_server: tcp/127.0.0.1:7448
+  global_planner: tcp/127.0.0.1:7449
+  keypoint_manager: tcp/127.0.0.1:7450
+  local_planner: tcp/127.0.0.1:7451
+  world_sim: tcp/127.0.0.1:7452
+robot: {}
+map_server:
+  scenario: ../zennav/scenarios/paper_fusion.yaml
+global_planner: {}
+keypoint_manager: {}
+local_planner: {}
+world_sim:
+  scenario: ../zennav/scenarios/paper_fusion.yaml

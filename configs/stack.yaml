@@ -1,7 +1,14 @@
-# The default stack of `zennav up` (see zennav/stack_config.py for every key).
-robot: robot0
-scenario: ../zennav/scenarios/paper_fusion.yaml
+# The default stack of `zennav up`: the whole simulation on this machine, on the paper's
+# fusion scenario. common/stack.py documents the launch keys; `zennav defaults` lists every
+# section's keys with their defaults and units (an empty section takes them all).
+namespace: robot0
+time_base: sim
 services: [map_server, global_planner, keypoint_manager, local_planner, world_sim]
-speedup: 1.0
-ports_base: 0
-timeout: 300.0
+robot: {}               # the robot profile: radius, speed, yaw-rate and acceleration limits
+map_server:
+  scenario: ../zennav/scenarios/paper_fusion.yaml   # its known map (a real robot: map: FILE)
+global_planner: {}
+keypoint_manager: {}
+local_planner: {}
+world_sim:
+  scenario: ../zennav/scenarios/paper_fusion.yaml

@@ -11,10 +11,11 @@
 #     robot may have no internet). Cached: only the project's own wheel is rebuilt (offline)
 #     while pyproject.toml and .venv's versions are unchanged.
 #  4. the image zennav:latest (Dockerfile, BASE_IMAGE=zennav-base:bookworm).
-#  5. `docker-compose up -d`: one container per service, host network, fixed loopback ports
-#     (configs/compose.yaml); a one-off container from the same image joins the mesh as the
-#     supervisor (port 7447), waits for every service to be ready, sends the scenario's goal
-#     and waits for world_sim's outcome: exit 0 when the robot reached the goal, 1 otherwise.
+#  5. `docker-compose up -d`: one container per service, host network, the explicit loopback
+#     endpoints of configs/compose.yaml; a one-off container from the same image joins the
+#     mesh as the supervisor ("up", port 7447), waits for every service to be ready, sends the
+#     scenario's goal (a random id) and follows its GoalStatus and world_sim's SimOutcome:
+#     exit 0 when the goal succeeded (or the sim says reached), 1 otherwise.
 #  6. `docker-compose down`, always; the services' logs are kept in build/compose-test/.
 #
 # Bounded: every step has its own timeout and the whole run gives up after COMPOSE_TEST_TIMEOUT
@@ -236,28 +237,31 @@ set +e
 bounded $((READY_TIMEOUT + RUN_TIMEOUT + 30)) docker run --rm -i --network host \
     --name zennav-supervisor "$IMAGE" python - "$CONFIG_IN_IMAGE" "$READY_TIMEOUT" \
     "$RUN_TIMEOUT" <<'PY'
-"""Wait until every service is ready, send the goal, report world_sim's outcome."""
+"""Wait until every service is ready, send the goal, follow its GoalStatus and the sim."""
 import math
 import sys
 import threading
 import time
 
 from common.bus import ZenohBus
-from common.messages import Goal, Header, KeyPoint, PlanResult, ServiceStatus
+from common.messages import Goal, GoalStatus, Header, ServiceStatus, SimOutcome
+from common.stack import UP, load_stack, mesh
 from common.topics import Topics
-from zennav.scenario import load_scenario
-from zennav.stack_config import load_stack_config, mesh
+from zennav.up_cmd import GOAL_HOLDER, new_goal_id, stack_goal
 
 config, ready_timeout, run_timeout = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
-loaded = load_stack_config(config)
+loaded = load_stack(config)
 cfg = loaded.config
-goal = cfg.goal if cfg.goal is not None else load_scenario(loaded.scenario_path).goal
-topics = Topics(cfg.robot)
-listen, connect = mesh(cfg.ports_base, cfg.services)["up"]
+goal = stack_goal(loaded)
+assert goal is not None, "the compose config has no goal and no world_sim scenario"
+services = set(cfg.stack_services)
+topics = Topics(cfg.namespace)
+listen, connect = mesh(cfg.endpoints, UP)
 lock = threading.Lock()
 alive: set[str] = set()
 status: dict[str, ServiceStatus] = {}
-seen = {"outcome": None, "plans": 0, "plan": ""}
+goals: dict[int, GoalStatus] = {}
+seen: dict[str, SimOutcome | None] = {"outcome": None}
 
 
 def say(text: str) -> None:
@@ -278,86 +282,106 @@ def on_status(msg: ServiceStatus) -> None:
         status[msg.name] = msg
 
 
-def on_outcome(msg: KeyPoint) -> None:
+def on_outcome(msg: SimOutcome) -> None:
     with lock:
         seen["outcome"] = msg
 
 
-def on_plan(msg: PlanResult) -> None:
+def on_goal_status(msg: GoalStatus) -> None:
     with lock:
-        seen["plans"] += 1
-        seen["plan"] = msg.status
+        goals[msg.id] = msg
 
 
 bus = ZenohBus.open(listen, connect)
 bus.watch_alive(topics.alive_prefix, on_alive)
 bus.subscribe(topics.status_all, ServiceStatus, on_status)
-bus.subscribe(topics.sim_outcome, KeyPoint, on_outcome)
-bus.subscribe(topics.plan_result, PlanResult, on_plan)
+bus.subscribe(topics.sim_outcome, SimOutcome, on_outcome)
+bus.subscribe(topics.goal_status, GoalStatus, on_goal_status)
 
 
 def ready() -> set[str]:
     with lock:
-        return {n for n in cfg.services if n in alive and n in status
-                and status[n].state == "ready"}
+        return {n for n in services if n in alive and n in status and status[n].state == "ready"}
+
+
+def waiting() -> str:
+    missing = sorted(services - ready())
+    with lock:
+        return ", ".join(
+            f"{n} ({status[n].detail or status[n].state})" if n in status else n for n in missing
+        )
 
 
 t0 = time.monotonic()
 last = -math.inf
-while ready() != set(cfg.services):
+while ready() != services:
     now = time.monotonic()
     if now - t0 > ready_timeout:
-        say(f"not ready after {ready_timeout:.0f} s: {sorted(set(cfg.services) - ready())}")
+        say(f"not ready after {ready_timeout:.0f} s: {waiting()}")
         sys.exit(1)
     if now - last >= 5:
         last = now
-        say(f"waiting for {sorted(set(cfg.services) - ready()) or 'nothing'}")
+        say(f"waiting for {waiting() or 'nothing'}")
     time.sleep(0.1)
-say(f"all {len(cfg.services)} services ready in {time.monotonic() - t0:.1f} s; goal {goal}")
+say(f"all {len(services)} services ready in {time.monotonic() - t0:.1f} s; goal {goal}")
 
 seq = 0
+goal_id = 0
 sent_at = -math.inf
-plans_at_goal = 0
+holder: tuple[str, int] | None = None
 
 
-def send_goal() -> None:
-    global seq, sent_at, plans_at_goal
-    with lock:
-        plans_at_goal = seen["plans"]
+def send_goal(why: str = "") -> None:
+    global seq, goal_id, sent_at, holder
     seq += 1
-    bus.publish(topics.goal, Goal(Header(0.0, seq), goal[0], goal[1]))
+    goal_id = new_goal_id()
+    with lock:
+        st = status.get(GOAL_HOLDER)
+    holder = (st.host, st.pid) if st is not None else None
+    bus.publish(topics.goal, Goal(Header(0.0, seq), goal[0], goal[1], None, goal_id))
     sent_at = time.monotonic()
+    say(f"goal {goal_id} sent{why}")
 
 
 send_goal()
 t1 = time.monotonic()
-was_ready = set(cfg.services)
 last = -math.inf
 while True:
     now = time.monotonic()
-    is_ready = ready()
     with lock:
-        o, plans = seen["outcome"], seen["plans"]
-    # a plan result for the goal, or send it again; a service ready again: from here
-    if (plans == plans_at_goal and now - sent_at > 1.0) or (is_ready - was_ready):
-        send_goal()
-    was_ready = is_ready
-    state = o.state if o is not None else "?"
+        o = seen["outcome"]
+        gs = goals.get(goal_id)
+        st = status.get(GOAL_HOLDER)
+    # the holder restarted (or never confirmed our goal) and does not hold it: again
+    instance = (st.host, st.pid) if st is not None else None
+    restarted = instance != holder and GOAL_HOLDER in ready()
+    if restarted or (gs is None and now - sent_at > 3.0):
+        served = bus.get(topics.goal_status, GoalStatus, timeout=0.5)
+        holder = instance
+        if served is None or served.id != goal_id:
+            send_goal(f" again ({GOAL_HOLDER} {'restarted' if restarted else 'silent'})")
+    state = gs.state if gs is not None else "sent"
+    sim = o.state if o is not None else "?"
     if now - last >= 5:
         last = now
         t = o.header.stamp if o is not None else 0.0
-        d = o.remaining if o is not None else math.nan
-        say(f"t={t:6.1f} s  dist {d:5.2f} m  {state}  ready {len(is_ready)}/{len(cfg.services)}")
-    if state == "reached":
-        say(f"the robot reached the goal (sim t={o.header.stamp:.1f} s, "
+        d = o.distance_to_goal if o is not None else math.nan
+        say(f"t={t:6.1f} s  dist {d:5.2f} m  goal {state}  sim {sim}  "
+            f"ready {len(ready())}/{len(services)}")
+    if state == "succeeded" or sim == "reached":
+        t = o.header.stamp if o is not None else math.nan
+        say(f"the robot reached the goal (goal {state}, sim {sim}, sim t={t:.1f} s, "
             f"{now - t1:.1f} s wall after the goal)")
         bus.close()
         sys.exit(0)
-    if state.startswith("collision") or state == "timeout":
-        say(f"the run ended without the goal: {state}")
+    if state == "aborted":
+        say(f"goal {goal_id} aborted: {gs.reason if gs is not None else ''}")
+        sys.exit(1)
+    if sim in ("collision", "timeout"):
+        say(f"the run ended without the goal: {sim} {o.hit if o is not None else ''}")
         sys.exit(1)
     if now - t1 > run_timeout:
-        say(f"no outcome within {run_timeout:.0f} s (state {state}, last plan {seen['plan']!r})")
+        say(f"no outcome within {run_timeout:.0f} s (goal {state}, sim {sim})")
         sys.exit(1)
     time.sleep(0.05)
 PY

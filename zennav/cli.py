@@ -29,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
         plan_cmd,
         simulate_cmd,
         status_cmd,
+        topics_cmd,
         up_cmd,
     )
 
@@ -42,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     up_cmd.add_parser(sub)
     status_cmd.add_parser(sub)
     goal_cmd.add_parser(sub)
+    topics_cmd.add_parser(sub)
     return parser
 
 

@@ -1,58 +1,127 @@
-"""`zennav defaults`: every tunable default with its unit, read from the dataclasses themselves
-(their source comments carry the units), so the documentation cannot drift from the code."""
+"""`zennav defaults`: every key of a stack config with its default and unit, read from the
+dataclasses themselves (their ``# [unit] meaning`` source comments), so the documentation
+cannot drift from the code.
+
+The sections: the launch keys at the top level (common.stack.StackConfig), the robot profile,
+each service's own section (``services/<name>/config.py``, nested sections such as
+``local_planner.dwa`` on their own) and a scenario file's scanner. A key with no default is
+``required``.
+"""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import enum
 import inspect
+import json
 import re
+import typing
 from typing import Any
 
-from common.kinematics import RobotParams
-from services.keypoint_manager.manager import KeypointConfig
-from services.local_planner.controller import ControllerConfig
-from services.local_planner.dwa import DwaConfig
-from zennav.scenario import ScannerSpec
+from common.stack import StackConfig
+from sim.scenario import ScannerSpec
+from zennav.up_cmd import SERVICE_CONFIGS
 
-SECTIONS: dict[str, type[Any]] = {
-    "robot": RobotParams,
-    "dwa": DwaConfig,
-    "controller": ControllerConfig,
-    "keypoints": KeypointConfig,
-    "scanner": ScannerSpec,
-}
+STACK = "stack"  # the section name of the top-level launch keys
+REQUIRED = "required"
+
+
+def _sections() -> dict[str, type[Any]]:
+    """Section path -> dataclass: the stack, its nested ones (robot), each service's."""
+    out: dict[str, type[Any]] = {}
+
+    def walk(path: str, cls: type[Any]) -> None:
+        out[path] = cls
+        for name, cls2 in nested(cls).items():
+            walk(name if path == STACK else f"{path}.{name}", cls2)
+
+    walk(STACK, StackConfig)
+    for name, cls in SERVICE_CONFIGS.items():
+        walk(name, cls)
+    out["scenario: scanner"] = ScannerSpec
+    return out
+
+
+def nested(cls: type[Any]) -> dict[str, type[Any]]:
+    """The fields of ``cls`` that are dataclasses themselves (sections of their own)."""
+    hints = typing.get_type_hints(cls)
+    return {
+        f.name: hints[f.name]
+        for f in dataclasses.fields(cls)
+        if isinstance(hints[f.name], type) and dataclasses.is_dataclass(hints[f.name])
+    }
+
+
+def keys(cls: type[Any]) -> list[dataclasses.Field[Any]]:
+    """The fields of ``cls`` that are keys (not nested sections)."""
+    sub = nested(cls)
+    return [f for f in dataclasses.fields(cls) if f.name not in sub]
 
 
 def field_comments(cls: type[Any]) -> dict[str, str]:
-    """``name: type = default  # comment`` lines of a dataclass body, comment by field name."""
+    """``name: type [= default]  # comment`` lines of a dataclass body and of its dataclass
+    bases, comment by field name (the first line of it)."""
     out: dict[str, str] = {}
-    for line in inspect.getsource(cls).splitlines():
-        m = re.match(r"\s+(\w+): [^=]+= .*?#\s*(.*)$", line)
-        if m:
-            out[m.group(1)] = m.group(2).strip()
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        for line in inspect.getsource(klass).splitlines():
+            m = re.match(r"    (\w+): [^#]*#\s*(.*)$", line)
+            if m:
+                out[m.group(1)] = m.group(2).strip()
     return out
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, enum.Enum):
+        return value.value
+    if isinstance(value, tuple | list):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    return value
+
+
+def default_text(f: dataclasses.Field[Any]) -> str:
+    """The default as it would be written in YAML (JSON flow style); ``required`` if none."""
+    if f.default is not dataclasses.MISSING:
+        value = f.default
+    elif f.default_factory is not dataclasses.MISSING:
+        value = f.default_factory()
+    else:
+        return REQUIRED
+    return json.dumps(_plain(value))
+
+
+SECTIONS: dict[str, type[Any]] = _sections()
 
 
 def markdown() -> str:
     lines = []
     for section, cls in SECTIONS.items():
         notes = field_comments(cls)
+        title = "the top level" if section == STACK else f"`{section}:`"
         lines += [
-            f"`{section}:` ({cls.__module__}.{cls.__name__})",
+            f"{title} ({cls.__module__}.{cls.__name__})",
             "",
             "| key | default | meaning |",
             "|---|---|---|",
         ]
-        for f in dataclasses.fields(cls):
+        for f in keys(cls):
             note = notes.get(f.name, "").replace("|", "\\|")
-            lines.append(f"| {f.name} | {f.default!r} | {note} |")
+            default = default_text(f).replace("|", "\\|")
+            lines.append(f"| {f.name} | {default} | {note} |")
         lines.append("")
     return "\n".join(lines)
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("defaults", help="print the robot and planner defaults with their units")
+    p = sub.add_parser(
+        "defaults",
+        help="print every stack-config key with its default and unit",
+        description="Every key of a stack config (launch keys, robot, each service's section).",
+    )
     p.set_defaults(func=run)
 
 

@@ -20,7 +20,7 @@ from common.maps import generate_paper_map
 from services.global_planner.errors import PlanningError
 from services.global_planner.planner import IMPROVED, GridPlanner
 from sim.obstacles import MovingObstacle, UnknownObstacle, WaypointMotion, true_grid
-from zennav.scenario import MovingSpec, Scenario, ScenarioFile, UnknownSpec
+from sim.scenario import MovingSpec, Scenario, ScenarioFile, UnknownSpec
 
 CLEAR_OF_ENDS = 3.0  # [m] no obstacle this near the start, nor (2.5 m) the goal
 MOVER_SPACING = 4.0  # [m] between two movers' crossings of the path: one gap to time at once

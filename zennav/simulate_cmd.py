@@ -9,15 +9,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from zennav.closed_loop import Arm, run
-from zennav.scenario import load_scenario
+from sim.scenario import load_scenario
+from zennav.lockstep import Arm, run
 
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser(
         "simulate",
         help="run one scenario file",
-        description="Run one scenario (see zennav/scenario.py for the format).",
+        description="Run one scenario (see sim/scenario.py for the format).",
     )
     p.add_argument("scenario", metavar="SCENARIO.yaml", type=Path)
     p.add_argument("--planner", choices=[a.value for a in Arm], default=Arm.FUSION.value)

@@ -1,7 +1,8 @@
 """`zennav status`: the services live on a running stack's bus.
 
 How a separate process joins a stack: `zennav up` runs an explicit full mesh of loopback
-endpoints with multicast scouting off, on ports it may pick at start (``ports_base: 0``), so
+endpoints with multicast scouting off, on ports it may pick at start (no ``endpoints:`` in
+the stack config), so
 nothing can be discovered without knowing them. `zennav up` therefore writes its endpoints to
 a small runtime file (:func:`runtime_path`: ``$XDG_RUNTIME_DIR/zennav/<robot>.json``, else
 ``/tmp/zennav-<robot>.json``) while it runs, and removes it on the way out. `status` (and
@@ -9,9 +10,10 @@ a small runtime file (:func:`runtime_path`: ``$XDG_RUNTIME_DIR/zennav/<robot>.js
 on nothing). ``--connect`` skips the file.
 
 A service is listed when its liveliness token ``alive/<name>`` is present; its pid, host,
-state, uptime and drop count come from its ServiceStatus heartbeat (once a second). Plain
-output is a table; ``--json`` prints ``{"services": [{"name", "pid", "host", "uptime_s",
-"state", "dropped"}]}``. Nothing seen: one line on stderr, exit 1.
+state, uptime, drop count and detail (what it waits for, or why it holds the robot) come from
+its ServiceStatus heartbeat (once a second). Plain output is a table; ``--json`` prints
+``{"services": [{"name", "pid", "host", "uptime_s", "state", "dropped", "detail"}]}``. Nothing
+seen: one line on stderr, exit 1.
 """
 
 from __future__ import annotations
@@ -100,7 +102,13 @@ def open_client(endpoints: list[str]) -> ZenohBus:
 
 
 def add_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--robot", default="robot0", help="the bus namespace zennav/<robot>")
+    p.add_argument(
+        "--robot",
+        "--namespace",
+        dest="robot",
+        default="robot0",
+        help="the stack's namespace: keys zennav/<robot>/... (default robot0)",
+    )
     p.add_argument(
         "--connect",
         action="append",
@@ -121,7 +129,10 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser(
         "status",
         help="the services live on a running stack's bus",
-        description="List the services seen on the bus: name, pid, host, uptime, state.",
+        description=(
+            "List the services seen on the bus: name, pid, host, uptime, state, drops and "
+            "what each waits for."
+        ),
     )
     add_common(p)
     p.add_argument("--timeout", type=float, default=2.0, help="[s] longest listen (default 2)")
@@ -186,13 +197,14 @@ def collect(topics: Topics, endpoints: list[str], timeout: float) -> list[dict[s
                 "uptime_s": round(st.uptime + (now - at), 1) if st is not None else None,
                 "state": st.state if st is not None else "unknown",
                 "dropped": st.dropped if st is not None else None,
+                "detail": st.detail if st is not None else "",
             }
         )
     return rows
 
 
 def _table(rows: list[dict[str, Any]]) -> str:
-    head = ["NAME", "PID", "HOST", "UPTIME", "STATE", "DROPPED"]
+    head = ["NAME", "PID", "HOST", "UPTIME", "STATE", "DROPPED", "DETAIL"]
     body = [
         [
             r["name"],
@@ -201,6 +213,7 @@ def _table(rows: list[dict[str, Any]]) -> str:
             "-" if r["uptime_s"] is None else f"{r['uptime_s']:.1f} s",
             r["state"],
             "-" if r["dropped"] is None else str(r["dropped"]),
+            r["detail"] or "-",
         ]
         for r in rows
     ]

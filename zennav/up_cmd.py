@@ -1,18 +1,33 @@
-"""`zennav up`: the whole stack, one process per service, over Zenoh on loopback.
+"""`zennav up`: the services of a stack config that run on this host, one process each, over
+Zenoh, supervised.
 
-It reads the stack config (zennav/stack_config.py; a bad one stops it with one line, exit 2,
-before anything starts), starts every listed service as ``python -m services.<name>`` in its
-own process (an explicit full mesh of loopback endpoints, multicast scouting off), waits until
-every one holds its liveliness token and reports ``ready``, sends the goal, and supervises:
-a service that dies is restarted with a doubling backoff (and the goal is sent again once it is
-ready, so the pipeline picks up from where the robot stands). Progress goes to stderr once a
-second; Ctrl-C (or SIGTERM) stops every child.
+Before anything starts it validates the stack config (common/stack.py): every service listed
+in ``services`` must have a module ``services.<name>`` and its section must build into that
+service's config class (:data:`SERVICE_CONFIGS`); the goal comes from ``goal:``, else from the
+scenario of world_sim's section. A bad config stops it with one line naming the file and the
+key, exit 2, with nothing started.
 
-With --until-goal it ends when the world_sim reports the robot at the goal (exit 0), a
-collision, the scenario's timeout or --timeout wall seconds (exit 1). --json prints one line
-{"reached", "collisions", "time_s", "services": {name: {"pid", "restarts"}}, "recording",
-"rerun"} at the end (no recorder or viewer yet: both null). While it runs, its endpoints are in
-a runtime file (zennav/status_cmd.py), where `zennav status` and `zennav goal` find the mesh.
+Networking: with no ``endpoints`` in the config, it picks free loopback ports for itself and
+every service (``local_endpoints``) and passes each child its ``--listen``/``--connect`` of the
+full mesh. With ``endpoints``, the children read theirs from the config file (it passes
+nothing), and ``up`` listens on the ``up`` endpoint if there is one (else it only connects).
+
+It starts every service of ``services`` as ``python -m services.<name> --config FILE``, waits
+until every service of the stack (``stack_services``: these and the remote ones of
+``endpoints``) holds its liveliness token and reports ``ready``, then sends the goal with a
+random 31-bit id and follows that goal's GoalStatus (keypoint_manager holds the goal). A
+service that dies is restarted with a doubling backoff. The goal is sent again (with a new id)
+only when the service holding goals no longer has it: a keypoint_manager that restarted (or
+never heard the goal) and whose served ``goal_status`` is not ours. Progress goes to stderr
+once a second; Ctrl-C (or SIGTERM) stops every child.
+
+With --until-goal it ends: exit 0 when the goal status is ``succeeded`` (or world_sim reports
+``reached``), 1 when it is ``aborted`` (the reason is printed), on a sim collision or timeout,
+or after --timeout wall seconds. --json prints one line {"reached", "collisions", "time_s",
+"goal": {"id", "state", "reason"}, "services": {name: {"pid", "restarts", "state"}},
+"recording", "rerun"} at the end (no recorder or viewer yet: both null). While it runs, its
+endpoints are in a runtime file (zennav/status_cmd.py), where `zennav status` and `zennav goal`
+find the mesh.
 """
 
 from __future__ import annotations
@@ -22,43 +37,173 @@ import contextlib
 import importlib.util
 import json
 import math
+import random
 import signal
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, TypeVar
 
-from common.bus import ZenohBus
-from common.messages import Goal, Header, KeyPoint, PlanResult, ServiceStatus
+from common.bus import BusError, ZenohBus
+from common.config import ConfigError
+from common.maps import load_map
+from common.maps.errors import MapFormatError
+from common.messages import (
+    Goal,
+    GoalStatus,
+    Header,
+    KeyPoint,
+    PoseStamped,
+    ServiceStatus,
+    SimOutcome,
+)
+from common.node import service_config
+from common.stack import UP, LoadedStack, load_stack, local_endpoints, mesh
 from common.topics import Topics
+from services.global_planner.config import GlobalPlannerConfig
+from services.keypoint_manager.config import KeypointManagerConfig
+from services.local_planner.config import LocalPlannerConfig
+from services.map_server.config import MapServerConfig
+from services.world_sim.config import WorldSimConfig
+from sim.scenario import Scenario, load_scenario
 from zennav.errors import CliError
-from zennav.scenario import load_scenario
-from zennav.stack_config import free_port_base, load_stack_config, mesh
 from zennav.status_cmd import remove_runtime, write_runtime
+
+T = TypeVar("T")
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "stack.yaml"
+
+SERVICE_CONFIGS: dict[str, type[Any]] = {
+    "map_server": MapServerConfig,
+    "global_planner": GlobalPlannerConfig,
+    "keypoint_manager": KeypointManagerConfig,
+    "local_planner": LocalPlannerConfig,
+    "world_sim": WorldSimConfig,
+}
+"""Every service zennav knows: its name (``python -m services.<name>``) and config class."""
+
+GOAL_HOLDER = "keypoint_manager"  # takes Goal requests, publishes and serves goal_status
+SIM = "world_sim"
 
 BACKOFF_FIRST = 0.5  # [s] before the first restart of a service
 BACKOFF_MAX = 10.0  # [s]
 STABLE_AFTER = 30.0  # [s] up this long: the backoff starts over
 STOP_GRACE = 5.0  # [s] for the children to exit on SIGTERM before they are killed
-GOAL_RESEND = 1.0  # [s] wall, the goal again until a plan result shows it arrived
+GOAL_ACK = 3.0  # [s] wall, no status of our goal this long: ask the holder whether it has it
+SERVED_TIMEOUT = 0.5  # [s] wall, for the holder's served goal status
+PROGRESS = 1.0  # [s] wall, between progress lines
 
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser(
         "up",
-        help="run the whole stack, one process per service",
-        description="Start every service of the stack config, send the goal, supervise.",
+        help="run this host's services of a stack config, one process each",
+        description=(
+            "Validate the stack config, start the services it runs on this host, wait for "
+            "every service of the stack to be ready, send the goal, supervise."
+        ),
     )
-    p.add_argument("--config", type=Path, default=None, help="stack YAML (default: built in)")
-    p.add_argument("--headless", action="store_true", help="no viewer (there is none yet)")
-    p.add_argument("--until-goal", action="store_true", help="exit when the run is over")
-    p.add_argument("--timeout", type=float, default=None, help="[s] wall (default: config's)")
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help=f"stack YAML (default: {DEFAULT_CONFIG.parent.name}/{DEFAULT_CONFIG.name})",
+    )
+    p.add_argument(
+        "--headless",
+        action="store_true",
+        help="run without a viewer (there is no viewer yet: up always runs headless)",
+    )
+    p.add_argument(
+        "--until-goal", action="store_true", help="exit when the goal succeeded or failed"
+    )
+    p.add_argument(
+        "--timeout", type=float, default=None, help="[s] wall, in all (default: the config's)"
+    )
     p.add_argument("--out", type=Path, default=None, help="folder for logs and summary.json")
     p.add_argument("--json", action="store_true", help="one JSON line on stdout at the end")
     p.set_defaults(func=run_cmd)
+
+
+# --- validation ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A validated stack: the config, each local service's built section, the goal."""
+
+    loaded: LoadedStack
+    sections: dict[str, Any]  # name -> its config dataclass
+    scenario: Scenario | None  # world_sim's, when it runs here
+    goal: tuple[float, float] | None  # [m] ENU
+
+
+def validate(loaded: LoadedStack) -> Plan:
+    """Every local service exists and its section builds; ConfigError naming file and key."""
+    where = str(loaded.path)
+    cfg = loaded.config
+    sections: dict[str, Any] = {}
+    for name in cfg.services:
+        cls = SERVICE_CONFIGS.get(name)
+        try:
+            spec = importlib.util.find_spec(f"services.{name}.__main__")
+        except ModuleNotFoundError:
+            spec = None
+        if spec is None:
+            known = ", ".join(SERVICE_CONFIGS)
+            raise ConfigError(
+                f"{where}: services: unknown service {name!r} "
+                f"(no module services.{name}; known: {known})"
+            )
+        if cls is None:
+            raise ConfigError(
+                f"{where}: services: {name!r} has no config class in zennav.up_cmd.SERVICE_CONFIGS"
+            )
+        sections[name] = service_config(loaded, name, cls)
+    scenario = None
+    for name, section in sections.items():  # the files the sections name load
+        if isinstance(section, MapServerConfig) and section.map is not None:
+            _load(loaded, f"{name}.map", section.map, load_map)
+        elif isinstance(section, MapServerConfig) and section.scenario is not None:
+            _load(loaded, f"{name}.scenario", section.scenario, load_scenario)
+        elif isinstance(section, WorldSimConfig):
+            scenario = _load(loaded, f"{name}.scenario", section.scenario, load_scenario)
+    goal = cfg.goal if cfg.goal is not None else scenario.goal if scenario is not None else None
+    if goal is not None and scenario is not None:
+        grid = scenario.grid
+        if grid.is_blocked(*grid.world_to_cell(*goal)):
+            raise ConfigError(f"{where}: goal: {goal} is in a blocked cell or off the map")
+    return Plan(loaded, sections, scenario, goal)
+
+
+def _load(loaded: LoadedStack, key: str, relative: str, loader: Callable[[Path], T]) -> T:
+    """A file a section names, loaded; its error in one line naming the config and the key."""
+    try:
+        return loader(loaded.resolve(relative))
+    except (ConfigError, MapFormatError) as exc:
+        raise ConfigError(f"{loaded.path}: {key}: {exc}") from None
+
+
+def stack_goal(loaded: LoadedStack) -> tuple[float, float] | None:
+    """The goal `zennav up` sends: ``goal:``, else the scenario's of world_sim's section."""
+    if loaded.config.goal is not None:
+        return loaded.config.goal
+    sim = loaded.sections.get(SIM)
+    if sim is not None and isinstance(sim.get("scenario"), str):
+        return load_scenario(loaded.resolve(sim["scenario"])).goal
+    return None
+
+
+def new_goal_id() -> int:
+    """A fresh goal id: random, 31 bits, never 0."""
+    return random.SystemRandom().randrange(1, 2**31)
+
+
+# --- children --------------------------------------------------------------------------------
 
 
 @dataclass
@@ -72,7 +217,6 @@ class Child:
     started: float = 0.0
     backoff: float = BACKOFF_FIRST
     restart_at: float | None = None
-    ready: bool = False
 
     def start(self) -> None:
         if self.log_path is not None and self.log is None:
@@ -85,258 +229,33 @@ class Child:
             start_new_session=True,  # we forward the stop; a terminal's Ctrl-C reaches us only
         )
         self.started = time.monotonic()
-        self.ready = False
 
     @property
     def pid(self) -> int | None:
         return self.proc.pid if self.proc is not None else None
 
 
-@dataclass
-class Watch:
-    """What up hears on the bus (callbacks on zenoh threads; guarded by lock)."""
-
-    lock: threading.Lock = field(default_factory=threading.Lock)
-    alive: set[str] = field(default_factory=set)
-    status: dict[str, ServiceStatus] = field(default_factory=dict)
-    outcome: KeyPoint | None = None
-    plan_results: int = 0
-    last_plan: str = ""
-
-
-def _check_services(services: tuple[str, ...]) -> None:
-    for name in services:
-        try:
-            spec = importlib.util.find_spec(f"services.{name}.__main__")
-        except ModuleNotFoundError:
-            spec = None
-        if spec is None:
-            raise CliError(f"service {name!r}: no module services.{name} to run")
-
-
-def run_cmd(args: argparse.Namespace) -> int:
-    loaded = load_stack_config(args.config)  # ConfigError: one line, exit 2 (cli.main)
-    cfg = loaded.config
-    scenario = load_scenario(loaded.scenario_path)
-    _check_services(cfg.services)
-    timeout = args.timeout if args.timeout is not None else cfg.timeout
-    if not timeout > 0:
-        raise CliError(f"--timeout must be > 0 s, got {timeout}")
-    goal_xy = cfg.goal if cfg.goal is not None else scenario.goal
-    if scenario.grid.is_blocked(*scenario.grid.world_to_cell(*goal_xy)):
-        raise CliError(f"goal {goal_xy} is in a blocked cell or off the map")
-    out: Path | None = args.out
-    if out is not None:
-        (out / "logs").mkdir(parents=True, exist_ok=True)
-
-    base = cfg.ports_base or free_port_base(len(cfg.services) + 1)
-    endpoints = mesh(base, cfg.services)
-    topics = Topics(cfg.robot)
-    assert loaded.path is not None
-    children: dict[str, Child] = {}
-    for name in cfg.services:
-        listen, connect = endpoints[name]
-        argv = [sys.executable, "-m", f"services.{name}", "--config", str(loaded.path)]
-        argv += [a for ep in listen for a in ("--listen", ep)]
-        argv += [a for ep in connect for a in ("--connect", ep)]
-        log_path = out / "logs" / f"{name}.log" if out is not None else None
-        children[name] = Child(name, argv, log_path)
-
-    stop = threading.Event()
-    interrupted = threading.Event()
-
-    def on_signal(_signum: int, _frame: object) -> None:
-        interrupted.set()
-        stop.set()
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    watch = Watch()
-    bus = ZenohBus.open(*endpoints["up"])
-    # where `zennav status` / `zennav goal` find this stack's mesh (ports may be picked now)
-    runtime = write_runtime(cfg.robot, [ep for lc in endpoints.values() for ep in lc[0]])
-    summary: dict[str, Any] = {}
-    code = 1
-    try:
-        _listen(bus, topics, watch)
-        for c in children.values():
-            c.start()
-        code, summary = _supervise(args, cfg, topics, bus, watch, children, goal_xy, timeout, stop)
-        if interrupted.is_set():
-            code = 130 if args.until_goal else 0
-    finally:
-        remove_runtime(runtime)
-        _stop_all(children)
-        bus.close()
-        for s, h in old.items():
-            signal.signal(s, h)
-        for c in children.values():
-            if c.log is not None:
-                c.log.close()
-    summary["services"] = {n: {"pid": c.pid, "restarts": c.restarts} for n, c in children.items()}
-    summary |= {"recording": None, "rerun": None}
-    if out is not None:
-        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    if args.json:
-        sys.stdout.write(json.dumps(summary) + "\n")
-        sys.stdout.flush()
-    return code
-
-
-def _listen(bus: ZenohBus, topics: Topics, watch: Watch) -> None:
-    def on_alive(key: str, alive: bool) -> None:
-        with contextlib.suppress(ValueError):
-            name = topics.service_of(key)
-            with watch.lock:
-                (watch.alive.add if alive else watch.alive.discard)(name)
-
-    def on_status(msg: ServiceStatus) -> None:
-        with watch.lock:
-            watch.status[msg.name] = msg
-
-    def on_outcome(msg: KeyPoint) -> None:
-        with watch.lock:
-            watch.outcome = msg
-
-    def on_plan(msg: PlanResult) -> None:
-        with watch.lock:
-            watch.plan_results += 1
-            watch.last_plan = msg.status
-
-    bus.watch_alive(topics.alive_prefix, on_alive)
-    bus.subscribe(topics.status_all, ServiceStatus, on_status)
-    bus.subscribe(topics.sim_outcome, KeyPoint, on_outcome)
-    bus.subscribe(topics.plan_result, PlanResult, on_plan)
-
-
-def _supervise(
-    args: argparse.Namespace,
-    cfg: Any,
-    topics: Topics,
-    bus: ZenohBus,
-    watch: Watch,
-    children: dict[str, Child],
-    goal_xy: tuple[float, float],
-    timeout: float,
-    stop: threading.Event,
-) -> tuple[int, dict[str, Any]]:
-    t0 = time.monotonic()
-    ready_deadline = t0 + cfg.ready_timeout
-    deadline = t0 + timeout if (args.until_goal or args.timeout is not None) else math.inf
-    goal_sent_at: float | None = None
-    plans_at_goal = 0
-    all_ready_once = False
-    last_progress = -math.inf
-    speed_ref: tuple[float, float, float] | None = None
-    speed = 0.0
-    t_goal = 0.0
-    goal_seq = 0
-
-    def send_goal() -> None:
-        nonlocal goal_sent_at, plans_at_goal, goal_seq
-        with watch.lock:
-            plans_at_goal = watch.plan_results
-            stamp = watch.outcome.header.stamp if watch.outcome is not None else 0.0
-        goal_seq += 1
-        bus.publish(topics.goal, Goal(Header(stamp, goal_seq), goal_xy[0], goal_xy[1]))
-        goal_sent_at = time.monotonic()
-
-    def result(reached: bool, collisions: int) -> dict[str, Any]:
-        with watch.lock:
-            o = watch.outcome
-        t_end = o.header.stamp if o is not None else 0.0
-        return {
-            "reached": reached,
-            "collisions": collisions,
-            "time_s": round(max(0.0, t_end - t_goal), 3),
-        }
-
-    while not stop.wait(0.05):
-        now = time.monotonic()
-        # supervision
-        for c in children.values():
-            assert c.proc is not None
-            if c.restart_at is not None:
-                if now >= c.restart_at:
-                    c.restart_at = None
-                    c.restarts += 1
-                    _say(f"restarting {c.name} (restart {c.restarts})")
-                    c.start()
-                continue
-            rc = c.proc.poll()
-            if rc is not None:
-                if now - c.started >= STABLE_AFTER:
-                    c.backoff = BACKOFF_FIRST
-                _say(f"{c.name} (pid {c.proc.pid}) exited with {rc}; restart in {c.backoff:.1f} s")
-                c.restart_at = now + c.backoff
-                c.backoff = min(BACKOFF_MAX, 2 * c.backoff)
-                c.ready = False
-        # readiness
-        with watch.lock:
-            alive = set(watch.alive)
-            status = dict(watch.status)
-            outcome = watch.outcome
-            plans = watch.plan_results
-        newly_ready = False
-        for c in children.values():
-            st = status.get(c.name)
-            ok = c.name in alive and st is not None and st.pid == c.pid and st.state == "ready"
-            if ok and not c.ready:
-                newly_ready = True
-                if all_ready_once:
-                    _say(f"{c.name} is ready again (pid {c.pid})")
-            c.ready = ok
-        n_ready = sum(c.ready for c in children.values())
-        if not all_ready_once:
-            if n_ready == len(children):
-                all_ready_once = True
-                _say(f"all {n_ready} services ready in {now - t0:.1f} s; goal {goal_xy}")
-                t_goal = outcome.header.stamp if outcome is not None else 0.0
-                send_goal()
-            elif now > ready_deadline:
-                missing = [c.name for c in children.values() if not c.ready]
-                _say(f"not ready after {cfg.ready_timeout:.0f} s: {', '.join(missing)}")
-                return 1, result(False, 0)
+def supervise_children(children: Mapping[str, Child], now: float) -> None:
+    """Restart what died, with a doubling backoff."""
+    for c in children.values():
+        assert c.proc is not None
+        if c.restart_at is not None:
+            if now >= c.restart_at:
+                c.restart_at = None
+                c.restarts += 1
+                _say(f"restarting {c.name} (restart {c.restarts})")
+                c.start()
             continue
-        # A restarted service: start the pipeline over from here. No plan result yet: again.
-        unheard = plans == plans_at_goal and goal_sent_at is not None
-        if newly_ready or (unheard and now - (goal_sent_at or now) > GOAL_RESEND):
-            send_goal()
-        # outcome and progress
-        state = outcome.state if outcome is not None else "?"
-        if outcome is not None:
-            if speed_ref is None or outcome.header.stamp < speed_ref[0]:
-                speed_ref = (outcome.header.stamp, outcome.x, outcome.y)
-            elif outcome.header.stamp - speed_ref[0] >= 0.5:
-                dt = outcome.header.stamp - speed_ref[0]
-                speed = math.dist((outcome.x, outcome.y), speed_ref[1:]) / dt
-                speed_ref = (outcome.header.stamp, outcome.x, outcome.y)
-        if now - last_progress >= 1.0:
-            last_progress = now
-            t = outcome.header.stamp if outcome is not None else 0.0
-            dist = outcome.remaining if outcome is not None else math.nan
-            restarts = sum(c.restarts for c in children.values())
-            _say(
-                f"t={t:6.1f} s  dist {dist:5.2f} m  speed {speed:4.2f} m/s  {state}  "
-                f"services {n_ready}/{len(children)} ready, {restarts} restarts"
-            )
-        if args.until_goal and state == "reached":
-            _say("the robot reached the goal")
-            return 0, result(True, 0)
-        if args.until_goal and state.startswith("collision"):
-            _say(f"collision ({state.partition(':')[2]})")
-            return 1, result(False, 1)
-        if args.until_goal and state == "timeout":
-            _say("the scenario's timeout passed")
-            return 1, result(False, 0)
-        if now > deadline:
-            _say(f"timeout after {timeout:.0f} s")
-            return (1 if args.until_goal else 0), result(state == "reached", 0)
-    reached = watch.outcome is not None and watch.outcome.state == "reached"
-    collided = watch.outcome is not None and watch.outcome.state.startswith("collision")
-    return 0, result(reached, int(collided))
+        rc = c.proc.poll()
+        if rc is not None:
+            if now - c.started >= STABLE_AFTER:
+                c.backoff = BACKOFF_FIRST
+            _say(f"{c.name} (pid {c.proc.pid}) exited with {rc}; restart in {c.backoff:.1f} s")
+            c.restart_at = now + c.backoff
+            c.backoff = min(BACKOFF_MAX, 2 * c.backoff)
 
 
-def _stop_all(children: dict[str, Child]) -> None:
+def _stop_all(children: Mapping[str, Child]) -> None:
     """SIGTERM every child, wait STOP_GRACE for all, SIGKILL what is left."""
     procs = [c.proc for c in children.values() if c.proc is not None and c.proc.poll() is None]
     for p in procs:
@@ -354,6 +273,426 @@ def _stop_all(children: dict[str, Child]) -> None:
         if c.proc is not None and c.proc.poll() is None:
             c.proc.kill()
             c.proc.wait()
+
+
+# --- what up hears ---------------------------------------------------------------------------
+
+
+@dataclass
+class Watch:
+    """What up hears on the bus (callbacks on zenoh threads; guarded by lock)."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    alive: set[str] = field(default_factory=set)
+    status: dict[str, ServiceStatus] = field(default_factory=dict)
+    outcome: SimOutcome | None = None
+    keypoint: KeyPoint | None = None
+    goals: dict[int, GoalStatus] = field(default_factory=dict)  # newest status of each goal id
+    newest_goal: GoalStatus | None = None  # the newest status heard, of any goal
+    poses: list[tuple[float, float, float]] = field(default_factory=list)  # (stamp, x, y)
+
+    def ready(self, services: tuple[str, ...], pids: Mapping[str, int | None]) -> set[str]:
+        """The services alive and ready (a local one: its current process's heartbeat)."""
+        with self.lock:
+            out = set()
+            for name in services:
+                st = self.status.get(name)
+                if name not in self.alive or st is None or st.state != "ready":
+                    continue
+                if name in pids and st.pid != pids[name]:
+                    continue
+                out.add(name)
+            return out
+
+    def speed(self) -> float:
+        """[m/s] over the poses of the last ~second of their own stamps."""
+        with self.lock:
+            poses = list(self.poses)
+        if len(poses) < 2 or poses[-1][0] - poses[0][0] <= 0:
+            return 0.0
+        (t0, x0, y0), (t1, x1, y1) = poses[0], poses[-1]
+        return math.dist((x0, y0), (x1, y1)) / (t1 - t0)
+
+
+def listen_stack(bus: ZenohBus, topics: Topics, watch: Watch) -> None:
+    def on_alive(key: str, alive: bool) -> None:
+        with contextlib.suppress(ValueError):
+            name = topics.service_of(key)
+            with watch.lock:
+                (watch.alive.add if alive else watch.alive.discard)(name)
+
+    def on_status(msg: ServiceStatus) -> None:
+        with watch.lock:
+            watch.status[msg.name] = msg
+
+    def on_outcome(msg: SimOutcome) -> None:
+        with watch.lock:
+            watch.outcome = msg
+
+    def on_keypoint(msg: KeyPoint) -> None:
+        with watch.lock:
+            watch.keypoint = msg
+
+    def on_goal_status(msg: GoalStatus) -> None:
+        with watch.lock:
+            watch.goals[msg.id] = msg
+            watch.newest_goal = msg
+
+    def on_pose(msg: PoseStamped) -> None:
+        with watch.lock:
+            ps = watch.poses
+            if ps and msg.header.stamp < ps[-1][0]:
+                ps.clear()  # the sender restarted
+            ps.append((msg.header.stamp, msg.pose.x, msg.pose.y))
+            while len(ps) > 2 and ps[-1][0] - ps[0][0] > 1.0:
+                ps.pop(0)
+
+    bus.watch_alive(topics.alive_prefix, on_alive)
+    bus.subscribe(topics.status_all, ServiceStatus, on_status)
+    bus.subscribe(topics.sim_outcome, SimOutcome, on_outcome)
+    bus.subscribe(topics.keypoint, KeyPoint, on_keypoint)
+    bus.subscribe(topics.goal_status, GoalStatus, on_goal_status)
+    bus.subscribe(topics.pose, PoseStamped, on_pose)
+
+
+# --- up --------------------------------------------------------------------------------------
+
+
+def run_cmd(args: argparse.Namespace) -> int:
+    path: Path = args.config if args.config is not None else DEFAULT_CONFIG
+    loaded = load_stack(path)  # ConfigError: one line, exit 2 (cli.main)
+    plan = validate(loaded)
+    cfg = loaded.config
+    timeout = args.timeout if args.timeout is not None else cfg.timeout
+    if not (math.isfinite(timeout) and timeout > 0):
+        raise CliError(f"--timeout must be > 0 s, got {timeout}")
+    if args.until_goal and plan.goal is None:
+        raise ConfigError(
+            f"{loaded.path}: goal: --until-goal needs a goal (no world_sim scenario to take "
+            "it from)"
+        )
+    out: Path | None = args.out
+    if out is not None:
+        (out / "logs").mkdir(parents=True, exist_ok=True)
+
+    picked = not cfg.endpoints
+    endpoints = local_endpoints(cfg.services) if picked else dict(cfg.endpoints)
+    topics = Topics(cfg.namespace)
+    children: dict[str, Child] = {}
+    for name in cfg.services:
+        argv = [sys.executable, "-m", f"services.{name}", "--config", str(loaded.path)]
+        if picked:
+            listen, connect = mesh(endpoints, name)
+            argv += [a for ep in listen for a in ("--listen", ep)]
+            argv += [a for ep in connect for a in ("--connect", ep)]
+        log_path = out / "logs" / f"{name}.log" if out is not None else None
+        children[name] = Child(name, argv, log_path)
+
+    stop = threading.Event()
+    interrupted = threading.Event()
+
+    def on_signal(_signum: int, _frame: object) -> None:
+        interrupted.set()
+        stop.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    watch = Watch()
+    sup = Supervisor(args, plan, topics, watch, children, timeout, stop)
+    runtime: Path | None = None
+    bus: ZenohBus | None = None
+    code = 1
+    summary: dict[str, Any] | None = None
+    try:
+        try:
+            bus = ZenohBus.open(*mesh(endpoints, UP), config_file=plan.loaded.zenoh_config_path)
+        except BusError as exc:
+            raise CliError(str(exc)) from None
+        # where `zennav status` / `zennav goal` find this stack's mesh (ports may be picked now)
+        runtime = write_runtime(cfg.namespace, list(endpoints.values()))
+        listen_stack(bus, topics, watch)
+        for c in children.values():
+            c.start()
+        code = sup.run(bus)
+        if interrupted.is_set():
+            code = 130 if args.until_goal else 0
+        summary = sup.summary()  # the services' states before they are stopped
+    finally:
+        remove_runtime(runtime)
+        _stop_all(children)
+        if bus is not None:
+            bus.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+        for c in children.values():
+            if c.log is not None:
+                c.log.close()
+    if summary is None:
+        summary = sup.summary()
+    if out is not None:
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if args.json:
+        sys.stdout.write(json.dumps(summary) + "\n")
+        sys.stdout.flush()
+    return code
+
+
+class Supervisor:
+    """The main loop of `zennav up`: readiness, the goal, progress and the end of the run."""
+
+    def __init__(
+        self,
+        args: argparse.Namespace,
+        plan: Plan,
+        topics: Topics,
+        watch: Watch,
+        children: dict[str, Child],
+        timeout: float,
+        stop: threading.Event,
+    ) -> None:
+        self.args = args
+        self.plan = plan
+        self.cfg = plan.loaded.config
+        self.services = self.cfg.stack_services
+        self.topics = topics
+        self.watch = watch
+        self.children = children
+        self.timeout = timeout
+        self.stop = stop
+        self.goal_id: int | None = None
+        self.goal_sent_at = -math.inf  # [s] wall
+        self.goal_acked = False  # a status of our goal heard (or served)
+        self.goal_seq = 0
+        self.holder: tuple[str, int] | None = None  # (host, pid) of the holder at our goal
+        self.t_goal_sim = 0.0  # [s] sim, when the goal went out
+        self.t_goal_wall = math.nan  # [s] wall
+        self.t_end_wall = math.nan
+        self.reached = False
+        self.collisions = 0
+        self.last_state = ""
+
+    # -- the goal ----------------------------------------------------------------------------
+
+    def send_goal(self, bus: ZenohBus, why: str) -> None:
+        assert self.plan.goal is not None
+        x, y = self.plan.goal
+        gid = new_goal_id()
+        with self.watch.lock:
+            o = self.watch.outcome
+            holder = self.watch.status.get(GOAL_HOLDER)
+        stamp = o.header.stamp if o is not None else 0.0
+        self.goal_seq += 1
+        bus.publish(self.topics.goal, Goal(Header(stamp, self.goal_seq), x, y, None, gid))
+        if self.goal_id is None:
+            self.t_goal_sim, self.t_goal_wall = stamp, time.monotonic()
+        self.goal_id, self.goal_acked = gid, False
+        self.goal_sent_at = time.monotonic()
+        self.holder = (holder.host, holder.pid) if holder is not None else None
+        _say(f"goal {gid} ({x:g}, {y:g}) sent{why}")
+
+    def goal_status(self) -> GoalStatus | None:
+        if self.goal_id is None:
+            return None
+        with self.watch.lock:
+            return self.watch.goals.get(self.goal_id)
+
+    def check_holder(self, bus: ZenohBus, ready: set[str]) -> None:
+        """Follow a newer goal another client sent; send ours again (with a new id) when the
+        holder restarted, or never confirmed it, and its served goal status is not ours."""
+        if self.goal_id is None or GOAL_HOLDER not in ready:
+            return
+        with self.watch.lock:
+            st = self.watch.status.get(GOAL_HOLDER)
+            newest = self.watch.newest_goal
+        if self.goal_status() is not None:
+            self.goal_acked = True
+        if self.goal_acked and newest is not None and newest.id != self.goal_id:
+            self.follow(newest)
+        now = time.monotonic()
+        instance = (st.host, st.pid) if st is not None else None
+        restarted = self.holder is not None and instance != self.holder
+        unheard = not self.goal_acked and now - self.goal_sent_at >= GOAL_ACK
+        if not (restarted or unheard):
+            return
+        self.holder = instance
+        served = bus.get(self.topics.goal_status, GoalStatus, timeout=SERVED_TIMEOUT)
+        if served is not None:
+            with self.watch.lock:
+                self.watch.goals.setdefault(served.id, served)
+        if served is not None and served.id == self.goal_id:
+            self.goal_acked = True
+            with self.watch.lock:  # what was heard before it is older
+                self.watch.newest_goal = served
+            return
+        if served is not None and served.open and self.goal_acked:
+            self.follow(served)
+            return
+        what = "restarted" if restarted else "has not confirmed it"
+        self.send_goal(bus, f" again: {GOAL_HOLDER} {what} and does not hold goal {self.goal_id}")
+
+    def follow(self, other: GoalStatus) -> None:
+        """Another client's goal replaced ours at the holder: the run is that goal's now."""
+        _say(f"goal {self.goal_id} was replaced by goal {other.id} ({other.x:g}, {other.y:g})")
+        self.goal_id, self.goal_acked = other.id, True
+
+    # -- the loop ----------------------------------------------------------------------------
+
+    def pids(self) -> dict[str, int | None]:
+        return {n: c.pid for n, c in self.children.items()}
+
+    def not_ready_text(self, ready: set[str]) -> str:
+        with self.watch.lock:
+            status = dict(self.watch.status)
+            alive = set(self.watch.alive)
+        parts = []
+        for name in self.services:
+            if name in ready:
+                continue
+            st = status.get(name)
+            if name not in alive or st is None:
+                parts.append(f"{name}: not on the bus")
+            else:
+                parts.append(f"{name}: {st.state}{f' ({st.detail})' if st.detail else ''}")
+        return "; ".join(parts)
+
+    def run(self, bus: ZenohBus) -> int:
+        args = self.args
+        t0 = time.monotonic()
+        ready_deadline = t0 + self.cfg.ready_timeout
+        deadline = t0 + self.timeout if (args.until_goal or args.timeout is not None) else math.inf
+        all_ready_once = False
+        last_progress = -math.inf
+        n = len(self.services)
+        while not self.stop.wait(0.05):
+            now = time.monotonic()
+            supervise_children(self.children, now)
+            ready = self.watch.ready(self.services, self.pids())
+            if not all_ready_once:
+                if len(ready) == n:
+                    all_ready_once = True
+                    _say(f"all {n} services ready in {now - t0:.1f} s")
+                    if self.plan.goal is not None:
+                        self.send_goal(bus, "")
+                    else:
+                        _say("no goal in the config: send one with `zennav goal X Y`")
+                elif now > ready_deadline:
+                    _say(
+                        f"not ready after {self.cfg.ready_timeout:g} s: "
+                        f"{self.not_ready_text(ready)}"
+                    )
+                    self.t_end_wall = now
+                    return 1
+                elif now - last_progress >= PROGRESS:
+                    last_progress = now
+                    _say(f"services {len(ready)}/{n} ready; {self.not_ready_text(ready)}")
+                continue
+            self.check_holder(bus, ready)
+            gs = self.goal_status()
+            with self.watch.lock:
+                outcome = self.watch.outcome
+                kp = self.watch.keypoint
+            if gs is not None and gs.state != self.last_state:
+                self.last_state = gs.state
+                _say(f"goal {gs.id} {gs.state}{f': {gs.reason}' if gs.reason else ''}")
+            if now - last_progress >= PROGRESS:
+                last_progress = now
+                self.progress(now, ready, gs, outcome, kp)
+            sim_state = outcome.state if outcome is not None and self.goal_id is not None else ""
+            if args.until_goal:
+                end = self.verdict(gs, outcome, sim_state)
+                if end is not None:
+                    self.t_end_wall = now
+                    return end
+            if now > deadline:
+                _say(f"timeout after {self.timeout:g} s")
+                self.t_end_wall = now
+                return 1 if args.until_goal else 0
+        self.t_end_wall = time.monotonic()
+        gs = self.goal_status()
+        with self.watch.lock:
+            outcome = self.watch.outcome
+        self.reached = (gs is not None and gs.state == "succeeded") or (
+            outcome is not None and outcome.state == "reached"
+        )
+        self.collisions = int(outcome is not None and outcome.state == "collision")
+        return 0
+
+    def verdict(self, gs: GoalStatus | None, outcome: SimOutcome | None, sim: str) -> int | None:
+        """The exit code once the run is over, else None."""
+        if (gs is not None and gs.state == "succeeded") or sim == "reached":
+            self.reached = True
+            who = f"goal {gs.id} succeeded" if gs is not None and gs.state == "succeeded" else ""
+            _say(f"the robot reached the goal{f' ({who})' if who else ''}")
+            return 0
+        if gs is not None and gs.state == "aborted":
+            _say(f"goal {gs.id} aborted: {gs.reason or 'no reason given'}")
+            return 1
+        if sim == "collision":
+            assert outcome is not None
+            self.collisions = 1
+            _say(f"collision with {outcome.hit or 'an obstacle'}")
+            return 1
+        if sim == "timeout":
+            _say("the scenario's timeout passed")
+            return 1
+        return None
+
+    def progress(
+        self,
+        now: float,
+        ready: set[str],
+        gs: GoalStatus | None,
+        outcome: SimOutcome | None,
+        kp: KeyPoint | None,
+    ) -> None:
+        if outcome is not None:
+            t = outcome.header.stamp - self.t_goal_sim
+            dist = outcome.distance_to_goal
+        else:
+            t = now - self.t_goal_wall if self.goal_id is not None else 0.0
+            dist = kp.remaining if kp is not None else math.nan
+        restarts = sum(c.restarts for c in self.children.values())
+        goal = f"goal {gs.state}" if gs is not None else "goal -"
+        sim = f"  sim {outcome.state}" if outcome is not None else ""
+        line = (
+            f"t={t:6.1f} s  dist {dist:5.2f} m  speed {self.watch.speed():4.2f} m/s  {goal}{sim}"
+            f"  services {len(ready)}/{len(self.services)} ready, {restarts} restarts"
+        )
+        missing = self.not_ready_text(ready)
+        _say(line + (f"; {missing}" if missing else ""))
+
+    def summary(self) -> dict[str, Any]:
+        with self.watch.lock:
+            outcome = self.watch.outcome
+            status = dict(self.watch.status)
+        if self.goal_id is None:
+            time_s = 0.0
+        elif outcome is not None:
+            time_s = outcome.header.stamp - self.t_goal_sim
+        else:
+            time_s = self.t_end_wall - self.t_goal_wall
+        gs = self.goal_status()
+        services: dict[str, Any] = {}
+        for name in self.services:
+            c = self.children.get(name)
+            st = status.get(name)
+            services[name] = {
+                "pid": c.pid if c is not None else (st.pid if st is not None else None),
+                "restarts": c.restarts if c is not None else None,
+                "state": st.state if st is not None else None,
+            }
+        return {
+            "reached": self.reached,
+            "collisions": self.collisions,
+            "time_s": round(max(0.0, time_s), 3) if math.isfinite(time_s) else 0.0,
+            "goal": {
+                "id": self.goal_id,
+                "state": gs.state if gs is not None else None,
+                "reason": gs.reason if gs is not None else "",
+            },
+            "services": services,
+            "recording": None,
+            "rerun": None,
+        }
 
 
 def _say(text: str) -> None:

@@ -1,125 +1,137 @@
-"""global_planner: plans on a goal or a replan request, on the newest grid.
+"""global_planner: plans for the active goal, and again on a replan request, on the newest map.
 
-On a Goal (or a ReplanRequest while a goal is set, at most every ``replan_interval`` sim
-seconds) it fetches the map server's newest grid (``get``; the last published one if that
-fails), plans from the robot's cell (the nearest free one when the robot's own cell has been
-marked) to the goal, and publishes the grid it used (``plan_map``), the Path (key points in
-world metres from GridPlanner.plan_from_pose: the robot's position first, the goal last) and
-a PlanResult. A failure is a PlanResult with the error's status code, never silence.
+The goal comes from the service that holds it (``goal_status``, served to late joiners, so a
+restarted planner picks up the active goal by itself). For a new open goal, or a
+ReplanRequest while one is open (at most every ``replan_interval`` s), it fetches the map
+server's newest grid (``get``; the last published one if that fails), plans from the robot's
+fresh pose (the nearest free cell when the robot's own cell has been marked) and publishes
+the Path (key points in world metres, the robot's position first, the goal last; the map
+version and goal id it was planned for) and a PlanResult. A failure is a PlanResult with the
+error's status code, never silence.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
 from common.grid import OccupancyGrid
-from common.messages import Goal, MapMsg, Path, PlanResult, PoseStamped, ReplanRequest
-from services.common_node import Node, NodeContext, run_service
+from common.messages import GoalStatus, MapMsg, Path, PlanResult, PoseStamped, ReplanRequest
+from common.node import Node, NodeContext, run_service
+from services.global_planner.config import GlobalPlannerConfig
 from services.global_planner.errors import PlanningError
 from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner
 
 
-@dataclass(frozen=True)
-class GlobalPlannerConfig:
-    """These defaults are the only defaults."""
-
-    algorithm: Literal["improved", "astar"] = "improved"  # the paper's improved or plain A*
-    replan_interval: float = 1.0  # [s] sim, between replans at most
-    map_timeout: float = 0.5  # [s] wall, for the newest grid from the map server
-
-    def __post_init__(self) -> None:
-        if not (self.replan_interval >= 0 and self.map_timeout > 0):
-            raise ValueError("replan_interval must be >= 0 and map_timeout > 0")
-
-
 class GlobalPlannerNode(Node):
+    tick_period = 0.02
+
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
-        self.cfg = ctx.config.global_planner
+        self.cfg: GlobalPlannerConfig = ctx.config
         self.options = IMPROVED if self.cfg.algorithm == "improved" else TRADITIONAL
-        self.grid: OccupancyGrid = ctx.scenario.grid  # until the map server says otherwise
-        self.radius = ctx.scenario.spec.robot.radius  # [m]
-        self.goal: Goal | None = None
-        self.pose: PoseStamped | None = None
+        self.radius = ctx.robot.radius  # [m]
+        self.map: MapMsg | None = None
+        self.goal: GoalStatus | None = None
         self.pending = ""  # why a plan is due ("" = none)
-        self.last_plan = -math.inf  # [s] sim
+        self.last_plan = -math.inf  # [s] node clock
         self.plans = 0
-        self.tick_period = 0.02
-        GridPlanner(self.grid)  # compiles (or loads) the search kernels before we are ready
+        # Loads (or compiles) the search kernels before the node reports ready.
+        GridPlanner(OccupancyGrid(np.zeros((2, 2), dtype=np.bool_), 1.0)).plan((0, 0), (1, 1))
 
     def start(self) -> None:
         t = self.topics
-        self.subscribe(t.goal, Goal, self._on_goal)
+        self.pose = self.latest("pose", t.pose, PoseStamped, self.cfg.pose_max_age)
+        self.subscribe(t.goal_status, GoalStatus, self._on_goal_status)
         self.subscribe(t.replan, ReplanRequest, self._on_replan)
-        self.subscribe(t.pose, PoseStamped, self._on_pose)
         self.subscribe(t.map, MapMsg, self._on_map)
+        active = self.bus.get(t.goal_status, GoalStatus, timeout=self.cfg.map_timeout)
+        if active is not None:
+            self._on_goal_status(active)
+        current = self.bus.get(t.map, MapMsg, timeout=self.cfg.map_timeout)
+        if current is not None:
+            self._on_map(current)
 
-    def _on_goal(self, msg: Goal) -> None:
+    def waiting_for(self) -> list[str]:
+        return ["map"] if self.map is None else []
+
+    def _on_goal_status(self, msg: GoalStatus) -> None:
         with self.lock:
-            self.goal = msg
-            self.pending = "goal"
+            if msg.open and (self.goal is None or msg.id != self.goal.id):
+                self.goal = msg
+                self.pending = "goal"
+            elif not msg.open and self.goal is not None and msg.id == self.goal.id:
+                self.goal, self.pending = None, ""
         self.wake.set()
 
     def _on_replan(self, msg: ReplanRequest) -> None:
+        now = self.clock.now()
         with self.lock:
             if self.goal is None:
                 return
-            if msg.header.stamp < self.last_plan:  # the sim restarted
+            if now < self.last_plan:  # the sim restarted
                 self.last_plan = -math.inf
-            if msg.header.stamp - self.last_plan >= self.cfg.replan_interval and not self.pending:
+            if now - self.last_plan >= self.cfg.replan_interval and not self.pending:
                 self.pending = f"replan: {msg.reason}"
         self.wake.set()
 
-    def _on_pose(self, msg: PoseStamped) -> None:
-        with self.lock:
-            self.pose = msg
-
     def _on_map(self, msg: MapMsg) -> None:
-        grid = msg.to_grid("map_server")
-        with self.lock:
-            self.grid = grid
+        with self.lock:  # one reliable, ordered publisher: the newest arrival is the newest map
+            self.map = msg
 
-    def newest_grid(self) -> OccupancyGrid:
+    def newest_map(self) -> MapMsg | None:
         try:
             msg = self.bus.get(self.topics.map, MapMsg, timeout=self.cfg.map_timeout)
         except Exception:  # a transport hiccup: plan on what we have
+            self.log.warning("map server did not answer; planning on the last map it sent")
             msg = None
         if msg is not None:
-            grid = msg.to_grid("map_server")
-            with self.lock:
-                self.grid = grid
-            return grid
+            self._on_map(msg)
         with self.lock:
-            return self.grid
+            return self.map
 
     def tick(self) -> None:
         with self.lock:
-            if not self.pending or self.goal is None or self.pose is None:
+            if not self.pending or self.goal is None:
+                self.detail = "" if self.goal is not None else "idle: no goal"
                 return
+            goal = self.goal
+        pose = self.pose.fresh()
+        if pose is None:
+            self.detail = f"cannot plan: {self.pose.why_not()}"
+            return
+        with self.lock:
             why, self.pending = self.pending, ""
-            goal, pose = self.goal, self.pose
+        self.detail = ""
         self.plan(goal, pose, why)
 
-    def plan(self, goal: Goal, pose: PoseStamped, why: str) -> None:
-        grid = self.newest_grid()
-        t = pose.header.stamp
-        self.last_plan = t
+    def plan(self, goal: GoalStatus, pose: PoseStamped, why: str) -> None:
+        msg = self.newest_map()
+        if msg is None:
+            self.pending = self.pending or why  # no map yet: the plan stays due
+            return
+        grid = msg.to_grid("map_server")
+        self.last_plan = self.clock.now()
         start_xy = (pose.pose.x, pose.pose.y)
         goal_xy = (goal.x, goal.y)
-        h = self.header(t)
         planner = GridPlanner(grid)
         try:
             res, kps = planner.plan_from_pose(start_xy, goal_xy, self.options, self.radius)
         except PlanningError as exc:
             self.log.warning("%s: %s (%s)", why, exc.code, exc)
-            empty = np.zeros((0, 2))
             self.bus.publish(
                 self.topics.plan_result,
-                PlanResult(h, exc.code, str(exc), 0.0, 0, 0.0, empty),  # type: ignore[arg-type]
+                PlanResult(
+                    self.header(self.topics.plan_result),
+                    exc.code,  # type: ignore[arg-type]
+                    str(exc),
+                    0.0,
+                    0,
+                    0.0,
+                    np.zeros((0, 2)),
+                    goal.id,
+                ),
             )
             return
         poses = [grid.cell_to_world(float(x), float(y)) for x, y in res.path]
@@ -127,14 +139,32 @@ class GlobalPlannerNode(Node):
         key_points = np.array(kps, dtype=np.float64).reshape(-1, 2)
         length = float(np.hypot(*np.diff(key_points, axis=0).T).sum()) if len(kps) > 1 else 0.0
         self.plans += 1
-        self.log.info("%s: ok, %d key points, %.2f m, %.1f ms", why, len(kps), length, res.plan_ms)
-        self.bus.publish(self.topics.plan_map, MapMsg.from_grid(h, grid))
-        self.bus.publish(self.topics.path, Path(h, np.array(poses), key_points))
+        self.log.info(
+            "%s: ok on map v%d, %d key points, %.2f m, %.1f ms",
+            why,
+            msg.version,
+            len(kps),
+            length,
+            res.plan_ms,
+        )
+        self.bus.publish(
+            self.topics.path,
+            Path(self.header(self.topics.path), np.array(poses), key_points, msg.version, goal.id),
+        )
         self.bus.publish(
             self.topics.plan_result,
-            PlanResult(h, "ok", "", length, res.expanded, res.plan_ms, key_points),
+            PlanResult(
+                self.header(self.topics.plan_result),
+                "ok",
+                "",
+                length,
+                res.expanded,
+                res.plan_ms,
+                key_points,
+                goal.id,
+            ),
         )
 
 
 def main() -> int:
-    return run_service("global_planner", GlobalPlannerNode)
+    return run_service("global_planner", GlobalPlannerConfig, GlobalPlannerNode)

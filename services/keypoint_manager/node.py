@@ -1,146 +1,257 @@
-"""keypoint_manager: walks the robot along the newest path's key points.
+"""keypoint_manager: holds the goal and walks the robot along the newest path's key points.
 
-Every sim frame it updates the manager with the robot's position and the static hit points
-that the grid of the current plan (``plan_map``, paired with its Path by header) does not
-explain, publishes the current KeyPoint (state following|blocked|arrived) and, while BLOCKED,
-a ReplanRequest at most every ``request_period`` sim seconds (the planner rate-limits too).
+The goal: a Goal on ``goal`` becomes the active goal (GoalStatus ``accepted``, with the
+sender's id), ``active`` once a path for it arrives, ``succeeded`` when the robot is within
+the goal tolerance, ``aborted`` with the planner's reason when planning for it fails. The
+status goes out on every change and every ``status_period`` s, and is served to late joiners
+(a restarted planner asks for it).
+
+The path: for every new scan, paired with the pose nearest its stamp, it updates the manager
+with the robot's position and the static hit points that the map the path was planned on
+(``Path.map_version``, from the map server's updates) does not explain; it publishes the
+current KeyPoint and, while BLOCKED, a ReplanRequest at most every ``request_period`` s.
 """
 
 from __future__ import annotations
 
 import math
-import time
-from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
-from common.messages import Header, KeyPoint, MapMsg, Path, ReplanRequest
-from services.common_node import (
-    FrameSync,
-    Node,
-    NodeContext,
-    movers,
-    run_service,
-    scan_points,
+from common.clearance import DistanceField, known_map_field, segment_clear
+from common.grid import OccupancyGrid
+from common.messages import (
+    Goal,
+    GoalState,
+    GoalStatus,
+    KeyPoint,
+    MapMsg,
+    Path,
+    PlanResult,
+    PoseStamped,
+    ReplanRequest,
+    Scan,
+    TrackedObstacles,
 )
+from common.movers import static_points
+from common.node import Node, NodeContext, PoseHistory, movers_of, run_service, scan_ends_at
+from common.obstacle_layer import unexplained_hits
+from services.keypoint_manager.config import KeypointManagerConfig
 from services.keypoint_manager.manager import KeypointManager, KeypointState
-from services.local_planner.clearance import known_map_field, segment_clear
-from services.local_planner.controller import static_points
-from services.map_server.obstacle_layer import unexplained_hits
 
-
-@dataclass(frozen=True)
-class KeypointManagerConfig:
-    """These defaults are the only defaults."""
-
-    request_period: float = 0.2  # [s] sim, between replan requests while blocked
-    pair_timeout: float = 1.0  # [s] wall, wait this long for a path's plan_map
-
-    def __post_init__(self) -> None:
-        if not (self.request_period >= 0 and self.pair_timeout > 0):
-            raise ValueError("request_period must be >= 0 and pair_timeout > 0")
-
-
-def _key(h: Header) -> tuple[float, int]:
-    return (h.stamp, h.seq)
+MAPS_KEPT = 16  # map versions kept to pair a path with the map it was planned on
 
 
 class KeypointManagerNode(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
-        self.cfg = ctx.config.keypoint_manager
-        self.kp_cfg = ctx.scenario.spec.keypoints
-        self.known = ctx.scenario.grid
-        self.field = known_map_field(self.known)
-        self.radius = ctx.scenario.spec.robot.radius  # [m]
-        self.plan_blocked: npt.NDArray[np.bool_] = np.array(self.known.blocked, copy=True)
-        self.manager: KeypointManager | None = None
-        self.pending: tuple[Path, float] | None = None  # a path waiting for its plan_map
-        self.plan_maps: dict[tuple[float, int], MapMsg] = {}
+        self.cfg: KeypointManagerConfig = ctx.config
+        self.radius = ctx.robot.radius  # [m]
+        self.maps: dict[int, MapMsg] = {}
         self.latest_map: MapMsg | None = None
-        self.last_t = 0.0
+        self.goal: GoalStatus | None = None
+        self.outbox: list[GoalStatus] = []  # transitions not yet published
+        self.new_goal = False
+        self.last_status = -math.inf
+        self.manager: KeypointManager | None = None
+        self.plan_grid: OccupancyGrid | None = None
+        self.field: DistanceField | None = None
+        self.pending: Path | None = None
+        self.failed: PlanResult | None = None
+        self.poses = PoseHistory()
+        self.scans_used = 0
+        self.poses_used = 0
         self.last_request = -math.inf
         self.state = ""
 
     def start(self) -> None:
-        self.frames = FrameSync(self)
-        self.subscribe(self.topics.path, Path, self._on_path)
-        self.subscribe(self.topics.plan_map, MapMsg, self._on_plan_map)
+        t = self.topics
+        self.pose = self.latest("pose", t.pose, PoseStamped, self.cfg.pose_max_age, self.poses.put)
+        self.scan = self.latest("scan", t.scan, Scan, math.inf)
+        self.obstacles = self.latest(
+            "obstacles", t.obstacles, TrackedObstacles, self.cfg.obstacles_max_age
+        )
+        self.subscribe(t.map, MapMsg, self._on_map)
+        self.subscribe(t.goal, Goal, self._on_goal)
+        self.subscribe(t.path, Path, self._on_path)
+        self.subscribe(t.plan_result, PlanResult, self._on_plan_result)
+        self._subs.append(self.bus.serve(t.goal_status, self._served_status))
+        current = self.bus.get(t.map, MapMsg, timeout=0.5)
+        if current is not None:
+            self._on_map(current)
+
+    def waiting_for(self) -> list[str]:
+        return ["map"] if self.latest_map is None else []
+
+    def _served_status(self) -> GoalStatus | None:
+        with self.lock:
+            return self.goal
+
+    def _on_map(self, msg: MapMsg) -> None:
+        with self.lock:
+            self.maps[msg.version] = msg
+            self.latest_map = msg
+            while len(self.maps) > MAPS_KEPT:
+                del self.maps[min(self.maps)]
+
+    def _on_goal(self, msg: Goal) -> None:
+        with self.lock:
+            if self.goal is not None and self.goal.open and msg.id == self.goal.id:
+                return  # the same goal sent again (a sender that missed our status)
+            self.new_goal = True  # the follower of the previous goal goes, on the tick thread
+            self.goal = GoalStatus(
+                self.header(self.topics.goal_status), msg.id, msg.x, msg.y, msg.yaw, "accepted", ""
+            )
+            self.outbox.append(self.goal)
+            self.pending, self.failed = None, None
+        self.wake.set()
 
     def _on_path(self, msg: Path) -> None:
         with self.lock:
-            self.pending = (msg, time.monotonic())
+            if self.goal is not None and msg.goal_id == self.goal.id:
+                self.pending = msg
         self.wake.set()
 
-    def _on_plan_map(self, msg: MapMsg) -> None:
+    def _on_plan_result(self, msg: PlanResult) -> None:
         with self.lock:
-            self.plan_maps[_key(msg.header)] = msg
-            self.latest_map = msg
-            while len(self.plan_maps) > 8:
-                del self.plan_maps[min(self.plan_maps)]
+            if msg.status != "ok" and self.goal is not None and msg.goal_id == self.goal.id:
+                self.failed = msg
         self.wake.set()
 
-    def _adopt_path(self) -> None:
+    def set_goal_state(self, state: GoalState, reason: str = "") -> None:
         with self.lock:
-            if self.pending is None:
+            g = self.goal
+            if g is None or g.state == state:
                 return
-            path, since = self.pending
-            grid_msg = self.plan_maps.get(_key(path.header))
-            if grid_msg is None and time.monotonic() - since < self.cfg.pair_timeout:
-                return  # its grid is on the way
-            if grid_msg is None:
-                grid_msg = self.latest_map
-            self.pending = None
-        if grid_msg is not None:
-            grid = grid_msg.to_grid()
-            if grid.blocked.shape == self.known.blocked.shape:
-                self.plan_blocked = np.array(grid.blocked, copy=True)
+            self.goal = GoalStatus(
+                self.header(self.topics.goal_status), g.id, g.x, g.y, g.yaw, state, reason
+            )
+            self.outbox.append(self.goal)
+        self.log.info("goal %d %s%s", g.id, state, f": {reason}" if reason else "")
+        if state in ("succeeded", "aborted"):
+            self.manager = None
+
+    def publish_status(self) -> None:
+        """Every transition since the last call, in order, or the status again when due."""
+        now = self.clock.now()
+        if now < self.last_status:
+            self.last_status = -math.inf
+        with self.lock:
+            out, self.outbox = self.outbox, []
+            g = self.goal
+            if not out and g is not None and now - self.last_status >= self.cfg.status_period:
+                out = [
+                    GoalStatus(
+                        self.header(self.topics.goal_status),
+                        g.id,
+                        g.x,
+                        g.y,
+                        g.yaw,
+                        g.state,
+                        g.reason,
+                    )
+                ]
+        for msg in out:
+            self.last_status = now
+            self.bus.publish(self.topics.goal_status, msg)
+
+    def _adopt_path(self) -> bool:
+        with self.lock:
+            path, self.pending = self.pending, None
+            failed, self.failed = self.failed, None
+            grid_msg = None
+            if path is not None:
+                grid_msg = self.maps.get(path.map_version, self.latest_map)
+        if failed is not None:
+            self.set_goal_state("aborted", f"{failed.status}: {failed.message}")
+            return False
+        if path is None or not len(path.key_points) or grid_msg is None:
+            return False
+        self.plan_grid = grid_msg.to_grid()
+        self.field = known_map_field(self.plan_grid)
         kps = [(float(x), float(y)) for x, y in path.key_points]
-        if not kps:
-            return
         if self.manager is None:
-            self.manager = KeypointManager(kps, self.kp_cfg, self._visible)
+            self.manager = KeypointManager(kps, self.cfg, self._visible)
         else:
-            self.manager.replace_path(kps, self.last_t)
-        self.log.info("new path: %d key points", len(kps))
+            self.manager.replace_path(kps, self.clock.now())
+        self.set_goal_state("active")
+        self.log.info("new path on map v%d: %d key points", path.map_version, len(kps))
+        return True
 
     def _visible(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
-        return segment_clear(self.field, a, b, self.radius)
+        return self.field is None or segment_clear(self.field, a, b, self.radius)
+
+    def _new_obstacles(self) -> tuple[tuple[float, float], np.ndarray] | None:
+        """The robot's position and the unexplained static hits of a new scan, if any."""
+        if self.scan.count == self.scans_used:
+            return None
+        self.scans_used = self.scan.count
+        scan = self.scan.last()
+        if scan is None or self.plan_grid is None:
+            return None
+        pose = self.poses.nearest(scan.header.stamp, self.cfg.scan_pose_gap)
+        if pose is None:
+            return None
+        ends, hit = scan_ends_at(pose, scan)
+        static = static_points(ends[hit], movers_of(self.obstacles.fresh()))
+        xy = (pose.pose.x, pose.pose.y)
+        mask, _ = unexplained_hits(static, xy, self.plan_grid.blocked, self.plan_grid)
+        return xy, static[mask]
 
     def tick(self) -> None:
-        self._adopt_path()
-        frame = self.frames.take()
-        if frame is None or self.manager is None:
+        with self.lock:
+            new_goal, self.new_goal = self.new_goal, False
+        if new_goal:  # no key point of the old path may count for the new goal
+            self.manager, self.plan_grid, self.field = None, None, None
+        adopted = self._adopt_path()
+        seen = self._new_obstacles()
+        self.publish_status()
+        pose = self.pose.fresh()
+        new_pose = self.pose.count != self.poses_used
+        self.poses_used = self.pose.count
+        if self.manager is None:
+            self.detail = ""
             return
-        t = frame.t
-        if t < self.last_t:  # the sim restarted
+        if pose is None:
+            self.detail = f"not following: {self.pose.why_not()}"
+        if seen is None and not adopted and not new_pose:
+            return
+        if pose is None:
+            self.detail = f"not following: {self.pose.why_not()}"
+            return
+        self.detail = ""
+        t = self.clock.now()
+        if t < self.last_request:  # the sim restarted
             self.last_request = -math.inf
-        self.last_t = t
-        xy = (frame.pose.pose.x, frame.pose.pose.y)
-        new = None
-        if frame.scan is not None:
-            pts = scan_points(frame.pose, frame.scan)
-            moving = movers(frame.obstacles)
-            static = static_points(pts, moving)
-            mask, _ = unexplained_hits(static, xy, self.plan_blocked, self.known)
-            new = static[mask]
-        status = self.manager.update(t, xy, new)
-        h = self.header(t)
+        xy = (pose.pose.x, pose.pose.y)
+        status = self.manager.update(t, xy, seen[1] if seen is not None else None)
         tx, ty = status.target
         self.bus.publish(
             self.topics.keypoint,
-            KeyPoint(h, status.index, tx, ty, status.progress, status.remaining, status.state),
+            KeyPoint(
+                self.header(self.topics.keypoint),
+                status.index,
+                tx,
+                ty,
+                status.progress,
+                status.remaining,
+                status.state.value,
+            ),
         )
         if status.state != self.state:
             self.log.info("%s %s", status.state, status.reason)
             self.state = status.state
-        if status.state is KeypointState.BLOCKED and (
+        if status.state is KeypointState.ARRIVED:
+            self.set_goal_state("succeeded")
+            self.publish_status()
+        elif status.state is KeypointState.BLOCKED and (
             t - self.last_request >= self.cfg.request_period
         ):
             self.last_request = t
-            self.bus.publish(self.topics.replan, ReplanRequest(h, status.reason))
+            self.bus.publish(
+                self.topics.replan, ReplanRequest(self.header(self.topics.replan), status.reason)
+            )
 
 
 def main() -> int:
-    return run_service("keypoint_manager", KeypointManagerNode)
+    return run_service("keypoint_manager", KeypointManagerConfig, KeypointManagerNode)

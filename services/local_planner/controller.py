@@ -16,14 +16,14 @@ from enum import StrEnum
 import numpy as np
 import numpy.typing as npt
 
+from common.clearance import DistanceField, local_field
 from common.kinematics import RobotParams, RobotState, wrap_angle
-from services.local_planner.clearance import DistanceField, local_field
+from common.movers import MovingObstacleEstimate
 from services.local_planner.dwa import (
     DwaConfig,
     DwaResult,
     Evaluation,
     Evasion,
-    MovingObstacleEstimate,
     evade,
     evaluate,
 )
@@ -166,17 +166,3 @@ class LocalPlanner:
         if not result.found:
             return LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, result)
         return LocalCommand(result.v, result.w, LocalStatus.OK, result)
-
-
-def static_points(
-    points: npt.NDArray[np.float64], moving: list[MovingObstacleEstimate], margin: float = 0.15
-) -> npt.NDArray[np.float64]:
-    """The scan points not on any tracked moving obstacle's disc (+ ``margin`` [m])."""
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if not moving or pts.shape[0] == 0:
-        return pts
-    keep = np.ones(pts.shape[0], dtype=np.bool_)
-    for o in moving:
-        d2 = (pts[:, 0] - o.x) ** 2 + (pts[:, 1] - o.y) ** 2
-        keep &= d2 > (o.radius + margin) ** 2
-    return pts[keep]

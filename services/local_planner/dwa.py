@@ -39,8 +39,9 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
+from common.clearance import DistanceField, FloatGrid, lookup
 from common.kinematics import RobotParams, RobotState, speed_range
-from services.local_planner.clearance import DistanceField, FloatGrid, lookup
+from common.movers import MovingObstacleEstimate
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -93,17 +94,6 @@ class DwaConfig:
     @property
     def steps(self) -> int:
         return max(1, round(self.horizon / self.dt))
-
-
-@dataclass(frozen=True)
-class MovingObstacleEstimate:
-    """A tracked moving obstacle: its disc now and its velocity, assumed constant."""
-
-    x: float  # [m] ENU
-    y: float  # [m]
-    vx: float  # [m/s]
-    vy: float  # [m/s]
-    radius: float  # [m]
 
 
 @dataclass(frozen=True)

@@ -1,38 +1,40 @@
-"""local_planner: on each sim frame, the DWA command toward the current key point.
+"""local_planner: the DWA command toward the current key point, on every new pose.
 
-It keeps the newest KeyPoint; for every frame (pose, scan, tracked obstacles, odom) it runs the
-local planner core and publishes the command on ``cmd_vel`` stamped with the frame's sim time
-(the sim stops the robot when commands go stale). A new Path resets the planner; STUCK asks the
-global planner for a replan (at most every ``request_period`` sim seconds). With no key point
-yet it publishes nothing; once the key point says ``arrived`` it commands a stop.
+Inputs are the newest value of each key with a maximum age on the node's clock: the pose and
+the scan (paired with the pose nearest its stamp) and the key point are required, and while
+the robot is under way a missing or stale one commands a stop and the status says which;
+tracked movers are optional (a real lidar has no tracker), and so is odometry (the last
+command stands in for the measured velocity). The known map is the map server's, its
+distance field rebuilt when the map's version changes. With no goal under way it publishes
+nothing; once the key point says ``arrived``, or the goal is over, it commands a stop. A new
+Path resets the planner; STUCK asks for a replan (at most every ``request_period`` s).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from common.clearance import known_map_field
 from common.kinematics import RobotState
-from common.messages import Candidates, KeyPoint, Path, ReplanRequest, Twist
-from services.common_node import FrameSync, Node, NodeContext, movers, run_service, scan_points
-from services.local_planner.clearance import known_map_field
-from services.local_planner.controller import LocalPlanner, LocalStatus, static_points
+from common.messages import (
+    Candidates,
+    GoalStatus,
+    KeyPoint,
+    MapMsg,
+    Path,
+    PoseStamped,
+    ReplanRequest,
+    Scan,
+    TrackedObstacles,
+    Twist,
+)
+from common.movers import static_points
+from common.node import Node, NodeContext, PoseHistory, movers_of, run_service, scan_ends_at
+from services.local_planner.config import LocalPlannerConfig
+from services.local_planner.controller import LocalCommand, LocalPlanner, LocalStatus
 from services.local_planner.dwa import Evaluation
-
-
-@dataclass(frozen=True)
-class LocalPlannerConfig:
-    """These defaults are the only defaults."""
-
-    mode: Evaluation = Evaluation.IMPROVED  # improved (eq. 10) or traditional (eq. 9)
-    request_period: float = 0.2  # [s] sim, between replan requests while stuck
-    candidates_period: float = 0.5  # [s] sim, between rollout sets published for viewers
-
-    def __post_init__(self) -> None:
-        if not (self.request_period >= 0 and self.candidates_period > 0):
-            raise ValueError("request_period must be >= 0 and candidates_period > 0")
 
 
 class LocalPlannerNode(Node):
@@ -40,102 +42,183 @@ class LocalPlannerNode(Node):
 
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
-        self.cfg = ctx.config.local_planner
-        spec = ctx.scenario.spec
-        self.local = LocalPlanner(
-            spec.robot, known_map_field(ctx.scenario.grid), self.cfg.mode, spec.dwa, spec.controller
-        )
-        self.keypoint: KeyPoint | None = None
+        self.cfg: LocalPlannerConfig = ctx.config
+        self.robot = ctx.robot
+        self.local: LocalPlanner | None = None
+        self.map_used: MapMsg | None = None
+        self.map: MapMsg | None = None
+        self.poses = PoseHistory()
+        self.poses_used = 0
         self.path_seen = 0
         self.path_used = 0
+        self.goal_open = True  # until a goal status says otherwise
+        self.driving = False  # a key point has been received for the current goal
+        self.last_cycle = -math.inf
         self.last_request = -math.inf
         self.last_candidates = -math.inf
-        self.last_t = 0.0
+        self.last_cmd = (0.0, 0.0)
         self.status = ""
-        self._warm_up(ctx)
-
-    def _warm_up(self, ctx: NodeContext) -> None:
-        """One evaluation, so the compiled kernels are loaded before we report ready."""
-        sc = ctx.scenario
-        LocalPlanner(sc.spec.robot, self.local.known, self.cfg.mode, sc.spec.dwa).step(
-            0.0, RobotState(sc.start[0], sc.start[1], sc.start_yaw), sc.goal, np.zeros((0, 2)), []
-        )
 
     def start(self) -> None:
-        self.frames = FrameSync(self, odom=True)
-        self.subscribe(self.topics.keypoint, KeyPoint, self._on_keypoint)
-        self.subscribe(self.topics.path, Path, self._on_path)
+        t = self.topics
+        c = self.cfg
+        self.pose = self.latest("pose", t.pose, PoseStamped, c.pose_max_age, self.poses.put)
+        self.scan = self.latest("scan", t.scan, Scan, c.scan_max_age)
+        self.obstacles = self.latest(
+            "obstacles", t.obstacles, TrackedObstacles, c.obstacles_max_age
+        )
+        self.odom = self.latest("odom", t.odom, Twist, c.odom_max_age)
+        self.keypoint = self.latest("keypoint", t.keypoint, KeyPoint, c.keypoint_max_age)
+        self.subscribe(t.path, Path, self._on_path)
+        self.subscribe(t.goal_status, GoalStatus, self._on_goal_status)
+        self.subscribe(t.map, MapMsg, self._on_map)
+        current = self.bus.get(t.map, MapMsg, timeout=0.5)
+        if current is not None:
+            self._on_map(current)
 
-    def _on_keypoint(self, msg: KeyPoint) -> None:
+    def waiting_for(self) -> list[str]:
         with self.lock:
-            if self.keypoint is None or _newer(msg, self.keypoint):
-                self.keypoint = msg
+            return ["map"] if self.map is None else []
+
+    def _on_map(self, msg: MapMsg) -> None:
+        with self.lock:
+            self.map = msg
+        self.wake.set()
 
     def _on_path(self, _msg: Path) -> None:
         with self.lock:
             self.path_seen += 1
 
-    def tick(self) -> None:
-        frame = self.frames.take()
-        if frame is None:
-            return
+    def _on_goal_status(self, msg: GoalStatus) -> None:
         with self.lock:
-            kp = self.keypoint
+            self.goal_open = msg.open
+            if msg.state == "accepted":
+                self.driving = False
+
+    def _update_map(self) -> None:
+        """The planner over the newest map (a distance field costs a few control cycles)."""
+        with self.lock:
+            msg = self.map
+        if msg is None or msg is self.map_used:
+            return
+        field = known_map_field(msg.to_grid("map_server"))
+        if self.local is None:
+            c = self.cfg
+            self.local = LocalPlanner(self.robot, field, c.mode, c.dwa, c.controller)
+            # one evaluation, so the compiled kernels are loaded before the first real cycle
+            x, y = field.origin
+            LocalPlanner(self.robot, field, c.mode, c.dwa).step(
+                0.0, RobotState(x, y), (x + 1.0, y), np.zeros((0, 2)), []
+            )
+        else:
+            self.local.known = field
+        self.map_used = msg
+
+    def stop(self, why: str) -> None:
+        self.detail = why
+        self.last_cmd = (0.0, 0.0)
+        self.bus.publish(self.topics.cmd_vel, Twist(self.header(self.topics.cmd_vel), 0.0, 0.0))
+
+    def tick(self) -> None:
+        now = self.clock.now()
+        new_pose = self.pose.count != self.poses_used
+        if now < self.last_cycle:  # the sim restarted
+            self.last_cycle = self.last_request = -math.inf
+        # A cycle per new pose; without one, a cycle per control period to stop on stale input.
+        if not new_pose and now - self.last_cycle < self.cfg.dwa.control_period:
+            return
+        self.poses_used = self.pose.count
+        self.last_cycle = now
+        self._update_map()
+        kp = self.keypoint.fresh()
+        with self.lock:
+            goal_open = self.goal_open
+            if kp is not None:
+                self.driving = True
+            driving = self.driving
             new_path = self.path_seen != self.path_used
             self.path_used = self.path_seen
+        if not driving:
+            self.detail = "idle: no goal under way"
+            return
+        if not goal_open:
+            self.stop("holding: the goal is over")
+            return
+        if self.local is None:
+            self.stop("stopped: no map yet")
+            return
         if new_path:
             self.local.reset()
-        t = frame.t
-        if t < self.last_t:
-            self.last_request = -math.inf
-        self.last_t = t
-        h = self.header(t)
-        if kp is None:
+        pose, scan = self.pose.fresh(), self.scan.fresh()
+        use_scan = self.cfg.use_scan
+        why = (
+            self.pose.why_not()
+            or (self.scan.why_not() if use_scan else "")
+            or self.keypoint.why_not()
+        )
+        if pose is None or (use_scan and scan is None) or kp is None:
+            self.stop(f"stopped: {why}")
             return
         if kp.state == "arrived":
-            self.bus.publish(self.topics.cmd_vel, Twist(h, 0.0, 0.0))
+            self.stop("holding: arrived")
             return
-        p = frame.pose.pose
-        v, w = (frame.odom.v, frame.odom.w) if frame.odom is not None else (0.0, 0.0)
+        pts = np.zeros((0, 2))
+        if use_scan and scan is not None:
+            scan_pose = self.poses.nearest(scan.header.stamp, self.cfg.scan_pose_gap)
+            if scan_pose is None:
+                self.stop("stopped: no pose near the scan's stamp")
+                return
+            ends, hit = scan_ends_at(scan_pose, scan)
+            pts = ends[hit]
+        self.detail = ""
+        self.drive(now, pose, pts, kp)
+
+    def drive(self, t: float, pose: PoseStamped, pts: np.ndarray, kp: KeyPoint) -> None:
+        """One DWA cycle from ``pose`` toward ``kp``, ``pts`` the scan's world hits [m]."""
+        assert self.local is not None
+        p = pose.pose
+        odom = self.odom.fresh()
+        v, w = (odom.v, odom.w) if odom is not None else self.last_cmd
         state = RobotState(p.x, p.y, p.yaw, v, w)
-        moving = movers(frame.obstacles)
-        pts = scan_points(frame.pose, frame.scan) if frame.scan is not None else np.zeros((0, 2))
+        moving = movers_of(self.obstacles.fresh())
         if self.cfg.mode is Evaluation.IMPROVED:
             pts = static_points(pts, moving)
         else:
             moving = []
         cmd = self.local.step(t, state, (kp.x, kp.y), pts, moving)
-        self.bus.publish(self.topics.cmd_vel, Twist(h, cmd.v, cmd.w))
-        if cmd.dwa is not None and t - self.last_candidates >= self.cfg.candidates_period:
-            self.last_candidates = t
-            r = cmd.dwa
-            scores = np.where(r.admissible, r.scores, 0.0).astype(np.float32)
-            self.bus.publish(
-                self.topics.candidates,
-                Candidates(
-                    h,
-                    r.trajectories.astype(np.float32),
-                    scores,
-                    r.admissible.astype(np.uint8),
-                    r.best,
-                ),
-            )
+        self.last_cmd = (cmd.v, cmd.w)
+        self.bus.publish(self.topics.cmd_vel, Twist(self.header(self.topics.cmd_vel), cmd.v, cmd.w))
+        self.publish_candidates(t, cmd)
         if cmd.status != self.status:
             if cmd.status in (LocalStatus.STUCK, LocalStatus.RECOVERING):
                 self.log.info("%s at t=%.1f s", cmd.status, t)
             self.status = cmd.status
-        if cmd.status is LocalStatus.STUCK and t - self.last_request >= self.cfg.request_period:
-            self.last_request = t
-            self.bus.publish(self.topics.replan, ReplanRequest(h, "local planner stuck"))
+        if cmd.status is LocalStatus.STUCK:
+            self.detail = "stuck"
+            if t - self.last_request >= self.cfg.request_period:
+                self.last_request = t
+                self.bus.publish(
+                    self.topics.replan,
+                    ReplanRequest(self.header(self.topics.replan), "local planner stuck"),
+                )
 
-
-def _newer(a: KeyPoint, b: KeyPoint) -> bool:
-    return (
-        a.header.stamp > b.header.stamp
-        or (a.header.stamp == b.header.stamp and a.header.seq >= b.header.seq)
-        or a.header.stamp < b.header.stamp - 1.0
-    )  # a restarted sender
+    def publish_candidates(self, t: float, cmd: LocalCommand) -> None:
+        if cmd.dwa is None or t - self.last_candidates < self.cfg.candidates_period:
+            return
+        self.last_candidates = t
+        r = cmd.dwa
+        scores = np.where(r.admissible, r.scores, 0.0).astype(np.float32)
+        self.bus.publish(
+            self.topics.candidates,
+            Candidates(
+                self.header(self.topics.candidates),
+                r.trajectories.astype(np.float32),
+                scores,
+                r.admissible.astype(np.uint8),
+                r.best,
+            ),
+        )
 
 
 def main() -> int:
-    return run_service("local_planner", LocalPlannerNode)
+    return run_service("local_planner", LocalPlannerConfig, LocalPlannerNode)

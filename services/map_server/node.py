@@ -1,110 +1,129 @@
 """map_server: the known map plus an obstacle layer marked from the scans.
 
-It loads the scenario's map, publishes it on ``map`` and serves it to late joiners (``get``).
-Every sim frame it first clears the sensed cells each beam passed through (never the known
-map), then marks the cells of the static hit points (not on a tracked mover) that no
-blocked cell explains yet, within ``mark_range`` of the robot (a mover just beyond the
-tracker's range still returns hits), and publishes the updated grid at most every
-``publish_period`` sim seconds. ``get`` always answers with the newest layer.
+It loads its map file (or, in simulation, a scenario's known map), publishes it on ``map`` and
+serves it to late joiners (``get``). For every new scan, paired with the pose nearest its
+stamp, it first clears the sensed cells each beam passed through (never the known map), then
+marks the cells of the static hit points (not on a tracked mover, when a tracker runs) that no
+blocked cell explains yet, within ``mark_range`` of the robot. Each change bumps the map's
+version; the updated grid goes out at most every ``publish_period`` s, and again every
+``republish_period`` s of wall time unchanged. ``get`` always answers with the newest layer.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
+from common.config import ConfigError
 from common.grid import OccupancyGrid
-from common.messages import MapMsg
-from services.common_node import (
-    FrameSync,
-    Node,
-    NodeContext,
-    movers,
-    run_service,
-    scan_ends,
-)
-from services.local_planner.controller import static_points
-from services.map_server.obstacle_layer import clear_along_beams, unexplained_hits
+from common.maps import load_map
+from common.maps.errors import MapFormatError
+from common.messages import MapMsg, PoseStamped, Scan, TrackedObstacles
+from common.movers import static_points
+from common.node import Node, NodeContext, PoseHistory, movers_of, run_service, scan_ends_at
+from common.obstacle_layer import clear_along_beams, unexplained_hits
+from services.map_server.config import MapServerConfig
+from sim.scenario import load_scenario
 
 
-@dataclass(frozen=True)
-class MapServerConfig:
-    """These defaults are the only defaults."""
-
-    publish_period: float = 1.0  # [s] sim, at most this often an updated grid
-    mark_range: float = 5.0  # [m] only hits this near the robot mark cells
-    republish_period: float = 5.0  # [s] wall, the grid again even when unchanged
-
-    def __post_init__(self) -> None:
-        if not (self.publish_period > 0 and self.mark_range > 0 and self.republish_period > 0):
-            raise ValueError("publish_period, mark_range, republish_period must be > 0")
+def load_known_map(ctx: NodeContext) -> OccupancyGrid:
+    """The map the section names; a bad file is a one-line ConfigError naming it."""
+    cfg: MapServerConfig = ctx.config
+    try:
+        if cfg.map is not None:
+            return load_map(ctx.resolve(cfg.map))
+        assert cfg.scenario is not None
+        return load_scenario(ctx.resolve(cfg.scenario)).grid
+    except MapFormatError as exc:
+        raise ConfigError(f"map_server: {exc}") from None
 
 
 class MapServerNode(Node):
-    def __init__(self, ctx: NodeContext) -> None:
+    tick_period = 0.02
+
+    def __init__(self, ctx: NodeContext, grid: OccupancyGrid | None = None) -> None:
+        """``grid``: a map already in memory (the lockstep runner's), instead of the file."""
         super().__init__(ctx)
-        self.cfg = ctx.config.map_server
-        self.known: OccupancyGrid = ctx.scenario.grid
+        self.cfg: MapServerConfig = ctx.config
+        self.known = grid if grid is not None else load_known_map(ctx)
         self.sensed = np.array(self.known.blocked, copy=True)
-        self.changed = False
-        self.sim_t = 0.0
-        self.last_pub_sim = -math.inf
-        self.last_pub_wall = -math.inf
+        self.version = 0
+        self.published_version = -1
+        self.last_pub = -math.inf  # [s] node clock
+        self.last_pub_wall = -math.inf  # [s] wall
         self.marked = 0
-        self.tick_period = 0.02
+        self.poses = PoseHistory()
+        self.scans_used = 0
 
     def grid(self) -> OccupancyGrid:
         with self.lock:
             return self.known.with_blocked(self.sensed.copy())
 
     def map_msg(self) -> MapMsg:
-        return MapMsg.from_grid(self.header(self.sim_t), self.grid())
+        with self.lock:
+            version = self.version
+        return MapMsg.from_grid(self.header(self.topics.map), self.grid(), version)
 
     def start(self) -> None:
-        self.frames = FrameSync(self)
-        self._subs.append(self.bus.serve(self.topics.map, self.map_msg))
+        t = self.topics
+        self.pose = self.latest("pose", t.pose, PoseStamped, self.cfg.pose_max_age, self.poses.put)
+        self.scan = self.latest("scan", t.scan, Scan, math.inf)
+        self.obstacles = self.latest(
+            "obstacles", t.obstacles, TrackedObstacles, self.cfg.obstacles_max_age
+        )
+        self._subs.append(self.bus.serve(t.map, self.map_msg))
         self.publish()
 
     def publish(self) -> None:
-        self.bus.publish(self.topics.map, self.map_msg())
-        self.last_pub_sim, self.last_pub_wall = self.sim_t, time.monotonic()
-        self.changed = False
+        msg = self.map_msg()
+        self.bus.publish(self.topics.map, msg)
+        self.published_version = msg.version
+        self.last_pub, self.last_pub_wall = self.clock.now(), time.monotonic()
+
+    def update_layer(self) -> None:
+        """Clear and mark from the newest scan, if there is a new one with a pose for it."""
+        if self.scan.count == self.scans_used:
+            return
+        self.scans_used = self.scan.count
+        scan = self.scan.last()
+        if scan is None or self.pose.fresh() is None:
+            self.detail = "not marking: " + (self.pose.why_not() or "no scan")
+            return
+        pose = self.poses.nearest(scan.header.stamp, self.cfg.scan_pose_gap)
+        if pose is None:
+            self.detail = "not marking: no pose near the scan's stamp"
+            return
+        self.detail = ""
+        ends, hit = scan_ends_at(pose, scan)
+        static = static_points(ends[hit], movers_of(self.obstacles.fresh()))
+        xy = (pose.pose.x, pose.pose.y)
+        near = np.hypot(static[:, 0] - xy[0], static[:, 1] - xy[1]) <= self.cfg.mark_range
+        static = static[near]
+        with self.lock:
+            # Clearing first: what the beams passed through is free now (a mover has gone).
+            freed = clear_along_beams(self.sensed, self.known.blocked, xy, ends, hit, self.known)
+            new, cells = unexplained_hits(static, xy, self.sensed, self.known)
+            c = cells[new]
+            if len(c):
+                self.sensed[c[:, 1], c[:, 0]] = True
+            if len(c) or freed:
+                self.version += 1
+                self.marked = int((self.sensed & ~self.known.blocked).sum())
 
     def tick(self) -> None:
-        frame = self.frames.take()
-        if frame is not None and frame.scan is not None:
-            self.sim_t = frame.t
-            ends, hit = scan_ends(frame.pose, frame.scan)
-            pts = ends[hit]
-            moving = movers(frame.obstacles)
-            static = static_points(pts, moving)
-            xy = (frame.pose.pose.x, frame.pose.pose.y)
-            near = np.hypot(static[:, 0] - xy[0], static[:, 1] - xy[1]) <= self.cfg.mark_range
-            static = static[near]
-            with self.lock:
-                # Clearing first: what the beams passed through is free now (a mover has gone).
-                freed = clear_along_beams(
-                    self.sensed, self.known.blocked, xy, ends, hit, self.known
-                )
-                new, cells = unexplained_hits(static, xy, self.sensed, self.known)
-                c = cells[new]
-                if len(c):
-                    self.sensed[c[:, 1], c[:, 0]] = True
-                if len(c) or freed:
-                    self.changed = True
-                    self.marked = int((self.sensed & ~self.known.blocked).sum())
-            if self.sim_t < self.last_pub_sim:  # the sim restarted
-                self.last_pub_sim = -math.inf
-        due_sim = self.changed and self.sim_t - self.last_pub_sim >= self.cfg.publish_period
-        due_wall = time.monotonic() - self.last_pub_wall >= self.cfg.republish_period
-        if due_sim or due_wall:
-            if self.changed:
-                self.log.info("obstacle layer: %d sensed cells", self.marked)
+        self.update_layer()
+        now = self.clock.now()
+        if now < self.last_pub:  # the sim restarted
+            self.last_pub = -math.inf
+        changed = self.version != self.published_version
+        due = changed and now - self.last_pub >= self.cfg.publish_period
+        if due or time.monotonic() - self.last_pub_wall >= self.cfg.republish_period:
+            if changed:
+                self.log.info("obstacle layer v%d: %d sensed cells", self.version, self.marked)
             self.publish()
 
 
 def main() -> int:
-    return run_service("map_server", MapServerNode)
+    return run_service("map_server", MapServerConfig, MapServerNode)

@@ -1,14 +1,25 @@
-"""common.bus.MemoryBus: the in-process bus node tests use, through the real codec."""
+"""common.bus.Bus over MemoryTransport (MemoryBus): the in-process bus node tests use, through
+the real codec."""
 
 from __future__ import annotations
 
 import logging
 
+import msgpack
 import numpy as np
 import pytest
 
-from common.bus import Bus, BusError, MemoryBus, MemoryNetwork
-from common.codec import encode
+from common.bus import (
+    DROPPABLE,
+    RELIABLE,
+    Bus,
+    BusError,
+    MemoryBus,
+    MemoryNetwork,
+    MemoryTransport,
+    QoS,
+)
+from common.codec import WIRE_VERSION, encode
 from common.messages import Header, MapMsg, Path, Pose2D, PoseStamped, ServiceStatus, Twist
 from common.topics import Topics
 
@@ -28,9 +39,22 @@ class FakeClock:
         return self.now
 
 
-def test_memory_bus_is_a_bus() -> None:
-    bus: Bus = MemoryBus()  # mypy checks the Protocol; this checks it at runtime too
+def test_memory_bus_is_a_bus_over_a_memory_transport() -> None:
+    bus: Bus = MemoryBus()
+    assert isinstance(bus.transport, MemoryTransport)
     bus.close()
+
+
+def test_a_plain_bus_over_a_memory_transport_talks_to_memory_buses() -> None:
+    net = MemoryNetwork()
+    plain, mem = Bus(MemoryTransport(net)), MemoryBus(net)
+    got: list[PoseStamped] = []
+    mem.subscribe(T.pose, PoseStamped, got.append)
+    plain.publish(T.pose, pose(1))
+    assert [p.header.seq for p in got] == [1]
+    plain.close()
+    mem.publish(T.pose, pose(2))
+    assert [p.header.seq for p in got] == [1, 2]
 
 
 def test_publish_subscribe_goes_through_the_codec() -> None:
@@ -208,3 +232,77 @@ def test_context_manager_closes() -> None:
         bus.publish(T.pose, pose(1))
     with pytest.raises(BusError):
         bus.subscribe(T.pose, PoseStamped, lambda _m: None)
+
+
+def from_release(msg: PoseStamped, tag: str) -> bytes:
+    """``msg`` as another release would send it: the same fields, another type tag."""
+    doc = msgpack.unpackb(encode(msg), raw=False)
+    doc["_type"] = tag
+    out = msgpack.packb(doc, use_bin_type=True)
+    assert isinstance(out, bytes)
+    return out
+
+
+def test_another_release_is_counted_apart_and_logged_once_per_key(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    clock = FakeClock()
+    bus = MemoryBus(clock=clock)
+    got: list[PoseStamped] = []
+    bus.subscribe(T.pose, PoseStamped, got.append)
+    bus.subscribe(T.odom, PoseStamped, got.append)
+    with caplog.at_level(logging.WARNING, logger="zennav.bus"):
+        bus.publish_raw(T.pose, from_release(pose(1), "PoseStamped"))  # the release before
+        bus.publish_raw(T.pose, from_release(pose(2), "PoseStamped/3"))
+        clock.now += 60.0  # not rate-limited: once per key for the bus's lifetime
+        bus.publish_raw(T.pose, from_release(pose(3), "PoseStamped"))
+        bus.publish_raw(T.odom, from_release(pose(4), "PoseStamped"))
+        bus.publish(T.pose, pose(5))
+    assert [p.header.seq for p in got] == [5]
+    assert bus.other_release == {T.pose: 3, T.odom: 1}
+    assert bus.other_release_total == 4
+    assert bus.dropped == {}  # not bad payloads
+    assert bus.dropped_total == 0
+    assert [r.getMessage() for r in caplog.records] == [
+        f"messages on {key} come from another release of zennav "
+        f"(wire version 1, ours {WIRE_VERSION}); dropping them"
+        for key in (T.pose, T.odom)
+    ]
+    assert all(r.levelno == logging.WARNING for r in caplog.records)
+
+
+def test_a_reply_from_another_release_is_counted_apart() -> None:
+    bus = MemoryBus()
+    bus.serve_raw(T.map, lambda: from_release(pose(1), "PoseStamped"))
+    assert bus.get(T.map, PoseStamped) is None
+    assert bus.other_release == {T.map: 1}
+    assert bus.dropped == {}
+
+
+def test_qos_is_asked_once_per_key() -> None:
+    asked: list[str] = []
+
+    def qos(key: str) -> QoS:
+        asked.append(key)
+        return DROPPABLE if key == T.pose else RELIABLE
+
+    bus = MemoryBus(qos=qos)  # the memory transport ignores QoS but takes it
+    got: list[PoseStamped] = []
+    bus.subscribe(T.pose, PoseStamped, got.append)
+    for seq in range(3):
+        bus.publish(T.pose, pose(seq))
+        bus.publish(T.cmd_vel, Twist(H, 1.0, 0.0))
+    assert asked == [T.pose, T.cmd_vel]
+    assert len(got) == 3
+
+
+def test_the_qos_presets() -> None:
+    assert RELIABLE == QoS() == QoS(reliable=True, block=True, express=False)
+    assert not DROPPABLE.block
+    assert DROPPABLE.express
+
+    def not_qos(_key: str) -> QoS:
+        return "fast"  # type: ignore[return-value]
+
+    with pytest.raises(TypeError, match="must return a QoS"):
+        MemoryBus(qos=not_qos).publish(T.pose, pose(1))

@@ -1,4 +1,5 @@
-"""common.bus.ZenohBus: real Zenoh sessions in real processes on loopback.
+"""common.bus.ZenohBus (the Bus over ZenohTransport): real Zenoh sessions, in real processes
+where it matters, on loopback.
 
 Each cross-process test starts a child Python process running CHILD (a script written to
 tmp_path) with its own ZenohBus; the test process is the other end. Endpoints are explicit
@@ -18,11 +19,23 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
+import zenoh
 
-from common.bus import Bus, BusError, ZenohBus, zenoh_config
+from common.bus import (
+    DROPPABLE,
+    Bus,
+    BusError,
+    Priority,
+    QoS,
+    ZenohBus,
+    ZenohTransport,
+    zenoh_config,
+)
 from common.messages import Header, MapMsg, Pose2D, PoseStamped, Twist
+from common.stack import free_port_base
 from common.topics import Topics
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -83,9 +96,8 @@ bus.close()
 
 
 def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    """A free loopback port below the ephemeral range (see common.stack.free_port_base)."""
+    return free_port_base(1)
 
 
 def endpoint(port: int) -> str:
@@ -260,6 +272,8 @@ def test_a_process_that_forgets_to_close_its_bus_still_exits(
 def test_zenoh_bus_is_a_bus(bus: ZenohBus) -> None:
     as_bus: Bus = bus
     assert as_bus.dropped == {}
+    assert isinstance(bus.transport, ZenohTransport)
+    assert bus.transport.session is bus.session
 
 
 def test_own_publications_and_callback_exceptions(
@@ -312,3 +326,125 @@ def test_open_fails_cleanly_on_a_taken_port() -> None:
         port = s.getsockname()[1]
         with pytest.raises(BusError, match="cannot open"):
             ZenohBus.open([endpoint(port)], [])
+
+
+@pytest.fixture
+def peer(parent_port: int) -> Iterator[Callable[..., ZenohBus]]:
+    """Open more buses that connect to the test's bus; all closed at the end."""
+    opened: list[ZenohBus] = []
+
+    def open_peer(**kwargs: Any) -> ZenohBus:
+        b = ZenohBus.open([endpoint(free_port())], [endpoint(parent_port)], **kwargs)
+        opened.append(b)
+        return b
+
+    yield open_peer
+    for b in opened:
+        b.close()
+
+
+def test_each_key_is_published_with_its_qos(bus: ZenohBus, peer: Callable[..., ZenohBus]) -> None:
+    urgent = QoS(reliable=False, block=False, express=True, priority=Priority.INTERACTIVE_HIGH)
+    asked: list[str] = []
+
+    def qos(key: str) -> QoS:
+        asked.append(key)
+        return urgent if key == T.pose else QoS()
+
+    sender = peer(qos=qos)
+    seen: dict[str, tuple[zenoh.CongestionControl, bool, zenoh.Priority]] = {}
+
+    def on_sample(sample: zenoh.Sample) -> None:  # samples carry all of it but reliability
+        seen[str(sample.key_expr)] = (sample.congestion_control, sample.express, sample.priority)
+
+    bus.session.declare_subscriber(T.pose, on_sample)
+    bus.session.declare_subscriber(T.cmd_vel, on_sample)
+    poses: list[PoseStamped] = []
+    bus.subscribe(T.pose, PoseStamped, poses.append)  # best effort still arrives over TCP
+
+    def sent_both() -> bool:
+        sender.publish(T.pose, PoseStamped(Header(0.0, 1), Pose2D(1, 2, 3)))
+        sender.publish(T.cmd_vel, Twist(Header(0.0, 1), 0.5, 0.0))
+        return len(seen) == 2 and len(poses) > 0
+
+    assert wait_for(sent_both), seen
+    assert seen[T.pose] == (zenoh.CongestionControl.DROP, True, zenoh.Priority.INTERACTIVE_HIGH)
+    assert seen[T.cmd_vel] == (zenoh.CongestionControl.BLOCK, False, zenoh.Priority.DATA)
+    assert asked == [T.pose, T.cmd_vel]  # once per key, however many publications
+
+
+def test_has_subscribers_follows_the_subscribers(
+    bus: ZenohBus, peer: Callable[..., ZenohBus]
+) -> None:
+    other = peer()
+    assert not bus.has_subscribers(T.goal)  # it once said True for any key
+    sub = other.subscribe(T.goal, PoseStamped, lambda _m: None)
+    assert wait_for(lambda: bus.has_subscribers(T.goal))
+    sub.undeclare()
+    assert wait_for(lambda: not bus.has_subscribers(T.goal))
+
+
+def test_droppable_state_gets_through(bus: ZenohBus, peer: Callable[..., ZenohBus]) -> None:
+    sender = peer(qos=lambda _key: DROPPABLE)
+    got: list[int] = []
+    bus.subscribe(T.pose, PoseStamped, lambda p: got.append(p.header.seq))
+    assert wait_for(lambda: sender.has_subscribers(T.pose))
+    for seq in range(20):
+        sender.publish(T.pose, PoseStamped(Header(0.0, seq), Pose2D(0, 0, 0)))
+    assert wait_for(lambda: len(got) == 20), got  # loopback is not congested: nothing dropped
+    assert got == sorted(got)
+
+
+CONFIG_FILE = """\
+// The deployment's own zenoh settings; zennav puts its endpoints on top.
+{
+  mode: "client", // the stack's mode wins
+  listen: { endpoints: ["tcp/127.0.0.1:1"] }, // so do its endpoints
+  scouting: { multicast: { enabled: true } }, // and multicast stays off
+  queries_default_timeout: 4321, // harmless: shows the file was read
+}
+"""
+
+
+def test_a_config_file_is_the_base_and_the_stack_settings_go_on_top(
+    tmp_path: Path, bus: ZenohBus, parent_port: int
+) -> None:
+    path = tmp_path / "zenoh.json5"
+    path.write_text(CONFIG_FILE)
+    listen = [endpoint(free_port())]
+    config = zenoh_config(listen, [endpoint(parent_port)], config_file=path)
+    assert json.loads(config.get_json("queries_default_timeout")) == 4321
+    assert json.loads(config.get_json("mode")) == "peer"
+    assert json.loads(config.get_json("listen/endpoints")) == listen
+    assert json.loads(config.get_json("scouting/multicast/enabled")) is False
+    with ZenohBus.open(listen, [endpoint(parent_port)], config_file=str(path)) as configured:
+        got: list[PoseStamped] = []
+        bus.subscribe(T.pose, PoseStamped, got.append)
+        assert wait_for(lambda: configured.has_subscribers(T.pose))
+        configured.publish(T.pose, PoseStamped(Header(0.0, 3), Pose2D(1, 2, 3)))
+        assert wait_for(lambda: len(got) == 1)
+        configured.announce(T.alive("configured"))
+        assert wait_for(lambda: T.alive("configured") in bus.alive(T.alive_prefix, 0.5))
+    assert got[0].header.seq == 3
+
+
+@pytest.mark.parametrize(
+    ("name", "text"),
+    [
+        ("missing.json5", None),
+        ("broken.json5", "{ mode: 'peer', listen: [ }"),
+        ("typo.json5", "{ modde: 'peer' }"),
+    ],
+)
+def test_a_bad_config_file_is_one_line_naming_it(
+    tmp_path: Path, name: str, text: str | None
+) -> None:
+    path = tmp_path / name
+    if text is not None:
+        path.write_text(text)
+    with pytest.raises(BusError) as info:
+        ZenohBus.open([endpoint(free_port())], [], config_file=path)
+    message = str(info.value)
+    assert message.startswith(f"zenoh config file {path}: ")
+    assert "\n" not in message
+    assert ".rs:" not in message  # not where in zenoh's sources it failed

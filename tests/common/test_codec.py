@@ -13,7 +13,15 @@ import numpy as np
 import pytest
 
 from common import messages as m
-from common.codec import MAX_PAYLOAD, DecodeError, decode, encode
+from common.codec import (
+    MAX_PAYLOAD,
+    WIRE_VERSION,
+    DecodeError,
+    ReleaseMismatch,
+    decode,
+    encode,
+    type_tag,
+)
 
 H = m.Header(stamp=1234.5, seq=42)
 
@@ -31,7 +39,7 @@ def samples() -> list[m.Message]:
         m.MapMsg(H, 5, 3, 0.05, (-1.0, 2.5), bytes(rng.integers(0, 2, 15, dtype=np.uint8))),
         m.Path(H, rng.normal(size=(50, 2)), rng.normal(size=(4, 2))),
         m.Path(H, np.zeros((0, 2)), np.zeros((0, 2))),
-        m.KeyPoint(H, 2, 1.0, 2.0, 0.25, 12.5, "tracking"),
+        m.KeyPoint(H, 2, 1.0, 2.0, 0.25, 12.5, "following"),
         m.Scan(H, -math.pi, 2 * math.pi / 360, 8.0, rng.uniform(0, 8, 360).astype(np.float32)),
         m.Scan(H, 0.0, 0.0, 1.0, np.zeros(0, dtype=np.float32)),
         m.TrackedObstacles(H, (m.TrackedObstacle(1, 0, 0, 0, 0, 0.2),) * 3),
@@ -52,6 +60,12 @@ def samples() -> list[m.Message]:
             H, np.zeros((0, 0, 2), np.float32), np.zeros(0, np.float32), np.zeros(0, np.uint8), -1
         ),
         m.ServiceStatus(H, "global_planner", 4242, "host-1", "ready", 3.5, 2),
+        m.ServiceStatus(H, "local_planner", 1, "h", "ready", 0.5, 0, "stopped: pose stale"),
+        m.GoalStatus(H, 7, 1.0, -2.0, None, "accepted", ""),
+        m.GoalStatus(H, 8, 1.0, -2.0, 0.5, "aborted", "no_path: goal unreachable"),
+        m.SimOutcome(H, "collision", "static", 3.0, 4.0, 2.5, 0.75),
+        m.MapMsg(H, 1, 1, 1.0, (0.0, 0.0), b"\x01", 12),
+        m.Path(H, np.zeros((2, 2)), np.ones((2, 2)), 3, 9),
     ]
 
 
@@ -157,12 +171,16 @@ GARBAGE: list[tuple[str, type[m.Message], bytes]] = [
     ("not a map", m.PoseStamped, pack([1, 2, 3])),
     ("a number", m.Twist, pack(3.5)),
     ("deeply nested", m.Twist, b"\x91" * 5000),
-    ("msgpack timestamp ext", m.Twist, pack({"_type": "Twist", "v": msgpack.Timestamp(1, 0)})),
-    ("oversize bin", m.MapMsg, pack({"_type": "MapMsg", "data": bytes(4096 * 4096 + 1)})),
+    (
+        "msgpack timestamp ext",
+        m.Twist,
+        pack({"_type": type_tag(m.Twist), "v": msgpack.Timestamp(1, 0)}),
+    ),
+    ("oversize bin", m.MapMsg, pack({"_type": type_tag(m.MapMsg), "data": bytes(4096 * 4096 + 1)})),
     (
         "oversize list",
         m.TrackedObstacles,
-        pack({"_type": "TrackedObstacles", "obstacles": [0] * 10_001}),
+        pack({"_type": type_tag(m.TrackedObstacles), "obstacles": [0] * 10_001}),
     ),
     ("bad utf-8", m.ReplanRequest, b"\x82\xa5_type\xadReplanRequest\xa6reason\xa2\xff\xfe"),
 ]
@@ -294,7 +312,7 @@ BAD_FIELDS: list[tuple[str, type[m.Message], bytes, str]] = [
     (
         "progress range",
         m.KeyPoint,
-        edited(m.KeyPoint(H, 0, 0, 0, 0.5, 1, "s"), put("progress", 2.0)),
+        edited(m.KeyPoint(H, 0, 0, 0, 0.5, 1, "following"), put("progress", 2.0)),
         "KeyPoint.progress",
     ),
 ]
@@ -312,6 +330,54 @@ def test_bad_field_is_a_decode_error_naming_type_and_field(
     assert text.startswith(where + ":"), text
     assert "\n" not in text
     assert info.value.type_name == cls.__name__
+
+
+# --- type tags and releases ---------------------------------------------------------------------
+
+
+def test_the_type_tag_carries_the_wire_version() -> None:
+    assert WIRE_VERSION == 2
+    assert doc(POSE)["_type"] == "PoseStamped/2" == type_tag(m.PoseStamped)
+
+
+@pytest.mark.parametrize(
+    ("tag", "version"), [("PoseStamped", 1), ("PoseStamped/1", 1), ("PoseStamped/3", 3)]
+)
+def test_the_right_type_from_another_release_is_a_release_mismatch(tag: str, version: int) -> None:
+    # A bare name is what the release before wire versions sent.
+    with pytest.raises(ReleaseMismatch) as info:
+        decode(m.PoseStamped, edited(POSE, put("_type", tag)))
+    assert str(info.value) == (
+        f"PoseStamped._type: from another release (wire version {version}, ours {WIRE_VERSION})"
+    )
+    assert info.value.version == version
+    assert isinstance(info.value, DecodeError)
+    assert info.value.type_name == "PoseStamped"
+
+
+@pytest.mark.parametrize(
+    "tag",
+    [
+        "Twist/2",  # another type of this release
+        "Twist",  # another type of the release before
+        "Twist/3",
+        "PoseStamped/",
+        "PoseStamped/02",
+        "PoseStamped/x",
+        "PoseStamped/2/1",
+        "PoseStamped/²",
+        "PoseStamped/" + "9" * 5000,  # not worth an int()
+        "posestamped/2",
+        2,
+        None,
+    ],
+)
+def test_any_other_tag_is_a_plain_decode_error(tag: Any) -> None:
+    with pytest.raises(DecodeError) as info:
+        decode(m.PoseStamped, edited(POSE, put("_type", tag)))
+    assert not isinstance(info.value, ReleaseMismatch)
+    assert str(info.value).startswith("PoseStamped._type: type tag must be 'PoseStamped/2'")
+    assert "\n" not in str(info.value)
 
 
 def test_decode_rejects_non_bytes_payloads() -> None:

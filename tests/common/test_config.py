@@ -56,6 +56,22 @@ class WithDerived:
 
 
 @dataclass(frozen=True)
+class Required:
+    """Fields without a default must be given: no default is invented for them."""
+
+    name: str
+    size: int
+    ratio: float = 0.5
+    inner: Inner = field(default_factory=Inner)
+
+
+@dataclass(frozen=True)
+class NestedRequired:
+    part: Required
+    tag: str = "t"
+
+
+@dataclass(frozen=True)
 class Unsupported:
     tags: set[int] = field(default_factory=set)
 
@@ -160,6 +176,21 @@ def test_unknown_nested_key_names_the_key_path() -> None:
     )
 
 
+def test_a_missing_required_key_is_named() -> None:
+    assert build(Required, {"name": "a", "size": 3}) == Required("a", 3)
+    assert error(Required, {}) == "config: missing key 'name'"  # the first one, in field order
+    assert error(Required, {"name": "a"}, where="f.yaml") == "f.yaml: missing key 'size'"
+    assert error(Required, {"size": 3, "ratio": 1.0}) == "config: missing key 'name'"
+    assert error(NestedRequired, {"part": {"name": "a"}}) == "config.part: missing key 'size'"
+    assert error(NestedRequired, {}) == "config: missing key 'part'"
+    # keys with a default (or a default factory) are never missing
+    assert build(NestedRequired, {"part": {"name": "a", "size": 1}}).part.inner == Inner()
+
+
+def test_an_unknown_key_is_reported_before_a_missing_one() -> None:
+    assert error(Required, {"nmae": "a"}).startswith("config: unknown key 'nmae' (known: ")
+
+
 def test_init_false_fields_are_not_keys() -> None:
     assert build(WithDerived, {"a": 3}).a == 3
     assert error(WithDerived, {"b": 3}) == "config: unknown key 'b' (known: a)"
@@ -230,6 +261,10 @@ def test_load_errors_name_the_file_and_key(tmp_path: Path) -> None:
     with pytest.raises(ConfigError) as info:
         load(Outer, p)
     assert str(info.value) == f"{p}.inner: unknown key 'gian' (known: count, gain)"
+    p = write(tmp_path, "part:\n  name: a\n", "nested.yaml")
+    with pytest.raises(ConfigError) as info:
+        load(NestedRequired, p)
+    assert str(info.value) == f"{p}.part: missing key 'size'"
 
 
 def test_invalid_yaml_names_file_and_line(tmp_path: Path) -> None:

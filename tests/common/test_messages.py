@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from common import messages as m
+from common.codec import decode, encode
 from common.grid import OccupancyGrid
 
 H = m.Header(stamp=12.5, seq=3)
@@ -76,10 +77,24 @@ def test_numbers_are_normalised() -> None:
         (lambda: m.Path(H, np.zeros((3, 3)), np.zeros((0, 2))), "Path.poses"),
         (lambda: m.Path(H, np.zeros((3, 2)), np.full((1, 2), np.nan)), "Path.key_points"),
         (lambda: m.Path(H, np.array([["a", "b"]]), np.zeros((0, 2))), "Path.poses"),
-        (lambda: m.KeyPoint(H, 0, 0, 0, 1.5, 0, "tracking"), "KeyPoint.progress"),
-        (lambda: m.KeyPoint(H, -1, 0, 0, 0.5, 0, "tracking"), "KeyPoint.index"),
-        (lambda: m.KeyPoint(H, 0, 0, 0, 0.5, -1, "tracking"), "KeyPoint.remaining"),
+        (lambda: m.KeyPoint(H, 0, 0, 0, 1.5, 0, "following"), "KeyPoint.progress"),
+        (lambda: m.KeyPoint(H, -1, 0, 0, 0.5, 0, "following"), "KeyPoint.index"),
+        (lambda: m.KeyPoint(H, 0, 0, 0, 0.5, -1, "following"), "KeyPoint.remaining"),
         (lambda: m.KeyPoint(H, 0, 0, 0, 0.5, 0, "x" * 4097), "KeyPoint.state"),
+        (lambda: m.KeyPoint(H, 0, 0, 0, 0.5, 0, "tracking"), "KeyPoint.state"),  # type: ignore[arg-type]
+        (lambda: m.MapMsg(H, 1, 1, 1.0, (0, 0), bytes(1), -1), "MapMsg.version"),
+        (lambda: m.Path(H, np.zeros((1, 2)), np.zeros((1, 2)), -1), "Path.map_version"),
+        (lambda: m.Path(H, np.zeros((1, 2)), np.zeros((1, 2)), 0, -1), "Path.goal_id"),
+        (lambda: m.Goal(H, 1.0, 2.0, None, -1), "Goal.id"),
+        (lambda: m.Goal(H, 1.0, 2.0, None, 1.5), "Goal.id"),  # type: ignore[arg-type]
+        (lambda: m.GoalStatus(H, -1, 0, 0, None, "accepted", ""), "GoalStatus.id"),
+        (lambda: m.GoalStatus(H, 1, 0, 0, None, "done", ""), "GoalStatus.state"),  # type: ignore[arg-type]
+        (lambda: m.GoalStatus(H, 1, 0, 0, math.nan, "active", ""), "GoalStatus.yaw"),
+        (lambda: m.GoalStatus(H, 1, 0, 0, None, "aborted", None), "GoalStatus.reason"),  # type: ignore[arg-type]
+        (lambda: m.SimOutcome(H, "crashed", "", 0, 0, 0, 0), "SimOutcome.state"),  # type: ignore[arg-type]
+        (lambda: m.SimOutcome(H, "running", "", 0, 0, -0.1, 0), "SimOutcome.distance_to_goal"),
+        (lambda: m.SimOutcome(H, "running", "", 0, 0, 1.0, 1.5), "SimOutcome.progress"),
+        (lambda: m.SimOutcome(H, "running", "", math.inf, 0, 1.0, 0.5), "SimOutcome.x"),
         (lambda: m.Scan(H, 0, 0.1, 0.0, np.zeros(3)), "Scan.range_max"),
         (lambda: m.Scan(H, 0, 0.1, 5.0, np.array([1.0, 6.0])), "Scan.ranges"),
         (lambda: m.Scan(H, 0, 0.1, 5.0, np.array([-1.0])), "Scan.ranges"),
@@ -92,9 +107,11 @@ def test_numbers_are_normalised() -> None:
         (lambda: m.PlanResult(H, "maybe", "", 0, 0, 0, []), "PlanResult.status"),  # type: ignore[arg-type]
         (lambda: m.PlanResult(H, "ok", "", -1, 0, 0, []), "PlanResult.length"),
         (lambda: m.PlanResult(H, "ok", "", 0, -1, 0, []), "PlanResult.expanded"),
+        (lambda: m.PlanResult(H, "ok", "", 0, 0, 0, [], -1), "PlanResult.goal_id"),
         (lambda: m.ServiceStatus(H, "", 1, "h", "ready", 0, 0), "ServiceStatus.name"),
         (lambda: m.ServiceStatus(H, "s", 1, "h", "dead", 0, 0), "ServiceStatus.state"),  # type: ignore[arg-type]
         (lambda: m.ServiceStatus(H, "s", 1, "h", "ready", 0, -2), "ServiceStatus.dropped"),
+        (lambda: m.ServiceStatus(H, "s", 1, "h", "ready", 0, 0, 5), "ServiceStatus.detail"),  # type: ignore[arg-type]
     ],
 )
 def test_bad_fields_are_message_errors_naming_type_and_field(build: object, where: str) -> None:
@@ -144,3 +161,106 @@ def test_map_round_trips_an_occupancy_grid() -> None:
     back = msg.to_grid(source="bus")
     assert np.array_equal(back.blocked, blocked)
     assert (back.resolution, back.origin, back.source) == (0.5, (10.0, 20.0), "bus")
+
+
+# ---------------------------------------------------------------- the goal and the sim's verdict
+
+
+def test_goal_status_is_open_while_accepted_or_active() -> None:
+    def status(state: m.GoalState) -> m.GoalStatus:
+        return m.GoalStatus(H, 4, 1.0, 2.0, None, state, "")
+
+    assert [status(s).open for s in ("accepted", "active", "succeeded", "aborted")] == [
+        True,
+        True,
+        False,
+        False,
+    ]
+    g = m.GoalStatus(H, np.int64(4), 1, 2, 0.5, "aborted", "no_path: walled off")
+    assert (g.id, g.x, g.y, g.yaw, g.reason) == (4, 1.0, 2.0, 0.5, "no_path: walled off")
+    assert type(g.id) is int
+    assert type(g.x) is float
+
+
+def test_new_fields_default_to_zero_and_empty() -> None:
+    """Goal ids, map versions and the status detail may be left out when building one."""
+    assert m.Goal(H, 1.0, 2.0).id == 0
+    assert m.MapMsg(H, 1, 1, 1.0, (0, 0), bytes(1)).version == 0
+    path = m.Path(H, np.zeros((1, 2)), np.zeros((1, 2)))
+    assert (path.map_version, path.goal_id) == (0, 0)
+    assert m.PlanResult(H, "ok", "", 0, 0, 0, []).goal_id == 0
+    assert m.ServiceStatus(H, "s", 1, "h", "ready", 0, 0).detail == ""
+    assert m.MapMsg.from_grid(H, OccupancyGrid(np.zeros((1, 1), np.bool_)), 7).version == 7
+
+
+def sample(cls: type[m.Message]) -> list[m.Message]:
+    """Instances of every wire type, the new goal and sim types with every state."""
+    rng = np.random.default_rng(3)
+    pose = m.Pose2D(1.0, -2.0, 0.5)
+    by_type: dict[type[m.Message], list[m.Message]] = {
+        m.Header: [H],
+        m.Pose2D: [pose],
+        m.TrackedObstacle: [m.TrackedObstacle(2, 1.0, 2.0, 0.1, -0.2, 0.3)],
+        m.PoseStamped: [m.PoseStamped(H, pose)],
+        m.Twist: [m.Twist(H, 0.5, -0.25)],
+        m.MapMsg: [m.MapMsg(H, 3, 2, 0.5, (1.0, -1.0), bytes([0, 1, 0, 1, 1, 0]), 12)],
+        m.Path: [m.Path(H, rng.normal(size=(9, 2)), rng.normal(size=(3, 2)), 5, 17)],
+        m.KeyPoint: [
+            m.KeyPoint(H, 1, 2.0, 3.0, 0.5, 4.0, state)
+            for state in ("following", "blocked", "arrived")
+        ],
+        m.Scan: [m.Scan(H, -1.0, 0.25, 6.0, rng.uniform(0, 6, 9).astype(np.float32))],
+        m.TrackedObstacles: [m.TrackedObstacles(H, (m.TrackedObstacle(0, 0, 0, 0, 0, 0.2),))],
+        m.Goal: [m.Goal(H, 3.0, 4.0, None, 9), m.Goal(H, 3.0, 4.0, -1.5, 0)],
+        m.GoalStatus: [
+            m.GoalStatus(H, 9, 3.0, 4.0, None, "accepted", ""),
+            m.GoalStatus(H, 9, 3.0, 4.0, 1.25, "active", ""),
+            m.GoalStatus(H, 9, 3.0, 4.0, None, "succeeded", ""),
+            m.GoalStatus(H, 9, 3.0, 4.0, None, "aborted", "no_path: the goal is walled off"),
+        ],
+        m.SimOutcome: [
+            m.SimOutcome(H, "paused", "", 1.5, 1.5, 24.0, 0.0),
+            m.SimOutcome(H, "running", "", 5.0, 6.0, 17.5, 0.3),
+            m.SimOutcome(H, "reached", "", 18.4, 18.5, 0.1, 1.0),
+            m.SimOutcome(H, "timeout", "", 8.0, 9.0, 12.0, 0.5),
+            m.SimOutcome(H, "collision", "moving:0", 7.0, 7.5, 15.6, 0.35),
+        ],
+        m.ReplanRequest: [m.ReplanRequest(H, "blocked")],
+        m.PlanResult: [
+            m.PlanResult(H, "ok", "", 3.5, 40, 1.5, rng.normal(size=(3, 2)), 17),
+            m.PlanResult(H, "no_path", "walled off", 0.0, 9, 0.5, np.zeros((0, 2)), 18),
+        ],
+        m.Candidates: [
+            m.Candidates(
+                H,
+                rng.normal(size=(2, 4, 2)).astype(np.float32),
+                np.array([0.5, 0.0], np.float32),
+                np.array([1, 0], np.uint8),
+                0,
+            )
+        ],
+        m.ServiceStatus: [
+            m.ServiceStatus(H, "map_server", 7, "host", "starting", 1.0, 3, "waiting for: map")
+        ],
+    }
+    return by_type[cls]
+
+
+@pytest.mark.parametrize("cls", m.MESSAGE_TYPES, ids=lambda c: c.__name__)
+def test_every_wire_type_round_trips_through_the_codec(cls: type[m.Message]) -> None:
+    for msg in sample(cls):  # a KeyError here: a new type in MESSAGE_TYPES needs a sample
+        assert type(msg) is cls
+        payload = encode(msg)
+        back = decode(cls, payload)
+        assert type(back) is cls
+        assert back == msg
+        assert m.messages_equal(back, msg)
+        assert encode(back) == payload
+
+
+def test_a_goal_status_is_not_a_sim_outcome_on_the_wire() -> None:
+    from common.codec import DecodeError
+
+    payload = encode(m.GoalStatus(H, 9, 3.0, 4.0, None, "active", ""))
+    with pytest.raises(DecodeError):
+        decode(m.SimOutcome, payload)

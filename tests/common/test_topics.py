@@ -7,7 +7,8 @@ import dataclasses
 import pytest
 import zenoh
 
-from common.topics import TopicError, Topics
+from common import messages as m
+from common.topics import REGISTRY, TopicError, Topics, topic
 
 KEYS = (
     "map",
@@ -22,6 +23,9 @@ KEYS = (
     "plan_result",
     "candidates",
     "clock",
+    "odom",
+    "goal_status",
+    "sim_outcome",
 )
 
 
@@ -35,6 +39,11 @@ def test_default_robot_namespace() -> None:
     assert t.status("global_planner") == "zennav/robot0/status/global_planner"
     assert t.alive("sim") == "zennav/robot0/alive/sim"
     assert t.alive_prefix == "zennav/robot0/alive"
+    assert t.goal_status == "zennav/robot0/goal_status"
+    assert t.sim_outcome == "zennav/robot0/sim/outcome"
+    assert t.odom == "zennav/robot0/odom"
+    assert t.clock == "zennav/robot0/clock"
+    assert not hasattr(t, "plan_map")  # the Path names its map version instead
 
 
 @pytest.mark.parametrize("robot", ["robot0", "r-2", "Robot_B"])
@@ -82,3 +91,71 @@ def test_service_of_a_liveliness_key() -> None:
 def test_topics_is_frozen() -> None:
     with pytest.raises(dataclasses.FrozenInstanceError):
         Topics().robot = "x"  # type: ignore[misc]
+
+
+# ---------------------------------------------------------------- the registry
+
+
+def test_the_registry_covers_every_key_of_topics_once() -> None:
+    names = [spec.name for spec in REGISTRY]
+    assert len(set(names)) == len(names)
+    assert len({spec.suffix for spec in REGISTRY}) == len(REGISTRY)
+    assert set(names) == {*KEYS, "status"}
+    t = Topics("r9")
+    for spec in REGISTRY:
+        assert topic(spec.name) is spec
+        if spec.name == "status":
+            assert t.key("status") == t.status_all
+        else:
+            assert t.key(spec.name) == getattr(t, spec.name)
+    with pytest.raises(KeyError):
+        topic("plan_map")
+
+
+def test_the_registry_types_and_deliveries() -> None:
+    types = {spec.name: spec.type for spec in REGISTRY}
+    assert types == {
+        "map": m.MapMsg,
+        "pose": m.PoseStamped,
+        "odom": m.Twist,
+        "cmd_vel": m.Twist,
+        "scan": m.Scan,
+        "obstacles": m.TrackedObstacles,
+        "goal": m.Goal,
+        "goal_status": m.GoalStatus,
+        "replan": m.ReplanRequest,
+        "path": m.Path,
+        "keypoint": m.KeyPoint,
+        "plan_result": m.PlanResult,
+        "candidates": m.Candidates,
+        "clock": m.Header,
+        "sim_outcome": m.SimOutcome,
+        "status": m.ServiceStatus,
+    }
+    assert {s.name for s in REGISTRY if s.served} == {"map", "goal_status"}  # late joiners ask
+    droppable = {s.name for s in REGISTRY if s.delivery == "droppable"}
+    assert droppable == {
+        "pose",
+        "odom",
+        "cmd_vel",
+        "scan",
+        "obstacles",
+        "keypoint",
+        "candidates",
+        "clock",
+    }
+    assert all(s.delivery in ("reliable", "droppable") for s in REGISTRY)
+    assert all(s.doc for s in REGISTRY)
+
+
+def test_spec_of_finds_the_topic_of_a_key() -> None:
+    t = Topics("r1")
+    for spec in REGISTRY:
+        key = t.status("map_server") if spec.name == "status" else t.key(spec.name)
+        assert t.spec_of(key) is spec, key
+    assert t.spec_of(Topics("r2").pose) is None  # another robot
+    assert t.spec_of("zennav/r1/nothing") is None
+    assert t.spec_of("zennav/r1") is None
+    assert t.spec_of("zennav/r1/status/a/b") is None  # one service name, no deeper
+    assert t.spec_of("zennav/r1/sim") is None
+    assert t.spec_of(t.alive("map_server")) is None  # tokens are not topics

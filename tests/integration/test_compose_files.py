@@ -1,6 +1,7 @@
-"""docker-compose.yml, Dockerfile and configs/compose.yaml agree with `zennav up` (static).
+"""docker-compose.yml, Dockerfile and configs/compose.yaml agree with `zennav up`.
 
-`make compose-test` runs the stack in containers for real; these checks need no docker.
+`make compose-test` runs the stack in containers for real; these checks need no docker (the
+last one runs the compose commands and the inline supervisor as plain processes).
 """
 
 from __future__ import annotations
@@ -9,18 +10,30 @@ import dataclasses
 import os
 import re
 import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from zennav.stack_config import DEFAULT_SERVICES, load_stack_config, mesh
+from common.stack import UP, endpoint, free_port_base, load_stack, mesh
+from zennav.up_cmd import SERVICE_CONFIGS
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 COMPOSE_FILE = REPO_ROOT / "docker-compose.yml"
 DOCKERFILE = REPO_ROOT / "Dockerfile"
 SCRIPT = REPO_ROOT / "scripts" / "compose_test.sh"
 CONFIG_IN_IMAGE = "/opt/zennav/configs/compose.yaml"
+COMPOSE_CONFIG = REPO_ROOT / "configs" / "compose.yaml"
+STACK_CONFIG = REPO_ROOT / "configs" / "stack.yaml"
+PORTS = {  # the fixed endpoints the compose files and scripts/compose_test.sh agree on
+    UP: 7447,
+    "map_server": 7448,
+    "global_planner": 7449,
+    "keypoint_manager": 7450,
+    "local_planner": 7451,
+    "world_sim": 7452,
+}
 
 
 def compose() -> dict[str, Any]:
@@ -44,36 +57,60 @@ def test_compose_keeps_to_what_docker_compose_1_29_and_v2_accept() -> None:
 
 def test_one_compose_service_per_service_with_the_names_of_zennav_up() -> None:
     services = compose()["services"]
-    assert tuple(services) == DEFAULT_SERVICES
-    assert load_stack_config(REPO_ROOT / "configs" / "compose.yaml").config.services == tuple(
-        services
-    )
+    assert tuple(services) == tuple(SERVICE_CONFIGS)
+    assert load_stack(COMPOSE_CONFIG).config.services == tuple(services)
     images = {svc["image"] for svc in services.values()}
     assert images == {"${ZENNAV_IMAGE:-zennav:latest}"}  # one image
     for name, svc in services.items():
         assert svc["network_mode"] == "host"
         assert svc["build"]["args"]["BASE_IMAGE"] == "${ZENNAV_BASE_IMAGE:-python:3.11-slim}"
-        assert svc["command"][:3] == ["python", "-m", f"services.{name}"], name
-        assert options(svc["command"], "--config") == [CONFIG_IN_IMAGE]
+        # a container is the service and its config, nothing else: the endpoints are in it
+        assert svc["command"] == [
+            "python",
+            "-m",
+            f"services.{name}",
+            f"--config={CONFIG_IN_IMAGE}",
+        ], name
 
 
-def test_the_containers_are_wired_as_the_mesh_of_the_compose_config() -> None:
-    cfg = load_stack_config(REPO_ROOT / "configs" / "compose.yaml").config
-    assert cfg.ports_base != 0  # containers find each other by fixed ports
-    wiring = mesh(cfg.ports_base, cfg.services)
-    for name, svc in compose()["services"].items():
-        listen, connect = wiring[name]
-        assert options(svc["command"], "--listen") == listen, name
-        assert sorted(options(svc["command"], "--connect")) == sorted(connect), name
-        assert all(ep.startswith("tcp/127.0.0.1:") for ep in listen + connect)
+def test_the_compose_config_gives_every_service_its_fixed_loopback_endpoint() -> None:
+    cfg = load_stack(COMPOSE_CONFIG).config
+    assert cfg.endpoints == {name: f"tcp/127.0.0.1:{port}" for name, port in PORTS.items()}
+    assert cfg.stack_services == cfg.services  # nothing remote: all containers on this host
+    text = SCRIPT.read_text()
+    ports = re.search(r"^PORTS=\(([\d ]+)\)$", text, re.M)
+    assert ports is not None
+    assert sorted(int(p) for p in ports.group(1).split()) == sorted(PORTS.values())
+    for name in compose()["services"]:
+        listen, connect = mesh(cfg.endpoints, name)  # what each container opens
+        assert listen == [f"tcp/127.0.0.1:{PORTS[name]}"], name
+        assert sorted(connect) == sorted(
+            f"tcp/127.0.0.1:{p}" for n, p in PORTS.items() if n != name
+        ), name
+    # the supervisor (up) listens on its own endpoint: every service connects to it
+    assert mesh(cfg.endpoints, UP)[0] == [f"tcp/127.0.0.1:{PORTS[UP]}"]
 
 
-def test_the_compose_config_is_the_stack_config_with_fixed_ports() -> None:
-    stack = load_stack_config(REPO_ROOT / "configs" / "stack.yaml")
-    boxed = load_stack_config(REPO_ROOT / "configs" / "compose.yaml")
-    assert dataclasses.replace(boxed.config, ports_base=0) == stack.config
-    assert boxed.scenario_path.resolve() == stack.scenario_path.resolve()
-    assert boxed.scenario_path.is_file()
+def test_the_compose_config_is_the_stack_config_with_explicit_endpoints() -> None:
+    stack = load_stack(STACK_CONFIG)
+    boxed = load_stack(COMPOSE_CONFIG)
+    assert dataclasses.replace(boxed.config, endpoints={}) == stack.config
+    assert {n: dict(s) for n, s in boxed.sections.items()} == {
+        n: dict(s) for n, s in stack.sections.items()
+    }
+    scenario = boxed.sections["world_sim"]["scenario"]
+    assert boxed.resolve(scenario).is_file()
+    # the scenario the config names is where the image puts it, relative to the config
+    in_image = Path(CONFIG_IN_IMAGE).parent / scenario
+    assert os.path.normpath(in_image).startswith("/opt/zennav/zennav/scenarios/")
+
+
+def test_the_compose_config_validates_as_zennav_up_does() -> None:
+    from zennav.up_cmd import validate
+
+    plan = validate(load_stack(COMPOSE_CONFIG))
+    assert set(plan.sections) == set(SERVICE_CONFIGS)
+    assert plan.goal is not None
 
 
 def test_the_dockerfile_takes_its_base_image_as_an_argument_and_installs_offline() -> None:
@@ -92,6 +129,8 @@ def test_the_dockerfile_takes_its_base_image_as_an_argument_and_installs_offline
     # the compose command's config and the scenario it names are in the image
     assert "COPY configs/ /opt/zennav/configs/" in text
     assert "COPY zennav/scenarios/ /opt/zennav/zennav/scenarios/" in text
+    # the default stack config where the installed package looks for it (as in a checkout)
+    assert re.search(r"RUN ln -s /opt/zennav/configs \\\n.*zennav\.__file__.*/configs\"", text)
 
 
 def test_the_build_context_holds_only_what_the_dockerfile_copies() -> None:
@@ -128,3 +167,58 @@ def test_the_supervisor_script_imports_what_exists() -> None:
             module = importlib.import_module(node.module)
             for alias in node.names:
                 assert hasattr(module, alias.name), f"{node.module}.{alias.name}"
+
+
+def test_the_supervisor_script_drives_the_compose_services_to_a_goal(tmp_path: Path) -> None:
+    """The inline supervisor against the compose commands run as plain processes (no docker),
+    on a copy of the compose config with free ports, a 3x sim and a goal near the start."""
+    text = SCRIPT.read_text()
+    body = text.split("<<'PY'\n", 1)[1].split("\nPY\n", 1)[0]
+    doc = yaml.safe_load(COMPOSE_CONFIG.read_text())
+    base = free_port_base(len(PORTS))
+    doc["namespace"] = "compose-itest"
+    doc["endpoints"] = {name: endpoint(base + i) for i, name in enumerate(PORTS)}
+    scenario = str((COMPOSE_CONFIG.parent / doc["world_sim"]["scenario"]).resolve())
+    doc["map_server"] = {"scenario": scenario}
+    doc["world_sim"] = {"scenario": scenario, "speedup": 3.0}
+    doc["goal"] = [4.5, 1.5]  # 3 m east of the start, in the open
+    cfg = tmp_path / "compose.yaml"
+    cfg.write_text(yaml.safe_dump(doc, sort_keys=False))
+    procs: list[subprocess.Popen[bytes]] = []
+    logs = []
+    try:
+        for name, svc in compose()["services"].items():
+            argv = [a.replace(CONFIG_IN_IMAGE, str(cfg)) for a in svc["command"]]
+            log = (tmp_path / f"{name}.log").open("wb")
+            logs.append(log)
+            procs.append(
+                subprocess.Popen(
+                    [sys.executable, *argv[1:]],
+                    cwd=REPO_ROOT,
+                    stdin=subprocess.DEVNULL,
+                    stdout=log,
+                    stderr=log,
+                )
+            )
+        r = subprocess.run(
+            [sys.executable, "-", str(cfg), "60", "60"],
+            input=body,
+            cwd=REPO_ROOT,
+            capture_output=True,
+            text=True,
+            timeout=150.0,
+            check=False,
+        )
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(10.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        for log in logs:
+            log.close()
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "the robot reached the goal" in r.stderr

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -63,7 +64,17 @@ class Stack:
 @pytest.fixture
 def stack(tmp_path: Path, runtime_env: dict[str, str]) -> Iterator[Stack]:
     cfg = tmp_path / "stack.yaml"
-    cfg.write_text(f"robot: {ROBOT}\nscenario: {SCENARIO}\nspeedup: 5.0\ntimeout: 60.0\n")
+    cfg.write_text(
+        f"namespace: {ROBOT}\n"
+        "time_base: sim\n"
+        f"services: {sorted(SERVICES)}\n"
+        "robot: {}\n"
+        f"map_server: {{scenario: {SCENARIO}}}\n"
+        "global_planner: {}\n"
+        "keypoint_manager: {}\n"
+        "local_planner: {}\n"
+        f"world_sim: {{scenario: {SCENARIO}, speedup: 5.0}}\n"
+    )
     log = (tmp_path / "up.log").open("wb")
     up = subprocess.Popen(
         [sys.executable, "-m", "zennav", "up", "--config", str(cfg), "--headless"],
@@ -94,12 +105,12 @@ def stack(tmp_path: Path, runtime_env: dict[str, str]) -> Iterator[Stack]:
                     os.kill(pid, signal.SIGKILL)
 
 
-def test_status_lists_the_stack_and_goal_reaches_the_planner(stack: Stack) -> None:
-    env = stack.env
+def wait_ready(stack: Stack) -> dict[str, list[dict[str, object]]]:
+    """`zennav status --json` once every service reports ready (or the last one, at 45 s)."""
     doc: dict[str, list[dict[str, object]]] = {"services": []}
     deadline = time.monotonic() + 45.0
     while time.monotonic() < deadline:
-        r = zennav(["status", "--json", "--robot", ROBOT], env)
+        r = zennav(["status", "--json", "--robot", ROBOT], stack.env)
         if r.returncode == 0:
             doc = json.loads(r.stdout)
             ready = {s["name"] for s in doc["services"] if s["state"] == "ready"}
@@ -109,8 +120,15 @@ def test_status_lists_the_stack_and_goal_reaches_the_planner(stack: Stack) -> No
     names = {s["name"] for s in doc["services"]}
     assert names == SERVICES, doc
     stack.pids += [int(str(s["pid"])) for s in doc["services"]]
+    return doc
+
+
+def test_status_lists_the_stack_and_goal_reaches_the_planner(stack: Stack) -> None:
+    env = stack.env
+    doc = wait_ready(stack)
     for s in doc["services"]:
-        assert set(s) == {"name", "pid", "host", "uptime_s", "state", "dropped"}
+        assert set(s) == {"name", "pid", "host", "uptime_s", "state", "dropped", "detail"}
+        assert isinstance(s["detail"], str)
         assert isinstance(s["pid"], int)
         assert s["pid"] > 0
         assert isinstance(s["host"], str)
@@ -124,12 +142,29 @@ def test_status_lists_the_stack_and_goal_reaches_the_planner(stack: Stack) -> No
     table = zennav(["status", "--robot", ROBOT], env)
     assert table.returncode == 0, table.stderr
     lines = table.stdout.strip().splitlines()
-    assert lines[0].split()[:2] == ["NAME", "PID"]
+    assert lines[0].split() == ["NAME", "PID", "HOST", "UPTIME", "STATE", "DROPPED", "DETAIL"]
     assert {line.split()[0] for line in lines[1:]} == SERVICES
 
     g = zennav(["goal", "10", "10", "--robot", ROBOT], env)
     assert g.returncode == 0, g.stderr
-    assert g.stdout.strip().startswith("plan ok"), g.stdout
+    assert re.fullmatch(r"goal \d+ active: plan ok, .*", g.stdout.strip()), g.stdout
+
+
+def test_goal_wait_reports_an_abort_and_a_success(stack: Stack) -> None:
+    env = stack.env
+    wait_ready(stack)
+    # a goal in a wall: the planner refuses it, the keypoint manager aborts it
+    bad = zennav(["goal", "2.5", "17.5", "--wait", "--timeout", "30", "--robot", ROBOT], env)
+    assert bad.returncode == 1, bad.stderr
+    assert re.fullmatch(r"goal \d+ aborted: goal_blocked.*", bad.stdout.strip()), bad.stdout
+    # the scenario's goal: driven to, with progress on stderr
+    ok = zennav(
+        ["goal", "18.5", "18.5", "--wait", "--timeout", "150", "--robot", ROBOT], env, 170.0
+    )
+    assert ok.returncode == 0, ok.stderr[-3000:]
+    assert re.fullmatch(r"goal \d+ succeeded", ok.stdout.strip()), ok.stdout
+    progress = [ln for ln in ok.stderr.splitlines() if " dist " in ln]
+    assert progress, ok.stderr
 
 
 def test_status_without_a_stack_is_one_line_and_exit_1(runtime_env: dict[str, str]) -> None:

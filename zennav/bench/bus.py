@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from common.bus import ZenohBus
-from common.kinematics import RobotState, step
+from common.kinematics import RobotParams, RobotState, step
 from common.messages import Header, Pose2D, PoseStamped, Twist
 from common.topics import Topics
 from zennav.errors import CliError
@@ -67,8 +67,8 @@ def _pct(sorted_ms: list[float], q: float) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    from zennav.scenario import load_scenario
-    from zennav.stack_config import endpoint, free_port_base
+    from common.stack import endpoint, free_port_base
+    from sim.scenario import load_scenario
 
     rate, duration = float(args.rate), float(args.duration)
     if not (math.isfinite(rate) and 0 < rate <= 1000):
@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
             time.sleep(0.05)
         _say(f"{n_cycles} poses at {rate:g} Hz over {duration:g} s")
         state = RobotState(sc.start[0], sc.start[1], sc.start_yaw)
-        params = sc.spec.robot
+        params = RobotParams()  # the stack's default robot profile
         t0 = time.perf_counter()
         last_report = t0
         for i in range(n_cycles):
@@ -190,12 +190,12 @@ def worker(argv: list[str] | None = None) -> int:
     """Process B: the real LocalPlanner on every pose, the pose's seq on its Twist."""
     import numpy as np
 
+    from common.clearance import known_map_field
     from common.grid import OccupancyGrid
     from services.global_planner.planner import IMPROVED, GridPlanner
-    from services.local_planner.clearance import known_map_field
-    from services.local_planner.controller import LocalPlanner
-    from services.local_planner.dwa import Evaluation
-    from zennav.scenario import load_scenario
+    from services.local_planner.controller import ControllerConfig, LocalPlanner
+    from services.local_planner.dwa import DwaConfig, Evaluation
+    from sim.scenario import load_scenario
 
     p = argparse.ArgumentParser(prog="python -m zennav.bench.bus --worker")
     p.add_argument("--worker", action="store_true")
@@ -214,18 +214,17 @@ def worker(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     sc = load_scenario(SCENARIO)
     grid: OccupancyGrid = sc.grid
-    spec = sc.spec
+    # the defaults of the stack's robot profile and of local_planner's section
+    robot, dwa, controller = RobotParams(), DwaConfig(), ControllerConfig()
     res = GridPlanner(grid).plan(
         grid.world_to_cell(*sc.start), grid.world_to_cell(*sc.goal), IMPROVED
     )
     targets = [grid.cell_to_world(float(x), float(y)) for x, y in res.key_points][1:]
     targets[-1] = sc.goal
-    local = LocalPlanner(
-        spec.robot, known_map_field(grid), Evaluation.IMPROVED, spec.dwa, spec.controller
-    )
+    local = LocalPlanner(robot, known_map_field(grid), Evaluation.IMPROVED, dwa, controller)
     none = np.zeros((0, 2))
     # warm up: the compiled kernels load before we announce
-    LocalPlanner(spec.robot, local.known, Evaluation.IMPROVED, spec.dwa).step(
+    LocalPlanner(robot, local.known, Evaluation.IMPROVED, dwa).step(
         0.0, RobotState(sc.start[0], sc.start[1], sc.start_yaw), targets[0], none, []
     )
     topics = Topics(args.robot)

@@ -18,11 +18,12 @@ from typing import Any
 
 import numpy as np
 
+from common.clearance import known_map_field
 from common.grid import OccupancyGrid
 from common.kinematics import RobotParams, RobotState
-from services.local_planner.clearance import known_map_field
+from common.movers import MovingObstacleEstimate
 from services.local_planner.controller import LocalPlanner
-from services.local_planner.dwa import DwaConfig, Evaluation, MovingObstacleEstimate
+from services.local_planner.dwa import DwaConfig, Evaluation
 from sim.sensors import RangeScanner
 
 

@@ -25,14 +25,13 @@ from typing import Any
 
 import numpy as np
 
-from services.local_planner.clearance import known_map_field
 from sim.obstacles import rasterize_unknown
-from zennav.closed_loop import Arm, Outcome, RunResult, run
+from sim.scenario import Scenario, load_scenario, save_scenario
 from zennav.draw import RunPanel, draw_runs
 from zennav.errors import CliError
 from zennav.fusion_scenarios import random_scenario
+from zennav.lockstep import Arm, Outcome, RunResult, run
 from zennav.progress import Progress
-from zennav.scenario import Scenario, load_scenario, save_scenario
 
 DEFAULT_ARMS = (Arm.FUSION, Arm.DWA_GOAL)
 
@@ -77,8 +76,7 @@ def _run_seed(job: tuple[int, tuple[str, ...], Path | None]) -> list[Record]:
     the figures need no second run."""
     seed, arms, draw = job
     sc = random_scenario(seed)
-    known = known_map_field(sc.grid)  # the same for every arm
-    runs = {Arm(a): run(sc, Arm(a), known) for a in arms}
+    runs = {Arm(a): run(sc, Arm(a)) for a in arms}
     if draw is not None:
         draw_runs(draw / f"{sc.name}.png", [panel(sc, a, r) for a, r in runs.items()])
     return [record(sc.name, a, r) for a, r in runs.items()]
@@ -231,8 +229,7 @@ def _draw_failures(out: Path, drawn: set[int], arms: tuple[Arm, ...], first: lis
     failed = [int(r.scenario.split("_")[-1]) for r in first if r.outcome != Outcome.REACHED]
     for s in [s for s in failed[:8] if s not in drawn]:
         sc = random_scenario(s)
-        known = known_map_field(sc.grid)
-        draw_runs(out / f"{sc.name}.png", [panel(sc, a, run(sc, a, known)) for a in arms])
+        draw_runs(out / f"{sc.name}.png", [panel(sc, a, run(sc, a)) for a in arms])
 
 
 def write_csv(path: Path, records: list[Record]) -> None:

@@ -1,21 +1,39 @@
-"""services.global_planner.node on a MemoryBus: a plan on a goal, a status on failure."""
+"""services.global_planner.node on the in-memory bus with a stepped sim clock: it follows the
+open GoalStatus (served to a late joiner), plans on the map server's newest map from a fresh
+pose, and says so in a PlanResult either way."""
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from common.bus import MemoryBus
-from common.messages import Goal, Header, MapMsg, PlanResult, Pose2D, PoseStamped, ReplanRequest
+from common.bus import MemoryBus, MemoryNetwork
+from common.clock import SimClock
+from common.grid import OccupancyGrid
+from common.kinematics import RobotParams
+from common.maps import parse_ascii_grid
+from common.messages import (
+    GoalState,
+    GoalStatus,
+    Header,
+    MapMsg,
+    PlanResult,
+    Pose2D,
+    PoseStamped,
+    ReplanRequest,
+)
 from common.messages import Path as PathMsg
-from services.common_node import NodeContext
+from common.node import NodeContext
+from common.topics import Topics
+from services.global_planner.config import GlobalPlannerConfig
 from services.global_planner.node import GlobalPlannerNode
-from zennav.scenario import load_scenario
-from zennav.stack_config import StackConfig
 
-# The goal's corner (x >= 8, y <= 2 in rows) is walled off.
+T = Topics()
+
+# The goal's corner (x >= 8, y >= 6, rows 0-2) is walled off; (7.5, 6.5) is in the wall.
 GRID = """\
 .......@..
 .......@..
@@ -28,66 +46,220 @@ GRID = """\
 """
 
 
+def grid() -> OccupancyGrid:
+    return parse_ascii_grid(GRID).grid
+
+
+class Rig:
+    """A planner, a fake map server (serving ``self.map``), and the keypoint side's bus."""
+
+    def __init__(self, serve_map: bool = True, goal: GoalStatus | None = None) -> None:
+        self.net = MemoryNetwork()
+        self.clock = SimClock()
+        self.map = MapMsg.from_grid(Header(0.0, 1), grid(), 3)
+        self.server = MemoryBus(self.net)
+        if serve_map:
+            self.server.serve(T.map, lambda: self.map)
+        self.other = MemoryBus(self.net)
+        self.goal = goal
+        self.other.serve(T.goal_status, lambda: self.goal)  # keypoint_manager holds the goal
+        self.results: list[PlanResult] = []
+        self.paths: list[PathMsg] = []
+        self.other.subscribe(T.plan_result, PlanResult, self.results.append)
+        self.other.subscribe(T.path, PathMsg, self.paths.append)
+        cfg = GlobalPlannerConfig(map_timeout=0.01)
+        ctx = NodeContext(
+            "global_planner",
+            MemoryBus(self.net),
+            T,
+            self.clock,
+            cfg,
+            RobotParams(),
+            "sim",
+            Path.cwd(),
+            logging.getLogger("test.global_planner"),
+        )
+        self.node = GlobalPlannerNode(ctx)
+        self.node.start()
+        self.seq = 0
+
+    def pose(self, x: float, y: float) -> None:
+        self.seq += 1
+        t = self.clock.now()
+        self.other.publish(T.pose, PoseStamped(Header(t, self.seq), Pose2D(x, y, 0.0)))
+
+    def status(
+        self, goal_id: int, x: float, y: float, state: GoalState = "accepted", reason: str = ""
+    ) -> None:
+        self.seq += 1
+        self.goal = GoalStatus(Header(self.clock.now(), self.seq), goal_id, x, y, None, state, "")
+        self.other.publish(T.goal_status, self.goal)
+
+
 @pytest.fixture
-def node(tmp_path: Path) -> GlobalPlannerNode:
-    p = tmp_path / "walled.yaml"
-    body = "".join(f"  {row}\n" for row in GRID.splitlines())
-    p.write_text(f"grid: |\n{body}start: [1.5, 1.5]\ngoal: [4.5, 6.5]\n")
-    cfg = StackConfig(scenario=str(p), services=("global_planner",))
-    n = GlobalPlannerNode(NodeContext("global_planner", MemoryBus(), cfg, load_scenario(p)))
-    n.cfg = type(n.cfg)(map_timeout=0.01)
-    n.start()
-    n.bus.publish(n.topics.pose, PoseStamped(Header(0.0, 1), Pose2D(1.5, 1.5, 0.0)))
-    return n
+def rig() -> Rig:
+    r = Rig()
+    r.pose(1.5, 1.5)
+    return r
 
 
-def collect(node: GlobalPlannerNode) -> tuple[list[PlanResult], list[PathMsg], list[MapMsg]]:
-    results: list[PlanResult] = []
-    paths: list[PathMsg] = []
-    maps: list[MapMsg] = []
-    node.bus.subscribe(node.topics.plan_result, PlanResult, results.append)
-    node.bus.subscribe(node.topics.path, PathMsg, paths.append)
-    node.bus.subscribe(node.topics.plan_map, MapMsg, maps.append)
-    return results, paths, maps
+def test_a_late_joiner_picks_up_the_active_goal_and_plans_for_it() -> None:
+    active = GoalStatus(Header(0.0, 4), 7, 4.5, 6.5, None, "active", "")
+    rig = Rig(goal=active)  # the status is served before the planner starts
+    rig.pose(1.5, 1.5)
+    rig.node.tick()
+    assert [r.status for r in rig.results] == ["ok"]
+    (path,) = rig.paths
+    assert path.goal_id == 7
+    assert path.map_version == 3  # the map server's version it planned on
+    assert rig.results[0].goal_id == 7
+    assert tuple(path.key_points[0]) == (1.5, 1.5)  # from the robot
+    assert tuple(path.key_points[-1]) == (4.5, 6.5)  # to the goal
+    assert tuple(path.poses[0]) == (1.5, 1.5)
+    assert tuple(path.poses[-1]) == (4.5, 6.5)
+    np.testing.assert_array_equal(rig.results[0].key_points, path.key_points)
+    assert rig.results[0].length > 0
+    rig.node.tick()
+    assert len(rig.paths) == 1  # one plan per goal, not per tick
 
 
-def test_a_walled_off_goal_is_a_no_path_status(node: GlobalPlannerNode) -> None:
-    results, paths, _ = collect(node)
-    node.bus.publish(node.topics.goal, Goal(Header(0.0, 1), 8.5, 6.5))  # row 1, x 8: walled
-    node.tick()
-    assert [r.status for r in results] == ["no_path"]
-    assert results[0].message
-    assert results[0].key_points.shape == (0, 2)
-    assert paths == []
+def test_a_closed_goal_served_at_start_is_not_planned() -> None:
+    done = GoalStatus(Header(0.0, 4), 7, 4.5, 6.5, None, "succeeded", "")
+    rig = Rig(goal=done)
+    rig.pose(1.5, 1.5)
+    rig.node.tick()
+    assert rig.results == []
 
 
-def test_a_blocked_goal_is_a_goal_blocked_status(node: GlobalPlannerNode) -> None:
-    results, _, _ = collect(node)
-    node.bus.publish(node.topics.goal, Goal(Header(0.0, 1), 7.5, 6.5))
-    node.tick()
-    assert [r.status for r in results] == ["goal_blocked"]
+def test_a_new_goal_status_gives_a_path_carrying_its_id_and_map_version(rig: Rig) -> None:
+    rig.status(11, 4.5, 6.5)
+    rig.node.tick()
+    assert [(r.status, r.goal_id) for r in rig.results] == [("ok", 11)]
+    assert [(p.goal_id, p.map_version) for p in rig.paths] == [(11, 3)]
+    assert rig.paths[0].header.seq == 1
+    assert rig.results[0].header.seq == 1
+    rig.status(11, 4.5, 6.5, "active")  # the same goal under way: no new plan
+    rig.node.tick()
+    assert len(rig.paths) == 1
 
 
-def test_a_goal_gives_a_path_from_the_robot_to_the_goal(node: GlobalPlannerNode) -> None:
-    results, paths, maps = collect(node)
-    node.bus.publish(node.topics.goal, Goal(Header(0.0, 1), 4.5, 6.5))
-    node.tick()
-    assert [r.status for r in results] == ["ok"]
-    kp = paths[0].key_points
-    assert tuple(kp[0]) == (1.5, 1.5)
-    assert tuple(kp[-1]) == (4.5, 6.5)
-    assert np.allclose(results[0].key_points, kp)
-    assert maps[0].header == paths[0].header  # the grid the plan used, paired by header
+def test_it_plans_on_the_newest_map(rig: Rig) -> None:
+    rig.status(1, 4.5, 6.5)
+    rig.node.tick()
+    blocked = np.array(grid().blocked)
+    blocked[5, 2:5] = True  # a new wall the map server marked
+    rig.map = MapMsg.from_grid(Header(1.0, 2), grid().with_blocked(blocked), 4)
+    rig.clock.advance(1.0)
+    rig.pose(1.5, 1.5)
+    rig.other.publish(T.replan, ReplanRequest(Header(1.0, 1), "blocked"))
+    rig.node.tick()
+    assert [p.map_version for p in rig.paths] == [3, 4]
+    assert not np.array_equal(rig.paths[0].poses, rig.paths[1].poses)
 
 
-def test_replans_are_rate_limited_in_sim_time(node: GlobalPlannerNode) -> None:
-    results, _, _ = collect(node)
-    node.bus.publish(node.topics.goal, Goal(Header(0.0, 1), 4.5, 6.5))
-    node.tick()
-    node.bus.publish(node.topics.replan, ReplanRequest(Header(0.5, 1), "too soon"))
-    node.tick()
-    assert len(results) == 1
-    node.bus.publish(node.topics.pose, PoseStamped(Header(1.0, 2), Pose2D(2.5, 1.5, 0.0)))
-    node.bus.publish(node.topics.replan, ReplanRequest(Header(1.0, 2), "blocked"))
-    node.tick()
-    assert len(results) == 2
+def test_a_walled_off_goal_is_a_no_path_result_with_the_goal_id(rig: Rig) -> None:
+    rig.status(5, 8.5, 6.5)  # row 1, column 8: walled off
+    rig.node.tick()
+    assert [(r.status, r.goal_id) for r in rig.results] == [("no_path", 5)]
+    assert rig.results[0].message
+    assert rig.results[0].key_points.shape == (0, 2)
+    assert rig.results[0].length == 0.0
+    assert rig.paths == []
+
+
+def test_a_blocked_goal_is_a_goal_blocked_result(rig: Rig) -> None:
+    rig.status(6, 7.5, 6.5)
+    rig.node.tick()
+    assert [(r.status, r.goal_id) for r in rig.results] == [("goal_blocked", 6)]
+    assert rig.paths == []
+
+
+def test_no_plan_without_a_fresh_pose_and_the_detail_says_why() -> None:
+    rig = Rig()
+    rig.status(2, 4.5, 6.5)
+    rig.node.tick()
+    assert rig.results == []
+    assert rig.node.detail == "cannot plan: no pose yet"
+    rig.pose(1.5, 1.5)
+    rig.clock.advance(0.75)  # pose_max_age is 0.5 s
+    rig.node.tick()
+    assert rig.results == []
+    assert rig.node.detail == "cannot plan: pose stale (0.75 s)"
+    rig.pose(1.5, 1.5)  # the plan is still due: it goes out with the first fresh pose
+    rig.node.tick()
+    assert [(r.status, r.goal_id) for r in rig.results] == [("ok", 2)]
+    assert rig.node.detail == ""
+
+
+def test_it_waits_for_the_map() -> None:
+    rig = Rig(serve_map=False)
+    assert rig.node.waiting_for() == ["map"]
+    rig.pose(1.5, 1.5)
+    rig.status(3, 4.5, 6.5)
+    rig.node.tick()
+    assert rig.results == []  # no map: nothing to plan on (the goal stays due)
+    rig.server.publish(T.map, rig.map)  # the map server's first publication
+    assert rig.node.waiting_for() == []
+    rig.node.tick()
+    assert [(r.status, r.goal_id) for r in rig.results] == [("ok", 3)]
+    assert rig.paths[0].map_version == 3
+
+
+def test_replans_are_rate_limited_in_sim_time(rig: Rig) -> None:
+    rig.status(1, 4.5, 6.5)
+    rig.node.tick()
+    rig.clock.advance(0.5)
+    rig.pose(1.5, 1.5)
+    rig.other.publish(T.replan, ReplanRequest(Header(0.5, 1), "too soon"))
+    rig.node.tick()
+    assert len(rig.results) == 1  # replan_interval is 1 s
+    rig.clock.advance(1.0)
+    rig.pose(2.5, 1.5)
+    rig.other.publish(T.replan, ReplanRequest(Header(1.0, 2), "blocked"))
+    rig.node.tick()
+    assert len(rig.results) == 2
+    assert tuple(rig.paths[-1].key_points[0]) == (2.5, 1.5)  # from where the robot is now
+    assert rig.paths[-1].goal_id == 1
+
+
+def test_replan_requests_without_an_open_goal_are_ignored(rig: Rig) -> None:
+    rig.other.publish(T.replan, ReplanRequest(Header(0.0, 1), "nothing to do"))
+    rig.node.tick()
+    assert rig.results == []
+    rig.status(1, 4.5, 6.5)
+    rig.node.tick()
+    rig.status(1, 4.5, 6.5, "succeeded")
+    rig.clock.advance(2.0)
+    rig.pose(4.5, 6.5)
+    rig.other.publish(T.replan, ReplanRequest(Header(2.0, 2), "late"))
+    rig.node.tick()
+    assert len(rig.results) == 1
+
+
+def test_a_new_goal_replaces_the_old_one(rig: Rig) -> None:
+    rig.status(1, 4.5, 6.5)
+    rig.node.tick()
+    rig.status(2, 1.5, 6.5)
+    rig.node.tick()
+    assert [(p.goal_id, tuple(p.key_points[-1])) for p in rig.paths] == [
+        (1, (4.5, 6.5)),
+        (2, (1.5, 6.5)),
+    ]
+
+
+def test_a_transport_hiccup_plans_on_the_last_map_it_heard(
+    rig: Rig, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    from common.bus import BusError
+
+    def fail(*_args: object, **_kw: object) -> None:
+        raise BusError("get on map failed: timeout")
+
+    monkeypatch.setattr(rig.node.bus, "get", fail)
+    rig.status(8, 4.5, 6.5)
+    with caplog.at_level(logging.WARNING, logger="test.global_planner"):
+        rig.node.tick()
+    assert [(r.status, r.goal_id) for r in rig.results] == [("ok", 8)]
+    assert rig.paths[0].map_version == 3  # the one it got at start
+    (record,) = [r for r in caplog.records if "did not answer" in r.getMessage()]
+    assert len(record.getMessage()) < 200  # a line, not the map's bytes

@@ -11,16 +11,16 @@ import math
 import numpy as np
 import pytest
 
+from common.clearance import DistanceField, known_map_field
 from common.grid import OccupancyGrid
 from common.kinematics import RobotParams, RobotState
-from services.local_planner.clearance import DistanceField, known_map_field
+from common.movers import MovingObstacleEstimate, static_points
 from services.local_planner.controller import (
     ControllerConfig,
     LocalPlanner,
     LocalStatus,
-    static_points,
 )
-from services.local_planner.dwa import DwaConfig, Evaluation, MovingObstacleEstimate
+from services.local_planner.dwa import DwaConfig, Evaluation
 
 ROBOT = RobotParams(
     radius=0.25,

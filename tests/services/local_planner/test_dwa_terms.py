@@ -11,13 +11,13 @@ import math
 import numpy as np
 import pytest
 
+from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState, arc_pose, wrap_angle
-from services.local_planner.clearance import DistanceField
+from common.movers import MovingObstacleEstimate
 from services.local_planner.dwa import (
     DwaConfig,
     DwaResult,
     Evaluation,
-    MovingObstacleEstimate,
     evaluate,
 )
 

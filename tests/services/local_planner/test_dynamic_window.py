@@ -10,12 +10,12 @@ import math
 
 import numpy as np
 
+from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState, arc_pose, limit_command
-from services.local_planner.clearance import DistanceField
+from common.movers import MovingObstacleEstimate
 from services.local_planner.dwa import (
     DwaConfig,
     Evaluation,
-    MovingObstacleEstimate,
     dynamic_window,
     evaluate,
     predict_movers,

@@ -7,15 +7,15 @@ import math
 
 import numpy as np
 
+from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState, step, wrap_angle
-from services.local_planner.clearance import DistanceField
+from common.movers import MovingObstacleEstimate
 from services.local_planner.dwa import (
     RAMP,
     TURN_THEN_DRIVE,
     DwaConfig,
     Evaluation,
     Evasion,
-    MovingObstacleEstimate,
     dynamic_window,
     evade,
     evaluate,

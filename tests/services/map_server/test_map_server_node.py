@@ -1,58 +1,283 @@
-"""services.map_server.node on a MemoryBus: late joiners get the map; scans mark cells."""
+"""services.map_server.node on the in-memory bus with a stepped sim clock: the map is served
+from the start, scans paired with the pose nearest their stamp mark and clear the obstacle
+layer, every change bumps the version."""
 
 from __future__ import annotations
 
+import logging
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from common.bus import MemoryBus, MemoryNetwork
-from common.messages import Header, MapMsg, Pose2D, PoseStamped, Scan, TrackedObstacles
-from services.common_node import NodeContext
+from common.clock import SimClock
+from common.config import ConfigError, build
+from common.kinematics import RobotParams
+from common.messages import (
+    Header,
+    MapMsg,
+    Pose2D,
+    PoseStamped,
+    Scan,
+    TrackedObstacle,
+    TrackedObstacles,
+)
+from common.node import NodeContext
+from common.topics import Topics
+from services.map_server.config import MapServerConfig
 from services.map_server.node import MapServerNode
-from zennav.scenario import load_scenario
-from zennav.stack_config import StackConfig
 
-GRID = "\n".join(["." * 10] * 10)
+T = Topics()
+# 10 x 10 cells of 1 m; one known wall cell at column 7, row 8 (y = 1.5)
+GRID = ["." * 10] * 8 + [".......@..", "." * 10]
+FREE = 6.0  # [m] range_max: no return
+
+
+def scenario_file(tmp_path: Path) -> Path:
+    p = tmp_path / "open.yaml"
+    body = "".join(f"  {row}\n" for row in GRID)
+    p.write_text(f"grid: |\n{body}start: [1.5, 1.5]\ngoal: [8.5, 8.5]\n")
+    return p
+
+
+class Rig:
+    """A map server, a sensor bus (pose and scan senders) and a viewer on one network."""
+
+    def __init__(self, tmp_path: Path, **cfg: object) -> None:
+        scenario_file(tmp_path)
+        self.net = MemoryNetwork()
+        self.clock = SimClock()
+        config = build(
+            MapServerConfig,
+            {"scenario": "open.yaml", "publish_period": 1.0, "republish_period": 1e6, **cfg},
+        )
+        ctx = NodeContext(
+            "map_server",
+            MemoryBus(self.net),
+            T,
+            self.clock,
+            config,
+            RobotParams(),
+            "sim",
+            tmp_path,
+            logging.getLogger("test.map_server"),
+        )
+        self.sensors = MemoryBus(self.net)
+        self.viewer = MemoryBus(self.net)
+        self.published: list[MapMsg] = []
+        self.viewer.subscribe(T.map, MapMsg, self.published.append)
+        self.node = MapServerNode(ctx)
+        self.node.start()
+        self.seq = 0
+
+    def at(self, t: float) -> None:
+        self.clock.advance(t)
+
+    def pose(self, stamp: float, x: float, y: float, yaw: float = 0.0) -> None:
+        self.seq += 1
+        self.sensors.publish(T.pose, PoseStamped(Header(stamp, self.seq), Pose2D(x, y, yaw)))
+
+    def scan(self, stamp: float, ranges: list[float]) -> None:
+        """Four beams: east, north, west, south (FLU, at yaw 0)."""
+        self.seq += 1
+        r = np.array(ranges, dtype=np.float32)
+        self.sensors.publish(T.scan, Scan(Header(stamp, self.seq), 0.0, math.pi / 2, FREE, r))
+
+    def served(self) -> MapMsg:
+        msg = self.viewer.get(T.map, MapMsg, timeout=1.0)
+        assert msg is not None
+        return msg
+
+    def sensed(self) -> set[tuple[int, int]]:
+        """The (column, row) cells blocked in the served map but not in the known one."""
+        blocked = self.served().to_grid().blocked & ~self.node.known.blocked
+        return {(int(x), int(y)) for y, x in zip(*np.nonzero(blocked), strict=True)}
 
 
 @pytest.fixture
-def node(tmp_path: Path) -> MapServerNode:
-    p = tmp_path / "open.yaml"
-    body = "".join(f"  {row}\n" for row in GRID.splitlines())
-    p.write_text(f"grid: |\n{body}start: [1.5, 1.5]\ngoal: [8.5, 8.5]\n")
-    cfg = StackConfig(scenario=str(p), services=("map_server",))
-    n = MapServerNode(NodeContext("map_server", MemoryBus(MemoryNetwork()), cfg, load_scenario(p)))
-    n.start()
-    return n
+def rig(tmp_path: Path) -> Rig:
+    return Rig(tmp_path)
 
 
-def test_a_late_joiner_gets_the_map(node: MapServerNode) -> None:
-    assert isinstance(node.bus, MemoryBus)
-    late = MemoryBus(node.bus.network)
-    msg = late.get(node.topics.map, MapMsg, timeout=1.0)
+def test_the_map_is_published_and_served_at_start_with_version_0(rig: Rig) -> None:
+    assert [m.version for m in rig.published] == [0]
+    late = MemoryBus(rig.net)  # a late joiner asks for it
+    msg = late.get(T.map, MapMsg, timeout=1.0)
     assert msg is not None
-    assert (msg.width, msg.height) == (10, 10)
-    assert not msg.to_grid().blocked.any()
-
-
-def test_an_unexplained_hit_marks_its_cell_and_the_served_map_has_it(node: MapServerNode) -> None:
-    assert isinstance(node.bus, MemoryBus)
-    bus = node.bus
-    published: list[MapMsg] = []
-    bus.subscribe(node.topics.map, MapMsg, published.append)
-    h = Header(2.0, 7)
-    ranges = np.full(4, 6.0, dtype=np.float32)
-    ranges[0] = 2.0  # forward (east) from (1.5, 1.5): a hit at (3.5, 1.5), the face of cell x=3
-    bus.publish(node.topics.obstacles, TrackedObstacles(h, ()))
-    bus.publish(node.topics.scan, Scan(h, 0.0, np.pi / 2, 6.0, ranges))
-    bus.publish(node.topics.pose, PoseStamped(h, Pose2D(1.5, 1.5, 0.0)))
-    node.tick()
-    grid = bus.get(node.topics.map, MapMsg, timeout=1.0)
-    assert grid is not None
-    blocked = grid.to_grid().blocked
+    assert msg.version == 0
+    assert (msg.width, msg.height, msg.resolution, msg.origin) == (10, 10, 1.0, (0.0, 0.0))
+    blocked = msg.to_grid().blocked
     assert blocked.sum() == 1
-    assert blocked[8, 3]  # row 8 from the top is y = 1.5
-    assert published
-    assert published[-1].to_grid().blocked[8, 3]
+    assert blocked[8, 7]
+    assert rig.node.waiting_for() == []
+
+
+def test_a_map_file_instead_of_a_scenario(tmp_path: Path) -> None:
+    (tmp_path / "tiny.map").write_text("type octile\nheight 2\nwidth 3\nmap\n.@.\n...\n")
+    cfg = MapServerConfig(map="tiny.map")
+    ctx = NodeContext("map_server", MemoryBus(), T, SimClock(), cfg, RobotParams(), "sim", tmp_path)
+    node = MapServerNode(ctx)
+    node.start()
+    msg = node.bus.get(T.map, MapMsg, timeout=1.0)
+    assert msg is not None
+    assert msg.to_grid().blocked.tolist() == [[False, True, False], [False, False, False]]
+
+
+def test_a_bad_map_file_is_a_config_error_naming_the_service(tmp_path: Path) -> None:
+    (tmp_path / "bad.map").write_text("type octile\nheight 2\nwidth 3\nmap\n.x.\n...\n")
+    ctx = NodeContext(
+        "map_server",
+        MemoryBus(),
+        T,
+        SimClock(),
+        MapServerConfig(map="bad.map"),
+        RobotParams(),
+        "sim",
+        tmp_path,
+    )
+    with pytest.raises(ConfigError) as info:
+        MapServerNode(ctx)
+    assert str(info.value).startswith("map_server: ")
+    assert "bad.map" in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_exactly_one_of_map_and_scenario() -> None:
+    with pytest.raises(ValueError, match="exactly one of map"):
+        MapServerConfig()
+    with pytest.raises(ValueError, match="exactly one of map"):
+        MapServerConfig(map="a.yaml", scenario="b.yaml")
+
+
+def test_a_new_obstacle_is_marked_at_the_pose_nearest_the_scan_stamp(rig: Rig) -> None:
+    rig.at(1.0)
+    rig.pose(0.90, 1.5, 1.5)  # where the robot was when the lidar swept
+    rig.pose(1.00, 1.5, 5.5)  # the newest pose: 4 m north (the scan is not from here)
+    rig.scan(0.93, [2.0, FREE, FREE, FREE])  # a hit 2 m east: (3.5, 1.5), the face of column 3
+    rig.node.tick()
+    assert rig.node.detail == ""
+    assert rig.sensed() == {(3, 8)}  # row 8 is y = 1.5; paired with the newest pose: row 4
+    assert rig.served().version == 1
+    assert rig.node.version == 1
+    assert [m.version for m in rig.published] == [0, 1]  # publish_period (1 s) since start
+    assert rig.published[-1].to_grid().blocked[8, 3]
+
+
+def test_the_same_hit_again_changes_nothing(rig: Rig) -> None:
+    rig.at(1.0)
+    rig.pose(1.0, 1.5, 1.5)
+    rig.scan(1.0, [2.0, FREE, FREE, FREE])
+    rig.node.tick()
+    assert rig.served().version == 1
+    rig.at(2.5)
+    rig.pose(2.5, 1.5, 1.5)
+    rig.scan(2.5, [2.0, FREE, FREE, FREE])
+    rig.node.tick()
+    assert rig.served().version == 1  # explained by the cell it marked
+    assert [m.version for m in rig.published] == [0, 1]
+
+
+def test_updates_go_out_at_most_every_publish_period(rig: Rig) -> None:
+    rig.at(1.0)
+    rig.pose(1.0, 1.5, 1.5)
+    rig.scan(1.0, [2.0, FREE, FREE, FREE])
+    rig.node.tick()
+    assert [m.version for m in rig.published] == [0, 1]
+    rig.at(1.5)
+    rig.pose(1.5, 1.5, 1.5)
+    rig.scan(1.5, [2.0, 3.0, FREE, FREE])  # and a hit north: (1.5, 4.5), row 5
+    rig.node.tick()
+    assert rig.served().version == 2  # get always answers with the newest layer ...
+    assert [m.version for m in rig.published] == [0, 1]  # ... the topic waits
+    rig.at(1.9)
+    rig.node.tick()
+    assert [m.version for m in rig.published] == [0, 1]
+    rig.at(2.0)
+    rig.node.tick()
+    assert [m.version for m in rig.published] == [0, 1, 2]
+    assert rig.sensed() == {(3, 8), (1, 5)}
+
+
+def test_clearing_along_a_beam_frees_a_sensed_cell_but_never_a_known_one(rig: Rig) -> None:
+    rig.at(1.0)
+    rig.pose(1.0, 1.5, 1.5)
+    rig.scan(1.0, [2.0, FREE, FREE, FREE])
+    rig.node.tick()
+    assert rig.sensed() == {(3, 8)}
+    rig.at(1.2)
+    rig.pose(1.2, 1.5, 1.5)
+    rig.scan(1.2, [FREE, FREE, FREE, FREE])  # the beam east passes through (3, 8) and (7, 8)
+    rig.node.tick()
+    assert rig.sensed() == set()
+    assert rig.served().version == 2
+    assert rig.served().to_grid().blocked[8, 7]  # the known wall stays
+
+
+def test_a_beam_clears_nothing_at_its_own_hit(rig: Rig) -> None:
+    rig.at(1.0)
+    rig.pose(1.0, 1.5, 1.5)
+    rig.scan(1.0, [2.0, FREE, FREE, FREE])
+    rig.node.tick()
+    rig.at(1.2)
+    rig.pose(1.2, 1.5, 1.5)
+    rig.scan(1.2, [2.0, FREE, FREE, FREE])
+    rig.node.tick()
+    assert rig.sensed() == {(3, 8)}
+    assert rig.served().version == 1
+
+
+def test_no_marking_without_a_fresh_pose(rig: Rig) -> None:
+    rig.at(1.0)
+    rig.scan(1.0, [2.0, FREE, FREE, FREE])
+    rig.node.tick()
+    assert rig.node.detail == "not marking: no pose yet"
+    rig.pose(1.0, 1.5, 1.5)
+    rig.at(1.75)  # pose_max_age is 0.5 s on the node clock
+    rig.scan(1.0, [2.0, FREE, FREE, FREE])
+    rig.node.tick()
+    assert rig.node.detail == "not marking: pose stale (0.75 s)"
+    assert rig.sensed() == set()
+    assert rig.served().version == 0
+    assert [m.version for m in rig.published] == [0]
+
+
+def test_no_marking_without_a_pose_near_the_scan_stamp(rig: Rig) -> None:
+    rig.at(1.0)
+    rig.pose(1.0, 1.5, 1.5)
+    rig.scan(0.85, [2.0, FREE, FREE, FREE])  # 0.15 s from the only pose: scan_pose_gap 0.1
+    rig.node.tick()
+    assert rig.node.detail == "not marking: no pose near the scan's stamp"
+    assert rig.served().version == 0
+    rig.scan(0.95, [2.0, FREE, FREE, FREE])
+    rig.node.tick()
+    assert rig.node.detail == ""
+    assert rig.sensed() == {(3, 8)}
+
+
+def test_a_scan_is_used_once(rig: Rig) -> None:
+    rig.at(1.0)
+    rig.pose(1.0, 1.5, 1.5)
+    rig.scan(1.0, [2.0, FREE, FREE, FREE])
+    rig.node.tick()
+    rig.node.sensed[8, 3] = False  # forget the cell by hand: only a new scan marks again
+    rig.node.tick()
+    assert not rig.node.sensed[8, 3]
+
+
+def test_hits_on_a_tracked_mover_and_far_hits_do_not_mark(tmp_path: Path) -> None:
+    rig = Rig(tmp_path, mark_range=3.0)
+    rig.at(1.0)
+    rig.pose(1.0, 1.5, 1.5)
+    mover = TrackedObstacle(0, 3.8, 1.5, 0.3, 0.0, 0.3)  # the disc the east hit lands on
+    rig.sensors.publish(T.obstacles, TrackedObstacles(Header(1.0, 1), (mover,)))
+    rig.scan(1.0, [2.0, 4.0, FREE, FREE])  # north: (1.5, 5.5), 4 m away, beyond mark_range
+    rig.node.tick()
+    assert rig.sensed() == set()
+    assert rig.served().version == 0
+    rig.at(2.0)  # the tracker's message is stale now (0.5 s): the hit counts as static
+    rig.pose(2.0, 1.5, 1.5)
+    rig.scan(2.0, [2.0, 4.0, FREE, FREE])
+    rig.node.tick()
+    assert rig.sensed() == {(3, 8)}

@@ -1,101 +1,274 @@
-"""services.world_sim.node on a MemoryBus: time, stale commands, reached, bad payloads."""
+"""services.world_sim.node on the in-memory bus: it owns sim time (a fake wall clock drives it,
+``speedup`` sim seconds per wall second), stops the robot on a stale command, and publishes
+every step's frame and its verdict (SimOutcome)."""
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
-from common.bus import MemoryBus
-from common.messages import Goal, Header, KeyPoint, PoseStamped, Twist
-from services.common_node import NodeContext
+import pytest
+
+from common.bus import MemoryBus, MemoryNetwork
+from common.config import ConfigError
+from common.kinematics import RobotParams
+from common.messages import (
+    Goal,
+    Header,
+    Message,
+    PoseStamped,
+    Scan,
+    SimOutcome,
+    TrackedObstacles,
+    Twist,
+)
+from common.node import NodeContext, make_clock
+from common.topics import Topics
+from services.world_sim.config import WorldSimConfig
 from services.world_sim.node import WorldSimNode
-from zennav.scenario import load_scenario
-from zennav.stack_config import StackConfig
 
-GRID = "\n".join(["." * 12] * 12) + "\n"
-
-
-def make(tmp_path: Path, goal: tuple[float, float] = (10.5, 1.5)) -> tuple[WorldSimNode, MemoryBus]:
-    p = tmp_path / "open.yaml"
-    p.write_text(
-        "grid: |\n"
-        + "".join(f"  {row}\n" for row in GRID.splitlines())
-        + f"start: [1.5, 1.5]\ngoal: [{goal[0]}, {goal[1]}]\nmoving_obstacles: []\n"
-    )
-    bus = MemoryBus()
-    cfg = StackConfig(scenario=str(p), services=("world_sim",), speedup=10.0)
-    clock = [0.0]
-    node = WorldSimNode(
-        NodeContext("world_sim", bus, cfg, load_scenario(p)), clock=lambda: clock[0]
-    )
-    node.clock_box = clock  # type: ignore[attr-defined]
-    node.start()
-    return node, bus
+T = Topics()
+DT = 0.125  # [s] sim per step, and ...
+SPEEDUP = 8.0  # ... 8x: a step every 1/64 s wall (binary fractions: exact step counts)
+OPEN = ["." * 12] * 12
+# a wall across column 4, rows 9-11 (x in [4, 5], y in [0, 3])
+WALLED = ["." * 12] * 9 + ["....@......."] * 3
 
 
-def advance(node: WorldSimNode, sim_seconds: float) -> None:
-    """Move the fake wall clock so that ``sim_seconds`` are due, and tick until they ran."""
-    box = node.clock_box  # type: ignore[attr-defined]
-    target = node.world.time + sim_seconds
-    while node.running and node.world.time < target - 1e-9:
-        box[0] += node.world.dt / node.speedup
-        node.tick()
+class Rig:
+    def __init__(
+        self,
+        tmp_path: Path,
+        grid: list[str] = OPEN,
+        goal: tuple[float, float] = (10.5, 1.5),
+        extra: str = "",
+        robot: RobotParams | None = None,
+        **cfg: object,
+    ) -> None:
+        p = tmp_path / "world.yaml"
+        p.write_text(
+            "grid: |\n"
+            + "".join(f"  {row}\n" for row in grid)
+            + f"start: [1.5, 1.5]\ngoal: [{goal[0]}, {goal[1]}]\n"
+            + "scanner: {beams: 8, max_range: 6.0}\n"
+            + f"dt: {DT}\n"
+            + extra
+        )
+        self.net = MemoryNetwork()
+        bus = MemoryBus(self.net)
+        clock, self.clock_sub = make_clock("sim", bus, T)  # its own clock follows its frames
+        config = WorldSimConfig(**{"scenario": "world.yaml", "speedup": SPEEDUP, **cfg})  # type: ignore[arg-type]
+        ctx = NodeContext(
+            "world_sim",
+            bus,
+            T,
+            clock,
+            config,
+            robot or RobotParams(),
+            "sim",
+            tmp_path,
+            logging.getLogger("test.world_sim"),
+        )
+        self.wall = 100.0  # [s] the fake wall clock
+        self.node = WorldSimNode(ctx, clock=lambda: self.wall)
+        self.stack = MemoryBus(self.net)  # everybody else
+        self.frames: list[tuple[str, Message]] = []
+        for key, cls in (
+            (T.clock, Header),
+            (T.obstacles, TrackedObstacles),
+            (T.scan, Scan),
+            (T.odom, Twist),
+            (T.pose, PoseStamped),
+            (T.sim_outcome, SimOutcome),
+        ):
+            self.stack.subscribe(key, cls, lambda m, k=key: self.frames.append((k, m)))
+        self.node.start()
+
+    def outcomes(self) -> list[SimOutcome]:
+        return [m for k, m in self.frames if isinstance(m, SimOutcome)]
+
+    def poses(self) -> list[PoseStamped]:
+        return [m for k, m in self.frames if isinstance(m, PoseStamped)]
+
+    def goal(self, x: float = 10.5, y: float = 1.5, gid: int = 1) -> None:
+        self.stack.publish(T.goal, Goal(Header(0.0, gid), x, y, None, gid))
+
+    def cmd(self, v: float, w: float = 0.0) -> None:
+        self.stack.publish(T.cmd_vel, Twist(Header(self.node.world.time, 1), v, w))
+
+    def advance(self, sim_seconds: float) -> None:
+        """Move the wall clock so that ``sim_seconds`` are due, and tick until they ran."""
+        target = self.node.world.time + sim_seconds
+        while self.node.running and self.node.world.time < target - 1e-9:
+            self.wall += self.node.world.dt / self.node.speedup
+            self.node.tick()
 
 
-def test_paused_until_goal_then_real_time_with_speedup(tmp_path: Path) -> None:
-    node, bus = make(tmp_path)
-    poses: list[PoseStamped] = []
-    bus.subscribe(node.topics.pose, PoseStamped, poses.append)
-    node.clock_box[0] += 5.0  # type: ignore[attr-defined]
-    node.tick()
-    assert node.world.time == 0.0
-    assert poses
-    assert poses[-1].header.stamp == 0.0
-    bus.publish(node.topics.goal, Goal(Header(0.0, 1), 10.5, 1.5))
-    node.clock_box[0] += 1.0  # type: ignore[attr-defined]  # 1 s wall at 10x: 10 s sim due
-    for _ in range(50):
-        node.tick()
-    # bounded catch-up per tick, but it gets there
-    assert node.world.time > 0.0
-    assert poses[-1].header.stamp == node.world.time
+def test_paused_at_zero_until_a_goal_then_sim_time_at_speedup(tmp_path: Path) -> None:
+    rig = Rig(tmp_path)
+    assert rig.outcomes()[-1].state == "paused"
+    rig.wall += 5.0
+    rig.node.tick()
+    rig.node.tick()  # paused_period (0.1 s wall) not over: no second frame
+    assert rig.node.world.time == 0.0
+    assert [p.header.stamp for p in rig.poses()] == [0.0, 0.0]  # start + one paused frame
+    rig.goal()
+    assert rig.node.state == "running"
+    rig.wall += 5 / 64  # 5 steps due: at most max_catch_up (5) in one tick, so all of them
+    rig.node.tick()
+    assert rig.node.world.steps == 5
+    rig.node.tick()
+    assert rig.node.world.steps == 5  # nothing more is due
+    rig.wall += 3 / 64
+    rig.node.tick()
+    assert rig.node.world.steps == 8
+    assert rig.poses()[-1].header.stamp == 1.0
+    assert rig.outcomes()[-1].state == "running"
 
 
-def test_stale_commands_stop_the_robot(tmp_path: Path) -> None:
-    node, bus = make(tmp_path)
-    bus.publish(node.topics.goal, Goal(Header(0.0, 1), 10.5, 1.5))
-    bus.publish(node.topics.cmd_vel, Twist(Header(0.0, 1), 1.0, 0.0))
-    advance(node, 0.5)
-    assert node.world.state.v > 0.1  # the command is fresh: it drives
-    advance(node, 3.0)  # no newer command: older than 0.5 s, so it brakes to a stop
-    st = node.world.state
+def test_falling_behind_the_wall_clock_drops_the_debt(tmp_path: Path) -> None:
+    rig = Rig(tmp_path)
+    rig.goal()
+    rig.wall += 10.0  # 640 steps due at once: the sim fell behind the wall clock
+    for _ in range(3):
+        rig.node.tick()
+    assert rig.node.world.steps == rig.node.cfg.max_catch_up  # one tick's worth, the rest dropped
+    rig.wall += 2 / 64
+    rig.node.tick()
+    assert rig.node.world.steps == 5 + 2  # from then on in step with the wall clock
+
+
+def test_every_step_publishes_its_frame_clock_first_all_stamped_with_its_time(
+    tmp_path: Path,
+) -> None:
+    rig = Rig(tmp_path)
+    rig.goal()
+    rig.frames.clear()
+    rig.advance(3 * DT)
+    keys = [k for k, _ in rig.frames]
+    one = [T.clock, T.obstacles, T.scan, T.odom, T.pose, T.sim_outcome]
+    assert keys == one * 3
+    for i in range(3):
+        frame = rig.frames[6 * i : 6 * i + 6]
+        stamps = {(m if isinstance(m, Header) else m.header).stamp for _, m in frame}  # type: ignore[attr-defined]
+        assert stamps == {DT * (i + 1)}
+    seqs = [m.seq if isinstance(m, Header) else m.header.seq for k, m in rig.frames if k == T.pose]  # type: ignore[attr-defined]
+    assert seqs == [seqs[0], seqs[0] + 1, seqs[0] + 2]  # per key: 1, 2, 3, ...
+    scan = next(m for _, m in rig.frames if isinstance(m, Scan))
+    assert scan.ranges.shape == (8,)
+    assert scan.range_max == 6.0
+    assert rig.node.clock.now() == 3 * DT  # its own clock follows its frames
+
+
+def test_a_fresh_command_drives_and_a_stale_one_stops_the_robot(tmp_path: Path) -> None:
+    rig = Rig(tmp_path)
+    rig.goal()
+    rig.cmd(1.0)
+    rig.advance(0.5)
+    assert rig.node.world.state.v > 0.1  # the command is fresh: it drives
+    odom = [m for k, m in rig.frames if k == T.odom]
+    assert odom[-1].v == rig.node.world.state.v  # type: ignore[attr-defined]
+    rig.advance(3.0)  # no newer command: older than stale_after (0.5 s sim), so it brakes
+    st = rig.node.world.state
     assert st.v == 0.0
     x = st.x
-    advance(node, 1.0)
-    assert node.world.state.x == x
+    rig.advance(1.0)
+    assert rig.node.world.state.x == x
+
+
+def test_the_robot_is_the_stack_robot_profile(tmp_path: Path) -> None:
+    rig = Rig(tmp_path, robot=RobotParams(max_speed=0.4))
+    rig.goal()
+    for _ in range(20):
+        rig.cmd(1.0)
+        rig.advance(0.1)
+    assert rig.node.world.state.v == pytest.approx(0.4)
 
 
 def test_reached_is_published_and_freezes_the_world(tmp_path: Path) -> None:
-    node, bus = make(tmp_path, goal=(2.5, 1.5))
-    outcomes: list[KeyPoint] = []
-    bus.subscribe(node.topics.sim_outcome, KeyPoint, outcomes.append)
-    bus.publish(node.topics.goal, Goal(Header(0.0, 1), 2.5, 1.5))
-    for _ in range(200):
-        bus.publish(node.topics.cmd_vel, Twist(Header(node.world.time, 1), 0.5, 0.0))
-        advance(node, 0.1)
-        if not node.running:
+    rig = Rig(tmp_path, goal=(3.5, 1.5), extra="goal_tolerance: 0.5\n")
+    rig.goal(3.5, 1.5)
+    for _ in range(100):
+        rig.cmd(0.5)
+        rig.advance(0.1)
+        if not rig.node.running:
             break
-    assert outcomes[-1].state == "reached"
-    assert outcomes[-1].remaining <= 0.3
-    t = node.world.time
-    node.clock_box[0] += 10.0  # type: ignore[attr-defined]
-    node.tick()
-    assert node.world.time == t
+    last = rig.outcomes()[-1]
+    assert last.state == "reached"
+    assert 0.4 < last.distance_to_goal <= 0.5  # the scenario's goal_tolerance
+    assert last.progress == pytest.approx(1.0 - last.distance_to_goal / 2.0)
+    assert (last.x, last.y) == (rig.node.world.state.x, rig.node.world.state.y)
+    assert last.hit == ""
+    t = rig.node.world.time
+    rig.wall += 10.0
+    rig.node.tick()
+    assert rig.node.world.time == t
+    assert rig.outcomes()[-1].state == "reached"  # the frame is republished, frozen
+    rig.goal(8.5, 1.5, gid=2)  # a new goal: it runs again
+    assert rig.node.state == "running"
+    rig.advance(0.2)
+    assert rig.node.world.time > t
+
+
+def test_a_collision_is_published_and_ends_the_run(tmp_path: Path) -> None:
+    rig = Rig(tmp_path, grid=WALLED)
+    rig.goal()
+    for _ in range(100):
+        rig.cmd(1.0)
+        rig.advance(0.1)
+        if not rig.node.running:
+            break
+    last = rig.outcomes()[-1]
+    assert last.state == "collision"
+    assert last.hit == "static"
+    assert last.x < 4.0  # the robot's disc touches the wall's face at x = 4
+    t = rig.node.world.time
+    rig.goal()
+    rig.wall += 10.0
+    rig.node.tick()
+    assert rig.node.world.time == t  # a new goal does not revive a crashed robot
+    assert rig.outcomes()[-1].state == "collision"
+
+
+def test_the_scenario_timeout_ends_the_run(tmp_path: Path) -> None:
+    rig = Rig(tmp_path, extra="timeout: 1.0\n")
+    assert rig.node.timeout == 1.0
+    rig.goal()
+    rig.advance(5.0)
+    assert rig.node.world.time == 1.0
+    assert rig.outcomes()[-1].state == "timeout"
+
+
+def test_without_start_on_goal_it_runs_at_once(tmp_path: Path) -> None:
+    rig = Rig(tmp_path, start_on_goal=False)
+    assert rig.node.state == "running"
+    rig.advance(2 * DT)
+    assert rig.node.world.steps == 2
 
 
 def test_a_bad_payload_is_dropped_and_counted(tmp_path: Path) -> None:
-    node, bus = make(tmp_path)
-    bus.publish_raw(node.topics.cmd_vel, b"\x93garbage")
-    assert bus.dropped_total == 1
-    bus.publish(node.topics.goal, Goal(Header(0.0, 1), 10.5, 1.5))
-    bus.publish(node.topics.cmd_vel, Twist(Header(0.0, 2), 1.0, 0.0))
-    advance(node, 0.3)
-    assert node.world.state.v > 0.0
+    rig = Rig(tmp_path)
+    rig.stack.publish_raw(T.cmd_vel, b"\x93garbage")
+    rig.stack.publish_raw(T.goal, b"\x93garbage")
+    assert rig.node.bus.dropped_total == 2
+    assert rig.node.state == "paused"
+    rig.goal()
+    rig.cmd(1.0)
+    rig.advance(0.3)
+    assert rig.node.world.state.v > 0.0
+
+
+def test_the_scenario_path_is_relative_to_the_config(tmp_path: Path) -> None:
+    ctx = NodeContext(
+        "world_sim",
+        MemoryBus(),
+        T,
+        make_clock("sim", MemoryBus(), T)[0],
+        WorldSimConfig(scenario="missing.yaml"),
+        RobotParams(),
+        "sim",
+        tmp_path,
+    )
+    with pytest.raises(ConfigError) as info:
+        WorldSimNode(ctx)
+    assert str(tmp_path / "missing.yaml") in str(info.value)

@@ -12,14 +12,14 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from common.grid import OccupancyGrid
-from services.local_planner.clearance import (
+from common.clearance import (
     DistanceField,
     known_map_field,
     local_field,
     lookup,
     segment_clear,
 )
+from common.grid import OccupancyGrid
 
 
 def value_at(f: DistanceField, x: float, y: float) -> float:

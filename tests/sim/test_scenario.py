@@ -10,15 +10,16 @@ import pytest
 import yaml
 
 from common.config import ConfigError
+from common.kinematics import RobotParams
 from common.maps.errors import MapFormatError
-from services.keypoint_manager.manager import KeypointConfig
-from services.local_planner.controller import ControllerConfig
-from services.local_planner.dwa import DwaConfig
 from sim.obstacles import ConstantVelocityMotion, UnknownObstacle, WaypointMotion
-from zennav.scenario import (
+from sim.scenario import (
+    MOVED,
     MovingSpec,
+    ScannerSpec,
     Scenario,
     UnknownSpec,
+    build_world,
     default_timeout,
     load_scenario,
     save_scenario,
@@ -45,12 +46,12 @@ moving_obstacles:
   - {id: 3, radius: 0.2, waypoints: [[2.0, -0.5], [4.0, -0.5]], speed: 0.3, loop: true}
   - {id: 4, radius: 0.1, start: [3.0, 0.5], velocity: [0.2, -0.1]}
 timeout: 40.0
+goal_tolerance: 0.5
 dt: 0.05
-robot: {radius: 0.2, max_speed: 0.8}
-dwa: {heading_weight: 0.125, v_samples: 7}
-controller: {stuck_time: 2.5}
-keypoints: {lookahead: 3}
+scanner: {beams: 90, max_range: 4.0}
 """
+
+ROBOT = RobotParams(radius=0.2, max_speed=0.5)
 
 
 def write(tmp_path: Path, text: str, name: str = "scenario.yaml") -> Path:
@@ -109,13 +110,12 @@ def test_inline_grid_scenario(tmp_path: Path) -> None:
     (x, y), v = b.position_velocity(0.0)
     assert (x, y) == pytest.approx((3.0, 0.5), abs=1e-12)
     assert v == (0.2, -0.1)
-    assert sc.timeout == 40.0
+    assert sc.timeout(ROBOT) == 40.0  # the file's, whatever the robot
+    assert sc.timeout(RobotParams()) == 40.0
     spec = sc.spec
     assert spec.dt == 0.05
-    assert (spec.robot.radius, spec.robot.max_speed) == (0.2, 0.8)
-    assert spec.dwa == dataclasses.replace(DwaConfig(), heading_weight=0.125, v_samples=7)
-    assert spec.controller == dataclasses.replace(ControllerConfig(), stuck_time=2.5)
-    assert spec.keypoints == dataclasses.replace(KeypointConfig(), lookahead=3)
+    assert spec.goal_tolerance == 0.5
+    assert spec.scanner == ScannerSpec(beams=90, max_range=4.0)
 
 
 def test_map_file_scenario(tmp_path: Path) -> None:
@@ -131,8 +131,11 @@ def test_map_file_scenario(tmp_path: Path) -> None:
     assert (sc.grid.resolution, sc.grid.origin) == (1.0, (0.0, 0.0))
     assert (sc.unknown, sc.moving) == ((), ())
     assert sc.spec.timeout is None
-    assert sc.timeout == default_timeout(sc)
-    assert sc.timeout == pytest.approx(30.0 + 4.0 * np.hypot(3.0, 2.0) / sc.spec.robot.max_speed)
+    assert sc.spec.goal_tolerance == 0.3
+    # the default timeout is the robot's: a slower robot gets longer
+    assert sc.timeout(ROBOT) == default_timeout(sc, ROBOT)
+    assert sc.timeout(ROBOT) == pytest.approx(30.0 + 4.0 * np.hypot(3.0, 2.0) / 0.5)
+    assert sc.timeout(RobotParams()) == pytest.approx(30.0 + 4.0 * np.hypot(3.0, 2.0) / 1.0)
 
 
 # ---------------------------------------------------------------- writing back
@@ -146,10 +149,16 @@ def assert_same_scenario(a: Scenario, b: Scenario) -> None:
     assert [(m.id, m.radius, m.motion) for m in a.moving] == [
         (m.id, m.radius, m.motion) for m in b.moving
     ]
-    assert a.timeout == b.timeout
-    for key in ("unknown_obstacles", "moving_obstacles", "dt", "robot", "dwa", "controller"):
+    assert a.timeout(ROBOT) == b.timeout(ROBOT)
+    for key in (
+        "unknown_obstacles",
+        "moving_obstacles",
+        "dt",
+        "timeout",
+        "goal_tolerance",
+        "scanner",
+    ):
         assert getattr(a.spec, key) == getattr(b.spec, key), key
-    assert a.spec.keypoints == b.spec.keypoints
 
 
 def test_round_trip_inline(tmp_path: Path) -> None:
@@ -168,16 +177,15 @@ def test_round_trip_inline(tmp_path: Path) -> None:
 def test_round_trip_keeps_overrides_and_omits_defaults(tmp_path: Path) -> None:
     sc = load_scenario(write(tmp_path, INLINE))
     doc = yaml.safe_load(to_yaml(sc))
-    assert doc["robot"] == {"radius": 0.2, "max_speed": 0.8}
-    assert doc["dwa"] == {"heading_weight": 0.125, "v_samples": 7}
-    assert doc["controller"] == {"stuck_time": 2.5}
-    assert doc["keypoints"] == {"lookahead": 3}
+    assert doc["scanner"] == {"beams": 90, "max_range": 4.0}
     assert doc["timeout"] == 40.0
+    assert doc["goal_tolerance"] == 0.5
     plain = load_scenario(write(tmp_path, "grid: |\n  ...\nstart: [0.5, 0.5]\ngoal: [2.5, 0.5]\n"))
     doc = yaml.safe_load(to_yaml(plain))
-    for key in ("robot", "dwa", "controller", "keypoints", "timeout", "map"):
+    for key in ("scanner", "timeout", "map", *MOVED):
         assert key not in doc, key
     assert doc["grid"] == "...\n"
+    assert doc["goal_tolerance"] == 0.3
 
 
 def test_round_trip_of_a_map_file_scenario_inlines_the_grid(tmp_path: Path) -> None:
@@ -228,11 +236,24 @@ def test_goal_off_the_map(tmp_path: Path) -> None:
     assert config_error(p) == f"{p}: goal (3.5, 0.5) is in a blocked cell or off the map"
 
 
-def test_unknown_key_in_dwa(tmp_path: Path) -> None:
-    p = write(tmp_path, "grid: |\n  ...\n" + BASE + "dwa: {heading_wieght: 0.1}\n")
+@pytest.mark.parametrize("key", ["robot", "dwa", "controller", "keypoints"])
+def test_a_section_that_moved_to_the_stack_config(tmp_path: Path, key: str) -> None:
+    p = write(tmp_path, "grid: |\n  ...\n" + BASE + f"{key}: {{}}\n")
+    assert config_error(p) == (
+        f"{p}: {key!r} is not part of a scenario: the robot profile and the planners' "
+        "settings are in the stack config (see common/stack.py)"
+    )
+
+
+def test_moved_names_the_old_sections() -> None:
+    assert set(MOVED) == {"robot", "dwa", "controller", "keypoints"}
+
+
+def test_unknown_key_in_scanner(tmp_path: Path) -> None:
+    p = write(tmp_path, "grid: |\n  ...\n" + BASE + "scanner: {beems: 10}\n")
     msg = config_error(p)
-    assert msg.startswith(f"{p}.dwa: unknown key 'heading_wieght' (known: ")
-    assert "heading_weight" in msg
+    assert msg.startswith(f"{p}.scanner: unknown key 'beems' (known: ")
+    assert "beams" in msg
 
 
 def test_unknown_top_level_key(tmp_path: Path) -> None:
@@ -240,11 +261,12 @@ def test_unknown_top_level_key(tmp_path: Path) -> None:
     assert config_error(p).startswith(f"{p}: unknown key 'goals' (known: ")
 
 
-def test_bad_override_value(tmp_path: Path) -> None:
-    p = write(tmp_path, "grid: |\n  ...\n" + BASE + "robot: {radius: -1}\n")
-    assert config_error(p) == f"{p}.robot: robot.radius must be a positive number, got -1.0"
-    p = write(tmp_path, "grid: |\n  ...\n" + BASE + "dwa: {v_samples: 0}\n")
-    assert config_error(p).startswith(f"{p}.dwa: ")
+def test_bad_values(tmp_path: Path) -> None:
+    for text in ("goal_tolerance: 0\n", "goal_tolerance: -0.1\n", "dt: 0\n"):
+        p = write(tmp_path, "grid: |\n  ...\n" + BASE + text)
+        assert config_error(p) == f"{p}: goal_tolerance and dt must be > 0"
+    p = write(tmp_path, "grid: |\n  ...\n" + BASE + "scanner: {beams: 1.5}\n")
+    assert config_error(p) == f"{p}.scanner.beams: expected a whole number, got 1.5"
 
 
 def test_moving_obstacle_with_both_waypoints_and_start(tmp_path: Path) -> None:
@@ -312,3 +334,51 @@ def test_invalid_yaml(tmp_path: Path) -> None:
 
 def test_unknown_spec_fields() -> None:
     assert UnknownSpec(1, 2) == UnknownSpec(x=1, y=2, width=1, height=1)
+
+
+# ---------------------------------------------------------------- the world it builds
+
+
+def test_build_world_puts_the_given_robot_at_the_start(tmp_path: Path) -> None:
+    sc = load_scenario(write(tmp_path, INLINE))
+    w = build_world(sc, ROBOT)
+    assert w.robot == ROBOT
+    assert w.time == 0.0
+    assert w.dt == 0.05
+    st = w.state
+    assert (st.x, st.y, st.yaw, st.v, st.w) == (1.25, -0.75, 0.5, 0.0, 0.0)
+    assert w.scanner.beams == 90
+    assert w.scanner.max_range == 4.0
+    assert len(w.unknown) == 1
+    assert [m.id for m in w.moving] == [3, 4]
+    assert w.true_grid.blocked[0, 5:7].all()  # the unknown obstacle is in the truth
+    assert not sc.grid.blocked[0, 5:7].any()  # but not in the known map
+    scan, _ = w.sense()
+    assert scan.ranges.shape == (90,)
+    assert scan.max_range == 4.0
+    # another robot, the same scenario
+    other = build_world(sc, RobotParams())
+    assert other.robot == RobotParams()
+    other.step(1.0, 0.0)
+    w.step(1.0, 0.0)
+    assert other.state.v == w.state.v  # the same acceleration limit (1 m/s^2 by default)...
+    for _ in range(20):
+        other.step(1.0, 0.0)
+        w.step(1.0, 0.0)
+    assert w.state.v == 0.5  # ... but each robot its own top speed
+    assert other.state.v == 1.0
+
+
+def test_build_world_is_fresh_each_time(tmp_path: Path) -> None:
+    sc = load_scenario(write(tmp_path, INLINE))
+    a = build_world(sc, ROBOT)
+    a.step(0.5, 0.0)
+    b = build_world(sc, ROBOT)
+    assert b.time == 0.0
+    assert (b.state.x, b.state.y) == sc.start
+
+
+@pytest.mark.parametrize("scanner", ["{beams: 0}", "{max_range: 0.0}", "{noise_std: -1.0}"])
+def test_a_bad_scanner_is_a_config_error(tmp_path: Path, scanner: str) -> None:
+    p = write(tmp_path, "grid: |\n  ...\n" + BASE + f"scanner: {scanner}\n")
+    assert config_error(p).startswith(f"{p}.scanner: ")

@@ -18,13 +18,14 @@ moving_obstacles:
   - {id: 0, radius: 0.3, waypoints: [[3.0, 5.0], [6.0, 5.0]], speed: 0.4, loop: false}
   - {id: 1, radius: 0.3, start: [2.0, 8.0], velocity: [0.3, 0.0]}   # bounces off the map edge
 timeout: 60.0              # [s] of simulated time; omitted: see default_timeout()
+goal_tolerance: 0.3        # [m] the sim calls the goal reached this near it
 dt: 0.1                    # [s] world step
-robot: {radius: 0.25, max_speed: 1.0}   # overrides of common.kinematics.RobotParams
-dwa: {heading_weight: 0.05}             # overrides of services.local_planner.dwa.DwaConfig
-controller: {}                          # overrides of ...local_planner.controller.ControllerConfig
-keypoints: {}                           # overrides of ...keypoint_manager.manager.KeypointConfig
 scanner: {beams: 180, max_range: 6.0, noise_std: 0.0, seed: 0}
 ```
+
+A scenario is the world alone. The robot that drives in it is the stack config's robot
+profile, and the planners' settings are their own sections (common/stack.py): the same
+scenario can be driven by another robot or another tuning without editing it.
 
 Unknown keys are errors, as are values the dataclasses reject; every error is one line naming
 the file and the key.
@@ -45,9 +46,6 @@ from common.grid import OccupancyGrid
 from common.kinematics import RobotParams, RobotState
 from common.maps import load_map, parse_ascii_grid, to_ascii
 from common.maps.errors import MapFormatError
-from services.keypoint_manager.manager import KeypointConfig
-from services.local_planner.controller import ControllerConfig
-from services.local_planner.dwa import DwaConfig
 from sim.obstacles import (
     ConstantVelocityMotion,
     MovingObstacle,
@@ -93,6 +91,14 @@ class ScannerSpec:
     noise_std: float = 0.0  # [m] Gaussian range noise on hits; 0 = exact
     seed: int = 0  # [-] seeds the noise
 
+    def __post_init__(self) -> None:
+        if self.beams < 1:
+            raise ValueError(f"beams must be >= 1, got {self.beams}")
+        if not (math.isfinite(self.max_range) and self.max_range > 0.0):
+            raise ValueError(f"max_range must be > 0 m, got {self.max_range}")
+        if not (math.isfinite(self.noise_std) and self.noise_std >= 0.0):
+            raise ValueError(f"noise_std must be >= 0 m, got {self.noise_std}")
+
 
 @dataclass(frozen=True)
 class ScenarioFile:
@@ -108,13 +114,14 @@ class ScenarioFile:
     unknown_obstacles: tuple[UnknownSpec, ...] = ()
     moving_obstacles: tuple[MovingSpec, ...] = ()
     timeout: float | None = None  # [s]
+    goal_tolerance: float = 0.3  # [m] the sim's verdict "reached"
     dt: float = 0.1  # [s]
     name: str = ""
-    robot: RobotParams = field(default_factory=RobotParams)
-    dwa: DwaConfig = field(default_factory=DwaConfig)
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
-    keypoints: KeypointConfig = field(default_factory=KeypointConfig)
     scanner: ScannerSpec = field(default_factory=ScannerSpec)
+
+    def __post_init__(self) -> None:
+        if not (self.goal_tolerance > 0 and self.dt > 0):
+            raise ValueError("goal_tolerance and dt must be > 0")
 
 
 @dataclass(frozen=True)
@@ -130,19 +137,19 @@ class Scenario:
     moving: tuple[MovingObstacle, ...]
     spec: ScenarioFile  # as read (or as made), for writing back out
 
-    @property
-    def timeout(self) -> float:
-        return self.spec.timeout if self.spec.timeout is not None else default_timeout(self)
+    def timeout(self, robot: RobotParams) -> float:
+        """[s] sim: the file's, or default_timeout for ``robot``."""
+        return self.spec.timeout if self.spec.timeout is not None else default_timeout(self, robot)
 
 
-def build_world(sc: Scenario) -> World:
-    """The kinematic world the scenario describes, at t = 0."""
+def build_world(sc: Scenario, robot: RobotParams) -> World:
+    """The kinematic world the scenario describes, at t = 0, with ``robot`` driving in it."""
     spec = sc.spec
     return World(
         sc.grid,
         sc.unknown,
         sc.moving,
-        robot=spec.robot,
+        robot=robot,
         start=RobotState(sc.start[0], sc.start[1], sc.start_yaw),
         dt=spec.dt,
         scanner=RangeScanner(
@@ -154,10 +161,10 @@ def build_world(sc: Scenario) -> World:
     )
 
 
-def default_timeout(sc: Scenario) -> float:
+def default_timeout(sc: Scenario, robot: RobotParams) -> float:
     """[s] 30 s plus four times the straight-line time at full speed."""
     d = math.dist(sc.start, sc.goal)
-    return 30.0 + 4.0 * d / sc.spec.robot.max_speed
+    return 30.0 + 4.0 * d / robot.max_speed
 
 
 def _moving(spec: MovingSpec, grid: OccupancyGrid) -> MovingObstacle:
@@ -205,9 +212,19 @@ def from_file_spec(spec: ScenarioFile, base: Path, where: str) -> Scenario:
     return Scenario(name, grid, spec.start, spec.start_yaw, spec.goal, unknown, moving, spec)
 
 
+MOVED = ("robot", "dwa", "controller", "keypoints")  # sections of the stack config since 0.2
+
+
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     p = Path(path)
-    spec = build(ScenarioFile, load_yaml(p), where=str(p))
+    data = load_yaml(p)
+    for key in MOVED:
+        if key in data:
+            raise ConfigError(
+                f"{p}: {key!r} is not part of a scenario: the robot profile and the planners' "
+                "settings are in the stack config (see common/stack.py)"
+            )
+    spec = build(ScenarioFile, data, where=str(p))
     return from_file_spec(spec, p.parent, str(p))
 
 
@@ -243,14 +260,9 @@ def to_yaml(sc: Scenario) -> str:
     doc["moving_obstacles"] = moving
     if spec.timeout is not None:
         doc["timeout"] = spec.timeout
+    doc["goal_tolerance"] = spec.goal_tolerance
     doc["dt"] = spec.dt
-    for key, default in (
-        ("robot", RobotParams()),
-        ("dwa", DwaConfig()),
-        ("controller", ControllerConfig()),
-        ("keypoints", KeypointConfig()),
-        ("scanner", ScannerSpec()),
-    ):
+    for key, default in (("scanner", ScannerSpec()),):
         ours, theirs = asdict(getattr(spec, key)), asdict(default)
         diff = {k: _plain(v) for k, v in ours.items() if v != theirs[k]}
         if diff:

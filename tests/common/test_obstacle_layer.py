@@ -3,7 +3,7 @@
 import numpy as np
 
 from common.grid import OccupancyGrid
-from services.map_server.obstacle_layer import unexplained_hits
+from common.obstacle_layer import unexplained_hits
 
 # 4 x 4 cells of 1 m; (x=1, y=1) blocked, i.e. world [1, 2] x [2, 3].
 BLOCKED = np.zeros((4, 4), dtype=np.bool_)
@@ -37,7 +37,7 @@ def test_hits_on_the_map_edge_are_explained() -> None:
 
 
 def test_clearing_frees_the_cells_a_beam_passed_through() -> None:
-    from services.map_server.obstacle_layer import clear_along_beams
+    from common.obstacle_layer import clear_along_beams
 
     known = np.zeros((4, 4), dtype=np.bool_)
     sensed = known.copy()
@@ -52,7 +52,7 @@ def test_clearing_frees_the_cells_a_beam_passed_through() -> None:
 
 
 def test_clearing_never_frees_the_known_map_nor_beyond_a_miss() -> None:
-    from services.map_server.obstacle_layer import clear_along_beams
+    from common.obstacle_layer import clear_along_beams
 
     known = np.zeros((4, 4), dtype=np.bool_)
     known[3, 2] = True

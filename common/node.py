@@ -1,0 +1,424 @@
+"""What every service process shares: the node base, its inputs, the heartbeat, and the
+``python -m services.<name>`` entry point. Services import this; it imports no service.
+
+A service is a thin :class:`Node` over its pure core. Callbacks only store messages (as the
+newest value of each input, stamped with the time it arrived on the node's clock); the work
+happens in ``tick`` on one thread, so callbacks never block and a node's state is touched by
+one thread at a time (``node.lock`` guards what callbacks store). The same node runs under
+:func:`run_service` (real time, over Zenoh) and under the lockstep runner (in memory, stepped
+sim time), which calls ``tick`` in a fixed order.
+
+Inputs are the newest value of each key with a maximum age, judged on the node's clock
+(:mod:`common.clock`): the time a message *arrived*, never another host's stamp against the
+local clock. A scan is paired with the recorded pose nearest its own stamp (both from one
+vehicle's clock), so a pose from the autopilot and a scan from a lidar pair by time, whatever
+their sequence numbers.
+
+ServiceStatus (``status/<name>``, every ``STATUS_PERIOD`` s and on every change): ``starting``
+until the node has what it needs (``Node.waiting_for``) and sees every other service of the
+stack on the bus, then ``ready``; ``detail`` says what it waits for or why it holds the robot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import bisect
+import contextlib
+import logging
+import math
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any, Generic, TypeVar
+
+import numpy as np
+import numpy.typing as npt
+
+from common.bus import DROPPABLE, RELIABLE, Bus, BusError, QoS, Subscription, Token, ZenohBus
+from common.clock import Clock, SimClock, TimeBase, WallClock
+from common.config import ConfigError, build
+from common.kinematics import RobotParams
+from common.messages import (
+    Header,
+    Message,
+    PoseStamped,
+    Scan,
+    ServiceState,
+    ServiceStatus,
+    TrackedObstacles,
+)
+from common.movers import MovingObstacleEstimate
+from common.scan import F64, beam_ends
+from common.stack import LoadedStack, load_stack, mesh
+from common.topics import Topics
+
+STATUS_PERIOD = 1.0  # [s] wall, between heartbeats
+LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s"
+
+M = TypeVar("M", bound=Message)
+C = TypeVar("C")
+
+
+def setup_logging(name: str) -> logging.Logger:
+    """One format for every service, on stderr."""
+    logging.basicConfig(level=logging.INFO, format=LOG_FORMAT, stream=sys.stderr, force=True)
+    return logging.getLogger(f"zennav.{name}")
+
+
+@dataclass
+class NodeContext:
+    """What a node is built from: its own config section, the robot profile, and the bus."""
+
+    name: str
+    bus: Bus
+    topics: Topics
+    clock: Clock
+    config: Any  # the service's own config dataclass
+    robot: RobotParams
+    time_base: TimeBase = "sim"
+    base_dir: Path = field(default_factory=Path.cwd)  # relative paths in the config
+    log: logging.Logger = field(default_factory=lambda: logging.getLogger("zennav.node"))
+
+    def resolve(self, relative: str) -> Path:
+        p = Path(relative)
+        return p if p.is_absolute() else self.base_dir / p
+
+
+class Latest(Generic[M]):
+    """The newest message of one key and when it arrived (on the node's clock)."""
+
+    def __init__(self, name: str, max_age: float, clock: Clock) -> None:
+        self.name = name
+        self.max_age = max_age  # [s]
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._msg: M | None = None
+        self._at = -math.inf
+        self.count = 0  # messages received so far
+
+    def put(self, msg: M) -> None:
+        with self._lock:
+            self._msg, self._at = msg, self._clock.now()
+            self.count += 1
+
+    def age(self) -> float:
+        """[s] since the newest message arrived; inf before the first, and for one that
+        arrived "in the future" (the sim clock went back: a restarted sim)."""
+        with self._lock:
+            age = self._clock.now() - self._at
+        return age if age >= 0 else math.inf
+
+    def fresh(self) -> M | None:
+        """The newest message if it is at most ``max_age`` old, else None."""
+        with self._lock:
+            msg = self._msg
+        return msg if msg is not None and self.age() <= self.max_age else None
+
+    def last(self) -> M | None:
+        """The newest message, however old."""
+        with self._lock:
+            return self._msg
+
+    def why_not(self) -> str:
+        """ "" if fresh, else what is wrong, for a status line."""
+        age = self.age()
+        if self.last() is None:
+            return f"no {self.name} yet"
+        return "" if age <= self.max_age else f"{self.name} stale ({age:.2f} s)"
+
+
+class PoseHistory:
+    """The recent poses by their own stamps, to pair a scan with the pose nearest its stamp."""
+
+    def __init__(self, keep: int = 64) -> None:
+        self._lock = threading.Lock()
+        self._poses: deque[PoseStamped] = deque(maxlen=keep)
+
+    def put(self, msg: PoseStamped) -> None:
+        with self._lock:
+            if self._poses and msg.header.stamp < self._poses[-1].header.stamp - 1.0:
+                self._poses.clear()  # the sender restarted
+            self._poses.append(msg)
+
+    def nearest(self, stamp: float, max_gap: float) -> PoseStamped | None:
+        """The pose whose stamp is nearest ``stamp`` [s], if within ``max_gap`` [s]."""
+        with self._lock:
+            poses = sorted(self._poses, key=lambda p: p.header.stamp)
+        if not poses:
+            return None
+        stamps = [p.header.stamp for p in poses]
+        i = bisect.bisect_left(stamps, stamp)
+        best = min(
+            (poses[j] for j in (i - 1, i) if 0 <= j < len(poses)),
+            key=lambda p: abs(p.header.stamp - stamp),
+        )
+        return best if abs(best.header.stamp - stamp) <= max_gap else None
+
+
+def movers_of(msg: TrackedObstacles | None) -> list[MovingObstacleEstimate]:
+    """The tracker's message as the planners' moving-obstacle estimates (none without one)."""
+    obs = msg.obstacles if msg is not None else ()
+    return [MovingObstacleEstimate(o.x, o.y, o.vx, o.vy, o.radius) for o in obs]
+
+
+def scan_ends_at(pose: PoseStamped, scan: Scan) -> tuple[F64, npt.NDArray[np.bool_]]:
+    """Every beam's world end point [m] of ``scan`` taken at ``pose``, and which ones hit."""
+    p = pose.pose
+    return beam_ends(
+        p.x, p.y, p.yaw, scan.angle_min, scan.angle_increment, scan.ranges, scan.range_max
+    )
+
+
+class Node:
+    """Base of every service node: ``start`` declares, ``tick`` works, ``close`` releases."""
+
+    tick_period = 0.01  # [s] wall, longest wait between ticks (``wake`` cuts it short)
+
+    def __init__(self, ctx: NodeContext) -> None:
+        self.ctx = ctx
+        self.bus = ctx.bus
+        self.topics = ctx.topics
+        self.clock = ctx.clock
+        self.log = ctx.log
+        self.lock = threading.Lock()
+        self.wake = threading.Event()
+        self._subs: list[Subscription] = []
+        self._seq: dict[str, int] = {}
+        self.detail = ""  # why the node holds back, for its status ("" = all well)
+
+    def header(self, key: str, stamp: float | None = None) -> Header:
+        """The header of the next message on ``key``: now (or ``stamp``) and key's next seq."""
+        seq = self._seq.get(key, 0) + 1
+        self._seq[key] = seq
+        t = self.clock.now() if stamp is None else stamp
+        return Header(max(0.0, t), seq)
+
+    def subscribe(self, key: str, cls: type[M], callback: Callable[[M], None]) -> None:
+        self._subs.append(self.bus.subscribe(key, cls, callback))
+
+    def latest(
+        self,
+        name: str,
+        key: str,
+        cls: type[M],
+        max_age: float,
+        also: Callable[[M], None] | None = None,
+    ) -> Latest[M]:
+        """Keep the newest ``cls`` message of ``key`` (and hand each to ``also``, e.g. a
+        PoseHistory); every arrival wakes the node."""
+        slot: Latest[M] = Latest(name, max_age, self.clock)
+
+        def on_msg(msg: M) -> None:
+            slot.put(msg)
+            if also is not None:
+                also(msg)
+            self.wake.set()
+
+        self.subscribe(key, cls, on_msg)
+        return slot
+
+    def waiting_for(self) -> list[str]:
+        """What the node still needs before it can do its job (empty: ready)."""
+        return []
+
+    def start(self) -> None:
+        """Declare subscriptions and servers (before the token is announced)."""
+
+    def tick(self) -> None:
+        """Do the pending work (one thread)."""
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+        self._subs.clear()
+
+
+def delivery(topics: Topics) -> Callable[[str], QoS]:
+    """Each key's QoS from the topic registry (reliable unless the registry says droppable)."""
+
+    def qos(key: str) -> QoS:
+        spec = topics.spec_of(key)
+        return DROPPABLE if spec is not None and spec.delivery == "droppable" else RELIABLE
+
+    return qos
+
+
+def make_clock(time_base: TimeBase, bus: Bus, topics: Topics) -> tuple[Clock, Subscription | None]:
+    """The node clock of the time base; a sim clock follows the ``clock`` key."""
+    if time_base == "wall":
+        return WallClock(), None
+    clock = SimClock()
+    return clock, bus.subscribe(topics.clock, Header, lambda h: clock.advance(h.stamp))
+
+
+class Heartbeat:
+    """ServiceStatus on status/<name>: ready once the node has what it needs and every other
+    service of the stack holds its liveliness token."""
+
+    def __init__(self, ctx: NodeContext, node: Node, peers: Sequence[str]) -> None:
+        self.ctx = ctx
+        self.node = node
+        self.t0 = time.monotonic()
+        self.seq = 0
+        self.peers = set(peers) - {ctx.name}
+        self.seen: set[str] = set()
+        self.lock = threading.Lock()
+        self.state: ServiceState = "starting"
+        self.detail = ""
+        self.last = -math.inf
+        self.sub = ctx.bus.watch_alive(ctx.topics.alive_prefix, self._alive)
+
+    def _alive(self, key: str, alive: bool) -> None:
+        try:
+            name = self.ctx.topics.service_of(key)
+        except ValueError:
+            return
+        with self.lock:
+            (self.seen.add if alive else self.seen.discard)(name)
+
+    def poll(self, force: bool = False) -> None:
+        with self.lock:
+            missing_peers = sorted(self.peers - self.seen)
+        needs = self.node.waiting_for()
+        waiting = needs + [f"service {p}" for p in missing_peers]
+        state: ServiceState = "starting" if waiting else "ready"
+        detail = f"waiting for: {', '.join(waiting)}" if waiting else self.node.detail
+        if state != self.state:
+            self.ctx.log.info("%s%s", state, f" ({detail})" if detail else "")
+        changed = state != self.state or detail != self.detail
+        if force or changed or time.monotonic() - self.last >= STATUS_PERIOD:
+            self.publish(state, detail)
+
+    def publish(self, state: ServiceState, detail: str = "") -> None:
+        self.state, self.detail = state, detail
+        self.last = time.monotonic()
+        self.seq += 1
+        msg = ServiceStatus(
+            Header(max(0.0, self.ctx.clock.now()), self.seq),
+            self.ctx.name,
+            os.getpid(),
+            socket.gethostname(),
+            state,
+            time.monotonic() - self.t0,
+            self.ctx.bus.dropped_total,
+            detail[:200],
+        )
+        with contextlib.suppress(BusError):
+            self.ctx.bus.publish(self.ctx.topics.status(self.ctx.name), msg)
+
+    def close(self) -> None:
+        self.sub.undeclare()
+
+
+def service_config(loaded: LoadedStack, name: str, cls: type[C]) -> C:
+    """``name``'s section of the stack config as ``cls``; ConfigError naming file and key."""
+    section: Mapping[str, Any] = loaded.sections.get(name, {})
+    if name not in loaded.sections:
+        raise ConfigError(f"{loaded.path}: this file does not run {name!r} (not in services)")
+    return build(cls, section, where=loaded.where(name))
+
+
+def run_service(
+    name: str,
+    config_cls: type[Any],
+    make_node: Callable[[NodeContext], Node],
+    argv: Sequence[str] | None = None,
+) -> int:
+    """``python -m services.<name> --config FILE``: run the node until SIGINT/SIGTERM; 0 on a
+    clean stop, 2 on a bad config, 1 on a failure. The endpoints come from the config (or
+    --listen/--connect, which `zennav up` passes when it picked the ports itself)."""
+    parser = argparse.ArgumentParser(prog=f"python -m services.{name}")
+    parser.add_argument("--config", required=True, help="stack config YAML")
+    parser.add_argument("--listen", action="append", default=None, metavar="ENDPOINT")
+    parser.add_argument("--connect", action="append", default=None, metavar="ENDPOINT")
+    parser.add_argument(
+        "--peer", action="append", default=None, metavar="SERVICE", help="(zennav up) a peer"
+    )
+    args = parser.parse_args(argv)
+    log = setup_logging(name)
+    stop = threading.Event()
+    node: Node | None = None
+
+    def on_signal(signum: int, _frame: FrameType | None) -> None:
+        log.info("received %s, stopping", signal.Signals(signum).name)
+        stop.set()
+        if node is not None:
+            node.wake.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        loaded = load_stack(args.config)
+        config = service_config(loaded, name, config_cls)
+    except (ConfigError, OSError) as exc:
+        log.error("bad config: %s", exc)
+        return 2
+    cfg = loaded.config
+    listen, connect = mesh(cfg.endpoints, name)
+    listen = args.listen if args.listen is not None else listen
+    connect = args.connect if args.connect is not None else connect
+    if not listen and not connect:
+        log.error(
+            "bad config: %s: endpoints has no entry for %r (or pass --listen)", loaded.path, name
+        )
+        return 2
+    topics = Topics(cfg.namespace)
+    try:
+        bus = ZenohBus.open(
+            listen,
+            connect,
+            logger=logging.getLogger(f"zennav.{name}.bus"),
+            config_file=loaded.zenoh_config_path,
+            qos=delivery(topics),
+        )
+    except BusError as exc:
+        log.error("%s", exc)
+        return 1
+    token: Token | None = None
+    heartbeat: Heartbeat | None = None
+    clock_sub: Subscription | None = None
+    code = 0
+    try:
+        clock, clock_sub = make_clock(cfg.time_base, bus, topics)
+        ctx = NodeContext(
+            name, bus, topics, clock, config, cfg.robot, cfg.time_base, loaded.path.parent, log
+        )
+        node = make_node(ctx)
+        peers = args.peer if args.peer is not None else cfg.stack_services
+        heartbeat = Heartbeat(ctx, node, peers)
+        node.start()
+        token = bus.announce(topics.alive(name))
+        log.info("up: listen %s, connect %s", ",".join(listen), ",".join(connect))
+        heartbeat.poll(force=True)
+        while not stop.is_set():
+            node.tick()
+            heartbeat.poll()
+            node.wake.wait(node.tick_period)
+            node.wake.clear()
+    except ConfigError as exc:  # a file the section names is bad (a map, a scenario)
+        log.error("bad config: %s", exc)
+        code = 2
+    except Exception:
+        log.exception("failed")
+        code = 1
+    finally:
+        if heartbeat is not None:
+            heartbeat.publish("stopping" if code == 0 else "error")
+            heartbeat.close()
+        if token is not None:
+            token.undeclare()
+        if node is not None:
+            node.close()
+        if clock_sub is not None:
+            clock_sub.undeclare()
+        bus.close()
+        log.info("stopped")
+    return code

@@ -1,0 +1,26 @@
+"""keypoint_manager's config section: the manager's own parameters plus the node's."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from common.config import require_positive
+from services.keypoint_manager.manager import KeypointConfig
+
+
+@dataclass(frozen=True)
+class KeypointManagerConfig(KeypointConfig):
+    """These defaults are the only defaults (KeypointConfig's fields come first)."""
+
+    request_period: float = 0.2  # [s] between replan requests while blocked
+    pose_max_age: float = 0.5  # [s] the robot's pose older than this is not used
+    scan_pose_gap: float = 0.1  # [s] the pose nearest a scan's stamp must be this near it
+    obstacles_max_age: float = 0.5  # [s] tracked movers older than this are not used
+    status_period: float = 1.0  # [s] the goal status again, unchanged
+
+    def __post_init__(self) -> None:
+        if not self.request_period >= 0:
+            raise ValueError(f"request_period must be >= 0, got {self.request_period!r}")
+        require_positive(
+            self, "pose_max_age", "scan_pose_gap", "obstacles_max_age", "status_period"
+        )

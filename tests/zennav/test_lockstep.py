@@ -1,0 +1,228 @@
+"""The lockstep runner: the real service nodes ticked on the in-memory bus with a stepped sim
+clock. The paper's scenario for both planners (with the stack config's settings), determinism,
+a random scenario, and tiny maps with every setting given explicitly."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from common.kinematics import RobotParams
+from services.global_planner.config import GlobalPlannerConfig
+from services.keypoint_manager.config import KeypointManagerConfig
+from services.local_planner.config import LocalPlannerConfig
+from services.local_planner.controller import ControllerConfig
+from services.local_planner.dwa import DwaConfig
+from sim.scenario import Scenario, ScenarioFile, from_file_spec, load_scenario
+from zennav.fusion_scenarios import random_scenario
+from zennav.lockstep import (
+    Arm,
+    Outcome,
+    RunResult,
+    StackSettings,
+    default_settings,
+    run,
+)
+
+REPO = Path(__file__).resolve().parents[2]
+PAPER = Path(__file__).resolve().parents[2] / "zennav" / "scenarios" / "paper_fusion.yaml"
+
+ROBOT = RobotParams(
+    radius=0.25,
+    max_speed=1.0,
+    min_speed=0.0,
+    max_yaw_rate=1.5,
+    max_accel=1.0,
+    max_brake=1.0,
+    max_yaw_accel=3.0,
+)
+DWA = DwaConfig(
+    v_samples=11,
+    w_samples=11,
+    horizon=2.0,
+    dt=0.1,
+    control_period=0.1,
+    heading_weight=0.1,
+    velocity_weight=0.1,
+    clearance_weight=0.2,
+    moving_weight=0.4,
+    target_radius=0.3,
+    reach=0.6,
+    safety_margin=0.05,
+    moving_margin=0.3,
+)
+CONTROL = ControllerConfig(
+    rotate_above=1.2,
+    rotate_below=0.3,
+    stuck_time=4.0,
+    min_progress=0.3,
+    rotate_time=1.5,
+    rotate_rate=1.0,
+    max_recoveries=3,
+)
+KEYPOINTS = KeypointManagerConfig(
+    switch_radius=0.35,
+    goal_tolerance=0.3,
+    pass_tolerance=0.5,
+    lookahead=2,
+    blocked_clearance=0.3,
+    no_progress_time=10.0,
+    min_progress=0.3,
+)
+SETTINGS = StackSettings(
+    robot=ROBOT,
+    map_server={},
+    global_planner=GlobalPlannerConfig(),
+    keypoint_manager=KEYPOINTS,
+    local_planner=LocalPlannerConfig(dwa=DWA, controller=CONTROL),
+    world_sim={},
+)
+
+
+def tiny(grid: str, start: tuple[float, float], goal: tuple[float, float], yaw: float) -> Scenario:
+    spec = ScenarioFile(start=start, goal=goal, grid=grid, start_yaw=yaw, timeout=40.0, dt=0.1)
+    return from_file_spec(spec, Path("."), "tiny.yaml")
+
+
+OPEN = "\n".join(["." * 10] * 10) + "\n"
+WALLED = "\n".join(["....@....."] * 10) + "\n"
+
+
+def check_trajectory(r: RunResult, sc: Scenario, robot: RobotParams) -> None:
+    """What any run's result must satisfy."""
+    traj = r.trajectory
+    assert traj.shape[1] == 3
+    assert traj[0].tolist() == [sc.start[0], sc.start[1], 0.0]
+    assert (np.diff(traj[:, 2]) > 0).all()  # time runs forward ...
+    assert np.allclose(np.diff(traj[:, 2]), sc.spec.dt)  # ... a world step at a time
+    assert r.time_s == pytest.approx(traj[-1, 2])
+    assert r.time_s <= sc.timeout(robot) + 1e-9
+    steps = np.hypot(*np.diff(traj[:, :2], axis=0).T)
+    assert r.path_length == pytest.approx(float(steps.sum()))
+    assert steps.max(initial=0.0) <= robot.max_speed * sc.spec.dt + 1e-9
+    assert r.collisions == int(r.outcome is Outcome.COLLISION)
+    assert r.replans == max(0, len(r.global_paths) - 1)
+
+
+# ---------------------------------------------------------------- the paper's scenario
+
+
+@pytest.fixture(scope="module")
+def paper() -> Scenario:
+    return load_scenario(PAPER)
+
+
+@pytest.fixture(scope="module")
+def paper_runs(paper: Scenario) -> dict[Arm, RunResult]:
+    return {arm: run(paper, arm) for arm in (Arm.FUSION, Arm.DWA_GOAL)}
+
+
+def test_the_default_settings_are_the_shipped_stack_config() -> None:
+    s = default_settings()
+    assert s == default_settings(REPO / "configs" / "stack.yaml")  # it overrides nothing
+    assert s.robot == RobotParams()
+    assert s.global_planner == GlobalPlannerConfig()
+    assert "scenario" not in s.world_sim  # the runner's scenario stands in for the file
+    assert "scenario" not in s.map_server
+
+
+def test_paper_fusion_reaches_the_goal(paper: Scenario, paper_runs: dict[Arm, RunResult]) -> None:
+    r = paper_runs[Arm.FUSION]
+    assert r.outcome is Outcome.REACHED, r.outcome
+    assert r.collisions == 0
+    assert r.hit is None
+    assert r.min_clearance > 0.0
+    end = r.trajectory[-1, :2]
+    assert math.dist(end, paper.goal) <= paper.spec.goal_tolerance + 1e-9
+    assert len(r.global_paths) >= 2  # the unknown obstacles on the path make it replan
+    for kps in r.global_paths:
+        assert tuple(kps[-1]) == paper.goal
+    check_trajectory(r, paper, default_settings().robot)
+
+
+def test_paper_dwa_goal_is_stuck(paper: Scenario, paper_runs: dict[Arm, RunResult]) -> None:
+    r = paper_runs[Arm.DWA_GOAL]
+    assert r.outcome is Outcome.STUCK, r.outcome  # the local optimum: trapped in the cup
+    assert r.collisions == 0
+    assert r.global_paths == []  # no global planner in this arm
+    assert r.replans == 0
+    assert math.dist(r.trajectory[-1, :2], paper.goal) > 5.0
+    check_trajectory(r, paper, default_settings().robot)
+
+
+def test_the_same_scenario_twice_gives_the_same_trajectory(
+    paper: Scenario, paper_runs: dict[Arm, RunResult]
+) -> None:
+    again = run(paper, Arm.FUSION)
+    first = paper_runs[Arm.FUSION]
+    assert again.outcome is first.outcome
+    np.testing.assert_array_equal(again.trajectory, first.trajectory)
+    assert len(again.global_paths) == len(first.global_paths)
+    for a, b in zip(again.global_paths, first.global_paths, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert (again.recoveries, again.min_clearance) == (first.recoveries, first.min_clearance)
+
+
+def test_a_random_scenario_runs() -> None:
+    sc = random_scenario(3)
+    s = default_settings()
+    r = run(sc, Arm.FUSION, s)
+    assert r.outcome in set(Outcome)
+    check_trajectory(r, sc, s.robot)
+    assert len(r.global_paths) >= 1
+    assert set(r.obstacle_trails) == {m.id for m in sc.moving}
+    assert r.outcome is Outcome.REACHED, r.outcome  # this one is known to be solvable
+
+
+# ---------------------------------------------------------------- tiny maps, explicit settings
+
+
+@pytest.mark.parametrize("arm", list(Arm))
+def test_open_map_every_arm_reaches(arm: Arm) -> None:
+    sc = tiny(OPEN, (1.5, 1.5), (8.5, 8.5), math.pi / 4)
+    r = run(sc, arm, SETTINGS)
+    assert r.outcome is Outcome.REACHED, r.outcome
+    assert r.collisions == 0
+    straight = math.dist(sc.start, sc.goal)
+    assert straight - KEYPOINTS.goal_tolerance <= r.path_length <= 1.3 * straight
+    check_trajectory(r, sc, ROBOT)
+    assert r.time_s < sc.timeout(ROBOT)
+
+
+def test_open_map_facing_away_still_reaches() -> None:
+    sc = tiny(OPEN, (1.5, 1.5), (8.5, 8.5), -3 * math.pi / 4)
+    r = run(sc, Arm.FUSION, SETTINGS)
+    assert r.outcome is Outcome.REACHED
+    assert r.collisions == 0
+
+
+def test_the_robot_profile_drives_the_run() -> None:
+    sc = tiny(OPEN, (1.5, 1.5), (8.5, 8.5), math.pi / 4)
+    slow = dataclasses.replace(SETTINGS, robot=dataclasses.replace(ROBOT, max_speed=0.5))
+    fast = run(sc, Arm.FUSION, SETTINGS)
+    r = run(sc, Arm.FUSION, slow)
+    assert r.outcome is Outcome.REACHED
+    check_trajectory(r, sc, slow.robot)
+    assert r.time_s > 1.5 * fast.time_s
+
+
+@pytest.mark.parametrize("arm", [Arm.FUSION, Arm.FUSION_ASTAR])
+def test_goal_walled_off_ends_stuck_at_once(arm: Arm) -> None:
+    sc = tiny(WALLED, (1.5, 5.5), (8.5, 5.5), 0.0)
+    r = run(sc, arm, SETTINGS)
+    assert r.outcome is Outcome.STUCK
+    assert r.path_length == 0.0  # the global planner found no path: nothing was driven
+    assert r.time_s <= sc.spec.dt  # the first plan decides it (see the xfail below)
+    assert r.collisions == 0
+    assert r.global_paths == []
+
+
+def test_the_first_frame_reaches_every_node() -> None:
+    sc = tiny(WALLED, (1.5, 5.5), (8.5, 5.5), 0.0)
+    r = run(sc, Arm.FUSION, SETTINGS)
+    assert r.outcome is Outcome.STUCK
+    assert r.time_s == 0.0  # planned (and failed) on the start frame: no world step taken
