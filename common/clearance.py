@@ -57,6 +57,61 @@ def known_map_field(
     return DistanceField(values, origin, fine)
 
 
+def update_field(
+    field: DistanceField,
+    old: npt.NDArray[np.bool_],
+    grid: OccupancyGrid,
+    cap: float,
+    margin: float = 2.0,
+) -> DistanceField:
+    """``field`` (``known_map_field`` of a grid whose cells were ``old``) for ``grid``, the
+    same map with some cells changed, recomputed only around the changed cells.
+
+    Exact up to ``cap`` [m]: wherever either field is at most ``cap`` it equals
+    ``known_map_field(grid)``, and where it exceeds ``cap`` so does the full one. Near the
+    changes values are capped at ``cap``. Every reader that only asks "is it at least r" for
+    r <= cap (the local planner's window, capped at ``reach``; a disc sweep of ``radius``)
+    sees no difference, and a map server's marks cost a small window instead of the map.
+    ``margin`` must be known_map_field's.
+    """
+    fine = field.resolution
+    k = max(1, math.ceil(grid.resolution / fine - 1e-9))
+    pad = math.ceil(margin / fine)
+    rows, cols = field.values.shape
+    if old.shape != grid.blocked.shape or (rows, cols) != (
+        grid.height * k + 2 * pad,
+        grid.width * k + 2 * pad,
+    ):
+        return known_map_field(grid, fine, margin)
+    ys, xs = np.nonzero(old != grid.blocked)
+    if ys.size == 0:
+        return field
+    south = grid.height - 1 - ys  # field rows grow northward
+    m = math.ceil((cap + 2.0 * fine) / fine) + 1  # fine cells: any obstacle that matters is in
+    r0, r1 = pad + int(south.min()) * k - m, pad + (int(south.max()) + 1) * k + m
+    c0, c1 = pad + int(xs.min()) * k - m, pad + (int(xs.max()) + 1) * k + m
+    w0, w1 = max(0, r0 - m), min(rows, r1 + m)  # the window the distances are measured in
+    v0, v1 = max(0, c0 - m), min(cols, c1 + m)
+    if (w1 - w0) * (v1 - v0) > rows * cols // 2:
+        return known_map_field(grid, fine, margin)
+    raster = np.ones((w1 - w0, v1 - v0), dtype=np.bool_)  # off the map: blocked
+    gr0, gr1 = max(w0, pad), min(w1, pad + grid.height * k)  # the map's part of the window
+    gc0, gc1 = max(v0, pad), min(v1, pad + grid.width * k)
+    if gr0 < gr1 and gc0 < gc1:
+        fine_rows = (np.arange(gr0, gr1) - pad) // k  # south-first coarse rows
+        fine_cols = (np.arange(gc0, gc1) - pad) // k
+        south_first = grid.blocked[::-1]
+        raster[gr0 - w0 : gr1 - w0, gc0 - v0 : gc1 - v0] = south_first[np.ix_(fine_rows, fine_cols)]
+    dist = ndimage.distance_transform_edt(~raster).astype(np.float32) * np.float32(fine)
+    values = np.maximum(dist - np.float32(math.sqrt(2.0) * fine), np.float32(0.0))
+    out = field.values.copy()
+    i0, i1, j0, j1 = max(0, r0), min(rows, r1), max(0, c0), min(cols, c1)
+    out[i0:i1, j0:j1] = np.minimum(
+        values[i0 - w0 : i1 - w0, j0 - v0 : j1 - v0], np.float32(cap)
+    ).astype(np.float32)
+    return DistanceField(out, field.origin, fine)
+
+
 @numba.njit(cache=True, nogil=True)
 def _window_with_points(
     values: FloatGrid,

@@ -146,6 +146,9 @@ def _short(value: Any) -> str:
 
 def _real(value: Any) -> float | None:
     """``value`` as a float if it is a real number (bools are not); None otherwise."""
+    t = type(value)
+    if t is float or t is int:  # the common case, without the slow ABC checks below
+        return float(value)
     if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
         return None
     return float(value)
@@ -161,6 +164,14 @@ def _normalise(type_name: str, wf: WireField, value: Any) -> Any:
         if wf.optional:
             return None
         raise fail("must not be None")
+    kind = wf.kind
+    t = type(value)
+    if kind == "float" and t is float and math.isfinite(value):  # fast paths, same results
+        return value
+    if kind == "int" and t is int:
+        return value
+    if kind == "str" and t is str and len(value) <= MAX_STR:
+        return value
     if wf.kind == "float":
         number = _real(value)
         if number is None:

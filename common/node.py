@@ -22,7 +22,6 @@ stack on the bus, then ``ready``; ``detail`` says what it waits for or why it ho
 from __future__ import annotations
 
 import argparse
-import bisect
 import contextlib
 import logging
 import math
@@ -151,16 +150,18 @@ class PoseHistory:
     def nearest(self, stamp: float, max_gap: float) -> PoseStamped | None:
         """The pose whose stamp is nearest ``stamp`` [s], if within ``max_gap`` [s]."""
         with self._lock:
-            poses = sorted(self._poses, key=lambda p: p.header.stamp)
-        if not poses:
-            return None
-        stamps = [p.header.stamp for p in poses]
-        i = bisect.bisect_left(stamps, stamp)
-        best = min(
-            (poses[j] for j in (i - 1, i) if 0 <= j < len(poses)),
-            key=lambda p: abs(p.header.stamp - stamp),
-        )
-        return best if abs(best.header.stamp - stamp) <= max_gap else None
+            poses = list(self._poses)
+        best: PoseStamped | None = None
+        gap = math.inf
+        # Newest first: poses arrive in stamp order, so once they are older than ``stamp``
+        # and getting farther from it, no older one can be nearer.
+        for p in reversed(poses):
+            d = abs(p.header.stamp - stamp)
+            if d < gap:
+                best, gap = p, d
+            elif p.header.stamp < stamp:
+                break
+        return best if gap <= max_gap else None
 
 
 def movers_of(msg: TrackedObstacles | None) -> list[MovingObstacleEstimate]:

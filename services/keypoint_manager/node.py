@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from common.clearance import DistanceField, known_map_field, segment_clear
+from common.clearance import DistanceField, known_map_field, segment_clear, update_field
 from common.grid import OccupancyGrid
 from common.messages import (
     Goal,
@@ -167,8 +167,12 @@ class KeypointManagerNode(Node):
             return False
         if path is None or not len(path.key_points) or grid_msg is None:
             return False
-        self.plan_grid = grid_msg.to_grid()
-        self.field = known_map_field(self.plan_grid)
+        grid = grid_msg.to_grid()
+        if self.field is None or self.plan_grid is None:
+            self.field = known_map_field(grid)
+        else:  # exact for the disc sweep's test "clearance >= radius"
+            self.field = update_field(self.field, self.plan_grid.blocked, grid, self.radius)
+        self.plan_grid = grid
         kps = [(float(x), float(y)) for x, y in path.key_points]
         if self.manager is None:
             self.manager = KeypointManager(kps, self.cfg, self._visible)

@@ -16,7 +16,8 @@ import math
 
 import numpy as np
 
-from common.clearance import known_map_field
+from common.clearance import known_map_field, update_field
+from common.grid import OccupancyGrid
 from common.kinematics import RobotState
 from common.messages import (
     Candidates,
@@ -46,6 +47,7 @@ class LocalPlannerNode(Node):
         self.robot = ctx.robot
         self.local: LocalPlanner | None = None
         self.map_used: MapMsg | None = None
+        self.map_grid: OccupancyGrid | None = None  # the grid of map_used
         self.map: MapMsg | None = None
         self.poses = PoseHistory()
         self.poses_used = 0
@@ -96,12 +98,18 @@ class LocalPlannerNode(Node):
                 self.driving = False
 
     def _update_map(self) -> None:
-        """The planner over the newest map (a distance field costs a few control cycles)."""
+        """The planner over the newest map. The first map's distance field is computed whole
+        (a few control cycles); an update only around the cells that changed, exact up to the
+        DWA's reach, beyond which the planner reads every clearance as the same."""
         with self.lock:
             msg = self.map
         if msg is None or msg is self.map_used:
             return
-        field = known_map_field(msg.to_grid("map_server"))
+        grid = msg.to_grid("map_server")
+        if self.local is None or self.map_grid is None:
+            field = known_map_field(grid)
+        else:
+            field = update_field(self.local.known, self.map_grid.blocked, grid, self.cfg.dwa.reach)
         if self.local is None:
             c = self.cfg
             self.local = LocalPlanner(self.robot, field, c.mode, c.dwa, c.controller)
@@ -112,7 +120,7 @@ class LocalPlannerNode(Node):
             )
         else:
             self.local.known = field
-        self.map_used = msg
+        self.map_used, self.map_grid = msg, grid
 
     def stop(self, why: str) -> None:
         self.detail = why

@@ -18,6 +18,7 @@ from common.clearance import (
     local_field,
     lookup,
     segment_clear,
+    update_field,
 )
 from common.grid import OccupancyGrid
 
@@ -230,3 +231,45 @@ def test_segment_clear_sweeps_a_disc_along_the_segment() -> None:
     assert not segment_clear(f, (1.75, 1.0), (0.5, 6.0), 0.375)  # so does the near end
     assert segment_clear(f, (1.0, 1.0), (1.0, 1.0), 0.5)  # a point
     assert not segment_clear(f, (1.0, 1.0), (1.0, 9.0), 0.5)  # off the window is blocked
+
+
+# ---------------------------------------------------------------- update_field
+
+
+def _random_grid(rng: np.random.Generator, h: int, w: int, res: float) -> OccupancyGrid:
+    return OccupancyGrid(rng.random((h, w)) < 0.2, res, (-1.5, 2.0))
+
+
+@pytest.mark.parametrize("res", [1.0, 0.25])
+@pytest.mark.parametrize("seed", range(6))
+def test_update_field_equals_the_full_field_up_to_the_cap(seed: int, res: float) -> None:
+    rng = np.random.default_rng(seed)
+    grid = _random_grid(rng, 14, 19, res)
+    field = known_map_field(grid)
+    blocked = grid.blocked.copy()
+    for _ in range(int(rng.integers(1, 5))):  # marks and clearings, some near the edge
+        y, x = int(rng.integers(0, 14)), int(rng.integers(0, 19))
+        blocked[y, x] = not blocked[y, x]
+    new = grid.with_blocked(blocked)
+    cap = 0.6
+    updated = update_field(field, grid.blocked, new, cap)
+    full = known_map_field(new)
+    assert updated.origin == full.origin
+    assert updated.resolution == full.resolution
+    assert np.array_equal(np.minimum(updated.values, cap), np.minimum(full.values, cap))
+    # a reader asking "at least r of room?" for r <= cap gets the same answer everywhere
+    for r in (0.1, 0.25, cap):
+        assert np.array_equal(updated.values >= r, full.values >= r)
+
+
+def test_update_field_without_a_change_is_the_same_field() -> None:
+    grid = _random_grid(np.random.default_rng(1), 8, 8, 1.0)
+    field = known_map_field(grid)
+    assert update_field(field, grid.blocked, grid, 0.6) is field
+
+
+def test_update_field_of_another_map_shape_is_a_full_recompute() -> None:
+    rng = np.random.default_rng(2)
+    small, big = _random_grid(rng, 8, 8, 1.0), _random_grid(rng, 9, 8, 1.0)
+    got = update_field(known_map_field(small), small.blocked, big, 0.6)
+    assert np.array_equal(got.values, known_map_field(big).values)
