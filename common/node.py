@@ -44,10 +44,11 @@ import numpy.typing as npt
 from common.bus import DROPPABLE, RELIABLE, Bus, BusError, QoS, Subscription, Token, ZenohBus
 from common.clock import Clock, SimClock, TimeBase, WallClock
 from common.config import ConfigError, build
-from common.kinematics import RobotParams
+from common.kinematics import RobotParams, wrap_angle
 from common.messages import (
     Header,
     Message,
+    Pose2D,
     PoseStamped,
     Scan,
     ServiceState,
@@ -135,7 +136,8 @@ class Latest(Generic[M]):
 
 
 class PoseHistory:
-    """The recent poses by their own stamps, to pair a scan with the pose nearest its stamp."""
+    """The recent poses by their own stamps, to place a scan where the robot was when it was
+    taken (as tf2 looks a transform up at a message's stamp)."""
 
     def __init__(self, keep: int = 64) -> None:
         self._lock = threading.Lock()
@@ -162,6 +164,103 @@ class PoseHistory:
             elif p.header.stamp < stamp:
                 break
         return best if gap <= max_gap else None
+
+    def newest_stamp(self) -> float | None:
+        """[s] the newest pose's stamp, None before the first."""
+        with self._lock:
+            return self._poses[-1].header.stamp if self._poses else None
+
+    def at(self, stamp: float, max_span: float) -> PoseStamped | None:
+        """The pose at ``stamp`` [s]: a recorded pose with that very stamp, or interpolated
+        between the two that bracket it when they are at most ``max_span`` [s] apart. None
+        when ``stamp`` is newer than the newest pose (wait for the next one: extrapolating
+        would misplace a turning robot's scan by its turn), older than the oldest, or in a
+        gap in the poses wider than ``max_span``."""
+        with self._lock:
+            poses = list(self._poses)
+        newer: PoseStamped | None = None
+        for p in reversed(poses):  # poses arrive in stamp order
+            t = p.header.stamp
+            if t == stamp:
+                return p
+            if t > stamp:
+                newer = p
+                continue
+            if newer is None:
+                return None  # newer than every pose
+            t1 = newer.header.stamp
+            if t1 - t > max_span:
+                return None
+            f = (stamp - t) / (t1 - t)
+            a, b = p.pose, newer.pose
+            yaw = wrap_angle(a.yaw + f * wrap_angle(b.yaw - a.yaw))
+            pose = Pose2D(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), yaw)
+            return PoseStamped(Header(stamp, newer.header.seq), pose)
+        return None
+
+
+class ScanPairing:
+    """Scans placed at the pose of their own stamp (:meth:`PoseHistory.at`). A scan newer
+    than every pose waits for the next pose; one that can never be placed (in a gap of the
+    poses, or older than all of them) is dropped, and ``unplaced`` counts it."""
+
+    def __init__(self, poses: PoseHistory, max_span: float, clock: Clock, keep: int = 8) -> None:
+        self._poses = poses
+        self._span = max_span  # [s]
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._waiting: deque[tuple[Scan, float]] = deque(maxlen=keep)  # (scan, arrival)
+        self._placed: tuple[Scan, PoseStamped, float] | None = None
+        self._new = False
+        self.unplaced = 0
+
+    def put(self, scan: Scan) -> None:
+        with self._lock:
+            self._waiting.append((scan, self._clock.now()))
+
+    def _place(self) -> None:
+        with self._lock:
+            waiting = list(self._waiting)
+        newest = self._poses.newest_stamp()
+        keep: list[tuple[Scan, float]] = []
+        for scan, at in waiting:
+            pose = self._poses.at(scan.header.stamp, self._span)
+            if pose is not None:
+                self._placed, self._new = (scan, pose, at), True
+                keep.clear()  # older waiting scans are superseded
+            elif newest is not None and scan.header.stamp < newest:
+                self.unplaced += 1
+            else:
+                keep.append((scan, at))
+        with self._lock:
+            done = {id(s) for s, _ in waiting}
+            self._waiting = deque(
+                [*keep, *[(s, a) for s, a in self._waiting if id(s) not in done]],
+                maxlen=self._waiting.maxlen,
+            )
+
+    @property
+    def waiting(self) -> int:
+        """Scans newer than every pose, waiting for the next one."""
+        with self._lock:
+            return len(self._waiting)
+
+    def take_new(self) -> tuple[Scan, PoseStamped] | None:
+        """The newest placed scan and its pose, once: None until another is placed."""
+        self._place()
+        if not self._new or self._placed is None:
+            return None
+        self._new = False
+        return self._placed[0], self._placed[1]
+
+    def newest(self, max_age: float) -> tuple[Scan, PoseStamped] | None:
+        """The newest placed scan and its pose, if the scan arrived at most ``max_age`` ago."""
+        self._place()
+        if self._placed is None:
+            return None
+        scan, pose, at = self._placed
+        age = self._clock.now() - at
+        return (scan, pose) if 0 <= age <= max_age else None
 
 
 def movers_of(msg: TrackedObstacles | None) -> list[MovingObstacleEstimate]:

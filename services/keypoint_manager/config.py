@@ -14,7 +14,7 @@ class KeypointManagerConfig(KeypointConfig):
 
     request_period: float = 0.2  # [s] between replan requests while blocked
     pose_max_age: float = 0.5  # [s] the robot's pose older than this is not used
-    scan_pose_gap: float = 0.1  # [s] the pose nearest a scan's stamp must be this near it
+    scan_pose_gap: float = 0.25  # [s] widest gap between the poses a scan is placed between
     obstacles_max_age: float = 0.5  # [s] tracked movers older than this are not used
     status_period: float = 1.0  # [s] the goal status again, unchanged
 

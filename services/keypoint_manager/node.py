@@ -34,7 +34,15 @@ from common.messages import (
     TrackedObstacles,
 )
 from common.movers import static_points
-from common.node import Node, NodeContext, PoseHistory, movers_of, run_service, scan_ends_at
+from common.node import (
+    Node,
+    NodeContext,
+    PoseHistory,
+    ScanPairing,
+    movers_of,
+    run_service,
+    scan_ends_at,
+)
 from common.obstacle_layer import unexplained_hits
 from services.keypoint_manager.config import KeypointManagerConfig
 from services.keypoint_manager.manager import KeypointManager, KeypointState
@@ -59,7 +67,6 @@ class KeypointManagerNode(Node):
         self.pending: Path | None = None
         self.failed: PlanResult | None = None
         self.poses = PoseHistory()
-        self.scans_used = 0
         self.poses_used = 0
         self.last_request = -math.inf
         self.state = ""
@@ -67,7 +74,8 @@ class KeypointManagerNode(Node):
     def start(self) -> None:
         t = self.topics
         self.pose = self.latest("pose", t.pose, PoseStamped, self.cfg.pose_max_age, self.poses.put)
-        self.scan = self.latest("scan", t.scan, Scan, math.inf)
+        self.scans = ScanPairing(self.poses, self.cfg.scan_pose_gap, self.clock)
+        self.scan = self.latest("scan", t.scan, Scan, math.inf, self.scans.put)
         self.obstacles = self.latest(
             "obstacles", t.obstacles, TrackedObstacles, self.cfg.obstacles_max_age
         )
@@ -187,15 +195,10 @@ class KeypointManagerNode(Node):
 
     def _new_obstacles(self) -> tuple[tuple[float, float], np.ndarray] | None:
         """The robot's position and the unexplained static hits of a new scan, if any."""
-        if self.scan.count == self.scans_used:
+        placed = self.scans.take_new()
+        if placed is None or self.plan_grid is None:
             return None
-        self.scans_used = self.scan.count
-        scan = self.scan.last()
-        if scan is None or self.plan_grid is None:
-            return None
-        pose = self.poses.nearest(scan.header.stamp, self.cfg.scan_pose_gap)
-        if pose is None:
-            return None
+        scan, pose = placed
         ends, hit = scan_ends_at(pose, scan)
         static = static_points(ends[hit], movers_of(self.obstacles.fresh()))
         xy = (pose.pose.x, pose.pose.y)

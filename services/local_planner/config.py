@@ -23,7 +23,7 @@ class LocalPlannerConfig:
     keypoint_max_age: float = 1.0  # [s] an older key point stops the robot
     obstacles_max_age: float = 0.5  # [s] tracked movers older than this are not used
     odom_max_age: float = 0.5  # [s] older odometry: the last command stands in for it
-    scan_pose_gap: float = 0.1  # [s] the pose nearest a scan's stamp must be this near it
+    scan_pose_gap: float = 0.25  # [s] widest gap between the poses a scan is placed between
     use_scan: bool = True  # [-] false: no range sensor; avoid the map server's map alone
 
     def __post_init__(self) -> None:

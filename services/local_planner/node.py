@@ -32,7 +32,15 @@ from common.messages import (
     Twist,
 )
 from common.movers import static_points
-from common.node import Node, NodeContext, PoseHistory, movers_of, run_service, scan_ends_at
+from common.node import (
+    Node,
+    NodeContext,
+    PoseHistory,
+    ScanPairing,
+    movers_of,
+    run_service,
+    scan_ends_at,
+)
 from services.local_planner.config import LocalPlannerConfig
 from services.local_planner.controller import LocalCommand, LocalPlanner, LocalStatus
 from services.local_planner.dwa import Evaluation
@@ -65,7 +73,8 @@ class LocalPlannerNode(Node):
         t = self.topics
         c = self.cfg
         self.pose = self.latest("pose", t.pose, PoseStamped, c.pose_max_age, self.poses.put)
-        self.scan = self.latest("scan", t.scan, Scan, c.scan_max_age)
+        self.scans = ScanPairing(self.poses, c.scan_pose_gap, self.clock)
+        self.scan = self.latest("scan", t.scan, Scan, c.scan_max_age, self.scans.put)
         self.obstacles = self.latest(
             "obstacles", t.obstacles, TrackedObstacles, c.obstacles_max_age
         )
@@ -171,12 +180,15 @@ class LocalPlannerNode(Node):
             self.stop("holding: arrived")
             return
         pts = np.zeros((0, 2))
-        if use_scan and scan is not None:
-            scan_pose = self.poses.nearest(scan.header.stamp, self.cfg.scan_pose_gap)
-            if scan_pose is None:
-                self.stop("stopped: no pose near the scan's stamp")
+        if use_scan:
+            # The newest scan that could be placed at the pose of its stamp (a scan newer than
+            # every pose waits for the next pose: placed by an older one, a turning robot's
+            # scan would put the walls where they are not).
+            placed = self.scans.newest(self.cfg.scan_max_age)
+            if placed is None:
+                self.stop("stopped: no pose at the scan's stamp")
                 return
-            ends, hit = scan_ends_at(scan_pose, scan)
+            ends, hit = scan_ends_at(placed[1], placed[0])
             pts = ends[hit]
         self.detail = ""
         self.drive(now, pose, pts, kp)

@@ -17,7 +17,7 @@ class MapServerConfig:
     mark_range: float = 5.0  # [m] only hits this near the robot mark cells
     republish_period: float = 5.0  # [s] the grid again even when unchanged
     pose_max_age: float = 0.5  # [s] a scan is used only with a pose this fresh
-    scan_pose_gap: float = 0.1  # [s] the pose nearest a scan's stamp must be this near it
+    scan_pose_gap: float = 0.25  # [s] widest gap between the poses a scan is placed between
     obstacles_max_age: float = 0.5  # [s] tracked movers older than this are not used
 
     def __post_init__(self) -> None:

@@ -22,7 +22,15 @@ from common.maps import load_map
 from common.maps.errors import MapFormatError
 from common.messages import MapMsg, PoseStamped, Scan, TrackedObstacles
 from common.movers import static_points
-from common.node import Node, NodeContext, PoseHistory, movers_of, run_service, scan_ends_at
+from common.node import (
+    Node,
+    NodeContext,
+    PoseHistory,
+    ScanPairing,
+    movers_of,
+    run_service,
+    scan_ends_at,
+)
 from common.obstacle_layer import clear_along_beams, unexplained_hits
 from services.map_server.config import MapServerConfig
 from sim.scenario import load_scenario
@@ -55,7 +63,6 @@ class MapServerNode(Node):
         self.last_pub_wall = -math.inf  # [s] wall
         self.marked = 0
         self.poses = PoseHistory()
-        self.scans_used = 0
 
     def grid(self) -> OccupancyGrid:
         with self.lock:
@@ -69,7 +76,8 @@ class MapServerNode(Node):
     def start(self) -> None:
         t = self.topics
         self.pose = self.latest("pose", t.pose, PoseStamped, self.cfg.pose_max_age, self.poses.put)
-        self.scan = self.latest("scan", t.scan, Scan, math.inf)
+        self.scans = ScanPairing(self.poses, self.cfg.scan_pose_gap, self.clock)
+        self.scan = self.latest("scan", t.scan, Scan, math.inf, self.scans.put)
         self.obstacles = self.latest(
             "obstacles", t.obstacles, TrackedObstacles, self.cfg.obstacles_max_age
         )
@@ -83,17 +91,18 @@ class MapServerNode(Node):
         self.last_pub, self.last_pub_wall = self.clock.now(), time.monotonic()
 
     def update_layer(self) -> None:
-        """Clear and mark from the newest scan, if there is a new one with a pose for it."""
-        if self.scan.count == self.scans_used:
+        """Clear and mark from the newest scan placed at the pose of its stamp, once."""
+        dropped = self.scans.unplaced
+        placed = self.scans.take_new()
+        if placed is None:
+            if self.scans.unplaced > dropped:
+                self.detail = "not marking: a scan no pose places (dropped)"
+            elif self.scans.waiting:
+                self.detail = "not marking: waiting for a pose at the scan's stamp"
             return
-        self.scans_used = self.scan.count
-        scan = self.scan.last()
-        if scan is None or self.pose.fresh() is None:
-            self.detail = "not marking: " + (self.pose.why_not() or "no scan")
-            return
-        pose = self.poses.nearest(scan.header.stamp, self.cfg.scan_pose_gap)
-        if pose is None:
-            self.detail = "not marking: no pose near the scan's stamp"
+        scan, pose = placed
+        if self.pose.fresh() is None:
+            self.detail = f"not marking: {self.pose.why_not()}"
             return
         self.detail = ""
         ends, hit = scan_ends_at(pose, scan)

@@ -31,6 +31,7 @@ from common.node import (
     Node,
     NodeContext,
     PoseHistory,
+    ScanPairing,
     make_clock,
     movers_of,
     scan_ends_at,
@@ -341,3 +342,65 @@ def test_service_config_builds_a_section_or_names_file_and_key(tmp_path: Path) -
     msg = str(info.value)
     assert msg.startswith(f"{p.resolve()}: global_planner: unknown key 'replan_intervall'")
     assert "\n" not in msg
+
+
+# ---------------------------------------------------------------- placing scans at their stamp
+
+
+def _pose(stamp: float, x: float, y: float, yaw: float = 0.0, seq: int = 1) -> PoseStamped:
+    return PoseStamped(Header(stamp, seq), Pose2D(x, y, yaw))
+
+
+def test_pose_at_a_recorded_stamp_is_that_pose() -> None:
+    h = PoseHistory()
+    p = _pose(1.0, 2.0, 3.0)
+    h.put(_pose(0.9, 0.0, 0.0))
+    h.put(p)
+    assert h.at(1.0, 0.25) is p
+
+
+def test_pose_between_two_is_interpolated_with_the_yaw_the_short_way_round() -> None:
+    h = PoseHistory()
+    h.put(_pose(1.0, 0.0, 0.0, math.pi - 0.1))
+    h.put(_pose(1.2, 2.0, -4.0, -math.pi + 0.1, seq=2))
+    p = h.at(1.05, 0.25)
+    assert p is not None
+    assert p.header.stamp == 1.05
+    assert p.pose.x == pytest.approx(0.5)
+    assert p.pose.y == pytest.approx(-1.0)
+    assert p.pose.yaw == pytest.approx(math.pi - 0.05)  # through pi, not through 0
+
+
+def test_pose_after_the_newest_or_in_a_wide_gap_is_none() -> None:
+    h = PoseHistory()
+    assert h.at(1.0, 0.25) is None
+    h.put(_pose(1.0, 0.0, 0.0))
+    h.put(_pose(2.0, 1.0, 0.0, seq=2))
+    assert h.at(2.01, 0.25) is None  # newer than every pose: wait, never extrapolate
+    assert h.at(1.5, 0.25) is None  # the poses around it are 1 s apart
+    assert h.at(0.5, 0.25) is None  # older than every pose
+    assert h.newest_stamp() == 2.0
+
+
+def test_scan_pairing_waits_for_the_pose_of_its_stamp_then_places_it_once() -> None:
+    clock = SimClock()
+    h = PoseHistory()
+    pairing = ScanPairing(h, 0.25, clock)
+    scan = Scan(Header(1.05, 7), 0.0, 1.0, 5.0, np.ones(3, dtype=np.float32))
+    h.put(_pose(1.0, 0.0, 0.0))
+    pairing.put(scan)
+    assert pairing.take_new() is None
+    assert pairing.waiting == 1
+    h.put(_pose(1.1, 1.0, 0.0, seq=2))
+    placed = pairing.take_new()
+    assert placed is not None
+    assert placed[0] is scan
+    assert placed[1].pose.x == pytest.approx(0.5)
+    assert pairing.take_new() is None  # once
+    assert pairing.newest(0.5) is not None  # ... but the newest stays on hand while fresh
+    clock.advance(0.6)
+    assert pairing.newest(0.5) is None
+    pairing.put(Scan(Header(0.5, 8), 0.0, 1.0, 5.0, np.ones(3, dtype=np.float32)))
+    assert pairing.take_new() is None
+    assert pairing.unplaced == 1  # older than every pose: dropped, counted
+    assert pairing.waiting == 0

@@ -254,7 +254,7 @@ def test_scans_on_another_clock_are_never_paired_with_the_poses() -> None:
     v.lidar_offset = 50.0
     v.run(0.6)
     assert is_stop(v.cmds[-1])
-    assert v.node.detail == "stopped: no pose near the scan's stamp"
+    assert v.node.detail == "stopped: no pose at the scan's stamp"
     v.lidar_offset = 0.0
     v.run(0.6)
     assert v.node.detail == ""

@@ -151,14 +151,14 @@ def test_exactly_one_of_map_and_scenario() -> None:
         MapServerConfig(map="a.yaml", scenario="b.yaml")
 
 
-def test_a_new_obstacle_is_marked_at_the_pose_nearest_the_scan_stamp(rig: Rig) -> None:
+def test_a_new_obstacle_is_marked_at_the_pose_of_the_scan_stamp(rig: Rig) -> None:
     rig.at(1.0)
-    rig.pose(0.90, 1.5, 1.5)  # where the robot was when the lidar swept
-    rig.pose(1.00, 1.5, 5.5)  # the newest pose: 4 m north (the scan is not from here)
-    rig.scan(0.93, [2.0, FREE, FREE, FREE])  # a hit 2 m east: (3.5, 1.5), the face of column 3
+    rig.pose(0.90, 1.5, 1.5)
+    rig.pose(1.00, 1.5, 2.5)  # the newest pose: 1 m north (the scan is not from here)
+    rig.scan(0.93, [2.0, FREE, FREE, FREE])  # a hit 2 m east of (1.5, 1.8): (3.5, 1.8)
     rig.node.tick()
     assert rig.node.detail == ""
-    assert rig.sensed() == {(3, 8)}  # row 8 is y = 1.5; paired with the newest pose: row 4
+    assert rig.sensed() == {(3, 8)}  # row 8 is 1 <= y < 2; placed at the newest pose: row 7
     assert rig.served().version == 1
     assert rig.node.version == 1
     assert [m.version for m in rig.published] == [0, 1]  # publish_period (1 s) since start
@@ -232,25 +232,27 @@ def test_no_marking_without_a_fresh_pose(rig: Rig) -> None:
     rig.at(1.0)
     rig.scan(1.0, [2.0, FREE, FREE, FREE])
     rig.node.tick()
-    assert rig.node.detail == "not marking: no pose yet"
+    assert rig.node.detail == "not marking: waiting for a pose at the scan's stamp"
     rig.pose(1.0, 1.5, 1.5)
     rig.at(1.75)  # pose_max_age is 0.5 s on the node clock
-    rig.scan(1.0, [2.0, FREE, FREE, FREE])
-    rig.node.tick()
+    rig.node.tick()  # the waiting scan is placed now, but the pose is old
     assert rig.node.detail == "not marking: pose stale (0.75 s)"
     assert rig.sensed() == set()
     assert rig.served().version == 0
     assert [m.version for m in rig.published] == [0]
 
 
-def test_no_marking_without_a_pose_near_the_scan_stamp(rig: Rig) -> None:
+def test_a_scan_no_pose_places_is_dropped_and_a_later_one_is_placed(rig: Rig) -> None:
     rig.at(1.0)
     rig.pose(1.0, 1.5, 1.5)
-    rig.scan(0.85, [2.0, FREE, FREE, FREE])  # 0.15 s from the only pose: scan_pose_gap 0.1
+    rig.scan(0.85, [2.0, FREE, FREE, FREE])  # older than every pose: nothing to place it by
     rig.node.tick()
-    assert rig.node.detail == "not marking: no pose near the scan's stamp"
+    assert rig.node.detail == "not marking: a scan no pose places (dropped)"
     assert rig.served().version == 0
-    rig.scan(0.95, [2.0, FREE, FREE, FREE])
+    rig.scan(1.05, [2.0, FREE, FREE, FREE])  # newer than every pose: waits
+    rig.node.tick()
+    assert rig.node.detail == "not marking: waiting for a pose at the scan's stamp"
+    rig.pose(1.1, 1.5, 1.5)
     rig.node.tick()
     assert rig.node.detail == ""
     assert rig.sensed() == {(3, 8)}
