@@ -40,6 +40,7 @@ from typing import Any
 from common.bus import ZenohBus
 from common.kinematics import RobotParams, RobotState, step
 from common.messages import Header, Pose2D, PoseStamped, Twist
+from common.node import delivery
 from common.topics import Topics
 from zennav.errors import CliError
 
@@ -98,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
 
     worker_argv = [sys.executable, "-m", "zennav.bench.bus", "--worker", "--robot", robot]
     worker_argv += ["--listen", theirs, "--connect", mine]
-    bus = ZenohBus.open([mine], [theirs])
+    bus = ZenohBus.open([mine], [theirs], qos=delivery(topics))  # as the services publish
     proc: subprocess.Popen[bytes] | None = None
     try:
         bus.subscribe(topics.cmd_vel, Twist, on_cmd)
@@ -236,7 +237,7 @@ def worker(argv: list[str] | None = None) -> int:
             latest[0] = msg
         wake.set()
 
-    bus = ZenohBus.open(args.listen, args.connect)
+    bus = ZenohBus.open(args.listen, args.connect, qos=delivery(topics))
     try:
         bus.subscribe(topics.pose, PoseStamped, on_pose)
         bus.announce(topics.alive("bench_worker"))
