@@ -7,10 +7,13 @@ loopback, time_base wall, the inputs from outside publishers.
    local planner commands a stop and says why in its status.
 2. No world_sim at all: a map file, a robot profile and a fake pose publisher: the stack
    plans (a Path for the goal) and commands motion toward it.
+3. `zennav up --until-goal` on a fake rover that integrates the commands: it ends on the goal
+   status alone, with no sim to say "reached".
 """
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -25,6 +28,7 @@ import pytest
 import yaml
 
 from common.bus import ZenohBus
+from common.kinematics import RobotParams, RobotState, step
 from common.maps.rosmap import save_ros_map
 from common.messages import (
     Goal,
@@ -239,3 +243,83 @@ def test_no_world_sim_plans_and_commands(
     finally:
         pose.done.set()
         pose.join(timeout=5)
+
+
+class FakeRover(threading.Thread):
+    """A vehicle without a simulator: it integrates the newest velocity command (unicycle,
+    the robot profile's limits) and publishes its pose at 20 Hz on its own clock; a command
+    older than 0.5 s means stop, as a vehicle's failsafe would."""
+
+    PERIOD = 0.05  # [s]
+
+    def __init__(self, endpoints: list[str], start: tuple[float, float, float]) -> None:
+        super().__init__(daemon=True)
+        self.bus = ZenohBus.open([], endpoints)
+        self.state = RobotState(*start)
+        self.cmd: tuple[float, Twist] | None = None
+        self.done = threading.Event()
+        self.bus.subscribe(TOPICS.cmd_vel, Twist, self._cmd)
+
+    def _cmd(self, m: Twist) -> None:
+        self.cmd = (time.monotonic(), m)
+
+    def run(self) -> None:
+        seq = 0
+        next_t = time.monotonic()
+        while not self.done.is_set():
+            c = self.cmd
+            v, w = (c[1].v, c[1].w) if c and time.monotonic() - c[0] < 0.5 else (0.0, 0.0)
+            self.state = step(self.state, v, w, self.PERIOD, RobotParams())
+            seq += 1
+            s = self.state
+            pose = PoseStamped(Header(time.monotonic(), seq), Pose2D(s.x, s.y, s.yaw))
+            self.bus.publish(TOPICS.pose, pose)
+            next_t += self.PERIOD
+            self.done.wait(max(0.0, next_t - time.monotonic()))
+        self.bus.close()
+
+
+def test_up_on_a_rover_without_a_sim_reaches_the_goal(tmp_path: Path) -> None:
+    """`zennav up --until-goal` ends on the goal status alone: no world_sim, no scan."""
+    base = free_port_base(len(SERVICES) + 1)
+    eps = {UP: f"tcp/127.0.0.1:{base}"} | {
+        s: f"tcp/127.0.0.1:{base + 1 + i}" for i, s in enumerate(SERVICES)
+    }
+    sc = load_scenario(SCENARIO)
+    save_ros_map(sc.grid, tmp_path / "map.yaml")
+    goal = (3.5, 5.5)  # a few metres from the start, round a block
+    doc = {
+        "namespace": TOPICS.robot,
+        "time_base": "wall",
+        "services": SERVICES,
+        "endpoints": eps,
+        "goal": list(goal),
+        "timeout": 120.0,
+        "robot": {},
+        "map_server": {"map": "map.yaml"},
+        "global_planner": {},
+        "keypoint_manager": {},
+        "local_planner": {"use_scan": False},
+    }
+    config = tmp_path / "rover.yaml"
+    config.write_text(yaml.safe_dump(doc))
+    rover = FakeRover(list(eps.values()), (*sc.start, sc.start_yaw))
+    rover.start()
+    try:
+        argv = ["up", "--config", str(config), "--until-goal", "--json"]
+        out = subprocess.run(
+            [sys.executable, "-m", "zennav", *argv, "--out", str(tmp_path / "out")],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=180,
+            check=False,
+        )
+    finally:
+        rover.done.set()
+        rover.join(timeout=5)
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["reached"] is True
+    assert summary["goal"]["state"] == "succeeded"
+    assert math.dist((rover.state.x, rover.state.y), goal) <= 0.5
