@@ -119,8 +119,15 @@ class LocalPlanner:
             )
 
         bearing = wrap_angle(math.atan2(target[1] - state.y, target[0] - state.x) - state.yaw)
-        limit = self.control.rotate_below if self._turning else self.control.rotate_above
-        self._turning = abs(bearing) > limit and not self._threatened(state, moving)
+        if self._turning:
+            # Turn until facing the target and nearly at rest: the DWA's window reaches only
+            # max_yaw_accel x control_period from the current yaw rate, so a hand-over at the
+            # full turn rate leaves it nothing but sharp turns, which overshoot the heading.
+            settling = abs(state.w) > self.robot.max_yaw_accel * self.dwa.control_period
+            keep = abs(bearing) > self.control.rotate_below or settling
+        else:
+            keep = abs(bearing) > self.control.rotate_above
+        self._turning = keep and not self._threatened(state, moving)
         if self._turning:
             # Time spent turning to face the target does not count toward being stuck (the
             # progress clock pauses), but time driving without progress still adds up across
@@ -128,7 +135,9 @@ class LocalPlanner:
             if self._last_t is not None:
                 self._window_start += t - self._last_t
             self._last_t = t
-            rate = math.copysign(self.control.rotate_rate, bearing)
+            # The fastest rate that still stops on the heading at the yaw acceleration limit.
+            stop = math.sqrt(2.0 * self.robot.max_yaw_accel * abs(bearing))
+            rate = math.copysign(min(self.control.rotate_rate, stop), bearing)
             return LocalCommand(0.0, rate, LocalStatus.ROTATING, None)
 
         self._last_t = None

@@ -12,11 +12,13 @@ DWA literature uses, so the weights compare like with like):
 * vel: forward speed v;
 * dist: the static clearance along the rollout (known map and scan), capped at ``reach``;
 * dist_m (improved only): the clearance to moving obstacles along their predicted
-  constant-velocity motion, time-synchronised with the rollout, capped at ``reach``; and, for
-  ``moving_lookahead`` seconds past the horizon, of the rollout's end pose held there. The
-  paper scores the rollout alone; we add the held end pose because V_a lets the robot plan to
-  stop where a rollout ends, and a robot that stops in a mover's lane is run over a moment
-  after the horizon (our random scenarios' collisions before this were all of that kind).
+  constant-velocity motion (held where a mover would run into a static obstacle of the
+  field, see :func:`predict_movers`), time-synchronised with the rollout, capped at
+  ``reach``; and, for ``moving_lookahead`` seconds past the horizon, of the rollout's end
+  pose held there. The paper scores the rollout alone; we add the held end pose because V_a
+  lets the robot plan to stop where a rollout ends, and a robot that stops in a mover's lane
+  is run over a moment after the horizon (our random scenarios' collisions before this were
+  all of that kind).
 
 V_a as eq. 7 writes it, after Fox et al. 1997: v <= sqrt(2 dist(v, w) v'_b) and
 |w| <= sqrt(2 dist(v, w) w'_b), dist(v, w) the arc length the rollout travels before its
@@ -115,11 +117,22 @@ class DwaResult:
         return self.best >= 0
 
 
-def predict_movers(movers: FloatArray, steps: int, dt: float) -> FloatArray:
+def predict_movers(
+    movers: FloatArray, steps: int, dt: float, field: DistanceField | None = None
+) -> FloatArray:
     """Where each mover (rows of x, y, vx, vy, radius) will be after each rollout step, at
-    constant velocity (the paper's prediction): (m, steps, 2) [m]."""
+    constant velocity (the paper's prediction): (m, steps, 2) [m].
+
+    With ``field``, a mover stops where its disc would run into a static obstacle of the
+    field (see :func:`_stop_at_walls`): a person or robot does not walk through a wall, and
+    a prediction that does sweeps ground beyond it, often a narrow passage the robot needs,
+    that the mover cannot reach (lanes end at walls, and movers turn back there)."""
     out = np.empty((movers.shape[0], steps, 2))
     _predict(movers, steps, dt, out)
+    if field is not None:
+        _stop_at_walls(
+            movers, field.values, field.origin[0], field.origin[1], field.resolution, out
+        )
     return out
 
 
@@ -130,6 +143,47 @@ def _predict(movers: FloatArray, steps: int, dt: float, out: FloatArray) -> None
             t = dt * (k + 1)
             out[j, k, 0] = movers[j, 0] + movers[j, 2] * t
             out[j, k, 1] = movers[j, 1] + movers[j, 3] * t
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _open_lookup(
+    field: FloatGrid, fox: float, foy: float, fres: float, x: float, y: float
+) -> float:
+    """The field at a point, but unbounded outside the window (the window's edge is no wall)."""
+    r = math.floor((y - foy) / fres)
+    c = math.floor((x - fox) / fres)
+    if r < 0 or c < 0 or r >= field.shape[0] or c >= field.shape[1]:
+        return np.inf
+    return float(field[r, c])
+
+
+@numba.njit(cache=True, nogil=True)
+def _stop_at_walls(
+    movers: FloatArray, field: FloatGrid, fox: float, foy: float, fres: float, out: FloatArray
+) -> None:
+    """Hold each predicted mover where its disc would next run into a static obstacle.
+
+    Contact is the centre's clearance falling below the mover's radius, less two field cells
+    of slack (the field is a lower bound, off by up to sqrt(2) cells, and lanes graze walls);
+    a mover already nearer than its radius (tracked in or by a wall) may not come closer than
+    it is. The slack errs toward the plain constant-velocity prediction."""
+    slack = 2.0 * fres
+    for j in range(movers.shape[0]):
+        f0 = _open_lookup(field, fox, foy, fres, movers[j, 0], movers[j, 1])
+        limit = min(movers[j, 4], f0) - slack
+        px = movers[j, 0]
+        py = movers[j, 1]
+        stopped = False
+        for k in range(out.shape[1]):
+            if not stopped:
+                if _open_lookup(field, fox, foy, fres, out[j, k, 0], out[j, k, 1]) < limit:
+                    stopped = True
+                else:
+                    px = out[j, k, 0]
+                    py = out[j, k, 1]
+            if stopped:
+                out[j, k, 0] = px
+                out[j, k, 1] = py
 
 
 def dynamic_window(
@@ -306,8 +360,8 @@ def _rollouts(
             # of the end pose changes nothing (most do), so skip it. Same result, less work.
             ex = predicted[j, steps - 1, 0]
             ey = predicted[j, steps - 1, 1]
-            sx = movers[j, 2] * held_steps * dt
-            sy = movers[j, 3] * held_steps * dt
+            sx = predicted[j, steps - 1 + held_steps, 0] - ex
+            sy = predicted[j, steps - 1 + held_steps, 1] - ey
             ss = sx * sx + sy * sy
             u = ((x - ex) * sx + (y - ey) * sy) / ss if ss > 0.0 else 0.0
             u = min(max(u, 0.0), 1.0)
@@ -315,8 +369,8 @@ def _rollouts(
             if gap - movers[j, 4] - radius - moving_margin > reach + 1e-9:
                 continue
             for q in range(1, held_steps + 1):
-                ox = predicted[j, steps - 1, 0] + movers[j, 2] * q * dt
-                oy = predicted[j, steps - 1, 1] + movers[j, 3] * q * dt
+                ox = predicted[j, steps - 1 + q, 0]
+                oy = predicted[j, steps - 1 + q, 1]
                 cm = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius
                 cm -= moving_margin
                 if cm < min_moving:
@@ -359,6 +413,7 @@ def evaluate(
     hit = np.empty(n)
     raw_moving = np.empty(n)
     movers = _movers_array(moving if mode is Evaluation.IMPROVED else [])
+    held = round(cfg.moving_lookahead / cfg.dt)
     _rollouts(
         state.x,
         state.y,
@@ -372,7 +427,8 @@ def evaluate(
         field.origin[1],
         field.resolution,
         movers,
-        predict_movers(movers, steps, cfg.dt),
+        # past the horizon too: dist_m holds the end pose for moving_lookahead
+        predict_movers(movers, steps + held, cfg.dt, field),
         float(target[0]),
         float(target[1]),
         cfg.target_radius,
@@ -384,7 +440,7 @@ def evaluate(
         cfg.moving_margin,
         raw_moving,
         robot.radius,
-        round(cfg.moving_lookahead / cfg.dt),
+        held,
     )
     admissible, threatened = _admissible(
         cand, coll, hit, raw_moving, cfg.control_period, robot.max_brake, robot.max_yaw_accel
@@ -655,7 +711,7 @@ def evade(
         field.origin[1],
         field.resolution,
         movers,
-        predict_movers(movers, steps, cfg.dt),
+        predict_movers(movers, steps, cfg.dt, field),
         cfg.safety_margin + cfg.moving_margin,
         float(target[0]),
         float(target[1]),

@@ -120,6 +120,23 @@ def test_rotation_hysteresis() -> None:
     assert lp.step(0.75, at_yaw(-1.0), AHEAD, NO_POINTS, []).status is LocalStatus.OK
 
 
+def test_turning_slows_into_the_heading_and_hands_over_nearly_at_rest() -> None:
+    lp = planner(stuck_time=100.0)
+    # target due east; the robot's bearing error to it is -yaw
+    cmd = lp.step(0.0, at_yaw(-1.5), AHEAD, NO_POINTS, [])
+    assert (cmd.status, cmd.w) == (LocalStatus.ROTATING, 0.75)  # could stop in 1.5 rad: full rate
+    # within rotate_below but still turning faster than the DWA's window can stop
+    # (max_yaw_accel x control_period = 0.375 rad/s): keeps turning, at the rate that still
+    # stops on the heading, sqrt(2 x 3 x 0.0625)
+    turning = RobotState(x=10.0, y=10.0, yaw=-0.0625, w=0.5)
+    cmd = lp.step(0.125, turning, AHEAD, NO_POINTS, [])
+    assert cmd.status is LocalStatus.ROTATING
+    assert cmd.w == math.sqrt(0.375)
+    # slow enough: the DWA takes over
+    settled = RobotState(x=10.0, y=10.0, yaw=-0.0625, w=0.375)
+    assert lp.step(0.25, settled, AHEAD, NO_POINTS, []).status is LocalStatus.OK
+
+
 def test_no_blind_rotation_with_a_mover_close() -> None:
     lp = planner()
     # a mover heading at the robot, 1.5 m off, coming at 0.5 m/s

@@ -434,3 +434,42 @@ def test_predicted_movers_keep_constant_velocity() -> None:
     np.testing.assert_array_equal(out[0], [[1.25, 1.875], [1.5, 1.75], [1.75, 1.625], [2.0, 1.5]])
     np.testing.assert_array_equal(out[1], np.zeros((4, 2)))
     assert predict_movers(np.zeros((0, 5)), 3, 0.1).shape == (0, 3, 2)
+
+
+def test_predicted_movers_stop_where_they_would_run_into_a_wall() -> None:
+    # a wall filling x >= 2 on a 1/16 m field: a cell's value is 2 less its east edge, and a
+    # mover of radius 0.25 stops before a cell below 0.25 - 2 x 0.0625 = 0.125 (x >= 1.8125)
+    field = wall_field(2.0, res=0.0625)
+    movers = np.array(
+        [
+            [0.5, 0.0, 0.5, 0.0, 0.25],  # heading into the wall
+            [0.5, 1.0, -0.5, 0.0, 0.25],  # heading away from it
+            [1.75, -1.0, 0.0, 0.25, 0.25],  # along it, 0.1875 clear
+            [-5.0, 2.0, 0.5, 0.0, 0.25],  # coming in from outside the window
+        ]
+    )
+    out = predict_movers(movers, 12, 0.25, field)
+    into = [0.625 + 0.125 * k for k in range(10)] + [1.75, 1.75]  # 1.875 would touch: held
+    np.testing.assert_array_equal(out[0, :, 0], into)
+    np.testing.assert_array_equal(out[0, :, 1], np.zeros(12))
+    np.testing.assert_array_equal(out[1:], predict_movers(movers[1:], 12, 0.25))
+    # without a field: constant velocity through the wall
+    assert predict_movers(movers, 12, 0.25)[0, -1, 0] == 2.0
+
+
+def test_a_mover_behind_a_wall_does_not_run_over_the_held_end_pose() -> None:
+    """The held end pose case above, with a wall across the mover's way (y in [-2, -1.5]):
+    the mover stops at the wall instead of coming through it, and nothing is threatened."""
+    res = 0.0625
+    n = round(8.0 / res)
+    lo = -4.0 + np.arange(n) * res  # each row's south edge
+    col = np.where(lo + res <= -2.0, -2.0 - (lo + res), np.where(lo >= -1.5, lo + 1.5, 0.0))
+    field = DistanceField(np.tile(col.astype(np.float32)[:, None], (1, n)), (-4.0, -4.0), res)
+    mover = MovingObstacleEstimate(0.125, -3.0, 0.0, 1.0, 0.25)
+    held = evaluate(
+        RobotState(), (5.0, 0.0), MOVER_ROBOT, _parked_robot_cfg(2.0), field, [mover],
+        Evaluation.IMPROVED,
+    )  # fmt: skip
+    assert held.admissible.all()
+    assert not held.threatened
+    np.testing.assert_array_equal(held.terms[:, 3], [1.0, 1.0])  # held at the wall: reach
