@@ -26,6 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
         defaults_cmd,
         experiments,
         goal_cmd,
+        info_cmd,
         plan_cmd,
         simulate_cmd,
         status_cmd,
@@ -44,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     status_cmd.add_parser(sub)
     goal_cmd.add_parser(sub)
     topics_cmd.add_parser(sub)
+    info_cmd.add_parser(sub)
     return parser
 
 
