@@ -22,6 +22,7 @@ stack on the bus, then ``ready``; ``detail`` says what it waits for or why it ho
 from __future__ import annotations
 
 import argparse
+import bisect
 import contextlib
 import logging
 import math
@@ -55,7 +56,7 @@ from common.messages import (
     ServiceStatus,
     TrackedObstacles,
 )
-from common.movers import MovingObstacleEstimate
+from common.movers import MovingObstacleEstimate, static_points
 from common.scan import F64, beam_ends
 from common.stack import LoadedStack, load_stack, mesh
 from common.topics import Topics
@@ -137,38 +138,31 @@ class Latest(Generic[M]):
 
 class PoseHistory:
     """The recent poses by their own stamps, to place a scan where the robot was when it was
-    taken (as tf2 looks a transform up at a message's stamp)."""
+    taken (as tf2 looks a transform up at a message's stamp). Kept in stamp order: a pose
+    that arrives late is put in its place, so the lookups never see the poses out of order."""
 
     def __init__(self, keep: int = 64) -> None:
         self._lock = threading.Lock()
-        self._poses: deque[PoseStamped] = deque(maxlen=keep)
+        self._keep = keep
+        self._poses: list[PoseStamped] = []  # by stamp, oldest first
+        self._stamps: list[float] = []
 
     def put(self, msg: PoseStamped) -> None:
+        t = msg.header.stamp
         with self._lock:
-            if self._poses and msg.header.stamp < self._poses[-1].header.stamp - 1.0:
+            if self._stamps and t < self._stamps[-1] - 1.0:
                 self._poses.clear()  # the sender restarted
-            self._poses.append(msg)
-
-    def nearest(self, stamp: float, max_gap: float) -> PoseStamped | None:
-        """The pose whose stamp is nearest ``stamp`` [s], if within ``max_gap`` [s]."""
-        with self._lock:
-            poses = list(self._poses)
-        best: PoseStamped | None = None
-        gap = math.inf
-        # Newest first: poses arrive in stamp order, so once they are older than ``stamp``
-        # and getting farther from it, no older one can be nearer.
-        for p in reversed(poses):
-            d = abs(p.header.stamp - stamp)
-            if d < gap:
-                best, gap = p, d
-            elif p.header.stamp < stamp:
-                break
-        return best if gap <= max_gap else None
+                self._stamps.clear()
+            i = bisect.bisect_right(self._stamps, t)
+            self._poses.insert(i, msg)
+            self._stamps.insert(i, t)
+            if len(self._poses) > self._keep:
+                del self._poses[0], self._stamps[0]
 
     def newest_stamp(self) -> float | None:
         """[s] the newest pose's stamp, None before the first."""
         with self._lock:
-            return self._poses[-1].header.stamp if self._poses else None
+            return self._stamps[-1] if self._stamps else None
 
     def at(self, stamp: float, max_span: float) -> PoseStamped | None:
         """The pose at ``stamp`` [s]: a recorded pose with that very stamp, or interpolated
@@ -177,26 +171,20 @@ class PoseHistory:
         would misplace a turning robot's scan by its turn), older than the oldest, or in a
         gap in the poses wider than ``max_span``."""
         with self._lock:
-            poses = list(self._poses)
-        newer: PoseStamped | None = None
-        for p in reversed(poses):  # poses arrive in stamp order
-            t = p.header.stamp
-            if t == stamp:
-                return p
-            if t > stamp:
-                newer = p
-                continue
-            if newer is None:
-                return None  # newer than every pose
-            t1 = newer.header.stamp
-            if t1 - t > max_span:
-                return None
-            f = (stamp - t) / (t1 - t)
-            a, b = p.pose, newer.pose
-            yaw = wrap_angle(a.yaw + f * wrap_angle(b.yaw - a.yaw))
-            pose = Pose2D(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), yaw)
-            return PoseStamped(Header(stamp, newer.header.seq), pose)
-        return None
+            i = bisect.bisect_left(self._stamps, stamp)
+            if i < len(self._stamps) and self._stamps[i] == stamp:
+                return self._poses[i]
+            if i == 0 or i == len(self._stamps):
+                return None  # older, or newer, than every pose
+            before, after = self._poses[i - 1], self._poses[i]
+        t0, t1 = before.header.stamp, after.header.stamp
+        if t1 - t0 > max_span:
+            return None
+        f = (stamp - t0) / (t1 - t0)
+        a, b = before.pose, after.pose
+        yaw = wrap_angle(a.yaw + f * wrap_angle(b.yaw - a.yaw))
+        pose = Pose2D(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), yaw)
+        return PoseStamped(Header(stamp, after.header.seq), pose)
 
 
 class ScanPairing:
@@ -263,6 +251,24 @@ class ScanPairing:
         return (scan, pose) if 0 <= age <= max_age else None
 
 
+@dataclass
+class SensorInputs:
+    """The robot's sensing as a node holds it: the newest pose and the recent ones, the scans
+    placed at the pose of their stamp, and the tracker's movers (optional: none is fine)."""
+
+    pose: Latest[PoseStamped]
+    poses: PoseHistory
+    scans: ScanPairing
+    scan: Latest[Scan]
+    obstacles: Latest[TrackedObstacles]
+
+    def static_hits(self, pose: PoseStamped, scan: Scan) -> tuple[F64, npt.NDArray[np.bool_], F64]:
+        """Every beam's world end point [m] of ``scan`` taken at ``pose``, which beams hit,
+        and the (k, 2) hit points not on a fresh tracked mover's disc [m]."""
+        ends, hit = scan_ends_at(pose, scan)
+        return ends, hit, static_points(ends[hit], movers_of(self.obstacles.fresh()))
+
+
 def movers_of(msg: TrackedObstacles | None) -> list[MovingObstacleEstimate]:
     """The tracker's message as the planners' moving-obstacle estimates (none without one)."""
     obs = msg.obstacles if msg is not None else ()
@@ -324,6 +330,31 @@ class Node:
 
         self.subscribe(key, cls, on_msg)
         return slot
+
+    def sensor_inputs(
+        self,
+        pose_max_age: float,
+        scan_max_age: float,
+        obstacles_max_age: float,
+        scan_pose_gap: float,
+    ) -> SensorInputs:
+        """Subscribe the pose, the scan and the tracked obstacles ([s] ages on the node's
+        clock; ``scan_pose_gap`` [s] the widest gap between poses a scan is placed between)."""
+        t = self.topics
+        poses = PoseHistory()
+        pose = self.latest("pose", t.pose, PoseStamped, pose_max_age, poses.put)
+        scans = ScanPairing(poses, scan_pose_gap, self.clock)
+        scan = self.latest("scan", t.scan, Scan, scan_max_age, scans.put)
+        obstacles = self.latest("obstacles", t.obstacles, TrackedObstacles, obstacles_max_age)
+        return SensorInputs(pose, poses, scans, scan, obstacles)
+
+    def follow(self, key: str, cls: type[M], callback: Callable[[M], None], timeout: float) -> None:
+        """Subscribe ``key``, and ask its server for the current value at once (a late joiner
+        does not wait for the next update)."""
+        self.subscribe(key, cls, callback)
+        current = self.bus.get(key, cls, timeout=timeout)
+        if current is not None:
+            callback(current)
 
     def waiting_for(self) -> list[str]:
         """What the node still needs before it can do its job (empty: ready)."""

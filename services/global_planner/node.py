@@ -43,15 +43,9 @@ class GlobalPlannerNode(Node):
     def start(self) -> None:
         t = self.topics
         self.pose = self.latest("pose", t.pose, PoseStamped, self.cfg.pose_max_age)
-        self.subscribe(t.goal_status, GoalStatus, self._on_goal_status)
         self.subscribe(t.replan, ReplanRequest, self._on_replan)
-        self.subscribe(t.map, MapMsg, self._on_map)
-        active = self.bus.get(t.goal_status, GoalStatus, timeout=self.cfg.map_timeout)
-        if active is not None:
-            self._on_goal_status(active)
-        current = self.bus.get(t.map, MapMsg, timeout=self.cfg.map_timeout)
-        if current is not None:
-            self._on_map(current)
+        self.follow(t.goal_status, GoalStatus, self._on_goal_status, self.cfg.map_timeout)
+        self.follow(t.map, MapMsg, self._on_map, self.cfg.map_timeout)
 
     def waiting_for(self) -> list[str]:
         return ["map"] if self.map is None else []

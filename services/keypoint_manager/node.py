@@ -28,20 +28,12 @@ from common.messages import (
     MapMsg,
     Path,
     PlanResult,
-    PoseStamped,
     ReplanRequest,
-    Scan,
-    TrackedObstacles,
 )
-from common.movers import static_points
 from common.node import (
     Node,
     NodeContext,
-    PoseHistory,
-    ScanPairing,
-    movers_of,
     run_service,
-    scan_ends_at,
 )
 from common.obstacle_layer import unexplained_hits
 from services.keypoint_manager.config import KeypointManagerConfig
@@ -66,27 +58,21 @@ class KeypointManagerNode(Node):
         self.field: DistanceField | None = None
         self.pending: Path | None = None
         self.failed: PlanResult | None = None
-        self.poses = PoseHistory()
         self.poses_used = 0
         self.last_request = -math.inf
         self.state = ""
 
     def start(self) -> None:
         t = self.topics
-        self.pose = self.latest("pose", t.pose, PoseStamped, self.cfg.pose_max_age, self.poses.put)
-        self.scans = ScanPairing(self.poses, self.cfg.scan_pose_gap, self.clock)
-        self.scan = self.latest("scan", t.scan, Scan, math.inf, self.scans.put)
-        self.obstacles = self.latest(
-            "obstacles", t.obstacles, TrackedObstacles, self.cfg.obstacles_max_age
+        c = self.cfg
+        self.sensors = self.sensor_inputs(
+            c.pose_max_age, math.inf, c.obstacles_max_age, c.scan_pose_gap
         )
-        self.subscribe(t.map, MapMsg, self._on_map)
         self.subscribe(t.goal, Goal, self._on_goal)
         self.subscribe(t.path, Path, self._on_path)
         self.subscribe(t.plan_result, PlanResult, self._on_plan_result)
         self._subs.append(self.bus.serve(t.goal_status, self._served_status))
-        current = self.bus.get(t.map, MapMsg, timeout=0.5)
-        if current is not None:
-            self._on_map(current)
+        self.follow(t.map, MapMsg, self._on_map, timeout=0.5)
 
     def waiting_for(self) -> list[str]:
         return ["map"] if self.latest_map is None else []
@@ -195,12 +181,11 @@ class KeypointManagerNode(Node):
 
     def _new_obstacles(self) -> tuple[tuple[float, float], np.ndarray] | None:
         """The robot's position and the unexplained static hits of a new scan, if any."""
-        placed = self.scans.take_new()
+        placed = self.sensors.scans.take_new()
         if placed is None or self.plan_grid is None:
             return None
         scan, pose = placed
-        ends, hit = scan_ends_at(pose, scan)
-        static = static_points(ends[hit], movers_of(self.obstacles.fresh()))
+        _, _, static = self.sensors.static_hits(pose, scan)
         xy = (pose.pose.x, pose.pose.y)
         mask, _ = unexplained_hits(static, xy, self.plan_grid.blocked, self.plan_grid)
         return xy, static[mask]
@@ -213,18 +198,18 @@ class KeypointManagerNode(Node):
         adopted = self._adopt_path()
         seen = self._new_obstacles()
         self.publish_status()
-        pose = self.pose.fresh()
-        new_pose = self.pose.count != self.poses_used
-        self.poses_used = self.pose.count
+        pose = self.sensors.pose.fresh()
+        new_pose = self.sensors.pose.count != self.poses_used
+        self.poses_used = self.sensors.pose.count
         if self.manager is None:
             self.detail = ""
             return
         if pose is None:
-            self.detail = f"not following: {self.pose.why_not()}"
+            self.detail = f"not following: {self.sensors.pose.why_not()}"
         if seen is None and not adopted and not new_pose:
             return
         if pose is None:
-            self.detail = f"not following: {self.pose.why_not()}"
+            self.detail = f"not following: {self.sensors.pose.why_not()}"
             return
         self.detail = ""
         t = self.clock.now()

@@ -27,16 +27,12 @@ from common.messages import (
     Path,
     PoseStamped,
     ReplanRequest,
-    Scan,
-    TrackedObstacles,
     Twist,
 )
 from common.movers import static_points
 from common.node import (
     Node,
     NodeContext,
-    PoseHistory,
-    ScanPairing,
     movers_of,
     run_service,
     scan_ends_at,
@@ -57,7 +53,6 @@ class LocalPlannerNode(Node):
         self.map_used: MapMsg | None = None
         self.map_grid: OccupancyGrid | None = None  # the grid of map_used
         self.map: MapMsg | None = None
-        self.poses = PoseHistory()
         self.poses_used = 0
         self.path_seen = 0
         self.path_used = 0
@@ -72,20 +67,14 @@ class LocalPlannerNode(Node):
     def start(self) -> None:
         t = self.topics
         c = self.cfg
-        self.pose = self.latest("pose", t.pose, PoseStamped, c.pose_max_age, self.poses.put)
-        self.scans = ScanPairing(self.poses, c.scan_pose_gap, self.clock)
-        self.scan = self.latest("scan", t.scan, Scan, c.scan_max_age, self.scans.put)
-        self.obstacles = self.latest(
-            "obstacles", t.obstacles, TrackedObstacles, c.obstacles_max_age
+        self.sensors = self.sensor_inputs(
+            c.pose_max_age, c.scan_max_age, c.obstacles_max_age, c.scan_pose_gap
         )
         self.odom = self.latest("odom", t.odom, Twist, c.odom_max_age)
         self.keypoint = self.latest("keypoint", t.keypoint, KeyPoint, c.keypoint_max_age)
         self.subscribe(t.path, Path, self._on_path)
         self.subscribe(t.goal_status, GoalStatus, self._on_goal_status)
-        self.subscribe(t.map, MapMsg, self._on_map)
-        current = self.bus.get(t.map, MapMsg, timeout=0.5)
-        if current is not None:
-            self._on_map(current)
+        self.follow(t.map, MapMsg, self._on_map, timeout=0.5)
 
     def waiting_for(self) -> list[str]:
         with self.lock:
@@ -138,13 +127,13 @@ class LocalPlannerNode(Node):
 
     def tick(self) -> None:
         now = self.clock.now()
-        new_pose = self.pose.count != self.poses_used
+        new_pose = self.sensors.pose.count != self.poses_used
         if now < self.last_cycle:  # the sim restarted
             self.last_cycle = self.last_request = -math.inf
         # A cycle per new pose; without one, a cycle per control period to stop on stale input.
         if not new_pose and now - self.last_cycle < self.cfg.dwa.control_period:
             return
-        self.poses_used = self.pose.count
+        self.poses_used = self.sensors.pose.count
         self.last_cycle = now
         self._update_map()
         kp = self.keypoint.fresh()
@@ -166,11 +155,11 @@ class LocalPlannerNode(Node):
             return
         if new_path:
             self.local.reset()
-        pose, scan = self.pose.fresh(), self.scan.fresh()
+        pose, scan = self.sensors.pose.fresh(), self.sensors.scan.fresh()
         use_scan = self.cfg.use_scan
         why = (
-            self.pose.why_not()
-            or (self.scan.why_not() if use_scan else "")
+            self.sensors.pose.why_not()
+            or (self.sensors.scan.why_not() if use_scan else "")
             or self.keypoint.why_not()
         )
         if pose is None or (use_scan and scan is None) or kp is None:
@@ -184,7 +173,7 @@ class LocalPlannerNode(Node):
             # The newest scan that could be placed at the pose of its stamp (a scan newer than
             # every pose waits for the next pose: placed by an older one, a turning robot's
             # scan would put the walls where they are not).
-            placed = self.scans.newest(self.cfg.scan_max_age)
+            placed = self.sensors.scans.newest(self.cfg.scan_max_age)
             if placed is None:
                 self.stop("stopped: no pose at the scan's stamp")
                 return
@@ -200,7 +189,7 @@ class LocalPlannerNode(Node):
         odom = self.odom.fresh()
         v, w = (odom.v, odom.w) if odom is not None else self.last_cmd
         state = RobotState(p.x, p.y, p.yaw, v, w)
-        moving = movers_of(self.obstacles.fresh())
+        moving = movers_of(self.sensors.obstacles.fresh())
         if self.cfg.mode is Evaluation.IMPROVED:
             pts = static_points(pts, moving)
         else:

@@ -20,16 +20,11 @@ from common.config import ConfigError
 from common.grid import OccupancyGrid
 from common.maps import load_map
 from common.maps.errors import MapFormatError
-from common.messages import MapMsg, PoseStamped, Scan, TrackedObstacles
-from common.movers import static_points
+from common.messages import MapMsg
 from common.node import (
     Node,
     NodeContext,
-    PoseHistory,
-    ScanPairing,
-    movers_of,
     run_service,
-    scan_ends_at,
 )
 from common.obstacle_layer import clear_along_beams, unexplained_hits
 from services.map_server.config import MapServerConfig
@@ -62,7 +57,6 @@ class MapServerNode(Node):
         self.last_pub = -math.inf  # [s] node clock
         self.last_pub_wall = -math.inf  # [s] wall
         self.marked = 0
-        self.poses = PoseHistory()
 
     def grid(self) -> OccupancyGrid:
         with self.lock:
@@ -74,14 +68,11 @@ class MapServerNode(Node):
         return MapMsg.from_grid(self.header(self.topics.map), self.grid(), version)
 
     def start(self) -> None:
-        t = self.topics
-        self.pose = self.latest("pose", t.pose, PoseStamped, self.cfg.pose_max_age, self.poses.put)
-        self.scans = ScanPairing(self.poses, self.cfg.scan_pose_gap, self.clock)
-        self.scan = self.latest("scan", t.scan, Scan, math.inf, self.scans.put)
-        self.obstacles = self.latest(
-            "obstacles", t.obstacles, TrackedObstacles, self.cfg.obstacles_max_age
+        c = self.cfg
+        self.sensors = self.sensor_inputs(
+            c.pose_max_age, math.inf, c.obstacles_max_age, c.scan_pose_gap
         )
-        self._subs.append(self.bus.serve(t.map, self.map_msg))
+        self._subs.append(self.bus.serve(self.topics.map, self.map_msg))
         self.publish()
 
     def publish(self) -> None:
@@ -92,21 +83,21 @@ class MapServerNode(Node):
 
     def update_layer(self) -> None:
         """Clear and mark from the newest scan placed at the pose of its stamp, once."""
-        dropped = self.scans.unplaced
-        placed = self.scans.take_new()
+        scans = self.sensors.scans
+        dropped = scans.unplaced
+        placed = scans.take_new()
         if placed is None:
-            if self.scans.unplaced > dropped:
+            if scans.unplaced > dropped:
                 self.detail = "not marking: a scan no pose places (dropped)"
-            elif self.scans.waiting:
+            elif scans.waiting:
                 self.detail = "not marking: waiting for a pose at the scan's stamp"
             return
         scan, pose = placed
-        if self.pose.fresh() is None:
-            self.detail = f"not marking: {self.pose.why_not()}"
+        if self.sensors.pose.fresh() is None:
+            self.detail = f"not marking: {self.sensors.pose.why_not()}"
             return
         self.detail = ""
-        ends, hit = scan_ends_at(pose, scan)
-        static = static_points(ends[hit], movers_of(self.obstacles.fresh()))
+        ends, hit, static = self.sensors.static_hits(pose, scan)
         xy = (pose.pose.x, pose.pose.y)
         near = np.hypot(static[:, 0] - xy[0], static[:, 1] - xy[1]) <= self.cfg.mark_range
         static = static[near]

@@ -172,37 +172,20 @@ def test_node_latest_stores_arrivals_and_wakes_the_node() -> None:
 # ---------------------------------------------------------------- PoseHistory
 
 
-def test_pose_history_gives_the_pose_nearest_a_stamp_within_max_gap() -> None:
-    h = PoseHistory()
-    assert h.nearest(1.0, 10.0) is None
-    for i, t in enumerate((0.0, 0.25, 0.5, 0.75)):
-        h.put(pose(t, x=float(i), seq=i + 1))
-
-    def x_near(stamp: float, gap: float) -> float | None:
-        p = h.nearest(stamp, gap)
-        return None if p is None else p.pose.x
-
-    assert x_near(0.3, 0.1) == 1.0  # 0.25 is nearer than 0.5
-    assert x_near(0.45, 0.1) == 2.0
-    assert x_near(0.5, 0.0) == 2.0  # an exact stamp
-    assert x_near(-0.25, 0.25) == 0.0  # before the first, exactly max_gap away
-    assert x_near(-0.25, 0.2) is None
-    assert x_near(1.0, 0.25) == 3.0  # after the last, exactly max_gap away
-    assert x_near(1.0, 0.2) is None
-    assert x_near(0.375, 0.1) is None  # 0.125 from both neighbours
-
-
 def test_pose_history_sorts_late_arrivals_and_clears_on_a_restart() -> None:
     h = PoseHistory()
     h.put(pose(2.0, x=2.0))
     h.put(pose(1.5, x=1.5))  # out of order (not a restart: less than 1 s back)
     h.put(pose(2.5, x=2.5))
-    p = h.nearest(1.6, 0.2)
+    # between 1.5 and 2.0, the late arrival in its place (not between 1.5 and 2.5, 1 s apart)
+    p = h.at(1.75, 0.6)
     assert p is not None
-    assert p.pose.x == 1.5
+    assert p.pose.x == pytest.approx(1.75)
+    assert h.at(1.75, 0.49) is None  # those neighbours are 0.5 s apart
     h.put(pose(0.25, x=0.25))  # more than 1 s behind the newest: the sender restarted
-    assert h.nearest(2.0, 0.1) is None
-    p = h.nearest(0.0, 0.5)
+    assert h.at(2.0, 0.1) is None
+    assert h.newest_stamp() == 0.25
+    p = h.at(0.25, 0.5)
     assert p is not None
     assert p.pose.x == 0.25
 
@@ -211,9 +194,9 @@ def test_pose_history_keeps_the_newest_poses_only() -> None:
     h = PoseHistory(keep=3)
     for i in range(5):
         h.put(pose(float(i) * 0.5, x=float(i)))
-    assert h.nearest(0.0, 0.1) is None  # dropped
-    assert h.nearest(0.5, 0.1) is None  # dropped
-    p = h.nearest(1.0, 0.1)
+    assert h.at(0.0, 0.6) is None  # dropped
+    assert h.at(0.5, 0.6) is None  # dropped
+    p = h.at(1.0, 0.6)
     assert p is not None
     assert p.pose.x == 2.0
 
