@@ -82,6 +82,19 @@ def topic(name: str) -> TopicSpec:
     return _BY_NAME[name]
 
 
+class _Key:
+    """``Topics.<name>``: the key of the registry's topic ``name`` (the attribute's name)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        topic(name)  # a name the registry lacks fails at import, not at first use
+        self.name = name
+
+    def __get__(self, obj: Topics | None, owner: type | None = None) -> str:
+        if obj is None:
+            raise AttributeError(f"Topics.{self.name} is a key of a Topics instance")
+        return obj.key(self.name)
+
+
 @dataclass(frozen=True)
 class Topics:
     """The key expressions of one robot."""
@@ -101,65 +114,22 @@ class Topics:
         """A key expression matching every key of this robot (for recorders and debugging)."""
         return f"{self.root}/**"
 
-    @property
-    def map(self) -> str:
-        return f"{self.root}/map"
-
-    @property
-    def pose(self) -> str:
-        return f"{self.root}/pose"
-
-    @property
-    def cmd_vel(self) -> str:
-        return f"{self.root}/cmd_vel"
-
-    @property
-    def scan(self) -> str:
-        return f"{self.root}/scan"
-
-    @property
-    def obstacles(self) -> str:
-        return f"{self.root}/obstacles"
-
-    @property
-    def goal(self) -> str:
-        return f"{self.root}/goal"
-
-    @property
-    def replan(self) -> str:
-        return f"{self.root}/replan"
-
-    @property
-    def path(self) -> str:
-        return f"{self.root}/path"
-
-    @property
-    def keypoint(self) -> str:
-        return f"{self.root}/keypoint"
-
-    @property
-    def plan_result(self) -> str:
-        return f"{self.root}/plan_result"
-
-    @property
-    def candidates(self) -> str:
-        return f"{self.root}/candidates"
-
-    @property
-    def odom(self) -> str:
-        return f"{self.root}/odom"
-
-    @property
-    def sim_outcome(self) -> str:
-        return f"{self.root}/sim/outcome"
-
-    @property
-    def goal_status(self) -> str:
-        return f"{self.root}/goal_status"
-
-    @property
-    def clock(self) -> str:
-        return f"{self.root}/clock"
+    # Each topic's key, from the registry (one place for the suffixes).
+    map = _Key()
+    pose = _Key()
+    cmd_vel = _Key()
+    scan = _Key()
+    obstacles = _Key()
+    goal = _Key()
+    replan = _Key()
+    path = _Key()
+    keypoint = _Key()
+    plan_result = _Key()
+    candidates = _Key()
+    odom = _Key()
+    sim_outcome = _Key()
+    goal_status = _Key()
+    clock = _Key()
 
     def status(self, service: str) -> str:
         """``zennav/<robot>/status/<service>``: that service's ServiceStatus."""
