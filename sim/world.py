@@ -250,8 +250,17 @@ class World:
         Exact for squares (blocked, unknown and off-map) and discs. Negative when overlapping;
         it is a distance, not a penetration depth, so a square bottoms out at -radius.
         """
+        return min(self.static_clearance(state), self.mover_clearance(state, t))
+
+    def static_clearance(self, state: RobotState) -> float:
+        """[m] :meth:`clearance` to the walls and static obstacles, known or unknown, alone."""
         ox, oy = self.known.origin
         d = float(_static_distance(self._labels, self.known.resolution, ox, oy, state.x, state.y))
+        return d - self.robot.radius
+
+    def mover_clearance(self, state: RobotState, t: float) -> float:
+        """[m] :meth:`clearance` to the moving obstacles alone (inf without any)."""
+        d = math.inf
         for x, y, radius in self._discs_at(t):
             d = min(d, math.hypot(x - state.x, y - state.y) - radius)
         return d - self.robot.radius

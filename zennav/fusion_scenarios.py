@@ -1,27 +1,41 @@
-"""Random fusion scenarios: paper-like maps with unknown obstacles and movers on the way.
+"""Random fusion scenarios: maps with unknown obstacles and movers on the way.
 
-For a seed: a paper-like map (20x20 to 45x45 cells of 1 m, 15-30% blocked, start and goal near
-opposite corners); 2-4 unknown static obstacles, about half of them across the improved A*'s
-path and the rest beside it; 1-3 moving obstacles going back and forth across that path
-through free ground, over lanes at least 2.5 m long, crossing it at least 4 m apart. Every
-scenario stays solvable with the unknown obstacles in place, and nothing starts within 3 m of
-the robot or stands within 2.5 m of the goal.
+Map classes:
+
+* ``paper``: a paper-like map (20x20 to 45x45 cells of 1 m, 15-30% blocked, start and goal
+  near opposite corners), as the paper's Figure 5;
+* ``rooms`` and ``warehouse``: common/maps/indoor.py's rooms with doors and rack aisles,
+  30-60 m a side at 0.25 m or 0.5 m cells (drawn per seed).
+
+On it: 2-4 unknown static obstacles, about half of them across the improved A*'s path and the
+rest beside it (1-2 cells on paper maps; boxes and pallets of 0.5-1.2 m on indoor ones); 1-3
+moving obstacles going back and forth across that path through free ground, over lanes at
+least 2.5 m long, crossing it at least 4 m apart. Every scenario stays solvable with the
+unknown obstacles in place (for a point on paper maps, as the paper plans; for the default
+robot's disc on indoor ones), and nothing starts within 3 m of the robot or stands within
+2.5 m of the goal. A scenario is a pure function of (seed, class).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Literal, get_args
 
 import numpy as np
 import numpy.typing as npt
 
 from common.grid import OccupancyGrid
+from common.kinematics import RobotParams
 from common.maps import generate_paper_map
+from common.maps.indoor import generate_indoor_map
 from services.global_planner.errors import PlanningError
-from services.global_planner.planner import IMPROVED, GridPlanner
+from services.global_planner.planner import IMPROVED, GridPlanner, PlannerOptions, for_costmap
 from sim.obstacles import MovingObstacle, UnknownObstacle, WaypointMotion, true_grid
 from sim.scenario import MovingSpec, Scenario, ScenarioFile, UnknownSpec
 
+MapClass = Literal["paper", "rooms", "warehouse"]
+MAP_CLASSES: tuple[MapClass, ...] = get_args(MapClass)
+INDOOR_RESOLUTIONS = (0.25, 0.5)  # [m/cell] an indoor map is drawn at one of these
 CLEAR_OF_ENDS = 3.0  # [m] no obstacle this near the start, nor (2.5 m) the goal
 MOVER_SPACING = 4.0  # [m] between two movers' crossings of the path: one gap to time at once
 
@@ -38,9 +52,11 @@ def _polyline_point(pts: npt.NDArray[np.float64], frac: float) -> tuple[np.ndarr
     return pts[i] + u * (target - before), u
 
 
-def _solvable(grid: OccupancyGrid, start: tuple[int, int], goal: tuple[int, int]) -> bool:
+def _solvable(
+    grid: OccupancyGrid, start: tuple[int, int], goal: tuple[int, int], options: PlannerOptions
+) -> bool:
     try:
-        GridPlanner(grid).plan(start, goal, IMPROVED)
+        GridPlanner(grid).plan(start, goal, options)
     except PlanningError:
         return False
     return True
@@ -66,15 +82,33 @@ def _free_run(
     return s
 
 
-def random_scenario(seed: int) -> Scenario:
-    rng = np.random.default_rng([20261213, seed])
-    size = int(rng.integers(20, 46))
-    rate = float(rng.uniform(0.15, 0.30))
-    m = generate_paper_map(size, rate, int(rng.integers(0, 2**31 - 1)))
-    grid = m.grid
-    start = grid.cell_to_world(*m.start)
-    goal = grid.cell_to_world(*m.goal)
-    plan = GridPlanner(grid).plan(m.start, m.goal, IMPROVED)
+def scenario_name(seed: int, map_class: MapClass = "paper") -> str:
+    """``random_0042`` for the paper class (as before there were classes), else
+    ``rooms_0042`` and ``warehouse_0042``."""
+    return f"{'random' if map_class == 'paper' else map_class}_{seed:04d}"
+
+
+def random_scenario(seed: int, map_class: MapClass = "paper") -> Scenario:
+    if map_class not in MAP_CLASSES:
+        raise ValueError(f"map class must be one of {', '.join(MAP_CLASSES)}, got {map_class!r}")
+    if map_class == "paper":
+        rng = np.random.default_rng([20261213, seed])
+        size = int(rng.integers(20, 46))
+        rate = float(rng.uniform(0.15, 0.30))
+        m = generate_paper_map(size, rate, int(rng.integers(0, 2**31 - 1)))
+        grid, cell_start, cell_goal = m.grid, m.start, m.goal
+        options = IMPROVED
+        sizes = (1, 3)  # [cells) of an unknown obstacle's side
+    else:
+        rng = np.random.default_rng([20261213, seed, MAP_CLASSES.index(map_class)])
+        res = float(rng.choice(INDOOR_RESOLUTIONS))
+        im = generate_indoor_map(map_class, int(rng.integers(0, 2**31 - 1)), res)
+        grid, cell_start, cell_goal = im.grid, im.start, im.goal
+        options = for_costmap(IMPROVED, "inflated", RobotParams().radius)
+        sizes = (max(1, round(0.5 / res)), round(1.2 / res) + 1)
+    start = grid.cell_to_world(*cell_start)
+    goal = grid.cell_to_world(*cell_goal)
+    plan = GridPlanner(grid).plan(cell_start, cell_goal, options)
     pts = np.array([grid.cell_to_world(float(x), float(y)) for x, y in plan.key_points])
 
     def far_from_ends(p: np.ndarray, margin: float = 0.0) -> bool:
@@ -93,7 +127,7 @@ def random_scenario(seed: int) -> Scenario:
         if not across:
             normal = np.array([-u[1], u[0]]) * rng.choice([-1.0, 1.0])
             p = p + normal * float(rng.uniform(1.0, 2.5))
-        w, h = int(rng.integers(1, 3)), int(rng.integers(1, 3))
+        w, h = int(rng.integers(*sizes)), int(rng.integers(*sizes))
         cx, cy = grid.world_to_cell(float(p[0]), float(p[1]))
         ob = UnknownObstacle(cx - (w - 1) // 2, cy - (h - 1) // 2, w, h)
         if ob.x < 0 or ob.y < 0 or ob.x + w > grid.width or ob.y + h > grid.height:
@@ -106,7 +140,7 @@ def random_scenario(seed: int) -> Scenario:
         if grid.blocked[ob.y : ob.y + h, ob.x : ob.x + w].all():
             continue
         trial = [*unknown, ob]
-        if _solvable(true_grid(grid, trial), m.start, m.goal):
+        if _solvable(true_grid(grid, trial), cell_start, cell_goal, options):
             unknown = trial
     truth = true_grid(grid, unknown)
 
@@ -142,9 +176,10 @@ def random_scenario(seed: int) -> Scenario:
         goal=goal,
         grid="",  # filled by to_yaml from the grid itself
         start_yaw=math.atan2(goal[1] - start[1], goal[0] - start[0]),
+        resolution=grid.resolution,
         unknown_obstacles=tuple(UnknownSpec(u.x, u.y, u.width, u.height) for u in unknown),
         moving_obstacles=tuple(moving),
-        name=f"random_{seed:04d}",
+        name=scenario_name(seed, map_class),
     )
     movers = tuple(
         MovingObstacle(s.id, s.radius, WaypointMotion(s.waypoints, s.speed, s.loop)) for s in moving

@@ -47,6 +47,7 @@ from common.stack import LoadedStack, load_stack
 from common.topics import Topics
 from services.global_planner.config import GlobalPlannerConfig
 from services.global_planner.node import GlobalPlannerNode
+from services.global_planner.routes import count_flips
 from services.keypoint_manager.config import KeypointManagerConfig
 from services.keypoint_manager.node import KeypointManagerNode
 from services.local_planner.config import LocalPlannerConfig
@@ -121,9 +122,12 @@ class RunResult:
     time_s: float  # [s] simulated time at the end
     path_length: float  # [m] driven
     min_clearance: float  # [m] closest approach of the robot's disc to any obstacle
+    min_clearance_static: float  # [m] ... to walls and static obstacles (known or not)
+    min_clearance_movers: float  # [m] ... to moving obstacles (inf without any)
     collisions: int  # 0 or 1: a collision ends the run
     hit: str | None  # what was hit
     replans: int  # paths after the first
+    route_flips: int  # replans that returned to a route abandoned earlier (routes.py)
     recoveries: int  # control cycles spent rotating in recovery
     trajectory: npt.NDArray[np.float64]  # (n, 3) x [m], y [m], t [s]
     global_paths: list[npt.NDArray[np.float64]] = field(default_factory=list)  # key points [m]
@@ -215,7 +219,8 @@ def run(sc: Scenario, arm: Arm, settings: StackSettings | None = None) -> RunRes
         )
     w = world.world
     trail: list[tuple[float, float, float]] = [(w.state.x, w.state.y, 0.0)]
-    min_clear = w.clearance(w.state, 0.0)
+    min_static = w.static_clearance(w.state)
+    min_movers = w.mover_clearance(w.state, 0.0)
     recoveries = 0
     outcome = Outcome.TIMEOUT
     while True:
@@ -235,7 +240,8 @@ def run(sc: Scenario, arm: Arm, settings: StackSettings | None = None) -> RunRes
             break
         world.step_once()
         trail.append((w.state.x, w.state.y, w.time))
-        min_clear = min(min_clear, w.clearance(w.state, w.time))
+        min_static = min(min_static, w.static_clearance(w.state))
+        min_movers = min(min_movers, w.mover_clearance(w.state, w.time))
         state = world.state
         if state == "reached":
             outcome = Outcome.REACHED
@@ -247,7 +253,8 @@ def run(sc: Scenario, arm: Arm, settings: StackSettings | None = None) -> RunRes
             break
     for n in nodes:
         n.close()
-    return _result(world, outcome, trail, rec, recoveries, min_clear)
+    flips = count_flips(rec.paths, gp_cfg.commitment.same_route)
+    return _result(world, outcome, trail, rec, recoveries, (min_static, min_movers), flips)
 
 
 def _result(
@@ -256,7 +263,8 @@ def _result(
     trail: list[tuple[float, float, float]],
     rec: Recorder,
     recoveries: int,
-    min_clear: float,
+    clearances: tuple[float, float],
+    flips: int,
 ) -> RunResult:
     w = world.world
     traj = np.array(trail) if trail else np.zeros((0, 3))
@@ -269,10 +277,13 @@ def _result(
         outcome=outcome,
         time_s=w.time,
         path_length=length,
-        min_clearance=float(min_clear),
+        min_clearance=float(min(clearances)),
+        min_clearance_static=float(clearances[0]),
+        min_clearance_movers=float(clearances[1]),
         collisions=int(outcome is Outcome.COLLISION),
         hit=w.hit,
         replans=max(0, len(rec.paths) - 1),
+        route_flips=flips,
         recoveries=recoveries,
         trajectory=traj,
         global_paths=rec.paths,

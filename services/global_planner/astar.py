@@ -24,6 +24,9 @@ FOUND = 0
 NO_PATH = 1
 CANCELLED = 2
 
+# The ``cell_cost`` of a search without inflation (the paper's planners).
+NO_COST = np.zeros(0, dtype=np.float64)
+
 # Heuristic codes.
 EUCLIDEAN = 0
 OCTILE = 1
@@ -120,14 +123,18 @@ def search(
     heap_pos: npt.NDArray[np.int32],
     sid: int,
     cancel: npt.NDArray[np.uint8],
+    cell_cost: npt.NDArray[np.float64],
+    cost_weight: float,
 ) -> tuple[int, int, int]:
     """A* from ``start`` to ``goal`` (padded node ids). Returns (status, expanded, generated).
 
     Priority f = g + weight * h, step costs 1 and sqrt(2) [cells], allowed steps from
-    ``moves`` (see :func:`move_masks`). The open list is a 4-ary heap with decrease-key, so a
-    node is in it at most once and no stale entries are popped. Closed nodes are not reopened:
-    exact for weight 1 with these consistent heuristics, and the usual bounded-suboptimal
-    rule for weight > 1.
+    ``moves`` (see :func:`move_masks`). With a ``cell_cost`` per padded node (inflation; an
+    empty array for none) a step onto node n costs ``step * (1 + cost_weight * cell_cost[n])``:
+    never less than the step, so the heuristics stay admissible. The open list is a 4-ary
+    heap with decrease-key, so a node is in it at most once and no stale entries are popped.
+    Closed nodes are not reopened: exact for weight 1 with these consistent heuristics, and
+    the usual bounded-suboptimal rule for weight > 1.
     """
     open_mark = 2 * sid
     closed_mark = open_mark + 1
@@ -140,6 +147,7 @@ def search(
         cost[k] = 1.0 if k < 4 else SQRT2
     diag_c = SQRT2 - 1.0
     hw = weight + TIE
+    costed = cell_cost.shape[0] > 0
 
     cap = 4096
     hk = np.empty(cap, dtype=np.float64)
@@ -201,7 +209,10 @@ def search(
             st = state[nb]
             if st == closed_mark:
                 continue
-            ng = gnode + cost[k]
+            if costed:
+                ng = gnode + cost[k] * (1.0 + cost_weight * cell_cost[nb])
+            else:
+                ng = gnode + cost[k]
             if st == open_mark:
                 if ng >= g[nb]:
                     continue

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
+
+from services.global_planner.inflation import Inflation
+from services.global_planner.planner import Costmap
+from services.global_planner.routes import CommitmentConfig
 
 
 @dataclass(frozen=True)
@@ -11,6 +15,10 @@ class GlobalPlannerConfig:
     """These defaults are the only defaults."""
 
     algorithm: Literal["improved", "astar"] = "improved"  # [-] the paper's improved or plain A*
+    costmap: Costmap = "inflated"  # [-] inflated: robot-sized; paper: a point robot (D_st)
+    inflation: Inflation = field(default_factory=Inflation)  # used by costmap: inflated
+    commit: bool = True  # [-] keep the current route unless blocked or clearly beaten (routes.py)
+    commitment: CommitmentConfig = field(default_factory=CommitmentConfig)
     replan_interval: float = 1.0  # [s] between replans at most
     map_timeout: float = 0.5  # [s] wall, for the newest grid from the map server
     pose_max_age: float = 0.5  # [s] plans start only from a pose this fresh

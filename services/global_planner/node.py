@@ -21,7 +21,8 @@ from common.messages import GoalStatus, MapMsg, Path, PlanResult, PoseStamped, R
 from common.node import Node, NodeContext, run_service
 from services.global_planner.config import GlobalPlannerConfig
 from services.global_planner.errors import PlanningError
-from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner
+from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner, for_costmap
+from services.global_planner.routes import Commitment, rest_of
 
 
 class GlobalPlannerNode(Node):
@@ -30,13 +31,15 @@ class GlobalPlannerNode(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
         self.cfg: GlobalPlannerConfig = ctx.config
-        self.options = IMPROVED if self.cfg.algorithm == "improved" else TRADITIONAL
         self.radius = ctx.robot.radius  # [m]
+        base = IMPROVED if self.cfg.algorithm == "improved" else TRADITIONAL
+        self.options = for_costmap(base, self.cfg.costmap, self.radius, self.cfg.inflation)
         self.map: MapMsg | None = None
         self.goal: GoalStatus | None = None
         self.pending = ""  # why a plan is due ("" = none)
         self.last_plan = -math.inf  # [s] node clock
         self.plans = 0
+        self.commitment = Commitment(self.cfg.commitment)
         # Loads (or compiles) the search kernels before the node reports ready.
         GridPlanner(OccupancyGrid(np.zeros((2, 2), dtype=np.bool_), 1.0)).plan((0, 0), (1, 1))
 
@@ -105,10 +108,17 @@ class GlobalPlannerNode(Node):
         if msg is None:
             self.pending = self.pending or why  # no map yet: the plan stays due
             return
-        grid = msg.to_grid("map_server")
-        self.last_plan = self.clock.now()
+        now = self.clock.now()
+        if why == "goal":
+            self.commitment.reset()
         start_xy = (pose.pose.x, pose.pose.y)
         goal_xy = (goal.x, goal.y)
+        grid = msg.to_grid("map_server")
+        if self.cfg.commit:
+            grid = remembered_blocks(
+                grid, self.commitment.remembered(now), self.radius, start_xy, goal_xy
+            )
+        self.last_plan = now
         planner = GridPlanner(grid)
         try:
             res, kps = planner.plan_from_pose(start_xy, goal_xy, self.options, self.radius)
@@ -131,15 +141,33 @@ class GlobalPlannerNode(Node):
         poses = [grid.cell_to_world(float(x), float(y)) for x, y in res.path]
         poses[0], poses[-1] = start_xy, goal_xy
         key_points = np.array(kps, dtype=np.float64).reshape(-1, 2)
-        length = float(np.hypot(*np.diff(key_points, axis=0).T).sum()) if len(kps) > 1 else 0.0
+        verdict = ""
+        if self.cfg.commit:
+            current = self.commitment.route
+            blocked_at = None
+            if current is not None:
+                rest = rest_of(current, start_xy)
+                skip = self.radius + grid.resolution  # where the robot itself stands
+                blocked_at = planner.first_blocked(rest, self.options, skip)
+            decision = self.commitment.decide(now, start_xy, key_points, blocked_at)
+            verdict = decision.why
+            if decision.adopt:
+                self.commitment.commit(key_points)
+            elif current is not None:
+                key_points = rest_of(current, start_xy)
+                poses = [tuple(p) for p in key_points]
+        length = (
+            float(np.hypot(*np.diff(key_points, axis=0).T).sum()) if len(key_points) > 1 else 0.0
+        )
         self.plans += 1
         self.log.info(
-            "%s: ok on map v%d, %d key points, %.2f m, %.1f ms",
+            "%s: ok on map v%d, %d key points, %.2f m, %.1f ms%s",
             why,
             msg.version,
-            len(kps),
+            len(key_points),
             length,
             res.plan_ms,
+            f" ({verdict})" if verdict else "",
         )
         self.bus.publish(
             self.topics.path,
@@ -150,7 +178,7 @@ class GlobalPlannerNode(Node):
             PlanResult(
                 self.header(self.topics.plan_result),
                 "ok",
-                "",
+                verdict,
                 length,
                 res.expanded,
                 res.plan_ms,
@@ -158,6 +186,30 @@ class GlobalPlannerNode(Node):
                 goal.id,
             ),
         )
+
+
+def remembered_blocks(
+    grid: OccupancyGrid,
+    points: list[tuple[float, float]],
+    radius: float,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+) -> OccupancyGrid:
+    """``grid`` with a disc of ``radius`` [m] blocked around each point where an earlier route
+    was blocked; a disc that would cover the robot or the goal is left out."""
+    if not points:
+        return grid
+    blocked = grid.blocked.copy()
+    h, w = blocked.shape
+    rows, cols = np.mgrid[0:h, 0:w]
+    cx = grid.origin[0] + (cols + 0.5) * grid.resolution
+    cy = grid.origin[1] + (h - 1 - rows + 0.5) * grid.resolution
+    reach = radius + grid.resolution / 2.0
+    for px, py in points:
+        if min(math.dist((px, py), start), math.dist((px, py), goal)) <= reach + radius:
+            continue
+        blocked |= np.hypot(cx - px, cy - py) <= reach
+    return grid.with_blocked(blocked)
 
 
 def main() -> int:

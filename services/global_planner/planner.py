@@ -12,6 +12,7 @@ the improvements are options so each can be measured alone:
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -24,6 +25,7 @@ import numpy.typing as npt
 from common.grid import OccupancyGrid
 from services.global_planner import astar, smoothing
 from services.global_planner.errors import Cancelled, GoalBlocked, NoPath, StartBlocked
+from services.global_planner.inflation import CostMap, Inflation, inflate
 
 Cell = tuple[int, int]  # (x = column, y = row), (0, 0) the top-left cell
 CellArray = npt.NDArray[np.int64]  # (n, 2) rows of (x, y)
@@ -55,6 +57,9 @@ class PlannerOptions:
     safety_distance: float = smoothing.D_ST  # [cells] a shortcut keeps this from blocked
     # cell centres: the paper's D_st = sqrt(2)/2 for a point robot; a robot of radius r needs
     # r / resolution + sqrt(2)/2 to fit along every segment
+    inflation: Inflation | None = None  # robot-sized plans (inflation.py); None = the paper's
+    # point robot, which Table 1 and the paper's figures use
+    radius: float = 0.0  # [m] the robot's, for inflation (lethal within it)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "diagonal", Diagonal(self.diagonal))
@@ -63,6 +68,8 @@ class PlannerOptions:
         number = isinstance(w, int | float) and not isinstance(w, bool)
         if w != PAPER and not (number and math.isfinite(w) and w >= 1.0):
             raise ValueError(f"weight must be a number >= 1 or 'paper', got {w!r}")
+        if not (math.isfinite(self.radius) and self.radius >= 0.0):
+            raise ValueError(f"radius must be >= 0 m, got {self.radius!r}")
         if not (math.isfinite(self.safety_distance) and self.safety_distance >= 0.0):
             raise ValueError(f"safety_distance must be >= 0 cells, got {self.safety_distance!r}")
 
@@ -114,6 +121,16 @@ class CancelToken:
         return bool(self._flag[0])
 
 
+@dataclass(frozen=True)
+class _Inflated:
+    """One grid's inflation for one parameter set, padded for the kernels."""
+
+    costmap: CostMap
+    lethal: npt.NDArray[np.uint8]  # padded like GridPlanner._padded, 1 = lethal
+    cost: npt.NDArray[np.float64]  # per padded node; the ring costs 1
+    moves: npt.NDArray[np.uint8]  # no-corner-cutting moves among non-lethal cells
+
+
 @dataclass
 class GridPlanner:
     """A planner bound to one grid: the padded grid, move masks and buffers are made once.
@@ -127,6 +144,7 @@ class GridPlanner:
     _masks: dict[Diagonal, npt.NDArray[np.uint8]] = field(init=False, repr=False)
     _integral: npt.NDArray[np.int64] = field(init=False, repr=False)
     _ws: astar.Workspace = field(init=False, repr=False)
+    _inflated: dict[tuple[float, Inflation], _Inflated] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         b = self.grid.blocked
@@ -137,7 +155,27 @@ class GridPlanner:
         self._integral = np.zeros((b.shape[0] + 1, b.shape[1] + 1), dtype=np.int64)
         self._integral[1:, 1:] = np.cumsum(np.cumsum(b, axis=0, dtype=np.int64), axis=1)
         self._ws = astar.Workspace.for_size(self._padded.size)
+        self._inflated = {}
         ensure_compiled()
+
+    def costmap(self, radius: float, params: Inflation) -> CostMap:
+        """The grid inflated for a robot of ``radius`` [m] (computed once per parameter set)."""
+        return self._inflation(radius, params).costmap
+
+    def _inflation(self, radius: float, params: Inflation) -> _Inflated:
+        key = (radius, params)
+        if key not in self._inflated:
+            cm = inflate(self.grid.blocked, self.grid.resolution, radius, params)
+            h, w = cm.lethal.shape
+            cost = np.ones((h + 2, w + 2), dtype=np.float64)
+            cost[1:-1, 1:-1] = cm.cost
+            self._inflated[key] = _Inflated(
+                costmap=cm,
+                lethal=astar.pad_blocked(cm.lethal),
+                cost=cost.ravel(),
+                moves=astar.move_masks(cm.lethal, corner_cutting=False),
+            )
+        return self._inflated[key]
 
     def obstacle_rate(self, start: Cell, goal: Cell) -> float:
         """Eq. 3: blocked cells / all cells in the inclusive start-goal rectangle.
@@ -173,7 +211,21 @@ class GridPlanner:
         if self.grid.is_blocked(*goal):
             where = "off the map" if not self.grid.in_bounds(*goal) else "blocked"
             raise GoalBlocked(f"goal {goal} is {where}")
-        moves = self._moves(options.diagonal)
+        params = options.inflation
+        inflated = self._inflation(options.radius, params) if params is not None else None
+        if inflated is None or params is None:
+            moves = self._moves(options.diagonal)
+            cell_cost, cost_weight = astar.NO_COST, 0.0
+        else:
+            lethal = inflated.costmap.lethal
+            r = options.radius
+            if lethal[start[1], start[0]]:
+                raise StartBlocked(f"start {start} is within the robot's radius {r} m of a wall")
+            if lethal[goal[1], goal[0]]:
+                raise GoalBlocked(f"goal {goal} is within the robot's radius {r} m of a wall")
+            # Inflated plans never cut corners: the robot's disc would.
+            moves = inflated.moves
+            cell_cost, cost_weight = inflated.cost, params.cost_weight
         flag = cancel._flag if cancel is not None else np.zeros(1, dtype=np.uint8)
         if flag[0]:  # the kernel looks only every few thousand expansions
             raise Cancelled("cancelled before the search started")
@@ -200,6 +252,8 @@ class GridPlanner:
             ws.heap_pos,
             sid,
             flag,
+            cell_cost,
+            cost_weight,
         )
         if status == astar.CANCELLED:
             raise Cancelled(f"cancelled after {expanded} expansions")
@@ -207,13 +261,18 @@ class GridPlanner:
             raise NoPath(f"no path from {start} to {goal} ({expanded} cells searched)")
         path = astar.trace_path(ws.parent, stride, g_node)
         corners = smoothing.turning_points(path)
-        if options.remove_redundant:
+        if not options.remove_redundant:
+            key_points = corners
+        elif inflated is not None and params is not None:
+            key_points = smoothing.shortcut_costed(
+                inflated.lethal, inflated.cost, stride, path, params.margin_cost
+            )
+        else:
             key_points = smoothing.shortcut(
                 self._padded, stride, corners, float(options.safety_distance)
             )
-        else:
-            key_points = corners
-        raw_cells = float(ws.g[g_node])
+        # The search's g counts inflation costs; the cell path's length is geometric.
+        raw_cells = smoothing.polyline_length(path) if inflated is not None else float(ws.g[g_node])
         length_cells = smoothing.polyline_length(key_points)
         turns = smoothing.count_turns(key_points)
         plan_ms = (time.perf_counter() - t0) * 1e3
@@ -251,20 +310,65 @@ class GridPlanner:
         cell's centre stays in as a key point, so the robot lines up before it enters.
         """
         grid = self.grid
-        start = free_cell_near(grid.blocked, grid.world_to_cell(*start_xy))
-        result = self.plan(start, grid.world_to_cell(*goal_xy), options, cancel)
+        # Where the robot (or the goal) stands too near an obstacle for an inflated plan, the
+        # plan starts (ends) at the nearest cell the robot's centre may be in; the key points
+        # still begin where it stands and end where asked.
+        inflation = options.inflation
+        keep_off = (
+            grid.blocked if inflation is None else self.costmap(options.radius, inflation).lethal
+        )
+        start = free_cell_near(keep_off, grid.world_to_cell(*start_xy))
+        goal = grid.world_to_cell(*goal_xy)
+        if inflation is not None and not grid.is_blocked(*goal):
+            goal = free_cell_near(keep_off, goal)
+        result = self.plan(start, goal, options, cancel)
         pts = [grid.cell_to_world(float(x), float(y)) for x, y in result.key_points]
         pts[-1] = goal_xy  # stop where asked, not at the cell's centre
         if len(pts) >= 2:
             res = grid.resolution
-            fx = (start_xy[0] - grid.origin[0]) / res - 0.5
-            fy = grid.height - 1 - ((start_xy[1] - grid.origin[1]) / res - 0.5)
+            fx, fy = self._fractional_cell(*start_xy)
             nx, ny = (float(c) for c in result.key_points[1])
             clearance = smoothing.D_ST + robot_radius / res
             if not smoothing.segment_is_safe(self._padded, self._stride, fx, fy, nx, ny, clearance):
                 return result, [start_xy, *pts]
         pts[0] = start_xy
         return result, pts
+
+    def first_blocked(
+        self, route: npt.NDArray[np.float64], options: PlannerOptions, skip: float = 0.0
+    ) -> Point | None:
+        """The first point [m] of a world polyline where the robot could not follow it on this
+        grid (within D_st of a blocked cell; of a lethal one when inflated), or None.
+
+        The first ``skip`` [m] are not checked: the robot itself stands there, and a cell it
+        brushes past may be marked.
+        """
+        res = self.grid.resolution
+        if options.inflation is not None:
+            padded = self._inflation(options.radius, options.inflation).lethal
+        else:
+            padded = self._padded
+        travelled = 0.0
+        for a, b in itertools.pairwise(route):
+            seg = float(np.hypot(*(b - a)))
+            n = max(1, math.ceil(seg / (0.5 * res)))
+            for k in range(n + 1):
+                d = travelled + seg * k / n
+                if d < skip:
+                    continue
+                p = a + (b - a) * (k / n)
+                fx, fy = self._fractional_cell(float(p[0]), float(p[1]))
+                if not smoothing.segment_is_safe(padded, self._stride, fx, fy, fx, fy):
+                    return float(p[0]), float(p[1])
+            travelled += seg
+        return None
+
+    def _fractional_cell(self, wx: float, wy: float) -> tuple[float, float]:
+        """A world point [m] in cell units, (0, 0) the top-left cell's centre."""
+        g = self.grid
+        fx = (wx - g.origin[0]) / g.resolution - 0.5
+        fy = g.height - 1 - ((wy - g.origin[1]) / g.resolution - 0.5)
+        return fx, fy
 
     def padded_grid(self) -> tuple[npt.NDArray[np.uint8], int]:
         """The flat padded grid (1 = blocked) and its row stride, for segment checks."""
@@ -288,6 +392,19 @@ def free_cell_near(blocked: npt.NDArray[np.bool_], cell: Cell) -> Cell:
     d = (free[:, 1] - x) ** 2 + (free[:, 0] - y) ** 2
     r, c = free[int(np.argmin(d))]
     return int(c), int(r)
+
+
+Costmap = Literal["paper", "inflated"]
+
+
+def for_costmap(
+    base: PlannerOptions, costmap: Costmap, radius: float, inflation: Inflation | None = None
+) -> PlannerOptions:
+    """``base`` planning for a point (``paper``: the paper's D_st alone) or for a robot of
+    ``radius`` [m] (``inflated``, with ``inflation``'s parameters or their defaults)."""
+    if costmap == "paper":
+        return replace(base, inflation=None)
+    return replace(base, inflation=inflation or Inflation(), radius=radius)
 
 
 def with_overrides(
@@ -317,8 +434,11 @@ def ensure_compiled() -> None:
     ws = astar.Workspace.for_size(padded.size)
     moves = astar.move_masks(grid.blocked, corner_cutting=False)
     args = (ws.g, ws.parent, ws.state, ws.heap_pos, ws.next_id(), np.zeros(1, dtype=np.uint8))
-    astar.search(moves, 5, 6, 18, astar.EUCLIDEAN, 1.0, *args)
+    astar.search(moves, 5, 6, 18, astar.EUCLIDEAN, 1.0, *args, astar.NO_COST, 0.0)
+    cost = np.zeros(padded.size, dtype=np.float64)
+    astar.search(moves, 5, 6, 18, astar.EUCLIDEAN, 1.0, *args, cost, 1.0)
     path = astar.trace_path(ws.parent, 5, 18)
     pts = smoothing.shortcut(padded, 5, smoothing.turning_points(path))
+    smoothing.shortcut_costed(padded, cost, 5, path, 0.5)
     smoothing.polyline_length(pts)
     smoothing.count_turns(pts)

@@ -143,6 +143,105 @@ def shortcut(
 
 
 @numba.njit(cache=True, nogil=True)
+def turning_indices(path: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    """The indices into ``path`` of :func:`turning_points` (start and goal included)."""
+    n = path.shape[0]
+    if n <= 2:
+        return np.arange(n).astype(np.int64)
+    keep = np.zeros(n, dtype=np.bool_)
+    keep[0] = True
+    keep[n - 1] = True
+    for i in range(1, n - 1):
+        if (
+            path[i, 0] - path[i - 1, 0] != path[i + 1, 0] - path[i, 0]
+            or path[i, 1] - path[i - 1, 1] != path[i + 1, 1] - path[i, 1]
+        ):
+            keep[i] = True
+    return np.nonzero(keep)[0].astype(np.int64)
+
+
+# Along a segment the cost is sampled this often [cells]: a cell the segment crosses for less
+# than this (a corner clipped) may be missed, which moves the robot's centre by less than it.
+_COST_STEP = 0.1
+
+
+@numba.njit(cache=True, nogil=True)
+def segment_max_cost(
+    cost: npt.NDArray[np.float64],
+    stride: int,
+    x0: float,
+    y0: float,
+    x1: float,
+    y1: float,
+) -> float:
+    """The highest cell cost along segment (x0,y0)-(x1,y1), ``cost`` per padded node."""
+    length = np.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)
+    n = int(np.ceil(length / _COST_STEP)) + 1
+    worst = 0.0
+    for i in range(n):
+        t = i / (n - 1) if n > 1 else 0.0
+        cx = int(np.floor(x0 + t * (x1 - x0) + 0.5))
+        cy = int(np.floor(y0 + t * (y1 - y0) + 0.5))
+        c = cost[(cy + 1) * stride + (cx + 1)]
+        if c > worst:
+            worst = c
+    return worst
+
+
+@numba.njit(cache=True, nogil=True)
+def shortcut_costed(
+    lethal: npt.NDArray[np.uint8],
+    cost: npt.NDArray[np.float64],
+    stride: int,
+    path: npt.NDArray[np.int64],
+    allowed: float,
+) -> npt.NDArray[np.int64]:
+    """Redundant-node removal for a robot of some size, on an inflated grid.
+
+    The greedy line-of-sight pass of :func:`shortcut` over the path's turning points, with two
+    conditions for a shortcut instead of one: it keeps D_st from every *lethal* cell (the
+    robot's whole disc stays off obstacles), and it passes no cell costlier than both
+    ``allowed`` (the cost at the radius plus a margin) and the costliest cell of the stretch of
+    path it replaces. So a shortcut never brings the robot nearer an obstacle than the search
+    did, except into ground the margin says is clear enough, and a door's middle stays the
+    middle. ``lethal`` and ``cost`` are padded like the search's grid (off-map lethal, cost 1).
+    """
+    idx = turning_indices(path)
+    n = idx.shape[0]
+    if n <= 2:
+        return path[idx]
+    keep = np.zeros(n, dtype=np.bool_)
+    keep[0] = True
+    anchor = 0
+    while anchor < n - 1:
+        j = anchor + 1
+        ax = float(path[idx[anchor], 0])
+        ay = float(path[idx[anchor], 1])
+        stretch = 0.0
+        for p in range(idx[anchor], idx[j] + 1):
+            c = cost[(path[p, 1] + 1) * stride + path[p, 0] + 1]
+            if c > stretch:
+                stretch = c
+        while j + 1 < n:
+            nxt = stretch
+            for p in range(idx[j], idx[j + 1] + 1):
+                c = cost[(path[p, 1] + 1) * stride + path[p, 0] + 1]
+                if c > nxt:
+                    nxt = c
+            bx = float(path[idx[j + 1], 0])
+            by = float(path[idx[j + 1], 1])
+            if not segment_is_safe(lethal, stride, ax, ay, bx, by, D_ST):
+                break
+            if segment_max_cost(cost, stride, ax, ay, bx, by) > max(nxt, allowed) + 1e-12:
+                break
+            stretch = nxt
+            j += 1
+        keep[j] = True
+        anchor = j
+    return path[idx[keep]]
+
+
+@numba.njit(cache=True, nogil=True)
 def polyline_length(points: npt.NDArray[np.int64]) -> float:
     """Sum of the segment lengths [cells]."""
     total = 0.0

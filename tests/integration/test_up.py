@@ -63,10 +63,13 @@ def run_up(
 
 def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path) -> None:
     # 3x real time: fast, with room for a loaded machine (a command older than 0.5 s of sim
-    # time stops the robot, which is under 0.2 s of wall time here).
+    # time stops the robot, which is under 0.2 s of wall time here). The point-robot route
+    # (the paper's costmap) runs into the scenario's unknown obstacles, so this run also
+    # replans end to end; the robot-sized default passes beside them.
     cfg = write_stack(
         tmp_path / "stack.yaml",
         world_sim={"scenario": str(SCENARIO), "speedup": 3.0},
+        global_planner={"costmap": "paper"},
         timeout=80.0,
     )
     out = tmp_path / "out"

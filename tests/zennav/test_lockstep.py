@@ -138,7 +138,9 @@ def test_paper_fusion_reaches_the_goal(paper: Scenario, paper_runs: dict[Arm, Ru
     assert r.min_clearance > 0.0
     end = r.trajectory[-1, :2]
     assert math.dist(end, paper.goal) <= paper.spec.goal_tolerance + 1e-9
-    assert len(r.global_paths) >= 2  # the unknown obstacles on the path make it replan
+    # The robot-sized route keeps off the walls, and so also off the two unknown obstacles
+    # beside them that sit on the point-robot route (the paper's): no replan is needed.
+    assert len(r.global_paths) >= 1
     for kps in r.global_paths:
         assert tuple(kps[-1]) == paper.goal
     check_trajectory(r, paper, default_settings().robot)
@@ -226,3 +228,25 @@ def test_the_first_frame_reaches_every_node() -> None:
     r = run(sc, Arm.FUSION, SETTINGS)
     assert r.outcome is Outcome.STUCK
     assert r.time_s == 0.0  # planned (and failed) on the start frame: no world step taken
+
+
+@pytest.mark.parametrize("map_class", ["rooms", "warehouse"])
+def test_indoor_scenarios_are_deterministic_per_seed(map_class: str) -> None:
+    a = random_scenario(12, map_class)  # type: ignore[arg-type]
+    b = random_scenario(12, map_class)  # type: ignore[arg-type]
+    assert a.name == f"{map_class}_0012"
+    assert a.grid.resolution in (0.25, 0.5)
+    assert np.array_equal(a.grid.blocked, b.grid.blocked)
+    assert a.unknown == b.unknown
+    assert [m.radius for m in a.moving] == [m.radius for m in b.moving]
+    assert (a.start, a.goal) == (b.start, b.goal)
+    assert a.spec.resolution == a.grid.resolution
+    assert len(a.unknown) >= 1
+    assert len(a.moving) >= 1
+
+
+def test_the_paper_class_is_the_scenario_it_always_was() -> None:
+    sc = random_scenario(5)
+    assert sc.name == "random_0005"
+    assert sc.grid.resolution == 1.0
+    assert random_scenario(5, "paper").grid.blocked.tolist() == sc.grid.blocked.tolist()

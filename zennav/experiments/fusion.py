@@ -25,12 +25,13 @@ from typing import Any
 
 import numpy as np
 
+from common.config import ConfigError
 from sim.obstacles import rasterize_unknown
 from sim.scenario import Scenario, load_scenario, save_scenario
 from zennav.draw import RunPanel, draw_runs
 from zennav.errors import CliError
-from zennav.fusion_scenarios import random_scenario
-from zennav.lockstep import Arm, Outcome, RunResult, run
+from zennav.fusion_scenarios import MAP_CLASSES, MapClass, random_scenario
+from zennav.lockstep import Arm, Outcome, RunResult, StackSettings, default_settings, run
 from zennav.progress import Progress
 
 DEFAULT_ARMS = (Arm.FUSION, Arm.DWA_GOAL)
@@ -47,6 +48,8 @@ class Record:
     """One run, without its trajectory (cheap to send between processes)."""
 
     scenario: str
+    map_class: str
+    seed: int
     arm: str
     outcome: str
     time_s: float  # [s]
@@ -55,11 +58,16 @@ class Record:
     collisions: int
     hit: str | None
     replans: int
+    min_clearance_static: float  # [m] to walls and static obstacles
+    min_clearance_movers: float  # [m] to moving obstacles (inf: the scenario has none)
+    route_flips: int
 
 
-def record(name: str, arm: Arm, r: RunResult) -> Record:
+def record(sc: Scenario, map_class: str, seed: int, arm: Arm, r: RunResult) -> Record:
     return Record(
-        name,
+        sc.name,
+        map_class,
+        seed,
         arm.value,
         r.outcome.value,
         r.time_s,
@@ -68,27 +76,36 @@ def record(name: str, arm: Arm, r: RunResult) -> Record:
         r.collisions,
         r.hit,
         r.replans,
+        r.min_clearance_static,
+        r.min_clearance_movers,
+        r.route_flips,
     )
 
 
-def _run_seed(job: tuple[int, tuple[str, ...], Path | None]) -> list[Record]:
+Job = tuple[int, MapClass, tuple[str, ...], Path | None, StackSettings | None]
+
+
+def _run_seed(job: Job) -> list[Record]:
     """One random scenario under every arm; drawn into ``draw`` (a directory) if given, so that
     the figures need no second run."""
-    seed, arms, draw = job
-    sc = random_scenario(seed)
-    runs = {Arm(a): run(sc, Arm(a)) for a in arms}
+    seed, map_class, arms, draw, settings = job
+    sc = random_scenario(seed, map_class)
+    runs = {Arm(a): run(sc, Arm(a), settings) for a in arms}
     if draw is not None:
         draw_runs(draw / f"{sc.name}.png", [panel(sc, a, r) for a, r in runs.items()])
-    return [record(sc.name, a, r) for a, r in runs.items()]
+    return [record(sc, map_class, seed, a, r) for a, r in runs.items()]
 
 
-def _run_paper(arm: Arm) -> RunResult:
-    return run(paper_scenario(), arm)
+def _run_paper(arm: Arm, settings: StackSettings | None = None) -> RunResult:
+    return run(paper_scenario(), arm, settings)
 
 
 def summarise(records: list[Record]) -> dict[str, float]:
+    """Rates and means; the closest approach to a mover per run, over the runs with movers
+    (its 5th to 75th percentiles); the route flips, in all and in runs that timed out."""
     n = max(len(records), 1)
     reached = [r for r in records if r.outcome == Outcome.REACHED]
+    movers = [r.min_clearance_movers for r in records if np.isfinite(r.min_clearance_movers)]
     return {
         "runs": len(records),
         "success_rate": len(reached) / n,
@@ -100,7 +117,21 @@ def summarise(records: list[Record]) -> dict[str, float]:
             float(np.mean([r.path_length for r in reached])) if reached else float("nan")
         ),
         "mean_min_clearance": float(np.mean([r.min_clearance for r in records])),
+        "median_min_clearance_static": _median([r.min_clearance_static for r in records]),
+        **{f"mover_approach_p{q}": _percentile(movers, q) for q in (5, 25, 50, 75)},
+        "route_flips": float(sum(r.route_flips for r in records)),
+        "timeouts_with_flips": float(
+            sum(r.outcome == Outcome.TIMEOUT and r.route_flips > 0 for r in records)
+        ),
     }
+
+
+def _median(values: list[float]) -> float:
+    return float(np.median(values)) if values else float("nan")
+
+
+def _percentile(values: list[float], q: int) -> float:
+    return float(np.percentile(values, q)) if values else float("nan")
 
 
 def panel(sc: Scenario, arm: Arm, r: RunResult) -> RunPanel:
@@ -124,6 +155,11 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("fusion", help="Figure 6 and random scenarios: fusion vs goal-only DWA")
     p.add_argument("--scenarios", type=int, default=200, help="random scenarios (N)")
     p.add_argument("--seed", type=int, default=0, help="scenario i is random_scenario(S + i)")
+    p.add_argument(
+        "--classes",
+        default="paper",
+        help=f"comma-separated map classes, of {', '.join(MAP_CLASSES)} (N scenarios each)",
+    )
     p.add_argument("--out", type=Path, default=Path("out/fusion"), help="where files go")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument(
@@ -138,6 +174,12 @@ def add_parser(sub: Any) -> None:
         help=f"comma-separated, of {', '.join(a.value for a in Arm)}",
     )
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
+    p.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE",
+        help="a stack config whose robot and planner sections the runs use (default: defaults)",
+    )
     p.add_argument(
         "--figures",
         type=int,
@@ -156,29 +198,42 @@ def run_cmd(args: argparse.Namespace) -> int:
         ) from None
     if not arms or args.scenarios < 0 or args.jobs < 1:
         raise CliError("--arms must name at least one arm; --scenarios >= 0; --jobs >= 1")
+    classes: list[MapClass] = []
+    for c in (c.strip() for c in args.classes.split(",") if c.strip()):
+        if c not in MAP_CLASSES:
+            raise CliError(f"--classes takes {', '.join(MAP_CLASSES)}; got {c!r}")
+        classes.append(c)
+    if not classes:
+        raise CliError("--classes must name at least one map class")
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
 
     paper = paper_scenario()
     seeds = [args.seed + i for i in range(args.scenarios)]
     if args.save_scenarios is not None:
-        for s in seeds:
-            save_scenario(random_scenario(s), args.save_scenarios / f"random_{s:04d}.yaml")
+        for c in classes:
+            for s in seeds:
+                sc = random_scenario(s, c)
+                save_scenario(sc, args.save_scenarios / f"{sc.name}.yaml")
         save_scenario(paper, args.save_scenarios / "paper_fusion.yaml")
     drawn = set(seeds[: args.figures])
-    jobs = [(s, tuple(a.value for a in arms), out if s in drawn else None) for s in seeds]
-    progress = Progress("experiment fusion", len(seeds))
+    settings = _settings(args.config)
+    names = tuple(a.value for a in arms)
+    jobs: list[Job] = [
+        (s, c, names, out if s in drawn else None, settings) for c in classes for s in seeds
+    ]
+    progress = Progress("experiment fusion", len(jobs))
     records: list[Record] = []
     paper_arms = (Arm.DWA_GOAL, Arm.FUSION)
     if args.jobs == 1:
-        paper_runs = {a: _run_paper(a) for a in paper_arms}
+        paper_runs = {a: _run_paper(a, settings) for a in paper_arms}
         for recs in map(_run_seed, jobs):
             records += recs
             progress.step(_note(recs))
     else:
         # The paper's scenario runs in the pool beside the random ones.
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            paper_futures = {a: pool.submit(_run_paper, a) for a in paper_arms}
+            paper_futures = {a: pool.submit(_run_paper, a, settings) for a in paper_arms}
             for recs in pool.map(_run_seed, jobs, chunksize=1):
                 records += recs
                 progress.step(_note(recs))
@@ -193,25 +248,37 @@ def run_cmd(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
 
-    by_arm = {a.value: [r for r in records if r.arm == a.value] for a in arms}
-    summary = {a: summarise(rs) for a, rs in by_arm.items()}
+    by_class = {
+        c: {a.value: [r for r in records if r.arm == a.value and r.map_class == c] for a in arms}
+        for c in classes
+    }
+    summary: dict[str, dict[str, dict[str, float]]] = {
+        c: {a: summarise(rs) for a, rs in arms_.items()} for c, arms_ in by_class.items()
+    }
     write_csv(out / "runs.csv", records)
-    (out / "summary.md").write_text(markdown(summary, paper_runs, len(seeds), args.seed))
-    _draw_failures(out, drawn, arms, by_arm[arms[0].value])
+    text = markdown(summary, paper_runs, len(seeds), args.seed)
+    (out / "summary.md").write_text(text)
+    first = [r for r in records if r.arm == arms[0].value]
+    _draw_failures(out, drawn, arms, first, settings)
     if args.json:
         doc = {
             "scenarios": len(seeds),
             "seed": args.seed,
-            "planners": {a: {k: _num(v) for k, v in s.items()} for a, s in summary.items()},
+            "classes": {
+                c: {a: {k: _num(v) for k, v in s.items()} for a, s in per.items()}
+                for c, per in summary.items()
+            },
             "paper_scenario": {
                 a.value: {"outcome": r.outcome.value, "time_s": round(r.time_s, 3)}
                 for a, r in paper_runs.items()
             },
         }
+        if len(classes) == 1:  # one class: its figures also under "planners", as before
+            doc["planners"] = doc["classes"][classes[0]]
         json.dump(doc, sys.stdout)
         sys.stdout.write("\n")
     else:
-        print(markdown(summary, paper_runs, len(seeds), args.seed))
+        print(text)
         print(f"wrote {out}/summary.md, runs.csv and figures")
     return 0
 
@@ -224,12 +291,28 @@ def _note(recs: list[Record]) -> str:
     return recs[0].scenario + " " + " ".join(f"{r.arm}={r.outcome}" for r in recs)
 
 
-def _draw_failures(out: Path, drawn: set[int], arms: tuple[Arm, ...], first: list[Record]) -> None:
+def _settings(path: Path | None) -> StackSettings | None:
+    """The runs' settings from a stack config file (one-line error for a bad one), else None."""
+    if path is None:
+        return None
+    try:
+        return default_settings(path)
+    except (ConfigError, OSError) as exc:
+        raise CliError(f"--config {path}: {exc}") from None
+
+
+def _draw_failures(
+    out: Path,
+    drawn: set[int],
+    arms: tuple[Arm, ...],
+    first: list[Record],
+    settings: StackSettings | None,
+) -> None:
     """The first arm's failures (up to 8) not drawn already: run again, with trajectories."""
-    failed = [int(r.scenario.split("_")[-1]) for r in first if r.outcome != Outcome.REACHED]
-    for s in [s for s in failed[:8] if s not in drawn]:
-        sc = random_scenario(s)
-        draw_runs(out / f"{sc.name}.png", [panel(sc, a, run(sc, a)) for a in arms])
+    failed = [r for r in first if r.outcome != Outcome.REACHED]
+    for r in [r for r in failed[:8] if r.seed not in drawn or r.map_class != "paper"]:
+        sc = random_scenario(r.seed, r.map_class)  # type: ignore[arg-type]
+        draw_runs(out / f"{sc.name}.png", [panel(sc, a, run(sc, a, settings)) for a in arms])
 
 
 def write_csv(path: Path, records: list[Record]) -> None:
@@ -238,6 +321,8 @@ def write_csv(path: Path, records: list[Record]) -> None:
         w.writerow(
             [
                 "scenario",
+                "map_class",
+                "seed",
                 "arm",
                 "outcome",
                 "time_s",
@@ -246,12 +331,17 @@ def write_csv(path: Path, records: list[Record]) -> None:
                 "collisions",
                 "hit",
                 "replans",
+                "min_clearance_static_m",
+                "min_clearance_movers_m",
+                "route_flips",
             ]
         )
         for r in records:
             w.writerow(
                 [
                     r.scenario,
+                    r.map_class,
+                    r.seed,
                     r.arm,
                     r.outcome,
                     f"{r.time_s:.2f}",
@@ -260,12 +350,18 @@ def write_csv(path: Path, records: list[Record]) -> None:
                     r.collisions,
                     r.hit or "",
                     r.replans,
+                    f"{r.min_clearance_static:.4f}",
+                    f"{r.min_clearance_movers:.4f}",
+                    r.route_flips,
                 ]
             )
 
 
 def markdown(
-    summary: dict[str, dict[str, float]], paper: dict[Arm, RunResult], n: int, seed: int
+    summary: dict[str, dict[str, dict[str, float]]],
+    paper: dict[Arm, RunResult],
+    n: int,
+    seed: int,
 ) -> str:
     lines = [
         "Paper scenario: "
@@ -273,16 +369,20 @@ def markdown(
             f"{a.value} **{r.outcome.value}** at {r.time_s:.1f} s" for a, r in paper.items()
         ),
         "",
-        f"{n} random scenarios from seed {seed}:",
+        f"{n} random scenarios per map class from seed {seed}:",
         "",
-        "| planner | success | collision | timeout | stuck | mean time to goal [s] "
-        "| mean path [m] | mean min clearance [m] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| class | planner | success | collision | timeout | stuck | mean time to goal [s] "
+        "| mean path [m] | mean min clearance [m] | walls, median [m] "
+        "| movers, median (25-75%) [m] | route flips |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for arm, s in summary.items():
+    for arm, s in ((f"{c} | {a}", s) for c, per in summary.items() for a, s in per.items()):
         lines.append(
             f"| {arm} | {s['success_rate']:.1%} | {s['collision_rate']:.1%} "
             f"| {s['timeout_rate']:.1%} | {s['stuck_rate']:.1%} | {s['mean_time_s']:.1f} "
-            f"| {s['mean_path_length']:.1f} | {s['mean_min_clearance']:.3f} |"
+            f"| {s['mean_path_length']:.1f} | {s['mean_min_clearance']:.3f} "
+            f"| {s['median_min_clearance_static']:.3f} "
+            f"| {s['mover_approach_p50']:.2f} ({s['mover_approach_p25']:.2f}-"
+            f"{s['mover_approach_p75']:.2f}) | {s['route_flips']:.0f} |"
         )
     return "\n".join(lines) + "\n"

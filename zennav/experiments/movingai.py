@@ -16,7 +16,9 @@ the maps, so each map counts once whatever its number of scenarios (maze512 has 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
+import math
 import statistics
 import sys
 from dataclasses import dataclass, replace
@@ -25,14 +27,18 @@ from typing import Any
 
 import numpy as np
 
+from common.kinematics import RobotParams
 from common.maps import Scenario, load_movingai_map, load_scenarios
 from services.global_planner import smoothing
+from services.global_planner.inflation import obstacle_distance
 from services.global_planner.planner import (
     IMPROVED,
     TRADITIONAL,
     Diagonal,
     GridPlanner,
     Heuristic,
+    PlannerOptions,
+    for_costmap,
 )
 from zennav.errors import CliError
 from zennav.paths import default_movingai_dir, movingai_maps
@@ -62,6 +68,7 @@ class MapQuality:
     exact_failures: int  # scenarios beyond scenario_tolerance
     unsafe_key_paths: int  # improved key-point paths with a segment within D_st of a blocked cell
     improved_length_ratio: float  # mean over scenarios of improved length / optimal length
+    improved_clearance: float  # [cells] mean over scenarios of the key path's least clearance
     traditional_expanded_median: float
     improved_expanded_median: float
 
@@ -88,14 +95,35 @@ def key_path_is_safe(planner: GridPlanner, points: np.ndarray) -> bool:
     )
 
 
-def evaluate_map(name: str, map_path: Path, scen_path: Path, n: int | None) -> MapQuality:
+def least_clearance(distance: np.ndarray, points: np.ndarray) -> float:
+    """[cells] The smallest obstacle distance (``obstacle_distance`` at 1 cell/unit) met along
+    a key-point polyline, sampled every 0.1 cell, start and goal cells left out (a scenario
+    may start beside a wall)."""
+    least = math.inf
+    pts = points.astype(np.float64)
+    for (x0, y0), (x1, y1) in itertools.pairwise(pts):
+        n = max(2, math.ceil(math.hypot(x1 - x0, y1 - y0) / 0.1) + 1)
+        t = np.linspace(0.0, 1.0, n)
+        cx = np.floor(x0 + t * (x1 - x0) + 0.5).astype(np.int64)
+        cy = np.floor(y0 + t * (y1 - y0) + 0.5).astype(np.int64)
+        ends = ((cx == pts[0, 0]) & (cy == pts[0, 1])) | ((cx == pts[-1, 0]) & (cy == pts[-1, 1]))
+        if (~ends).any():
+            least = min(least, float(distance[cy[~ends], cx[~ends]].min()))
+    return least if math.isfinite(least) else 0.0
+
+
+def evaluate_map(
+    name: str, map_path: Path, scen_path: Path, n: int | None, options: PlannerOptions = IMPROVED
+) -> MapQuality:
     grid = load_movingai_map(map_path)
     planner = GridPlanner(grid)
+    distance = obstacle_distance(grid.blocked, 1.0)
     scenarios = [s for s in sample(load_scenarios(scen_path), n) if s.start != s.goal]
     max_err = 0.0
     failures = 0
     unsafe = 0
     ratios = []
+    clearances = []
     t_exp = []
     i_exp = []
     for sc in scenarios:
@@ -104,9 +132,10 @@ def evaluate_map(name: str, map_path: Path, scen_path: Path, n: int | None) -> M
         max_err = max(max_err, err)
         failures += err > scenario_tolerance(sc)
         trad = planner.plan(sc.start, sc.goal, TRADITIONAL)
-        impr = planner.plan(sc.start, sc.goal, IMPROVED)
+        impr = planner.plan(sc.start, sc.goal, options)
         unsafe += not key_path_is_safe(planner, impr.key_points)
         ratios.append(impr.length / sc.optimal_length)
+        clearances.append(least_clearance(distance, impr.key_points))
         t_exp.append(trad.expanded)
         i_exp.append(impr.expanded)
     return MapQuality(
@@ -116,6 +145,7 @@ def evaluate_map(name: str, map_path: Path, scen_path: Path, n: int | None) -> M
         exact_failures=failures,
         unsafe_key_paths=unsafe,
         improved_length_ratio=float(np.mean(ratios)),
+        improved_clearance=float(np.mean(clearances)),
         traditional_expanded_median=float(statistics.median(t_exp)),
         improved_expanded_median=float(statistics.median(i_exp)),
     )
@@ -134,6 +164,13 @@ def add_parser(sub: Any) -> None:
         type=int,
         default=None,
         help="scenarios per map, spread over the file (default: all)",
+    )
+    p.add_argument(
+        "--costmap",
+        choices=("paper", "inflated"),
+        default="paper",
+        help="the improved A* for a point (the paper's) or robot-sized, the default robot "
+        "profile's radius in cells (inflation)",
     )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
@@ -165,10 +202,12 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"no Moving AI maps with .scen files under {root}; pass --movingai DIR")
     if args.sample is not None and args.sample < 1:
         raise CliError("--sample must be at least 1")
+    # Moving AI maps have no scale: a cell is a unit, and the robot's radius is in units.
+    options = for_costmap(IMPROVED, args.costmap, RobotParams().radius)
     progress = Progress("experiment movingai", len(maps))
     results = []
     for name, map_path, scen_path in maps:
-        results.append(evaluate_map(name, map_path, scen_path, args.sample))
+        results.append(evaluate_map(name, map_path, scen_path, args.sample, options))
         progress.step(name)
     progress.done()
     summary = Summary(results)
@@ -195,6 +234,7 @@ def to_json(s: Summary) -> dict[str, Any]:
                 "exact_failures": m.exact_failures,
                 "unsafe_key_paths": m.unsafe_key_paths,
                 "improved_length_ratio": round(m.improved_length_ratio, 6),
+                "improved_clearance": round(m.improved_clearance, 6),
                 "traditional_expanded_median": m.traditional_expanded_median,
                 "improved_expanded_median": m.improved_expanded_median,
                 "expanded_ratio": round(m.expanded_ratio, 6),
@@ -207,13 +247,15 @@ def to_json(s: Summary) -> dict[str, Any]:
 def markdown(s: Summary) -> str:
     lines = [
         "| map | scenarios | exact: max error | exact: failures | unsafe key paths "
-        "| improved length / optimum | median expanded, traditional | improved | ratio |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| improved length / optimum | least clearance [cells] "
+        "| median expanded, traditional | improved | ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in s.maps:
         lines.append(
             f"| {m.name} | {m.scenarios} | {m.exact_max_error:.6f} | {m.exact_failures} "
             f"| {m.unsafe_key_paths} | {m.improved_length_ratio:.4f} "
+            f"| {m.improved_clearance:.3f} "
             f"| {m.traditional_expanded_median:.0f} | {m.improved_expanded_median:.0f} "
             f"| {m.expanded_ratio:.3f} |"
         )

@@ -18,8 +18,17 @@ from typing import Any
 
 import numpy as np
 
+from common.kinematics import RobotParams
 from common.maps import generate_paper_map, to_ascii
-from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner, PlanResult
+from services.global_planner.planner import (
+    IMPROVED,
+    TRADITIONAL,
+    Costmap,
+    GridPlanner,
+    PlannerOptions,
+    PlanResult,
+    for_costmap,
+)
 from zennav.draw import ComparisonPanel, draw_comparison
 from zennav.progress import Progress
 
@@ -53,12 +62,17 @@ class Row:
         return 100.0 * (1.0 - i / t)
 
 
-def run_map(spec: MapSpec) -> Row:
+def improved(costmap: Costmap) -> PlannerOptions:
+    """The improved A* for a point (the paper's) or for the default robot profile's disc."""
+    return for_costmap(IMPROVED, costmap, RobotParams().radius)
+
+
+def run_map(spec: MapSpec, options: PlannerOptions = IMPROVED) -> Row:
     m = generate_paper_map(spec.size, spec.obstacle_rate, spec.seed)
     planner = GridPlanner(m.grid)
     trad = planner.plan(m.start, m.goal, TRADITIONAL)
     searched_t = planner.searched_cells()
-    impr = planner.plan(m.start, m.goal, IMPROVED)
+    impr = planner.plan(m.start, m.goal, options)
     searched_i = planner.searched_cells()
     panel = ComparisonPanel(
         spec.name, m.grid.blocked, m.start, m.goal, trad, impr, searched_t, searched_i
@@ -77,6 +91,12 @@ def add_parser(sub: Any) -> None:
         metavar="N",
         help="also run the comparison on seeds 0..N-1 of each map's size and rate",
     )
+    p.add_argument(
+        "--costmap",
+        choices=("paper", "inflated"),
+        default="paper",
+        help="the improved A* for a point (the paper's, default) or robot-sized (inflation)",
+    )
     p.set_defaults(func=run)
 
 
@@ -91,11 +111,12 @@ class SweepRow:
     all_three: int
 
 
-def sweep(spec: MapSpec, n: int) -> SweepRow:
+def sweep(spec: MapSpec, n: int, options: PlannerOptions = IMPROVED) -> SweepRow:
     """The Table 1 comparison on seeds 0..n-1 at the spec's size and obstacle rate."""
     saved, nodes, turns, length, every = [], 0, 0, 0, 0
     for seed in range(n):
-        r = run_map(MapSpec(spec.name, spec.size, spec.obstacle_rate, seed, spec.paper_reduction))
+        s = MapSpec(spec.name, spec.size, spec.obstacle_rate, seed, spec.paper_reduction)
+        r = run_map(s, options)
         t, i = r.panel.traditional, r.panel.improved
         ok = (r.reduction >= spec.paper_reduction, i.turns <= t.turns, i.length <= t.length)
         saved.append(r.reduction)
@@ -124,9 +145,10 @@ def sweep_markdown(rows: list[SweepRow]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    options = improved(args.costmap)
     rows = []
     for spec in MAPS:
-        rows.append(run_map(spec))
+        rows.append(run_map(spec, options))
         print(f"table1: {spec.name} done", file=sys.stderr)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -137,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
     if args.sweep > 0:
         progress = Progress("table1 sweep", len(MAPS))
         for spec in MAPS:
-            swept.append(sweep(spec, args.sweep))
+            swept.append(sweep(spec, args.sweep, options))
             progress.step(spec.name)
         progress.done()
         (out / "sweep.md").write_text(sweep_markdown(swept))

@@ -59,7 +59,7 @@ def run(
         ws = astar.Workspace.for_size((blocked.shape[0] + 2) * stride)
     s, g = node(blocked, *start), node(blocked, *goal)
     flag = np.array([1 if cancel else 0], dtype=np.uint8)
-    buffers = (ws.g, ws.parent, ws.state, ws.heap_pos, ws.next_id(), flag)
+    buffers = (ws.g, ws.parent, ws.state, ws.heap_pos, ws.next_id(), flag, astar.NO_COST, 0.0)
     status, expanded, generated = astar.search(moves, stride, s, g, heuristic, weight, *buffers)
     if status != astar.FOUND:
         return Search(status, expanded, generated, math.nan, None)

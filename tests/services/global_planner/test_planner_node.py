@@ -263,3 +263,95 @@ def test_a_transport_hiccup_plans_on_the_last_map_it_heard(
     assert rig.paths[0].map_version == 3  # the one it got at start
     (record,) = [r for r in caplog.records if "did not answer" in r.getMessage()]
     assert len(record.getMessage()) < 200  # a line, not the map's bytes
+
+
+def wall_map(version: int, north_open: bool, south_open: bool, wall: bool = True) -> MapMsg:
+    """20 m x 15 m, a wall down column 10 (rows 2-11) with a gap above (rows 0-1) and a
+    wider one below (rows 12-14), either of which may be closed. From the start (row 7) the
+    south gap is a little nearer."""
+    b = np.zeros((15, 20), dtype=np.bool_)
+    if wall:
+        b[2:12, 10] = True
+        b[0:2, 10] = not north_open
+        b[12:15, 10] = not south_open
+    return MapMsg.from_grid(Header(float(version), version), OccupancyGrid(b, 1.0), version)
+
+
+def ahead(path: PathMsg, d: float) -> tuple[float, float]:
+    """The point ``d`` [m] along a path's first segment: where the robot got to since."""
+    a, b = path.key_points[0], path.key_points[1]
+    p = a + (b - a) * (d / float(np.hypot(*(b - a))))
+    return float(p[0]), float(p[1])
+
+
+def replan(rig: Rig, version: int, **kw: bool) -> PathMsg:
+    """The robot a metre along the newest path asks for a replan on map ``version``."""
+    where = ahead(rig.paths[-1], 1.0)
+    rig.map = wall_map(version, **kw)
+    rig.clock.advance(float(version))  # [s] sim time: one replan a second
+    rig.pose(*where)
+    rig.other.publish(T.replan, ReplanRequest(Header(rig.clock.now(), version), "blocked"))
+    rig.node.tick()
+    return rig.paths[-1]
+
+
+def north(path: PathMsg) -> bool:
+    return bool(path.key_points[:, 1].max() > 11.0)
+
+
+def south(path: PathMsg) -> bool:
+    return bool(path.key_points[:, 1].min() < 4.0)
+
+
+def test_commitment_keeps_a_clear_route_and_leaves_a_blocked_one() -> None:
+    rig = Rig()
+    rig.map = wall_map(1, north_open=True, south_open=False)
+    rig.pose(1.5, 7.5)
+    rig.status(1, 18.5, 7.5)
+    rig.node.tick()
+    assert north(rig.paths[-1])
+    # The south gap opens: a little shorter than the north one, so no flip to it.
+    kept = replan(rig, 2, north_open=True, south_open=True)
+    assert north(kept)
+    assert rig.results[-1].message.startswith("kept the current route")
+    # The north gap closes: the route is blocked, and the south one replaces it.
+    moved = replan(rig, 3, north_open=False, south_open=True)
+    assert south(moved)
+    assert "blocked" in rig.results[-1].message
+    # The north gap opens again: the blocked north is remembered and the robot stays south.
+    again = replan(rig, 4, north_open=True, south_open=True)
+    assert south(again)
+    # The wall goes: the straight route is clearly shorter and replaces the south one.
+    straight = replan(rig, 5, north_open=True, south_open=True, wall=False)
+    assert not north(straight)
+    assert not south(straight)
+    assert rig.node.commitment.flips == 0
+
+
+def test_a_route_the_robot_makes_no_headway_on_is_given_up() -> None:
+    rig = Rig()
+    rig.map = wall_map(1, north_open=True, south_open=False)
+    rig.pose(1.5, 7.5)
+    rig.status(1, 18.5, 7.5)
+    rig.node.tick()
+    assert north(replan(rig, 2, north_open=True, south_open=True))  # headway: kept
+    # Asked again from the same place: north counts as not working, south is taken.
+    rig.map = wall_map(3, north_open=True, south_open=True)
+    rig.clock.advance(3.0)
+    rig.pose(*[float(c) for c in rig.paths[-1].key_points[0]])
+    rig.other.publish(T.replan, ReplanRequest(Header(3.0, 3), "no progress for 10.0 s"))
+    rig.node.tick()
+    assert south(rig.paths[-1])
+    assert rig.results[-1].message.startswith("no progress along the current route")
+
+
+def test_without_commitment_every_replan_takes_the_new_route() -> None:
+    rig = Rig()
+    rig.node.cfg = GlobalPlannerConfig(map_timeout=0.01, commit=False)
+    rig.map = wall_map(1, north_open=False, south_open=True)
+    rig.pose(1.5, 7.5)
+    rig.status(1, 18.5, 7.5)
+    rig.node.tick()
+    assert south(rig.paths[-1])
+    assert north(replan(rig, 2, north_open=True, south_open=False))
+    assert south(replan(rig, 3, north_open=False, south_open=True))

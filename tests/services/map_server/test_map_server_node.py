@@ -28,6 +28,7 @@ from common.node import NodeContext
 from common.topics import Topics
 from services.map_server.config import MapServerConfig
 from services.map_server.node import MapServerNode
+from sim.sensors import RangeScanner
 
 T = Topics()
 # 10 x 10 cells of 1 m; one known wall cell at column 7, row 8 (y = 1.5)
@@ -283,3 +284,40 @@ def test_hits_on_a_tracked_mover_and_far_hits_do_not_mark(tmp_path: Path) -> Non
     rig.scan(2.0, [2.0, 4.0, FREE, FREE])
     rig.node.tick()
     assert rig.sensed() == {(3, 8)}
+
+
+def test_an_untracked_movers_ghost_is_cleared_within_a_second_of_it_leaving(rig: Rig) -> None:
+    """A mover the tracker missed walks north past the robot, leaving a trail of marked cells;
+    once it is out of the scanner's reach the beams pass through the trail, and the map the
+    server publishes within a second holds none of it."""
+    scanner = RangeScanner(beams=360, max_range=FREE)
+    world = rig.node.known
+    robot = (1.5, 1.5)
+    step = 0.1  # [s] 10 Hz scans
+    marked_while_passing = set()
+    left_at = None
+    t = 0.0
+    while t < 14.0:
+        t = round(t + step, 6)
+        y = -1.0 + 1.0 * t  # [m] the mover's centre, 1 m/s north along x = 4.5 m
+        disc = [(4.5, y, 0.3)] if y < 12.0 else []
+        s = scanner.scan(world, robot, 0.0, disc)
+        rig.at(t)
+        rig.pose(t, *robot)
+        rig.seq += 1
+        rig.sensors.publish(
+            T.scan,
+            Scan(Header(t, rig.seq), float(s.angles[0]), 2 * math.pi / 360, FREE, s.ranges),
+        )
+        rig.node.tick()
+        if disc and math.dist(robot, disc[0][:2]) - 0.3 < FREE:
+            marked_while_passing |= rig.sensed()
+        elif left_at is None:
+            left_at = t  # out of the scanner's reach from now on
+        if left_at is not None and t >= left_at + 1.0:
+            break
+    assert len(marked_while_passing) >= 3  # the trail was marked ...
+    assert left_at is not None
+    assert rig.published[-1].header.stamp <= left_at + 1.0 + 1e-9
+    latest = rig.published[-1].to_grid().blocked & ~rig.node.known.blocked
+    assert not latest.any()  # ... and is gone from what was published within a second
