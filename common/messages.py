@@ -589,6 +589,38 @@ class ServiceStatus(Message):
         _check(self.dropped >= 0, self, "dropped", f"must be >= 0, got {self.dropped}")
 
 
+LinkState: TypeAlias = Literal["down", "up"]
+
+
+@dataclass(frozen=True)
+class VehicleStatus(Message):
+    """The MAVLink bridge's view of the vehicle, and why it will not move (``preflight``)."""
+
+    header: Header
+    link: LinkState  # up: the vehicle's heartbeat is fresh
+    link_age: float | None  # [s] since the vehicle's last heartbeat; None: none on this link
+    connection: str  # the bridge's connection string (tcp:HOST:PORT, ...)
+    mode: str  # the vehicle's mode by name (GUIDED, HOLD, ...), "" unknown
+    armed: int  # 1 armed, 0 not (or unknown)
+    gps_fix: int  # GPS_RAW_INT fix type (0-1 none, 2 2D, 3 3D, ...), -1 unknown
+    battery_voltage: float | None  # [V] None: not reported
+    battery_remaining: float | None  # [%] None: not reported
+    commands_sent: int  # velocity targets sent to the vehicle, >= 0
+    commands_refused: int  # commands the bridge refused (not finite), >= 0
+    commands_suppressed: int  # command periods withheld (link down, not GUIDED, not armed)
+    reconnects: int  # link drops since start, >= 0
+    v: float  # [m/s] forward speed of the last target sent
+    w: float  # [rad/s] CCW yaw rate of the last target sent
+    preflight: str  # why the vehicle will not move, "; "-separated ("" nothing in the way)
+    note: str = ""  # the newest event (a mode change by the pilot, a refused arming, ...)
+
+    def _validate(self) -> None:
+        _check(self.armed in (0, 1), self, "armed", f"must be 0 or 1, got {self.armed}")
+        for name in ("commands_sent", "commands_refused", "commands_suppressed", "reconnects"):
+            value = getattr(self, name)
+            _check(value >= 0, self, name, f"must be >= 0, got {value}")
+
+
 MESSAGE_TYPES: tuple[type[Message], ...] = (
     Header,
     Pose2D,
@@ -607,5 +639,6 @@ MESSAGE_TYPES: tuple[type[Message], ...] = (
     PlanResult,
     Candidates,
     ServiceStatus,
+    VehicleStatus,
 )
 """Every wire type (parts included: each is encodable on its own)."""

@@ -71,6 +71,9 @@ REGISTRY: tuple[TopicSpec, ...] = (
         "sim_outcome", "sim/outcome", m.SimOutcome, "reliable", False, "the world sim's verdict"
     ),
     TopicSpec("status", "status/*", m.ServiceStatus, "reliable", False, "service heartbeats"),
+    TopicSpec(
+        "vehicle", "vehicle/status", m.VehicleStatus, "reliable", True, "the bridge's vehicle"
+    ),
 )
 """Every topic of a robot."""
 
@@ -130,6 +133,7 @@ class Topics:
     sim_outcome = _Key()
     goal_status = _Key()
     clock = _Key()
+    vehicle = _Key()
 
     def status(self, service: str) -> str:
         """``zennav/<robot>/status/<service>``: that service's ServiceStatus."""

@@ -43,6 +43,25 @@ def samples() -> list[m.Message]:
             2,
         ),
         m.ServiceStatus(H, "local_planner", 42, "host-1", "ready", 3.5, 2, "stopped: pose stale"),
+        m.VehicleStatus(
+            H,
+            "up",
+            0.4,
+            "tcp:127.0.0.1:5760",
+            "GUIDED",
+            1,
+            3,
+            12.6,
+            87.0,
+            120,
+            1,
+            4,
+            0,
+            0.5,
+            -0.25,
+            "",
+            "mode MANUAL -> GUIDED",
+        ),
     ]
 
 

@@ -242,6 +242,45 @@ def sample(cls: type[m.Message]) -> list[m.Message]:
         m.ServiceStatus: [
             m.ServiceStatus(H, "map_server", 7, "host", "starting", 1.0, 3, "waiting for: map")
         ],
+        m.VehicleStatus: [
+            m.VehicleStatus(
+                H,
+                "up",
+                0.4,
+                "tcp:127.0.0.1:5760",
+                "GUIDED",
+                1,
+                3,
+                12.6,
+                87.0,
+                120,
+                1,
+                4,
+                0,
+                0.5,
+                -0.25,
+                "",
+                "mode MANUAL -> GUIDED",
+            ),
+            m.VehicleStatus(
+                H,
+                "down",
+                None,
+                "udpin:0.0.0.0:14550",
+                "",
+                0,
+                -1,
+                None,
+                None,
+                0,
+                0,
+                0,
+                2,
+                0.0,
+                0.0,
+                "no heartbeat from the vehicle",
+            ),
+        ],
     }
     return by_type[cls]
 

@@ -26,6 +26,7 @@ KEYS = (
     "odom",
     "goal_status",
     "sim_outcome",
+    "vehicle",
 )
 
 
@@ -131,8 +132,10 @@ def test_the_registry_types_and_deliveries() -> None:
         "clock": m.Header,
         "sim_outcome": m.SimOutcome,
         "status": m.ServiceStatus,
+        "vehicle": m.VehicleStatus,
     }
-    assert {s.name for s in REGISTRY if s.served} == {"map", "goal_status"}  # late joiners ask
+    served = {s.name for s in REGISTRY if s.served}
+    assert served == {"map", "goal_status", "vehicle"}  # late joiners ask
     droppable = {s.name for s in REGISTRY if s.delivery == "droppable"}
     assert droppable == {
         "pose",

@@ -25,6 +25,10 @@ DOCKERFILE = REPO_ROOT / "Dockerfile"
 SCRIPT = REPO_ROOT / "scripts" / "compose_test.sh"
 CONFIG_IN_IMAGE = "/opt/zennav/configs/compose.yaml"
 COMPOSE_CONFIG = REPO_ROOT / "configs" / "compose.yaml"
+# The compose stack is the simulated robot's; a vehicle's services (the MAVLink bridge)
+# need a vehicle and run from a vehicle's config instead.
+VEHICLE_ONLY = {"mavlink_bridge"}
+SIM_SERVICES = tuple(n for n in SERVICE_CONFIGS if n not in VEHICLE_ONLY)
 STACK_CONFIG = REPO_ROOT / "configs" / "stack.yaml"
 PORTS = {  # the fixed endpoints the compose files and scripts/compose_test.sh agree on
     UP: 7447,
@@ -57,7 +61,7 @@ def test_compose_keeps_to_what_docker_compose_1_29_and_v2_accept() -> None:
 
 def test_one_compose_service_per_service_with_the_names_of_zennav_up() -> None:
     services = compose()["services"]
-    assert tuple(services) == tuple(SERVICE_CONFIGS)
+    assert tuple(services) == SIM_SERVICES
     assert load_stack(COMPOSE_CONFIG).config.services == tuple(services)
     images = {svc["image"] for svc in services.values()}
     assert images == {"${ZENNAV_IMAGE:-zennav:latest}"}  # one image
@@ -109,7 +113,7 @@ def test_the_compose_config_validates_as_zennav_up_does() -> None:
     from zennav.up_cmd import validate
 
     plan = validate(load_stack(COMPOSE_CONFIG))
-    assert set(plan.sections) == set(SERVICE_CONFIGS)
+    assert set(plan.sections) == set(SIM_SERVICES)
     assert plan.goal is not None
 
 

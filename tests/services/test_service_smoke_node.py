@@ -28,8 +28,20 @@ from common.topics import REGISTRY, Topics
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = REPO_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
-SERVICES = ("map_server", "global_planner", "keypoint_manager", "local_planner", "world_sim")
-NEEDS_MAP = {"global_planner", "keypoint_manager", "local_planner"}  # alone: waiting for a map
+SERVICES = (
+    "map_server",
+    "global_planner",
+    "keypoint_manager",
+    "local_planner",
+    "world_sim",
+    "mavlink_bridge",
+)
+WAITS_FOR = {  # alone on the bus (no map server, no vehicle): what each says it waits for
+    "global_planner": "waiting for: map",
+    "keypoint_manager": "waiting for: map",
+    "local_planner": "waiting for: map",
+    "mavlink_bridge": "waiting for: vehicle heartbeat",
+}
 TIMEOUT = 60.0  # [s] start-up includes importing numpy/scipy/numba and loading the kernels
 GARBAGE = b"\x93not a zennav message"
 
@@ -37,6 +49,8 @@ GARBAGE = b"\x93not a zennav message"
 def section(service: str) -> dict[str, Any]:
     if service in ("map_server", "world_sim"):
         return {"scenario": str(SCENARIO)}
+    if service == "mavlink_bridge":  # a port where no vehicle listens
+        return {"connection": f"tcp:127.0.0.1:{free_port_base(1)}"}
     return {}
 
 
@@ -141,8 +155,8 @@ def test_service_comes_up_drops_garbage_and_stops_on_sigterm(
         assert first.name == service
         assert first.dropped == 0
         assert t.alive(service) in bus.alive(t.alive_prefix, timeout=2.0)
-        if service in NEEDS_MAP:  # alone on the bus, with no map server
-            assert (first.state, first.detail) == ("starting", "waiting for: map")
+        if service in WAITS_FOR:
+            assert (first.state, first.detail) == ("starting", WAITS_FOR[service])
         else:
             assert first.state == "ready"
 

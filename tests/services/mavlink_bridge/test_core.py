@@ -1,0 +1,299 @@
+"""The bridge's core: commands, dead-man, send-gating, start-up, arming, preflight. Exact."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import pytest
+
+from common.kinematics import RobotParams
+from services.mavlink_bridge import core as c
+from services.mavlink_bridge import protocol as p
+from services.mavlink_bridge.config import MavlinkBridgeConfig
+from services.mavlink_bridge.frames import MapPlacement
+
+ROBOT = RobotParams(max_speed=1.0, min_speed=-0.2, max_yaw_rate=1.5)
+ARMED = p.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | p.MAV_MODE_FLAG_SAFETY_ARMED
+DISARMED = p.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
+
+def make(**overrides: Any) -> c.BridgeCore:
+    cfg = dataclasses.replace(MavlinkBridgeConfig(), **overrides)
+    return c.BridgeCore(cfg.settings(), ROBOT)
+
+
+def heartbeat(mode: int = p.ROVER_MODE_GUIDED, base: int = ARMED) -> c.Heartbeat:
+    return c.Heartbeat(p.MAV_TYPE_GROUND_ROVER, p.MAV_AUTOPILOT_ARDUPILOTMEGA, base, mode)
+
+
+def ready(core: c.BridgeCore, now: float = 0.0) -> None:
+    """A live, GUIDED, armed vehicle with a position."""
+    core.on_link(True, now)
+    core.on_heartbeat(heartbeat(), now)
+    core.on_attitude(c.Attitude(0.0, 0.0))
+    core.on_local_position(c.LocalPosition(0.0, 0.0, 0.0, 0.0), now)
+
+
+def targets(actions: list[c.Action]) -> list[c.VelocityTarget]:
+    return [a for a in actions if isinstance(a, c.VelocityTarget)]
+
+
+# --- the command ----------------------------------------------------------------------------
+
+
+def test_a_command_becomes_a_body_frame_velocity_and_clockwise_yaw_rate() -> None:
+    t = c.velocity_target(0.6, 0.4, ROBOT)
+    assert t == c.VelocityTarget(vx=0.6, vy=0.0, yaw_rate=-0.4, type_mask=1511, frame=8)
+    assert c.velocity_target(0.0, -0.5, ROBOT).yaw_rate == 0.5
+    assert math.copysign(1.0, c.velocity_target(0.0, 0.0, ROBOT).yaw_rate) == 1.0  # no -0.0
+
+
+def test_a_command_is_clamped_to_the_robot_profile() -> None:
+    assert c.clamp_command(3.0, 9.0, ROBOT) == (1.0, 1.5)
+    assert c.clamp_command(-1.0, -9.0, ROBOT) == (-0.2, -1.5)
+    assert c.clamp_command(0.5, 0.25, ROBOT) == (0.5, 0.25)
+
+
+@pytest.mark.parametrize(("v", "w"), [(math.nan, 0.0), (0.0, math.inf), (-math.inf, math.nan)])
+def test_a_non_finite_command_is_refused(v: float, w: float) -> None:
+    with pytest.raises(c.CommandRefused):
+        c.velocity_target(v, w, ROBOT)
+    core = make()
+    ready(core)
+    assert core.on_command(0.5, 0.1, 0.0)
+    assert not core.on_command(v, w, 0.05)
+    assert core.refused == 1
+    sent = targets(core.due(0.1))
+    assert sent == [c.VelocityTarget(0.5, 0.0, -0.1)]  # the last good command stands
+
+
+# --- the dead-man and the rate ------------------------------------------------------------
+
+
+def test_the_dead_man_sends_zero_half_a_second_after_the_last_command() -> None:
+    core = make(command_rate=10.0, command_timeout=0.5)
+    ready(core)
+    core.on_command(0.8, 0.2, 0.0)
+    seen = {}
+    for i in range(12):
+        now = round(0.1 * i, 3)
+        for t in targets(core.due(now)):
+            seen[now] = (t.vx, t.yaw_rate)
+    assert [seen[t] for t in (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)] == [(0.8, -0.2)] * 6
+    assert [seen[t] for t in (0.6, 0.7, 0.8, 0.9, 1.0, 1.1)] == [(0.0, 0.0)] * 6  # zero, on
+    assert core.sent == 12
+
+
+def test_the_newest_command_is_repeated_at_the_command_rate() -> None:
+    core = make(command_rate=5.0)
+    ready(core)
+    core.on_command(0.3, 0.0, 0.0)
+    times = [round(0.01 * i, 2) for i in range(50) if targets(core.due(round(0.01 * i, 2)))]
+    assert times == [0.0, 0.2, 0.4]  # every 1/5 s, the due ticks only
+    core.on_command(0.4, 0.0, 0.41)
+    assert targets(core.due(0.6)) == [c.VelocityTarget(0.4, 0.0, 0.0)]
+
+
+# --- gating ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("mode", "base"),
+    [(p.ROVER_MODE_MANUAL, ARMED), (p.ROVER_MODE_HOLD, ARMED), (p.ROVER_MODE_GUIDED, DISARMED)],
+)
+def test_nothing_is_sent_unless_guided_and_armed(mode: int, base: int) -> None:
+    core = make()
+    core.on_link(True, 0.0)
+    core.on_heartbeat(heartbeat(mode, base), 0.0)
+    core.on_command(0.5, 0.0, 0.0)
+    assert targets(core.due(0.0)) == []
+    assert core.suppressed == 1
+    assert core.sent == 0
+
+
+def test_nothing_is_sent_without_a_fresh_heartbeat() -> None:
+    core = make(heartbeat_timeout=3.0)
+    ready(core)
+    core.on_command(0.5, 0.0, 3.0)
+    assert targets(core.due(3.0)) != []
+    core.on_command(0.5, 0.0, 3.05)
+    assert targets(core.due(3.2)) == []  # last heartbeat at 0: stale at 3.2
+    assert not core.link_up  # reported as a drop
+    assert core.reconnects == 1
+    assert core.preflight(3.2)[0].startswith(
+        "no heartbeat from the vehicle (no heartbeat for 3.2 s"
+    )
+
+
+def test_a_pilots_mode_change_is_respected_and_reported() -> None:
+    core = make(set_guided=True)
+    ready(core)
+    core.take_events()
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_HOLD), 1.0)
+    assert core.take_events() == ["mode changed to HOLD by the pilot: not commanding"]
+    core.on_command(0.5, 0.0, 1.0)
+    actions = core.due(1.5)
+    assert targets(actions) == []
+    assert not [a for a in actions if isinstance(a, c.SetMode)]  # never asks for GUIDED again
+    assert not [a for a in core.due(3.0) if isinstance(a, c.SetMode)]
+    assert "not in GUIDED (mode HOLD); mode changed to HOLD by the pilot" in core.preflight(1.5)[0]
+    # the pilot hands back: commanding resumes
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED), 4.0)
+    core.on_command(0.5, 0.0, 4.0)
+    assert targets(core.due(4.0)) == [c.VelocityTarget(0.5, 0.0, 0.0)]
+
+
+# --- start-up ------------------------------------------------------------------------------
+
+
+def test_start_up_asks_for_the_streams_the_origin_and_guided() -> None:
+    core = make(telemetry_rate=20.0, status_rate=2.0, set_guided=True, arm=False)
+    core.on_link(True, 0.0)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
+    actions = core.due(0.0)
+    assert actions == [
+        c.SendHeartbeat(),
+        c.RequestInterval(32, 50_000),
+        c.RequestInterval(30, 50_000),
+        c.RequestInterval(33, 500_000),
+        c.RequestInterval(1, 500_000),
+        c.RequestInterval(24, 500_000),
+        c.RequestMessage(49),
+        c.SetMode(p.ROVER_MODE_GUIDED),
+    ]
+    assert core.due(0.5) == []  # nothing repeats before its period
+    core.on_local_position(c.LocalPosition(0, 0, 0, 0), 0.6)
+    assert c.RequestInterval(32, 50_000) not in core.due(2.0)  # a stream that arrives: done
+
+
+def test_the_ekf_origin_is_set_only_without_gps_and_when_configured() -> None:
+    core = make(ekf_origin=(-35.0, 149.0, 584.0))
+    core.on_link(True, 0.0)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
+    assert c.SetOrigin(-35.0, 149.0, 584.0) in core.due(0.0)
+    core.on_gps_raw(c.GpsRaw(3))
+    assert not [a for a in core.due(5.0) if isinstance(a, c.SetOrigin)]  # GPS: the EKF's own
+    core.on_gps_raw(c.GpsRaw(0))
+    core.on_origin(c.GpsOrigin(-35.0, 149.0, 584.0))
+    assert not [a for a in core.due(10.0) if isinstance(a, c.SetOrigin | c.RequestMessage)]
+    unset = make()  # no ekf_origin configured: never sent
+    unset.on_link(True, 0.0)
+    unset.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
+    assert not [a for a in unset.due(0.0) if isinstance(a, c.SetOrigin)]
+
+
+def test_arming_is_retried_with_a_doubling_back_off_only_when_configured() -> None:
+    core = make(arm=True, arm_retry_first=1.0, arm_retry_max=4.0)
+    core.on_link(True, 0.0)
+    attempts = []
+    for i in range(0, 200):
+        now = i * 0.1
+        core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, DISARMED), now)
+        if any(isinstance(a, c.Arm) for a in core.due(now)):
+            attempts.append(round(now, 1))
+            core.on_ack(c.CommandAck(p.MAV_CMD_COMPONENT_ARM_DISARM, p.MAV_RESULT_FAILED), now)
+    assert attempts == [0.0, 1.0, 3.0, 7.0, 11.0, 15.0, 19.0]
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, ARMED), 20.0)
+    assert not [a for a in core.due(30.0) if isinstance(a, c.Arm)]
+    # disarmed by the pilot: not armed again
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, DISARMED), 31.0)
+    assert not [a for a in core.due(40.0) if isinstance(a, c.Arm)]
+    never = make(arm=False)
+    never.on_link(True, 0.0)
+    never.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, DISARMED), 0.0)
+    assert not [a for a in never.due(0.0) if isinstance(a, c.Arm)]
+
+
+def test_arming_waits_for_guided() -> None:
+    core = make(arm=True)
+    core.on_link(True, 0.0)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
+    assert not [a for a in core.due(0.0) if isinstance(a, c.Arm)]
+
+
+# --- telemetry ------------------------------------------------------------------------------
+
+
+def test_the_pose_is_ned_to_enu_placed_on_the_map() -> None:
+    core = make(map_origin=(10.0, 20.0), map_heading=math.pi / 2)
+    core.on_link(True, 0.0)
+    core.on_heartbeat(heartbeat(), 0.0)
+    assert core.on_local_position(c.LocalPosition(1.0, 2.0, 0.5, 0.0), 0.0) is None  # no yaw yet
+    core.on_attitude(c.Attitude(0.0, 0.2))  # heading north, turning clockwise
+    out = core.on_local_position(c.LocalPosition(1.0, 2.0, 0.5, 0.0), 0.1)
+    assert out is not None
+    # ENU (2, 1, pi/2), rotated by pi/2 and moved to (10, 20): (9, 22, pi)
+    assert (out.x, out.y, out.yaw) == pytest.approx((9.0, 22.0, math.pi))
+    assert (out.v, out.w) == pytest.approx((0.5, -0.2))
+
+
+# --- the preflight --------------------------------------------------------------------------
+
+
+def test_the_preflight_in_words() -> None:
+    core = make(arm=False)
+    assert core.preflight(0.0) == ["no heartbeat from the vehicle (no link yet)"]
+    core.on_link(True, 0.0)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
+    assert core.preflight(0.5) == [
+        "not in GUIDED (mode MANUAL)",
+        "not armed (arm: false: arm it yourself)",
+        "no EKF origin: no LOCAL_POSITION_NED (set ekf_origin when there is no GPS)",
+    ]
+    ready(core, 1.0)
+    assert core.preflight(1.0) == []
+
+
+def test_targets_ignored_when_the_position_does_not_change_while_commanding() -> None:
+    core = make(ignored_after=2.0, moving_speed=0.05, moved_distance=0.02)
+    ready(core)
+    for i in range(31):
+        now = 0.1 * i
+        core.on_heartbeat(heartbeat(), now)
+        core.on_command(0.5, 0.0, now)
+        core.due(now)
+        core.on_local_position(c.LocalPosition(0.0005 * i, 0.0, 0.0, 0.0), now)
+    assert core.preflight(3.0) == [
+        "targets ignored: no LOCAL_POSITION change while commanding for 3.0 s"
+    ]
+    moving = make(ignored_after=2.0)
+    ready(moving)
+    for i in range(31):
+        now = 0.1 * i
+        moving.on_heartbeat(heartbeat(), now)
+        moving.on_command(0.5, 0.0, now)
+        moving.due(now)
+        moving.on_local_position(c.LocalPosition(0.05 * i, 0.0, 0.5, 0.0), now)
+    assert moving.preflight(3.0) == []
+
+
+def test_a_link_drop_stops_commanding_and_is_reported() -> None:
+    core = make()
+    ready(core)
+    core.on_command(0.5, 0.0, 0.0)
+    assert targets(core.due(0.0))
+    core.on_link(False, 0.05, "tcp:127.0.0.1:5760: closed by the vehicle")
+    core.on_command(0.5, 0.0, 0.1)
+    assert targets(core.due(0.1)) == []
+    assert core.take_events()[-1] == "link down: tcp:127.0.0.1:5760: closed by the vehicle"
+    assert core.preflight(0.1) == [
+        "no heartbeat from the vehicle (tcp:127.0.0.1:5760: closed by the vehicle)"
+    ]
+    assert core.reconnects == 1
+    ready(core, 1.0)  # back, still GUIDED and armed: commanding resumes
+    core.on_command(0.5, 0.0, 1.0)
+    assert targets(core.due(1.0)) == [c.VelocityTarget(0.5, 0.0, 0.0)]
+
+
+def test_a_ground_stations_heartbeat_is_not_the_vehicles() -> None:
+    core = make()
+    core.on_link(True, 0.0)
+    core.on_heartbeat(c.Heartbeat(p.MAV_TYPE_GCS, p.MAV_AUTOPILOT_INVALID, 0, 0), 0.0)
+    assert core.heartbeats == 0
+
+
+def test_the_placement_comes_from_the_config() -> None:
+    s = MavlinkBridgeConfig(map_origin=(1.0, 2.0), map_heading=0.5).settings()
+    assert s.placement == MapPlacement((1.0, 2.0), 0.5)
