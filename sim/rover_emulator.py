@@ -16,7 +16,7 @@ What it copies from Rover (ArduPilot's GCS_MAVLink_Rover.cpp, mode_guided.cpp, A
 - MAV_CMD_SET_MESSAGE_INTERVAL for the streamed messages (LOCAL_POSITION_NED, ATTITUDE,
   GLOBAL_POSITION_INT, SYS_STATUS, GPS_RAW_INT); nothing but HEARTBEAT is streamed unasked;
   MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN;
-- the EKF origin: with ``gps`` the EKF takes home as its origin after ``arm_delay``; without,
+- the EKF origin: with ``gps`` the EKF takes home as its origin after ``origin_delay``; without,
   only SET_GPS_GLOBAL_ORIGIN sets it. Without an origin there is no LOCAL_POSITION_NED;
 - SET_POSITION_TARGET_LOCAL_NED is silently dropped (no ack, as Rover does) unless in GUIDED,
   with an origin, in a supported frame (LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED,
@@ -81,7 +81,7 @@ FRAMES = {1, 7, 8, 9}  # LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED
 BODY_FRAMES = {8, 9}
 POS_IGNORE, VEL_IGNORE, ACC_IGNORE = 0b111, 0b111000, 0b111000000
 YAW_IGNORE, YAW_RATE_IGNORE = 1024, 2048
-STREAMABLE = {1, 24, 30, 32, 33}  # SYS_STATUS, GPS_RAW_INT, ATTITUDE, LOCAL_POSITION_NED, GPI
+STREAMABLE = {0, 1, 24, 30, 32, 33}  # HEARTBEAT, SYS_STATUS, GPS_RAW_INT, ATTITUDE, LPN, GPI
 EARTH_RADIUS = 6378137.0  # [m] WGS-84 equatorial, for the local offsets of lat/lon
 
 
@@ -93,7 +93,8 @@ class EmulatorConfig:
     kinematics: Kinematics = "skid"  # [-] skid: turns on the spot; car: |w| <= |v|/r_min
     min_turn_radius: float = 1.0  # [m] car only
     arm_delay: float = 5.0  # [s] after start, arming is refused until then (EKF settling)
-    gps: bool = True  # [-] the EKF takes home as origin after arm_delay; False: only by message
+    gps: bool = True  # [-] the EKF takes home as origin after origin_delay; False: only by message
+    origin_delay: float = 1.0  # [s] after start, with GPS: the EKF has its origin (GUIDED possible)
     home: tuple[float, float, float] = (-35.363261, 149.165230, 584.0)  # [deg, deg, m] SITL's
     heading: float = 0.0  # [deg] start heading, clockwise from north (as SITL's --home)
     start: tuple[float, float] = (0.0, 0.0)  # [m] start north, east of home
@@ -105,8 +106,9 @@ class EmulatorConfig:
         for name in ("min_turn_radius", "guided_timeout", "step"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        if self.arm_delay < 0:
-            raise ValueError(f"arm_delay must be >= 0, got {self.arm_delay!r}")
+        for name in ("arm_delay", "origin_delay"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
 
 
 @dataclass
@@ -239,7 +241,7 @@ class RoverModel:
     def step(self, dt: float, now: float) -> None:
         """Advance ``dt`` [s] to ``now``: the EKF, the guided timeout, then the motion."""
         self.t = now
-        if self.cfg.gps and self.origin is None and self.ekf_ready(now):
+        if self.cfg.gps and self.origin is None and now >= self.cfg.origin_delay:
             self.origin = self.cfg.home
         v_cmd = w_cmd = 0.0
         tgt = self.target
@@ -349,7 +351,12 @@ class EmulatorServer:
         if self.events is None:
             return
         m = self.model
-        doc = {"t": round(self.now(), 4), "event": kind, "mode": MODES.get(m.mode, m.mode)}
+        doc = {
+            "t": round(self.now(), 4),  # [s] since the emulator started
+            "mono": time.monotonic(),  # [s] the machine's monotonic clock, for other processes
+            "event": kind,
+            "mode": MODES.get(m.mode, m.mode),
+        }
         doc |= {"armed": m.armed, **fields}
         self.events.write(json.dumps(doc) + "\n")
         self.events.flush()
@@ -386,7 +393,9 @@ class EmulatorServer:
     def send_stream(self, msg_id: int) -> None:
         m = self.model
         t = self.boot_ms()
-        if msg_id == 32:
+        if msg_id == 0:
+            self.send_heartbeat()
+        elif msg_id == 32:
             if m.origin is None:
                 return  # no position estimate without an origin
             x, y, vx, vy = m.local_ned()
@@ -466,6 +475,7 @@ class EmulatorServer:
             )
             self._event(
                 "target",
+                sysid=msg.get_srcSystem(),
                 accepted=why == "",
                 why=why,
                 frame=msg.coordinate_frame,
@@ -476,7 +486,9 @@ class EmulatorServer:
             )
         elif kind == "SET_MODE":
             ok, why = m.set_mode(msg.custom_mode)
-            self._event("set_mode", to=msg.custom_mode, accepted=ok, why=why)
+            self._event(
+                "set_mode", sysid=msg.get_srcSystem(), to=msg.custom_mode, accepted=ok, why=why
+            )
             if not ok:
                 self.statustext(why)
         elif kind == "SET_GPS_GLOBAL_ORIGIN":
@@ -492,13 +504,17 @@ class EmulatorServer:
         cmd = msg.command
         if cmd == mavlink2.MAV_CMD_DO_SET_MODE:
             ok, why = m.set_mode(int(msg.param2))
-            self._event("set_mode", to=int(msg.param2), accepted=ok, why=why)
+            self._event(
+                "set_mode", sysid=msg.get_srcSystem(), to=int(msg.param2), accepted=ok, why=why
+            )
             if not ok:
                 self.statustext(why)
             self.ack(peer, cmd, 0 if ok else mavlink2.MAV_RESULT_FAILED)
         elif cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
             ok, why = m.arm(msg.param1 > 0.5, now)
-            self._event("arm", want=msg.param1 > 0.5, accepted=ok, why=why)
+            self._event(
+                "arm", sysid=msg.get_srcSystem(), want=msg.param1 > 0.5, accepted=ok, why=why
+            )
             if not ok:
                 self.statustext(why)
             self.ack(peer, cmd, 0 if ok else mavlink2.MAV_RESULT_FAILED)
@@ -586,7 +602,8 @@ class EmulatorServer:
                 self.model.step(dt, next_step)
             if now >= next_hb:
                 next_hb += 1.0
-                self.send_heartbeat()
+                if 0 not in self.intervals:  # 1 Hz unless asked for another rate
+                    self.send_heartbeat()
             for msg_id, period in list(self.intervals.items()):
                 if now >= self.next_due.get(msg_id, now):
                     self.next_due[msg_id] = max(self.next_due.get(msg_id, now) + period, now)
@@ -629,6 +646,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--arm-delay", type=float, default=d.arm_delay, help="[s] arming refused")
     p.add_argument("--no-gps", action="store_true", help="no GPS: origin only by message")
     p.add_argument(
+        "--origin-delay", type=float, default=d.origin_delay, help="[s] GPS: EKF origin after"
+    )
+    p.add_argument(
         "--home",
         type=lambda s: _pair(s, 4, "--home"),
         default=(*d.home, d.heading),
@@ -669,6 +689,7 @@ def config_of(args: argparse.Namespace) -> EmulatorConfig:
         min_turn_radius=args.min_turn_radius,
         arm_delay=args.arm_delay,
         gps=not args.no_gps,
+        origin_delay=args.origin_delay,
         home=(lat, lon, alt),
         heading=heading,
         start=(args.start[0], args.start[1]),

@@ -25,6 +25,7 @@ class MavlinkBridgeConfig:
     command_timeout: float = 0.5  # [s] no fresh cmd_vel this long (bridge's clock): send zero
     telemetry_rate: float = 20.0  # [Hz] LOCAL_POSITION_NED and ATTITUDE asked of the vehicle
     status_rate: float = 2.0  # [Hz] GLOBAL_POSITION_INT, SYS_STATUS, GPS_RAW_INT asked
+    heartbeat_rate: float = 10.0  # [Hz] vehicle HEARTBEAT asked for: mode changes seen sooner
     heartbeat_timeout: float = 3.0  # [s] no vehicle heartbeat this long: the link is down
     reconnect_period: float = 1.0  # [s] between attempts to open the link
     request_period: float = 2.0  # [s] between repeats of an unanswered request
@@ -51,6 +52,7 @@ class MavlinkBridgeConfig:
             "command_timeout",
             "telemetry_rate",
             "status_rate",
+            "heartbeat_rate",
             "heartbeat_timeout",
             "reconnect_period",
             "request_period",
@@ -81,6 +83,7 @@ class MavlinkBridgeConfig:
             command_timeout=self.command_timeout,
             telemetry_rate=self.telemetry_rate,
             status_rate=self.status_rate,
+            heartbeat_rate=self.heartbeat_rate,
             heartbeat_timeout=self.heartbeat_timeout,
             request_period=self.request_period,
             mode_period=self.mode_period,

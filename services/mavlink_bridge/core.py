@@ -183,6 +183,7 @@ class BridgeSettings:
     command_timeout: float  # [s]
     telemetry_rate: float  # [Hz] LOCAL_POSITION_NED, ATTITUDE
     status_rate: float  # [Hz] GLOBAL_POSITION_INT, SYS_STATUS, GPS_RAW_INT
+    heartbeat_rate: float  # [Hz] the vehicle's HEARTBEAT (a mode change is seen sooner)
     heartbeat_timeout: float  # [s]
     request_period: float  # [s] between repeats of an unanswered request
     mode_period: float  # [s] between GUIDED requests
@@ -229,6 +230,7 @@ class ArmBackoff:
 SLACK = 1e-6  # [s] a tick this early still counts as on time (float rounding)
 
 STREAMED = (
+    p.MSG_HEARTBEAT,
     p.MSG_LOCAL_POSITION_NED,
     p.MSG_ATTITUDE,
     p.MSG_GLOBAL_POSITION_INT,
@@ -320,6 +322,8 @@ class BridgeCore:
             self.on_link(True, now)
         if self.heartbeat_at == -math.inf and self.heartbeats:
             self.events.append("vehicle heartbeat back")
+        if now - self.heartbeat_at <= 1.5 / self.s.heartbeat_rate:
+            self.seen.add(p.MSG_HEARTBEAT)  # at the rate asked for (or near it)
         self.heartbeat_at = now
         self.heartbeats += 1
         self.vehicle_type, self.autopilot = hb.type, hb.autopilot
@@ -374,6 +378,8 @@ class BridgeCore:
         if msg.command == p.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.result == p.MAV_RESULT_ACCEPTED:
                 self.events.append("arming accepted")
+                # the heartbeat will say so; until then (or its timeout) no second attempt
+                self.backoff.next_at = now + self.s.heartbeat_timeout
             else:
                 self.events.append(
                     f"arming refused (result {msg.result}), attempt {self.backoff.attempts}; "
@@ -463,6 +469,7 @@ class BridgeCore:
             if msg_id not in self.seen and self._again(f"interval {msg_id}", now, s.request_period):
                 fast = msg_id in (p.MSG_LOCAL_POSITION_NED, p.MSG_ATTITUDE)
                 rate = s.telemetry_rate if fast else s.status_rate
+                rate = s.heartbeat_rate if msg_id == p.MSG_HEARTBEAT else rate
                 out.append(RequestInterval(msg_id, round(1e6 / rate)))
         if self.origin is None and self.local is None:
             if self._again("origin?", now, s.request_period):

@@ -149,12 +149,13 @@ def test_a_pilots_mode_change_is_respected_and_reported() -> None:
 
 
 def test_start_up_asks_for_the_streams_the_origin_and_guided() -> None:
-    core = make(telemetry_rate=20.0, status_rate=2.0, set_guided=True, arm=False)
+    core = make(telemetry_rate=20.0, status_rate=2.0, heartbeat_rate=10.0, set_guided=True)
     core.on_link(True, 0.0)
     core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
     actions = core.due(0.0)
     assert actions == [
         c.SendHeartbeat(),
+        c.RequestInterval(0, 100_000),
         c.RequestInterval(32, 50_000),
         c.RequestInterval(30, 50_000),
         c.RequestInterval(33, 500_000),
@@ -165,7 +166,13 @@ def test_start_up_asks_for_the_streams_the_origin_and_guided() -> None:
     ]
     assert core.due(0.5) == []  # nothing repeats before its period
     core.on_local_position(c.LocalPosition(0, 0, 0, 0), 0.6)
-    assert c.RequestInterval(32, 50_000) not in core.due(2.0)  # a stream that arrives: done
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.7)  # 0.7 s after the last
+    again = core.due(2.0)
+    assert c.RequestInterval(32, 50_000) not in again  # a stream that arrives: done
+    assert c.RequestInterval(0, 100_000) in again  # heartbeats still at 1 Hz: asked again
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 2.1)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 2.2)
+    assert c.RequestInterval(0, 100_000) not in core.due(4.0)
 
 
 def test_the_ekf_origin_is_set_only_without_gps_and_when_configured() -> None:
