@@ -47,7 +47,7 @@ import signal
 import socket
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
@@ -313,6 +313,10 @@ class EmulatorServer:
         self.stop = False
         self.drop_until = -math.inf
         self.drop_requested = False
+        # hooks for a harness in the same process (the bridge benchmark): every message
+        # sent (after it went out) and received, with the monotonic time
+        self.on_sent: Callable[[Any, float], None] | None = None
+        self.on_received: Callable[[Any, float], None] | None = None
         self._open()
 
     def now(self) -> float:
@@ -365,11 +369,14 @@ class EmulatorServer:
 
     def broadcast(self, build: Any) -> None:
         """Send ``build(mav)`` (a message) to every peer, each packed with its own sequence."""
+        msg = None
         for p in [*self.peers, *([self.udp_peer] if self.udp_peer else [])]:
             msg = build(p.mav)
             with contextlib.suppress(Exception):
                 p.mav.send(msg)
         self.peers = [p for p in self.peers if not p.dead]
+        if msg is not None and self.on_sent is not None:
+            self.on_sent(msg, time.monotonic())
 
     def send_heartbeat(self) -> None:
         m = self.model
@@ -544,6 +551,8 @@ class EmulatorServer:
     def _receive(self, peer: _Peer, data: bytes) -> None:
         for msg in peer.mav.parse_buffer(data) or ():
             if msg.get_type() != "BAD_DATA":
+                if self.on_received is not None:
+                    self.on_received(msg, time.monotonic())
                 self.handle(peer, msg)
 
     def poll(self, timeout: float) -> None:

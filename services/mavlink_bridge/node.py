@@ -36,6 +36,7 @@ from services.mavlink_bridge.link import LinkError, MavLink, open_transport
 
 READ_TIMEOUT = 0.1  # [s] longest blocking read, so the link thread sees a stop soon
 UINT16_MAX = 65535
+TICK = 0.005  # [s] longest wait between ticks; shorter when a command period is due sooner
 
 
 @dataclass(frozen=True)
@@ -140,7 +141,7 @@ class LinkThread:
 
 
 class MavlinkBridgeNode(Node):
-    tick_period = 0.005  # [s] the command schedule's resolution
+    tick_period = TICK
 
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
@@ -203,6 +204,8 @@ class MavlinkBridgeNode(Node):
         for event in self.core.take_events():
             self.note = event
             self.log.info("%s", event)
+        # wake for the next command period on time (the run loop waits tick_period at most)
+        self.tick_period = min(TICK, max(0.0, self.core.next_command - time.monotonic()))
         self.detail = "; ".join(self.core.preflight(now))
         if now - self.last_status >= self.cfg.status_period:
             self.last_status = now

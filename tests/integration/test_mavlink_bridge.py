@@ -76,6 +76,7 @@ class Rig:
             wait_for(self._listening, "the emulator to listen")
         self.topics = Topics(name)
         endpoints = {UP: endpoint(base), "mavlink_bridge": endpoint(base + 1)}
+        self.endpoints = endpoints
         section = {"connection": f"{'tcp' if transport == 'tcp' else 'udpout'}:{where}"}
         doc = {
             "namespace": name,
@@ -172,6 +173,19 @@ class Rig:
             last = time.monotonic()
             time.sleep(0.05)
         return last
+
+    def zennav_vehicle(self, *args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [
+                *(sys.executable, "-m", "zennav", "vehicle", "--robot", self.topics.robot),
+                *("--connect", self.endpoints["mavlink_bridge"], *args),
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=TIMEOUT,
+            check=False,
+        )
 
     def close(self) -> None:
         self.bus.close()
@@ -277,6 +291,12 @@ def test_a_pilots_mode_change_is_respected_and_reported(tmp_path: Path, rigs: li
         hold = pilot.mav.set_mode_encode(1, p.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, p.ROVER_MODE_HOLD)
         pilot.send(hold)
         st = rig.wait_status(lambda s: s.mode == "HOLD", "the bridge to see HOLD")
+        # `zennav vehicle` says why it will not move (exit 3)
+        r = rig.zennav_vehicle("--json")
+        assert r.returncode == 3, r.stderr
+        doc = json.loads(r.stdout)
+        assert (doc["link"], doc["mode"], doc["armed"]) == ("up", "HOLD", True)
+        assert doc["preflight"][0].startswith("not in GUIDED (mode HOLD)")
         switched = next(e["mono"] for e in rig.events("set_mode") if e["sysid"] == 255)
         rig.command(0.5, 0.0, 2.0)  # the planner keeps commanding
         st = rig.wait_status(lambda s: "by the pilot" in s.preflight, "the pilot's change reported")
@@ -295,6 +315,10 @@ def test_a_pilots_mode_change_is_respected_and_reported(tmp_path: Path, rigs: li
         # the pilot hands back GUIDED: commanding resumes
         pilot.send(pilot.mav.set_mode_encode(1, 1, p.ROVER_MODE_GUIDED))
         rig.wait_status(lambda s: s.mode == "GUIDED" and s.preflight == "", "GUIDED again")
+        r = rig.zennav_vehicle()
+        assert r.returncode == 0, r.stderr
+        assert "preflight:   ok, nothing in the way" in r.stdout
+        assert "mode:        GUIDED" in r.stdout
         back = time.monotonic()
         wait_for(lambda: any(e["mono"] > back for e in rig.events("target")), "targets once GUIDED")
     finally:
@@ -346,3 +370,27 @@ def test_udp_with_signing(tmp_path: Path, rigs: list[Rig]) -> None:
     )
     assert time.monotonic() > time_asked
     assert unsigned.events("set_mode") == []  # unsigned: dropped before the vehicle handles it
+
+
+def test_zennav_vehicle_without_a_bridge_says_so() -> None:
+    port = free_port_base(1)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "zennav",
+            "vehicle",
+            "--connect",
+            endpoint(port),
+            "--timeout",
+            "0.5",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT,
+        check=False,
+    )
+    assert r.returncode == 1
+    assert r.stderr.strip() == "no vehicle status on the bus (is mavlink_bridge running?)"
+    assert r.stdout == ""

@@ -1,0 +1,234 @@
+"""`zennav bench bridge`: the MAVLink bridge's latency and command rate against the emulator.
+
+The rover emulator (sim/rover_emulator.py) runs in this process on a loopback TCP port, the
+real bridge (``python -m services.mavlink_bridge``) in its own, and this process joins the
+bridge's Zenoh mesh. Once the vehicle is GUIDED and armed it publishes a velocity command at
+20 Hz (a circle, so that every position differs) for ``--duration`` s, and measures:
+
+- vehicle message -> pose on the bus: from the emulator's send of a LOCAL_POSITION_NED to the
+  receipt here of the PoseStamped the bridge made of it (one clock; matched by the position
+  itself, which the bridge passes through unchanged with the map origin at 0 and heading 0:
+  x = east, y = north, exactly the float32 values sent);
+- the command rate's jitter: the intervals between SET_POSITION_TARGET_LOCAL_NED arrivals at
+  the emulator, against the period 1/command_rate.
+
+Progress goes to stderr; ``--json`` prints {"processes", "duration_s", "telemetry_rate_hz",
+"command_rate_hz", "poses", "matched", "vehicle_to_pose_ms": {"median", "p99", "max"},
+"command_interval_ms": {"median", "p99", "max"}, "command_jitter_ms": {"p99", "max"}}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import itertools
+import json
+import math
+import os
+import signal
+import statistics
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from common.bus import ZenohBus
+from common.messages import Header, PoseStamped, Twist, VehicleStatus
+from common.node import delivery
+from common.stack import UP, endpoint, free_port_base, mesh
+from common.topics import Topics
+from sim.rover_emulator import EmulatorConfig, EmulatorServer, RoverModel
+from zennav.errors import CliError
+
+READY_TIMEOUT = 60.0  # [s] for the bridge to start and the vehicle to be GUIDED and armed
+CMD_PERIOD = 0.05  # [s] between the bench's velocity commands
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("bridge", help="MAVLink bridge: vehicle message -> pose, command jitter")
+    p.add_argument("--duration", type=float, default=20.0, help="[s] measured (default 20)")
+    p.add_argument("--telemetry-rate", type=float, default=20.0, help="[Hz] LOCAL_POSITION_NED")
+    p.add_argument("--command-rate", type=float, default=10.0, help="[Hz] the bridge's targets")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def _say(text: str) -> None:
+    sys.stderr.write(f"zennav bench bridge: {text}\n")
+    sys.stderr.flush()
+
+
+def _pct(sorted_values: list[float], q: float) -> float:
+    return sorted_values[min(len(sorted_values) - 1, int(q * len(sorted_values)))]
+
+
+def _f32(x: float) -> float:
+    return float(struct.unpack("<f", struct.pack("<f", x))[0])
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    s = sorted(values)
+    return {
+        "median": round(statistics.median(s), 4),
+        "p99": round(_pct(s, 0.99), 4),
+        "max": round(s[-1], 4),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    duration, tel, cmd_rate = float(args.duration), float(args.telemetry_rate), args.command_rate
+    if not (math.isfinite(duration) and duration > 0):
+        raise CliError(f"--duration must be > 0 s, got {args.duration}")
+    if not (math.isfinite(tel) and 0 < tel <= 500):
+        raise CliError(f"--telemetry-rate must be in (0, 500] Hz, got {args.telemetry_rate}")
+    if not (math.isfinite(cmd_rate) and 5 <= cmd_rate <= 100):
+        raise CliError(f"--command-rate must be in [5, 100] Hz, got {args.command_rate}")
+    robot = f"bench-bridge-{os.getpid()}"
+    topics = Topics(robot)
+    base = free_port_base(3)
+    endpoints = {UP: endpoint(base), "mavlink_bridge": endpoint(base + 1)}
+    vehicle_port = base + 2
+
+    lock = threading.Lock()
+    sent: dict[tuple[float, float], float] = {}  # (east, north) -> when the LPN went out
+    received: dict[tuple[float, float], float] = {}  # the same position as a pose, arrival
+    targets: list[float] = []  # arrival times of the velocity targets at the vehicle
+    measuring = threading.Event()
+    statuses: list[VehicleStatus] = []
+
+    def on_sent(msg: Any, at: float) -> None:
+        if msg.get_type() == "LOCAL_POSITION_NED" and measuring.is_set():
+            with lock:
+                sent[(_f32(msg.y), _f32(msg.x))] = at
+
+    def on_received(msg: Any, at: float) -> None:
+        if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and measuring.is_set():
+            with lock:
+                targets.append(at)
+
+    def on_pose(msg: PoseStamped) -> None:
+        at = time.monotonic()
+        if measuring.is_set():
+            with lock:
+                received.setdefault((msg.pose.x, msg.pose.y), at)
+
+    def on_status(msg: VehicleStatus) -> None:
+        with lock:
+            statuses.append(msg)
+
+    server = EmulatorServer(
+        RoverModel(EmulatorConfig(arm_delay=0.0, origin_delay=0.0)),
+        ("127.0.0.1", vehicle_port),
+        None,
+    )
+    server.on_sent, server.on_received = on_sent, on_received
+    vehicle = threading.Thread(target=server.run, name="emulator", daemon=True)
+    vehicle.start()
+    proc: subprocess.Popen[bytes] | None = None
+    listen, connect = mesh(endpoints, UP)
+    bus = ZenohBus.open(listen, connect, qos=delivery(topics))
+    with tempfile.TemporaryDirectory(prefix="zennav-bench-bridge-") as tmp:
+        cfg = Path(tmp) / "stack.yaml"
+        doc = {
+            "namespace": robot,
+            "time_base": "wall",
+            "services": ["mavlink_bridge"],
+            "endpoints": endpoints,
+            "robot": {},
+            "mavlink_bridge": {
+                "connection": f"tcp:127.0.0.1:{vehicle_port}",
+                "arm": True,
+                "telemetry_rate": tel,
+                "command_rate": cmd_rate,
+            },
+        }
+        cfg.write_text(yaml.safe_dump(doc, sort_keys=False))
+        try:
+            bus.subscribe(topics.pose, PoseStamped, on_pose)
+            bus.subscribe(topics.vehicle, VehicleStatus, on_status)
+            argv = [sys.executable, "-m", "services.mavlink_bridge", "--config", str(cfg)]
+            proc = subprocess.Popen(
+                argv, stdin=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+            )
+            _say(f"bridge pid {proc.pid}; waiting for a GUIDED, armed vehicle")
+            ready_by = time.monotonic() + READY_TIMEOUT
+            while True:
+                with lock:
+                    st = statuses[-1] if statuses else None
+                if st is not None and st.mode == "GUIDED" and st.armed and not st.preflight:
+                    break
+                if proc.poll() is not None:
+                    raise CliError(f"the bridge exited with {proc.returncode}")
+                if time.monotonic() > ready_by:
+                    why = st.preflight if st is not None else "no vehicle status"
+                    raise CliError(f"the vehicle was not ready within {READY_TIMEOUT:.0f} s: {why}")
+                time.sleep(0.05)
+            _say(f"commanding a circle for {duration:g} s")
+            measuring.set()
+            t0 = time.monotonic()
+            i = 0
+            while time.monotonic() - t0 < duration:
+                i += 1
+                bus.publish(topics.cmd_vel, Twist(Header(time.monotonic(), i), 0.5, 0.3))
+                due = t0 + i * CMD_PERIOD
+                time.sleep(max(0.0, due - time.monotonic()))
+            measuring.clear()
+            time.sleep(0.2)  # the last poses on their way
+        finally:
+            bus.close()
+            if proc is not None:
+                _stop(proc)
+            server.stop = True
+            vehicle.join(timeout=2.0)
+            server.close()
+    with lock:
+        lat_ms = [1e3 * (received[k] - sent[k]) for k in received if k in sent]
+        arrivals = list(targets)
+        n_poses = len(received)
+    if not lat_ms:
+        raise CliError("no pose on the bus matched a LOCAL_POSITION_NED the vehicle sent")
+    intervals = [1e3 * (b - a) for a, b in itertools.pairwise(arrivals)]
+    if not intervals:
+        raise CliError("no velocity targets reached the vehicle")
+    period_ms = 1e3 / cmd_rate
+    jitter = sorted(abs(x - period_ms) for x in intervals)
+    out: dict[str, Any] = {
+        "processes": 2,
+        "duration_s": duration,
+        "telemetry_rate_hz": tel,
+        "command_rate_hz": cmd_rate,
+        "poses": n_poses,
+        "matched": len(lat_ms),
+        "vehicle_to_pose_ms": _stats(lat_ms),
+        "command_interval_ms": _stats(intervals),
+        "command_jitter_ms": {"p99": round(_pct(jitter, 0.99), 4), "max": round(jitter[-1], 4)},
+    }
+    if args.json:
+        sys.stdout.write(json.dumps(out) + "\n")
+    else:
+        lat, j = out["vehicle_to_pose_ms"], out["command_jitter_ms"]
+        print(
+            f"vehicle LOCAL_POSITION_NED -> pose on the bus ({out['matched']} matched): median "
+            f"{lat['median']:.3f} ms, p99 {lat['p99']:.3f} ms, max {lat['max']:.3f} ms; "
+            f"commands at {cmd_rate:g} Hz: interval median "
+            f"{out['command_interval_ms']['median']:.2f} ms, jitter p99 {j['p99']:.2f} ms, "
+            f"max {j['max']:.2f} ms"
+        )
+    return 0
+
+
+def _stop(proc: subprocess.Popen[bytes]) -> None:
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(5.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
