@@ -374,9 +374,16 @@ class EmulatorServer:
             msg = build(p.mav)
             with contextlib.suppress(Exception):
                 p.mav.send(msg)
-        self.peers = [p for p in self.peers if not p.dead]
+        self._prune()
         if msg is not None and self.on_sent is not None:
             self.on_sent(msg, time.monotonic())
+
+    def _prune(self) -> None:
+        """Forget (and close) the TCP clients that went away."""
+        for p in self.peers:
+            if p.dead:
+                p.sock.close()
+        self.peers = [p for p in self.peers if not p.dead]
 
     def send_heartbeat(self) -> None:
         m = self.model
@@ -593,7 +600,7 @@ class EmulatorServer:
                     self._event("disconnect")
                 else:
                     self._receive(peer, data)
-        self.peers = [p for p in self.peers if not p.dead]
+        self._prune()
 
     def run(self) -> None:
         dt = self.model.cfg.step

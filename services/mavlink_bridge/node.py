@@ -9,7 +9,8 @@ LOCAL_POSITION_NED is published at once as the map-frame pose (``pose``) and the
 body velocity (``odom``); ``cmd_vel`` is stored on arrival (the bridge's monotonic clock
 judges its age, never a stamp); what the core says is due (its own heartbeat at 1 Hz, the
 start-up requests, the velocity target at ``command_rate``) is packed and sent.
-VehicleStatus goes on ``vehicle`` every ``status_period`` s (and is served to late joiners);
+VehicleStatus goes on ``vehicle`` every ``status_period`` s and whenever the link, the mode,
+the arming or the preflight changes (and is served to late joiners);
 the service's status detail is the preflight: why the vehicle will not move.
 """
 
@@ -157,6 +158,7 @@ class MavlinkBridgeNode(Node):
         self.note = ""
         self.last_status = -math.inf
         self.last_vehicle: VehicleStatus | None = None  # what is served to late joiners
+        self.last_summary: tuple[object, ...] = ()  # link, mode, armed, preflight: on change
         self.t0 = time.monotonic()
 
     def _deliver(self, item: Received | LinkChange) -> None:
@@ -207,8 +209,10 @@ class MavlinkBridgeNode(Node):
         # wake for the next command period on time (the run loop waits tick_period at most)
         self.tick_period = min(TICK, max(0.0, self.core.next_command - time.monotonic()))
         self.detail = "; ".join(self.core.preflight(now))
-        if now - self.last_status >= self.cfg.status_period:
-            self.last_status = now
+        core = self.core
+        summary = (core.heartbeat_fresh(now), core.custom_mode, core.armed, self.detail)
+        if now - self.last_status >= self.cfg.status_period or summary != self.last_summary:
+            self.last_status, self.last_summary = now, summary
             self.last_vehicle = self.vehicle_status()
             self.bus.publish(self.topics.vehicle, self.last_vehicle)
 
