@@ -286,6 +286,8 @@ class BridgeCore:
     def on_link(self, up: bool, now: float, note: str = "") -> None:
         """The transport connected (up) or dropped; a drop stops all commanding at once."""
         if up == self.link_up:
+            if not up and note:
+                self.link_note = note  # still down: the newest reason
             return
         self.link_up = up
         if up:

@@ -95,7 +95,7 @@ class LinkThread:
             while not self.stop.is_set():
                 try:
                     msgs = link.receive(READ_TIMEOUT)
-                except (LinkError, OSError) as exc:
+                except (LinkError, OSError, ValueError) as exc:  # ValueError: reset() closed it
                     note = str(exc) or type(exc).__name__
                     break
                 with self.lock:

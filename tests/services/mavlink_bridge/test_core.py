@@ -242,6 +242,10 @@ def test_the_pose_is_ned_to_enu_placed_on_the_map() -> None:
 def test_the_preflight_in_words() -> None:
     core = make(arm=False)
     assert core.preflight(0.0) == ["no heartbeat from the vehicle (no link yet)"]
+    core.on_link(False, 0.0, "tcp:127.0.0.1:5760: Connection refused")
+    assert core.preflight(0.0) == [
+        "no heartbeat from the vehicle (tcp:127.0.0.1:5760: Connection refused)"
+    ]
     core.on_link(True, 0.0)
     core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
     assert core.preflight(0.5) == [
