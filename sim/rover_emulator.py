@@ -441,7 +441,8 @@ class EmulatorServer:
                 lambda mav: mav.sys_status_encode(0, 0, 0, 300, mv, 150, 87, 0, 0, 0, 0, 0, 0)
             )
         elif msg_id == 24:
-            fix = 3 if m.cfg.gps and m.ekf_ready(self.now()) else (1 if m.cfg.gps else 0)
+            locked = m.cfg.gps and self.now() >= m.cfg.origin_delay  # the EKF's origin from it
+            fix = 3 if locked else (1 if m.cfg.gps else 0)
             lat, lon = m.lat_lon()
             self.broadcast(
                 lambda mav: mav.gps_raw_int_encode(
