@@ -10,7 +10,7 @@ node packs into MAVLink). Everything it decides is here, so it is tested exactly
   speed), yaw_rate = -w (MAVLink is clockwise-positive), clamped to the robot profile; a
   non-finite command is refused and never sent;
 - the newest command is repeated at the command rate; none fresh for ``command_timeout`` s
-  (the dead-man) means zero, and zero keeps being sent;
+  (the dead-man) means zero, sent that moment, and zero keeps being sent;
 - nothing is sent unless the link is up, the vehicle is in GUIDED and armed; a period with a
   command withheld counts as suppressed;
 - GUIDED is asked for (when configured) until the vehicle has been seen in it once; after
@@ -173,6 +173,11 @@ class DeadMan:
     def current(self, now: float) -> tuple[float, float]:
         return self._cmd if self.fresh(now) else (0.0, 0.0)
 
+    @property
+    def expires(self) -> float:
+        """[s] when the newest command stops being fresh."""
+        return self._at + self.timeout
+
 
 @dataclass(frozen=True)
 class BridgeSettings:
@@ -277,6 +282,7 @@ class BridgeCore:
         self.refused = 0
         self.suppressed = 0
         self.sent_cmd = (0.0, 0.0)  # (v, w) of the last target sent
+        self.moving_target = False  # the last target sent moves the vehicle
         # the preflight's "targets ignored": commanding motion without the position moving
         self.moving_since: float | None = None
         self.moving_from: tuple[float, float] | None = None
@@ -433,12 +439,19 @@ class BridgeCore:
                 self.suppressed += 1
             return out
         out += self._startup(now)
-        if self._command_period(now):
+        # A moving target whose command went stale is replaced by zero at once, not at the
+        # next period: the vehicle hears "stop" within command_timeout of the last command.
+        expired = self.moving_target and not self.deadman.fresh(now)
+        if expired or self._command_period(now):
+            if expired:  # handled now: zero sent, or nothing can be sent at all
+                self.moving_target = False
+                self.next_command = now + 1.0 / self.s.command_rate
             if self.commanding_allowed(now):
                 v, w = self.deadman.current(now)
                 target = velocity_target(v, w, self.robot)
                 self.sent += 1
                 self.sent_cmd = (v, w)
+                self.moving_target = (v, w) != (0.0, 0.0)
                 out.append(target)
                 self._command_motion(v, now)
             else:
@@ -446,6 +459,13 @@ class BridgeCore:
                 if self.deadman.fresh(now):
                     self.suppressed += 1
         return out
+
+    def next_wake(self) -> float:
+        """[s] when ``due`` next has a command to send: the next period, or sooner the moment
+        the moving command goes stale."""
+        if self.moving_target:
+            return min(self.next_command, self.deadman.expires + SLACK)
+        return self.next_command
 
     def _command_period(self, now: float) -> bool:
         """Whether a command period starts at ``now``: on a fixed schedule of 1/command_rate

@@ -207,7 +207,7 @@ class MavlinkBridgeNode(Node):
             self.note = event
             self.log.info("%s", event)
         # wake for the next command period on time (the run loop waits tick_period at most)
-        self.tick_period = min(TICK, max(0.0, self.core.next_command - time.monotonic()))
+        self.tick_period = min(TICK, max(0.0, self.core.next_wake() - time.monotonic()))
         self.detail = "; ".join(self.core.preflight(now))
         core = self.core
         summary = (core.heartbeat_fresh(now), core.custom_mode, core.armed, self.detail)

@@ -37,6 +37,7 @@ from services.mavlink_bridge.link import MavLink, TcpClient
 ROOT = Path(__file__).resolve().parents[2]
 TIMEOUT = 30.0  # [s] for anything to happen; reached only on failure
 RATE = 10.0  # [Hz] the bridge's command rate in these tests
+DELIVERY = 0.15  # [s] allowed for a command to reach the bridge plus its target the vehicle
 
 
 def wait_for(pred: Callable[[], bool], what: str, timeout: float = TIMEOUT) -> None:
@@ -248,8 +249,11 @@ def test_pose_arming_dead_man_and_what_reaches_the_vehicle(tmp_path: Path, rigs:
     assert moving, "no moving target reached the vehicle"
     assert all(e["vx"] == pytest.approx(0.6) and e["vy"] == 0.0 for e in moving)
     assert moving[-1]["yaw_rate"] == pytest.approx(-0.3)  # CCW 0.3 is clockwise -0.3
-    assert moving[-1]["mono"] <= last + 0.5 + 0.05  # the last moving one: within 0.5 s
+    # the last moving one within 0.5 s of the last command (on the bridge's clock, which this
+    # side cannot read: allow for the two deliveries, test -> bridge and bridge -> vehicle)
+    assert moving[-1]["mono"] <= last + 0.5 + DELIVERY
     after = [e for e in targets if e["mono"] > moving[-1]["mono"]]
+    assert after[0]["mono"] <= last + 0.5 + DELIVERY  # the zero itself, not a period later
     assert len(after) >= 5  # and zero keeps being sent
     assert all(e["vx"] == 0.0 and e["yaw_rate"] == 0.0 for e in after)
     # the rover moved east (heading east), and its speed is measured on odom

@@ -86,6 +86,44 @@ def test_the_dead_man_sends_zero_half_a_second_after_the_last_command() -> None:
     assert core.sent == 12
 
 
+def test_the_zero_goes_out_the_moment_the_command_goes_stale() -> None:
+    core = make(command_rate=10.0, command_timeout=0.5)
+    ready(core)
+    core.on_command(0.8, 0.0, 0.0)
+    assert core.next_wake() == -math.inf  # no period yet: at once
+    sent = {}
+    for i in range(70):
+        now = round(0.01 * i, 2)
+        for t in targets(core.due(now)):
+            sent[now] = t.vx
+        if now == 0.4:
+            assert core.next_wake() == pytest.approx(0.5)  # the next period, before expiry
+        if now == 0.5:
+            assert core.next_wake() == pytest.approx(0.5 + c.SLACK)  # the expiry itself
+    assert sent == {
+        0.0: 0.8,
+        0.1: 0.8,
+        0.2: 0.8,
+        0.3: 0.8,
+        0.4: 0.8,
+        0.5: 0.8,
+        0.51: 0.0,
+        0.61: 0.0,
+    }
+    assert not core.moving_target
+    assert core.next_wake() == pytest.approx(0.71)  # back on the period, from the zero
+
+
+def test_a_stale_command_the_vehicle_cannot_hear_does_not_spin() -> None:
+    core = make(command_timeout=0.5)
+    ready(core)
+    core.on_command(0.8, 0.0, 0.0)
+    core.due(0.0)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_HOLD), 0.1)  # the pilot took over
+    assert targets(core.due(0.6)) == []  # stale, and nothing may be sent
+    assert core.next_wake() == pytest.approx(0.7)  # not the past expiry: no busy loop
+
+
 def test_the_newest_command_is_repeated_at_the_command_rate() -> None:
     core = make(command_rate=5.0)
     ready(core)
