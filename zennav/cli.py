@@ -32,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
         status_cmd,
         topics_cmd,
         up_cmd,
+        view_cmd,
     )
 
     parser = _Parser(prog="zennav", description="Improved A* + DWA navigation stack.")
@@ -46,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     goal_cmd.add_parser(sub)
     topics_cmd.add_parser(sub)
     info_cmd.add_parser(sub)
+    view_cmd.add_parser(sub)
     return parser
 
 
