@@ -28,6 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
         goal_cmd,
         info_cmd,
         plan_cmd,
+        replay_cmd,
         simulate_cmd,
         status_cmd,
         topics_cmd,
@@ -48,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     topics_cmd.add_parser(sub)
     info_cmd.add_parser(sub)
     view_cmd.add_parser(sub)
+    replay_cmd.add_parser(sub)
     return parser
 
 

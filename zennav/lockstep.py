@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
@@ -153,8 +154,16 @@ class Recorder:
         self.replan_asked = True
 
 
-def run(sc: Scenario, arm: Arm, settings: StackSettings | None = None) -> RunResult:
-    """Drive one scenario with the real nodes to the goal, a collision, stuck or the timeout."""
+def run(
+    sc: Scenario,
+    arm: Arm,
+    settings: StackSettings | None = None,
+    tap: Callable[[MemoryBus, Topics, Callable[[], float]], None] | None = None,
+    max_time: float = math.inf,
+) -> RunResult:
+    """Drive one scenario with the real nodes to the goal, a collision, stuck or the timeout
+    (or ``max_time`` [s] of sim time: a timeout). ``tap(bus, topics, sim_now)`` may subscribe
+    a participant of its own before the nodes start (to record the run)."""
     s = settings if settings is not None else default_settings()
     fusion = arm is not Arm.DWA_GOAL
     topics = Topics("lockstep")
@@ -191,6 +200,8 @@ def run(sc: Scenario, arm: Arm, settings: StackSettings | None = None) -> RunRes
         order = [map_server, local]
     runner = MemoryBus(network, logger=log)
     rec = Recorder(runner, topics)
+    if tap is not None:
+        tap(runner, topics, lambda: world.world.time)
     # world_sim last: its first frame (t = 0) must reach nodes already listening
     for n in [*nodes[1:], nodes[0]]:
         n.start()
@@ -243,7 +254,7 @@ def run(sc: Scenario, arm: Arm, settings: StackSettings | None = None) -> RunRes
         if state == "collision":
             outcome = Outcome.COLLISION
             break
-        if state == "timeout":
+        if state == "timeout" or w.time >= max_time:
             break
     for n in nodes:
         n.close()
