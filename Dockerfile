@@ -4,7 +4,7 @@
 # The image installs from a wheelhouse built on the host, never from an index, so it builds
 # without internet (behind a proxy pip cannot verify, or on a robot):
 #
-#   .venv/bin/pip wheel --wheel-dir build/wheelhouse .      # the project and every dependency
+#   .venv/bin/pip wheel --wheel-dir build/wheelhouse '.[viz]'  # the project and every dependency
 #   docker build -t zennav:latest .                         # base: python:3.11-slim
 #   docker build --build-arg BASE_IMAGE=zennav-base:bookworm -t zennav:latest .
 #
@@ -19,7 +19,7 @@ COPY build/wheelhouse/ /tmp/wheelhouse/
 RUN python3 -c 'import sys; assert sys.version_info >= (3, 11), sys.version' \
     && python3 -m venv /opt/zennav/venv \
     && PIP_DISABLE_PIP_VERSION_CHECK=1 /opt/zennav/venv/bin/pip install --no-cache-dir \
-        --no-index --find-links /tmp/wheelhouse zennav
+        --no-index --find-links /tmp/wheelhouse 'zennav[viz]'
 
 # Stage 2: the image.
 FROM ${BASE_IMAGE}

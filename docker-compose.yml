@@ -5,7 +5,7 @@
 # Zenoh runs as an explicit full mesh of loopback peers (multicast scouting off), each service
 # listening on its own endpoint of the config and connecting to all the others': 7447 is the
 # supervisor and the command-line tools ("up"), map_server 7448, global_planner 7449,
-# keypoint_manager 7450, local_planner 7451, world_sim 7452. No router is needed, and a
+# keypoint_manager 7450, local_planner 7451, world_sim 7452, rerun_sink 7454. No router is needed, and a
 # container is `python -m services.<name> --config FILE` and nothing more: the same command
 # runs the service on a robot with that robot's config.
 #
@@ -67,4 +67,16 @@ services:
       - python
       - -m
       - services.world_sim
+      - --config=/opt/zennav/configs/compose.yaml
+
+  # The Rerun view of the run: out/rerun_sink.rrd, relative to / in the container, is
+  # ./out/rerun_sink.rrd here (open it with `rerun out/rerun_sink.rrd`).
+  rerun_sink:
+    <<: *zennav
+    volumes:
+      - ./out:/out
+    command:
+      - python
+      - -m
+      - services.rerun_sink
       - --config=/opt/zennav/configs/compose.yaml

@@ -31,7 +31,7 @@ BASE_IMAGE=zennav-base:bookworm
 IMAGE=zennav:latest
 PROJECT=zennav
 CONFIG_IN_IMAGE=/opt/zennav/configs/compose.yaml
-PORTS=(7447 7448 7449 7450 7451 7452)
+PORTS=(7447 7448 7449 7450 7451 7452 7454)
 WHEELHOUSE=$ROOT/build/wheelhouse
 OUT=$ROOT/build/compose-test
 TOTAL=${COMPOSE_TEST_TIMEOUT:-600}
@@ -191,7 +191,7 @@ else
     rm -f "$WHEELHOUSE"/*.whl "$WHEELHOUSE/.stamp"
     # setuptools too: the project's build backend, so the wheel can later be rebuilt offline
     bounded 300 "$PYTHON" -m pip wheel -q -c "$constraints" --wheel-dir "$WHEELHOUSE" \
-        . "setuptools>=68" >"$OUT/wheel.log" 2>&1 ||
+        ".[viz]" "setuptools>=68" >"$OUT/wheel.log" 2>&1 ||
         die "pip wheel failed (build/compose-test/wheel.log): $(tail -n 1 "$OUT/wheel.log")"
     echo "$stamp" >"$WHEELHOUSE/.stamp"
 fi

@@ -25,7 +25,8 @@ With --until-goal it ends: exit 0 when the goal status is ``succeeded`` (or worl
 ``reached``), 1 when it is ``aborted`` (the reason is printed), on a sim collision or timeout,
 or after --timeout wall seconds. --json prints one line {"reached", "collisions", "time_s",
 "goal": {"id", "state", "reason"}, "services": {name: {"pid", "restarts", "state"}},
-"recording", "rerun"} at the end (no recorder or viewer yet: both null). While it runs, its
+"recording", "rerun"} at the end ("rerun": the rerun_sink's .rrd, or its viewer's address;
+null without one; no recorder yet: "recording" is null). While it runs, its
 endpoints are in a runtime file (zennav/status_cmd.py), where `zennav status` and `zennav goal`
 find the mesh.
 """
@@ -37,6 +38,7 @@ import contextlib
 import importlib.util
 import json
 import math
+import os
 import random
 import signal
 import subprocess
@@ -90,6 +92,8 @@ SERVICE_CONFIGS: dict[str, type[Any]] = {
 
 GOAL_HOLDER = "keypoint_manager"  # takes Goal requests, publishes and serves goal_status
 SIM = "world_sim"
+RERUN = "rerun_sink"
+RRD_NAME = "rerun.rrd"  # in --out
 
 BACKOFF_FIRST = 0.5  # [s] before the first restart of a service
 BACKOFF_MAX = 10.0  # [s]
@@ -118,7 +122,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--headless",
         action="store_true",
-        help="run without a viewer (there is no viewer yet: up always runs headless)",
+        help="no viewer: the rerun_sink writes an .rrd (into --out); without it, a viewer is "
+        "spawned where a display exists",
     )
     p.add_argument(
         "--until-goal", action="store_true", help="exit when the goal succeeded or failed"
@@ -203,6 +208,32 @@ def stack_goal(loaded: LoadedStack) -> tuple[float, float] | None:
 def new_goal_id() -> int:
     """A fresh goal id: random, 31 bits, never 0."""
     return random.SystemRandom().randrange(1, 2**31)
+
+
+def has_display() -> bool:
+    """Whether a viewer window could open here (X11 or Wayland)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def rerun_args(headless: bool, section: Any, out: Path | None) -> tuple[list[str], str]:
+    """The rerun_sink's --sink/--rrd for this run, and where the view will be: --headless
+    writes an .rrd (into --out if given, else the section's file); otherwise a section that
+    serves a viewer serves it, and where a display exists a viewer is spawned."""
+    url = f"rerun+http://127.0.0.1:{section.grpc_port}/proxy"
+    if not headless and section.sink == "serve":
+        return ["--sink", "serve"], url
+    if not headless and has_display():
+        return ["--sink", "spawn"], f"viewer at {url}"
+    rrd = (out / RRD_NAME) if out is not None else Path(section.rrd)
+    return ["--sink", "rrd", "--rrd", str(rrd)], str(rrd.resolve())
+
+
+def rerun_seen(where: str | None) -> str | None:
+    """What --json reports as "rerun": the .rrd if it was written (rerun-sdk may be missing),
+    the viewer's address, or None without a rerun_sink."""
+    if where is None or where.startswith(("viewer", "rerun+")):
+        return where
+    return where if Path(where).is_file() else None
 
 
 # --- children --------------------------------------------------------------------------------
@@ -377,6 +408,7 @@ def run_cmd(args: argparse.Namespace) -> int:
     if out is not None:
         (out / "logs").mkdir(parents=True, exist_ok=True)
 
+    rerun_where: str | None = None
     picked = not cfg.endpoints
     endpoints = local_endpoints(cfg.services) if picked else dict(cfg.endpoints)
     topics = Topics(cfg.namespace)
@@ -387,6 +419,9 @@ def run_cmd(args: argparse.Namespace) -> int:
             listen, connect = mesh(endpoints, name)
             argv += [a for ep in listen for a in ("--listen", ep)]
             argv += [a for ep in connect for a in ("--connect", ep)]
+        if name == RERUN:
+            extra, rerun_where = rerun_args(args.headless, plan.sections[name], out)
+            argv += extra
         log_path = out / "logs" / f"{name}.log" if out is not None else None
         children[name] = Child(name, argv, log_path)
 
@@ -430,6 +465,7 @@ def run_cmd(args: argparse.Namespace) -> int:
                 c.log.close()
     if summary is None:
         summary = sup.summary()
+    summary["rerun"] = rerun_seen(rerun_where)
     if out is not None:
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if args.json:

@@ -32,7 +32,7 @@ class RerunSinkConfig:
     """These defaults are the only defaults."""
 
     sink: Literal["rrd", "serve", "spawn"] = "rrd"  # [-] an .rrd file, a served or spawned viewer
-    rrd: str = "rerun_sink.rrd"  # [-] the .rrd file (sink rrd), relative to the working folder
+    rrd: str = "out/rerun_sink.rrd"  # [-] the .rrd file (sink rrd), relative to the working folder
     grpc_port: int = 9876  # [-] the served (or spawned) viewer's gRPC port
     memory_limit: str = "256MB"  # [-] most a served viewer's buffer holds (the oldest goes)
     queue: int = 2000  # [messages] waiting to be logged at most; beyond, the oldest is dropped

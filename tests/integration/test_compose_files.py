@@ -33,6 +33,7 @@ PORTS = {  # the fixed endpoints the compose files and scripts/compose_test.sh a
     "keypoint_manager": 7450,
     "local_planner": 7451,
     "world_sim": 7452,
+    "rerun_sink": 7454,
 }
 
 
@@ -50,7 +51,7 @@ def test_compose_keeps_to_what_docker_compose_1_29_and_v2_accept() -> None:
     doc = compose()
     assert "name" not in doc  # compose v2 only
     assert set(doc) <= {"services", "x-zennav"}
-    keys = {"image", "build", "network_mode", "restart", "stop_grace_period", "command"}
+    keys = {"image", "build", "network_mode", "restart", "stop_grace_period", "command", "volumes"}
     for svc in doc["services"].values():
         assert set(svc) <= keys
 
@@ -181,6 +182,7 @@ def test_the_supervisor_script_drives_the_compose_services_to_a_goal(tmp_path: P
     scenario = str((COMPOSE_CONFIG.parent / doc["world_sim"]["scenario"]).resolve())
     doc["map_server"] = {"scenario": scenario}
     doc["world_sim"] = {"scenario": scenario, "speedup": 3.0}
+    doc["rerun_sink"] = {"rrd": str(tmp_path / "rerun_sink.rrd")}  # not the checkout's out/
     doc["goal"] = [4.5, 1.5]  # 3 m east of the start, in the open
     cfg = tmp_path / "compose.yaml"
     cfg.write_text(yaml.safe_dump(doc, sort_keys=False))

@@ -61,13 +61,15 @@ def run_up(
     )
 
 
-def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path) -> None:
+def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path, rrd_reader: Any) -> None:
     # 3x real time: fast, with room for a loaded machine (a command older than 0.5 s of sim
     # time stops the robot, which is under 0.2 s of wall time here).
     cfg = write_stack(
         tmp_path / "stack.yaml",
         world_sim={"scenario": str(SCENARIO), "speedup": 3.0},
         timeout=80.0,
+        services=[*SERVICES, "rerun_sink"],
+        rerun_sink={},
     )
     out = tmp_path / "out"
     r = run_up(
@@ -95,14 +97,23 @@ def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path) -> None:
     assert goal["state"] in ("succeeded", "active")  # the sim may say "reached" first
     assert goal["reason"] == ""
     services = doc["services"]
-    assert set(services) == set(SERVICES)
+    assert set(services) == {*SERVICES, "rerun_sink"}
     pids = [s["pid"] for s in services.values()]
     assert len(set(pids)) == len(pids)
     assert all(isinstance(p, int) for p in pids)
     assert all(s["restarts"] == 0 for s in services.values())
     assert all(s["state"] == "ready" for s in services.values())
     assert doc["recording"] is None
-    assert doc["rerun"] is None
+    # --headless: the rerun_sink's .rrd in --out, which rerun reads and which holds the view
+    rrd = out / "rerun.rrd"
+    assert doc["rerun"] == str(rrd.resolve())
+    rrd_reader.verify(rrd)
+    rows = rrd_reader.entities(rrd)
+    for entity in ("/world/map", "/world/path/key_points", "/world/robot", "/world/scan"):
+        assert rows.get(entity, 0) > 0, (entity, sorted(rows))
+    assert rows["/world/robot"] > 100  # ~45 s of poses at 20 Hz, throttled to 20 Hz
+    assert "/plots/v" in rows
+    assert "/world/candidates" in rows
     assert json.loads((out / "summary.json").read_text()) == doc
     for name in services:
         assert "stopped" in (out / "logs" / f"{name}.log").read_text()

@@ -28,7 +28,14 @@ from common.topics import REGISTRY, Topics
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = REPO_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
-SERVICES = ("map_server", "global_planner", "keypoint_manager", "local_planner", "world_sim")
+SERVICES = (
+    "map_server",
+    "global_planner",
+    "keypoint_manager",
+    "local_planner",
+    "world_sim",
+    "rerun_sink",
+)
 NEEDS_MAP = {"global_planner", "keypoint_manager", "local_planner"}  # alone: waiting for a map
 TIMEOUT = 60.0  # [s] start-up includes importing numpy/scipy/numba and loading the kernels
 GARBAGE = b"\x93not a zennav message"
@@ -51,7 +58,8 @@ def write_config(
         "services": [service],
         "endpoints": endpoints,
         "robot": {},
-        service: section(service),
+        service: section(service)
+        | ({"rrd": str(tmp_path / "sink.rrd")} if service == "rerun_sink" else {}),
         **overrides,
     }
     p = tmp_path / "stack.yaml"
