@@ -62,7 +62,9 @@ from common.messages import (
     PoseStamped,
     ServiceStatus,
     SimOutcome,
+    TrackedObstacles,
 )
+from common.messages import Path as PathMsg
 from common.node import service_config
 from common.stack import UP, LoadedStack, load_stack, local_endpoints, mesh
 from common.topics import Topics
@@ -73,6 +75,7 @@ from services.map_server.config import MapServerConfig
 from services.rerun_sink.config import RerunSinkConfig
 from services.world_sim.config import WorldSimConfig
 from sim.scenario import Scenario, load_scenario
+from zennav.drive_figure import DriveTrace, draw_drive
 from zennav.errors import CliError
 from zennav.status_cmd import remove_runtime, write_runtime
 
@@ -323,6 +326,7 @@ class Watch:
     goals: dict[int, GoalStatus] = field(default_factory=dict)  # newest status of each goal id
     newest_goal: GoalStatus | None = None  # the newest status heard, of any goal
     poses: list[tuple[float, float, float]] = field(default_factory=list)  # (stamp, x, y)
+    drive: DriveTrace = field(default_factory=DriveTrace)  # for the figure of the run
 
     def ready(self, services: tuple[str, ...], pids: Mapping[str, int | None]) -> set[str]:
         """The services alive and ready (a local one: its current process's heartbeat)."""
@@ -386,6 +390,9 @@ def listen_stack(bus: ZenohBus, topics: Topics, watch: Watch) -> None:
     bus.subscribe(topics.keypoint, KeyPoint, on_keypoint)
     bus.subscribe(topics.goal_status, GoalStatus, on_goal_status)
     bus.subscribe(topics.pose, PoseStamped, on_pose)
+    bus.subscribe(topics.pose, PoseStamped, watch.drive.on_pose)
+    bus.subscribe(topics.path, PathMsg, watch.drive.on_path)
+    bus.subscribe(topics.obstacles, TrackedObstacles, watch.drive.on_obstacles)
 
 
 # --- up --------------------------------------------------------------------------------------
@@ -468,6 +475,16 @@ def run_cmd(args: argparse.Namespace) -> int:
     summary["rerun"] = rerun_seen(rerun_where)
     if out is not None:
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        figure = out / "drive.png"
+        if plan.scenario is not None and watch.drive.poses:
+            state = "reached" if summary["reached"] else "not reached"
+            title = f"{plan.scenario.name}: {state} at {summary['time_s']:.1f} s"
+            draw_drive(figure, plan.scenario, watch.drive, title)
+        _say(f"the run is in {out}:")
+        _say(f"  recording  {summary['recording'] or '- (no recorder in this stack)'}")
+        rrd = summary["rerun"]
+        _say(f"  rerun      {f'{rrd} (open: rerun {rrd})' if rrd else '- (no rerun_sink)'}")
+        _say(f"  figure     {figure if figure.is_file() else '- (no sim pose heard)'}")
     if args.json:
         sys.stdout.write(json.dumps(summary) + "\n")
         sys.stdout.flush()

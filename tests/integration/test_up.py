@@ -114,6 +114,10 @@ def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path, rrd_reader: An
     assert rows["/world/robot"] > 100  # ~45 s of poses at 20 Hz, throttled to 20 Hz
     assert "/plots/v" in rows
     assert "/world/candidates" in rows
+    # it ends by saying where the run is: the recording, the .rrd and a figure of the drive
+    assert (out / "drive.png").stat().st_size > 10_000
+    assert f"zennav up:   rerun      {rrd.resolve()} (open: rerun {rrd.resolve()})" in r.stderr
+    assert f"zennav up:   figure     {out / 'drive.png'}" in r.stderr
     assert json.loads((out / "summary.json").read_text()) == doc
     for name in services:
         assert "stopped" in (out / "logs" / f"{name}.log").read_text()

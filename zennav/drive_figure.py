@@ -1,0 +1,78 @@
+"""A PNG of one drive, drawn as the experiments draw theirs (zennav/draw.py's Figure 6 panel):
+the known map, the unknown obstacles, the global paths with their key points, the movers'
+trails and the robot's path, from what a participant of the bus heard (:class:`DriveTrace`).
+`zennav up --out DIR` writes DIR/drive.png with it."""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from common.messages import Path as PathMsg
+from common.messages import PoseStamped, TrackedObstacles
+from sim.obstacles import rasterize_unknown
+from sim.scenario import Scenario
+from zennav.draw import RunPanel, draw_runs
+
+MAX_POINTS = 200_000  # per trace: hours at 20 Hz; beyond, the oldest half is thinned
+
+
+@dataclass
+class DriveTrace:
+    """The robot's poses, the planned paths and the movers' positions, as heard (callbacks
+    on bus threads; guarded by ``lock``)."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    poses: list[tuple[float, float]] = field(default_factory=list)
+    paths: list[np.ndarray] = field(default_factory=list)
+    movers: dict[int, list[tuple[float, float]]] = field(default_factory=dict)
+    radii: dict[int, float] = field(default_factory=dict)
+
+    def on_pose(self, msg: PoseStamped) -> None:
+        with self.lock:
+            _bounded(self.poses).append((msg.pose.x, msg.pose.y))
+
+    def on_path(self, msg: PathMsg) -> None:
+        with self.lock:
+            if len(self.paths) < 1000:
+                self.paths.append(np.array(msg.key_points))
+
+    def on_obstacles(self, msg: TrackedObstacles) -> None:
+        with self.lock:
+            for o in msg.obstacles:
+                _bounded(self.movers.setdefault(o.id, [])).append((o.x, o.y))
+                self.radii[o.id] = o.radius
+
+
+def _bounded(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    if len(points) >= MAX_POINTS:
+        del points[: MAX_POINTS // 2 : 2]  # thin the older half
+    return points
+
+
+def draw_drive(out: Path, sc: Scenario, trace: DriveTrace, title: str) -> None:
+    """The drive as one Figure 6 panel, into ``out``."""
+    with trace.lock:
+        traj = np.array(trace.poses, dtype=np.float64).reshape(-1, 2)
+        paths = list(trace.paths)
+        ids = sorted(trace.movers)
+        trails = [np.array(trace.movers[i], dtype=np.float64).reshape(-1, 2) for i in ids]
+        radii = [trace.radii[i] for i in ids]
+    g = sc.grid
+    panel = RunPanel(
+        title=title,
+        blocked=g.blocked,
+        unknown=rasterize_unknown(g, sc.unknown),
+        resolution=g.resolution,
+        origin=g.origin,
+        start=sc.start,
+        goal=sc.goal,
+        trajectory=traj,
+        global_paths=paths,
+        trails=trails,
+        radii=radii,
+    )
+    draw_runs(out, [panel])
