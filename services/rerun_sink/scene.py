@@ -10,7 +10,8 @@ Entities: ``world/map`` (the occupancy grid), ``world/path`` and ``world/path/ke
 ``world/scan`` (the beams' hits, at the pose nearest before the scan), ``world/obstacles``
 and ``world/obstacles/trails``, ``world/candidates`` (the DWA's admissible rollouts coloured
 by score) and ``world/candidates/best``, ``world/keypoint``, ``world/goal``; scalars under
-``plots/``: ``v`` and ``w`` (commanded), ``distance_to_goal``, ``plan_ms`` and
+``plots/``: ``v`` and ``w`` (commanded), ``distance_to_goal`` (``along_path`` from the key
+point, ``straight`` from the sim's verdict), ``plan_ms`` and
 ``loop_latency_ms`` (a command's arrival after the pose before it, as the observer sees it).
 """
 
@@ -161,7 +162,7 @@ class Scene:
         elif isinstance(msg, KeyPoint):
             xy = np.array([[msg.x, msg.y]])
             out.shapes.append(Points("world/keypoint", xy, np.array([0.18]), (RED,)))
-            out.shapes.append(Scalar("plots/distance_to_goal", msg.remaining))
+            out.shapes.append(Scalar("plots/distance_to_goal/along_path", msg.remaining))
         elif isinstance(msg, Goal):
             xy = np.array([[msg.x, msg.y]])
             out.shapes.append(Points("world/goal", xy, np.array([0.25]), (GOAL,)))
@@ -174,7 +175,7 @@ class Scene:
         elif isinstance(msg, PlanResult):
             out.shapes.append(Scalar("plots/plan_ms", msg.plan_ms))
         elif isinstance(msg, SimOutcome):
-            out.shapes.append(Scalar("plots/distance_to_goal", msg.distance_to_goal))
+            out.shapes.append(Scalar("plots/distance_to_goal/straight", msg.distance_to_goal))
         else:
             return None
         return out

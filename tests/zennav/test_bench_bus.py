@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
 BENCH = [sys.executable, "-m", "zennav", "bench", "bus"]
 
@@ -54,3 +56,37 @@ def test_bench_bus_rejects_a_bad_rate() -> None:
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1
     assert r.stdout == ""
+
+
+def test_bench_bus_measures_again_with_the_observers_running(tmp_path: Path) -> None:
+    r = subprocess.run(
+        [
+            *BENCH,
+            "--duration",
+            "2",
+            "--rate",
+            "20",
+            "--json",
+            "--observers",
+            "--observers-dir",
+            str(tmp_path),
+        ],
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=150.0,
+        check=False,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    doc = json.loads(r.stdout.strip().splitlines()[-1])
+    alone, observed = doc, doc["with_observers"]
+    assert observed["observers"] == ["rerun_sink"]
+    for phase in (alone, observed):
+        assert phase["cycles"] == 40
+        assert 0 <= phase["lost"] < phase["cycles"]
+        assert phase["pose_to_cmd_ms"]["median"] > 0
+    p99 = observed["pose_to_cmd_ms"]["p99"] / alone["pose_to_cmd_ms"]["p99"] - 1.0
+    assert doc["worse_p99"] == pytest.approx(p99, abs=1e-4)
+    # the observer heard the loop: its .rrd holds the poses it was sent
+    assert (tmp_path / "bench.rrd").stat().st_size > 0
+    assert "logged" in (tmp_path / "rerun_sink.log").read_text()

@@ -19,6 +19,11 @@ pose that caused it, and the world_sim's rate is the scenario's, not ours. So:
 The two peers connect to each other over loopback TCP (multicast scouting off), as the stack
 does. Progress goes to stderr; ``--json`` prints {"processes", "rate_hz", "duration_s",
 "cycles", "lost", "pose_to_cmd_ms": {"median", "p99", "max"}, "late_fraction"}.
+
+``--observers`` measures the same loop again, in the same run and with the same worker, with
+the observers running as the stack runs them (:data:`OBSERVERS`: the rerun_sink, its own
+process joined to both peers, subscribed to every key it views); the JSON then also has
+"with_observers" (the same figures) and "worse_p99", "worse_median" (observed / alone - 1).
 """
 
 from __future__ import annotations
@@ -54,6 +59,16 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("bus", help="pose -> cmd_vel latency through Zenoh between processes")
     p.add_argument("--rate", type=float, default=20.0, help="[Hz] pose rate (default 20)")
     p.add_argument("--duration", type=float, default=60.0, help="[s] measured (default 60)")
+    p.add_argument(
+        "--observers",
+        action="store_true",
+        help="measure again with the observers (rerun_sink) running, side by side",
+    )
+    p.add_argument(
+        "--observers-dir",
+        default="out/bench_observers",
+        help="where the observers write (their config, logs and .rrd)",
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 
@@ -81,28 +96,18 @@ def run(args: argparse.Namespace) -> int:
     sc = load_scenario(SCENARIO)
     robot = f"bench-{os.getpid()}"
     topics = Topics(robot)
-    base = free_port_base(2)
+    base = free_port_base(2 + len(OBSERVERS))
     mine, theirs = endpoint(base), endpoint(base + 1)
-
-    sent: dict[int, float] = {}
-    latency: dict[int, float] = {}
-    lock = threading.Lock()
-    cmd = [0.0, 0.0]
-
-    def on_cmd(msg: Twist) -> None:
-        now = time.perf_counter()
-        with lock:
-            t = sent.get(msg.header.seq)
-            if t is not None and msg.header.seq not in latency:
-                latency[msg.header.seq] = now - t
-            cmd[0], cmd[1] = msg.v, msg.w
+    loop = Loop()
 
     worker_argv = [sys.executable, "-m", "zennav.bench.bus", "--worker", "--robot", robot]
     worker_argv += ["--listen", theirs, "--connect", mine]
     bus = ZenohBus.open([mine], [theirs], qos=delivery(topics))  # as the services publish
     proc: subprocess.Popen[bytes] | None = None
+    observers: list[subprocess.Popen[bytes]] = []
+    phases: list[dict[str, Any]] = []
     try:
-        bus.subscribe(topics.cmd_vel, Twist, on_cmd)
+        bus.subscribe(topics.cmd_vel, Twist, loop.on_cmd)
         proc = subprocess.Popen(worker_argv, stdin=subprocess.DEVNULL, start_new_session=True)
         _say(f"worker pid {proc.pid}; waiting for it to warm up")
         ready_by = time.monotonic() + READY_TIMEOUT
@@ -112,65 +117,181 @@ def run(args: argparse.Namespace) -> int:
             if time.monotonic() > ready_by:
                 raise CliError(f"the bench worker was not ready within {READY_TIMEOUT:.0f} s")
             time.sleep(0.05)
-        _say(f"{n_cycles} poses at {rate:g} Hz over {duration:g} s")
         state = RobotState(sc.start[0], sc.start[1], sc.start_yaw)
-        params = RobotParams()  # the stack's default robot profile
-        t0 = time.perf_counter()
-        last_report = t0
-        for i in range(n_cycles):
-            due = t0 + i * period
-            delay = due - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-            if i > 0:
-                with lock:
-                    v, w = cmd
-                state = step(state, v, w, period, params)
-            msg = PoseStamped(Header(i * period, i), Pose2D(state.x, state.y, state.yaw))
-            with lock:
-                sent[i] = time.perf_counter()
-            bus.publish(topics.pose, msg)
-            now = time.perf_counter()
-            if now - last_report >= 5.0:
-                last_report = now
-                with lock:
-                    done = sorted(latency.values())
-                med = 1e3 * statistics.median(done) if done else math.nan
-                _say(f"{i + 1}/{n_cycles} poses, {len(done)} commands, median {med:.2f} ms")
-        time.sleep(DRAIN)
+        _say(f"{n_cycles} poses at {rate:g} Hz over {duration:g} s")
+        state = loop.measure(bus, topics, state, 0, n_cycles, period)
+        phases.append(loop.result(0, n_cycles, period))
+        if args.observers:
+            ends = [endpoint(base + 2 + i) for i in range(len(OBSERVERS))]
+            observers = start_observers(Path(args.observers_dir), robot, mine, theirs, ends)
+            wait_observers(bus, topics, observers)
+            _say(f"again with {', '.join(OBSERVERS)} running: {n_cycles} poses")
+            loop.measure(bus, topics, state, n_cycles, n_cycles, period)
+            phases.append(loop.result(n_cycles, n_cycles, period))
     finally:
         bus.close()
-        if proc is not None:
-            _stop(proc)
-    with lock:
-        lat_ms = sorted(1e3 * v for v in latency.values())
-    if not lat_ms:
-        raise CliError("no command came back from the bench worker")
-    lost = n_cycles - len(lat_ms)
-    late = sum(1 for v in lat_ms if v > 1e3 * period) + lost
+        for p in [*observers, *([proc] if proc is not None else [])]:
+            _stop(p)
     doc: dict[str, Any] = {
         "processes": 2,
         "rate_hz": rate,
         "duration_s": duration,
-        "cycles": n_cycles,
-        "lost": lost,
-        "pose_to_cmd_ms": {
-            "median": round(statistics.median(lat_ms), 4),
-            "p99": round(_pct(lat_ms, 0.99), 4),
-            "max": round(lat_ms[-1], 4),
-        },
-        "late_fraction": round(late / n_cycles, 6),
+        **phases[0],
     }
+    if args.observers:
+        with_obs = phases[1]
+        doc["with_observers"] = {"observers": list(OBSERVERS), **with_obs}
+        doc["worse_p99"] = round(
+            with_obs["pose_to_cmd_ms"]["p99"] / phases[0]["pose_to_cmd_ms"]["p99"] - 1.0, 4
+        )
+        doc["worse_median"] = round(
+            with_obs["pose_to_cmd_ms"]["median"] / phases[0]["pose_to_cmd_ms"]["median"] - 1.0, 4
+        )
     if args.json:
         sys.stdout.write(json.dumps(doc) + "\n")
     else:
-        m = doc["pose_to_cmd_ms"]
-        print(
-            f"pose -> cmd_vel over Zenoh, 2 processes, {rate:g} Hz for {duration:g} s: "
-            f"median {m['median']:.3f} ms, p99 {m['p99']:.3f} ms, max {m['max']:.3f} ms; "
-            f"{100 * doc['late_fraction']:.3f}% late (> {1e3 * period:.1f} ms), {lost} lost"
-        )
+        for name, ph in [("alone", phases[0]), *([("observed", phases[1])] * bool(args.observers))]:
+            m = ph["pose_to_cmd_ms"]
+            print(
+                f"{name}: pose -> cmd_vel over Zenoh, 2 processes, {rate:g} Hz for {duration:g} s:"
+                f" median {m['median']:.3f} ms, p99 {m['p99']:.3f} ms, max {m['max']:.3f} ms;"
+                f" {100 * ph['late_fraction']:.3f}% late (> {1e3 * period:.1f} ms),"
+                f" {ph['lost']} lost"
+            )
     return 0
+
+
+OBSERVERS = ("rerun_sink",)  # what --observers runs beside the loop (the recorder: when it lands)
+
+
+class Loop:
+    """The pose -> command loop's bookkeeping: when each pose went out, when its command came."""
+
+    def __init__(self) -> None:
+        self.sent: dict[int, float] = {}
+        self.latency: dict[int, float] = {}
+        self.lock = threading.Lock()
+        self.cmd = [0.0, 0.0]
+
+    def on_cmd(self, msg: Twist) -> None:
+        now = time.perf_counter()
+        with self.lock:
+            t = self.sent.get(msg.header.seq)
+            if t is not None and msg.header.seq not in self.latency:
+                self.latency[msg.header.seq] = now - t
+            self.cmd[0], self.cmd[1] = msg.v, msg.w
+
+    def measure(
+        self,
+        bus: ZenohBus,
+        topics: Topics,
+        state: RobotState,
+        first: int,
+        n_cycles: int,
+        period: float,
+    ) -> RobotState:
+        """Poses ``first`` .. ``first + n_cycles - 1`` at ``period``; the robot's state after."""
+        params = RobotParams()  # the stack's default robot profile
+        t0 = time.perf_counter()
+        last_report = t0
+        for k in range(n_cycles):
+            i = first + k
+            due = t0 + k * period
+            delay = due - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            if i > 0:
+                with self.lock:
+                    v, w = self.cmd
+                state = step(state, v, w, period, params)
+            msg = PoseStamped(Header(i * period, i), Pose2D(state.x, state.y, state.yaw))
+            with self.lock:
+                self.sent[i] = time.perf_counter()
+            bus.publish(topics.pose, msg)
+            now = time.perf_counter()
+            if now - last_report >= 5.0:
+                last_report = now
+                with self.lock:
+                    done = sorted(v for s, v in self.latency.items() if s >= first)
+                med = 1e3 * statistics.median(done) if done else math.nan
+                _say(f"{k + 1}/{n_cycles} poses, {len(done)} commands, median {med:.2f} ms")
+        time.sleep(DRAIN)
+        return state
+
+    def result(self, first: int, n_cycles: int, period: float) -> dict[str, Any]:
+        with self.lock:
+            lat_ms = sorted(
+                1e3 * v for s, v in self.latency.items() if first <= s < first + n_cycles
+            )
+        if not lat_ms:
+            raise CliError("no command came back from the bench worker")
+        lost = n_cycles - len(lat_ms)
+        late = sum(1 for v in lat_ms if v > 1e3 * period) + lost
+        return {
+            "cycles": n_cycles,
+            "lost": lost,
+            "pose_to_cmd_ms": {
+                "median": round(statistics.median(lat_ms), 4),
+                "p99": round(_pct(lat_ms, 0.99), 4),
+                "max": round(lat_ms[-1], 4),
+            },
+            "late_fraction": round(late / n_cycles, 6),
+        }
+
+
+def start_observers(
+    folder: Path, robot: str, mine: str, theirs: str, ends: list[str]
+) -> list[subprocess.Popen[bytes]]:
+    """Each observer as the stack runs it, joined to the bench's two peers."""
+    import yaml
+
+    folder.mkdir(parents=True, exist_ok=True)
+    cfg = folder / "observers.yaml"
+    doc = {
+        "namespace": robot,
+        "time_base": "wall",
+        "services": list(OBSERVERS),
+        "robot": {},
+        "rerun_sink": {"rrd": str(folder / "bench.rrd")},
+    }
+    cfg.write_text(yaml.safe_dump(doc))
+    procs = []
+    for name, own in zip(OBSERVERS, ends, strict=True):
+        argv = [sys.executable, "-m", f"services.{name}", "--config", str(cfg)]
+        argv += ["--listen", own, "--connect", mine, "--connect", theirs, "--peer", name]
+        log = (folder / f"{name}.log").open("ab")
+        procs.append(subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log))
+        log.close()
+    return procs
+
+
+def wait_observers(bus: ZenohBus, topics: Topics, procs: list[subprocess.Popen[bytes]]) -> None:
+    """Until every observer is ready (its subscriptions are declared before that)."""
+    from common.messages import ServiceStatus
+
+    ready: set[str] = set()
+    lock = threading.Lock()
+
+    def on_status(msg: ServiceStatus) -> None:
+        if msg.state == "ready":
+            with lock:
+                ready.add(msg.name)
+
+    sub = bus.subscribe(topics.status_all, ServiceStatus, on_status)
+    try:
+        end = time.monotonic() + READY_TIMEOUT
+        while True:
+            with lock:
+                if ready >= set(OBSERVERS):
+                    return
+            for p in procs:
+                if p.poll() is not None:
+                    raise CliError(f"an observer exited with {p.returncode}")
+            if time.monotonic() > end:
+                raise CliError(f"the observers were not ready within {READY_TIMEOUT:.0f} s")
+            time.sleep(0.05)
+    finally:
+        sub.undeclare()
 
 
 def _stop(proc: subprocess.Popen[bytes]) -> None:

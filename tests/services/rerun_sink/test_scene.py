@@ -107,7 +107,7 @@ def test_scalars_v_w_latency_plan_time_and_distance() -> None:
     assert isinstance(plan, Scalar)
     assert plan.value == 2.5
     outcome = m.SimOutcome(m.Header(2.0, 1), "running", "", 0.0, 0.0, 7.5, 0.2)
-    dist = shapes(scene, "sim_outcome", outcome)["plots/distance_to_goal"]
+    dist = shapes(scene, "sim_outcome", outcome)["plots/distance_to_goal/straight"]
     assert isinstance(dist, Scalar)
     assert dist.value == 7.5
 
