@@ -34,7 +34,9 @@ class RerunSinkConfig:
     sink: Literal["rrd", "serve", "spawn"] = "rrd"  # [-] an .rrd file, a served or spawned viewer
     rrd: str = "out/rerun_sink.rrd"  # [-] the .rrd file (sink rrd), relative to the working folder
     grpc_port: int = 9876  # [-] the served (or spawned) viewer's gRPC port
+    bind: str = "127.0.0.1"  # [-] the served viewer's address (0.0.0.0: other machines too)
     memory_limit: str = "256MB"  # [-] most a served viewer's buffer holds (the oldest goes)
+    nice: int = 10  # [-] added to the process's niceness: the robot's processes run first
     queue: int = 2000  # [messages] waiting to be logged at most; beyond, the oldest is dropped
     batch: int = 200  # [messages] logged per tick at most (the heartbeat keeps going)
     trail: int = 50  # [points] of each mover's trail
@@ -43,5 +45,7 @@ class RerunSinkConfig:
 
     def __post_init__(self) -> None:
         require_positive(self, "queue", "batch", "trail", "max_trails")
+        if not 0 <= self.nice <= 19:
+            raise ValueError(f"nice must be 0..19, got {self.nice}")
         if not 0 < self.grpc_port < 65536:
             raise ValueError(f"grpc_port must be 1..65535, got {self.grpc_port}")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -44,6 +45,7 @@ VIEWED = (
 """The registry's topics the view draws."""
 
 REPORT_PERIOD = 10.0  # [s] wall, between log lines with the counts
+DETAIL_PERIOD = 1.0  # [s] wall, between updates of the counts in the status detail
 NO_RERUN = "rerun-sdk is not installed (pip install 'zennav[viz]'): logging nothing"
 
 Item = tuple[str, Message, float]  # (topic, message, received [s] on the monotonic clock)
@@ -71,7 +73,7 @@ class RerunSinkNode(Node):
         self.rec: Any = None  # rerun.RecordingStream
         self.where: str | None = None  # what a user opens: the .rrd path or the viewer's URL
         self.logged = 0
-        self.last_report = time.monotonic()
+        self.last_report = self.last_detail = time.monotonic()
 
     def start(self) -> None:
         try:
@@ -84,7 +86,7 @@ class RerunSinkNode(Node):
         self.rr, self.rec = rr, rr.new_stream()
         rrd = Path(c.rrd) if c.sink == "rrd" else None
         try:
-            self.where = rr.connect(self.rec, c.sink, rrd, c.grpc_port, c.memory_limit)
+            self.where = rr.connect(self.rec, c.sink, rrd, c.grpc_port, c.memory_limit, c.bind)
         except Exception as exc:  # no viewer binary, no display, a port taken: keep a file
             fallback = Path(c.rrd)
             self.log.warning("cannot start the %s sink (%s); writing %s", c.sink, exc, fallback)
@@ -109,6 +111,10 @@ class RerunSinkNode(Node):
             return
         self.drain(self.cfg.batch)
         now = time.monotonic()
+        if now - self.last_detail >= DETAIL_PERIOD:  # `zennav status` shows the counts
+            self.last_detail = now
+            c = self.queue.counts
+            self.detail = f"logging to {self.where}: {self.logged} logged, {c.dropped} dropped"
         if now - self.last_report >= REPORT_PERIOD:
             self.last_report = now
             self.report()
@@ -163,6 +169,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def make(ctx: NodeContext) -> RerunSinkNode:
         ctx.config = dataclasses.replace(ctx.config, **overrides)
+        if ctx.config.nice:
+            os.nice(ctx.config.nice)  # this process only: a viewer waits, the robot does not
         return RerunSinkNode(ctx)
 
     return run_service("rerun_sink", RerunSinkConfig, make, rest)

@@ -51,6 +51,7 @@ def connect(
     rrd: Path | None,
     grpc_port: int,
     memory_limit: str,
+    bind: str = "127.0.0.1",
 ) -> str:
     """Send ``rec`` to its sink; what a user opens to see it (a path or a URL)."""
     bp = blueprint()
@@ -61,10 +62,11 @@ def connect(
         return str(rrd)
     if kind == "serve":
         # the server keeps at most memory_limit, dropping the oldest: a slow viewer costs nothing
-        url: str = rec.serve_grpc(
-            grpc_port=grpc_port, default_blueprint=bp, server_memory_limit=memory_limit
+        server = rr.GrpcServerSink(
+            bind_ip=bind, port=grpc_port, server_memory_limit=memory_limit, newest_first=True
         )
-        return url
+        rec.set_sinks(server, default_blueprint=bp)
+        return f"rerun+http://{bind}:{grpc_port}/proxy"
     rec.spawn(port=grpc_port, memory_limit=memory_limit, default_blueprint=bp)
     return f"rerun+http://127.0.0.1:{grpc_port}/proxy"
 

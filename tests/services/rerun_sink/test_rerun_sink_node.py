@@ -114,3 +114,20 @@ def test_without_rerun_sdk_the_sink_says_so_once_and_stays_up(
     assert node.detail == "idle: rerun-sdk is not installed"
     assert len(node.queue) == 0  # nothing subscribed, nothing held
     assert not (tmp_path / "run.rrd").exists()
+
+
+def test_a_served_viewer_nobody_watches_never_holds_the_sink_up(tmp_path: Path) -> None:
+    from common.stack import free_port_base
+
+    port = free_port_base(1)
+    network = MemoryNetwork()
+    node = make(tmp_path, network, sink="serve", grpc_port=port, memory_limit="8MB")
+    node.start()
+    assert node.where == f"rerun+http://127.0.0.1:{port}/proxy"  # loopback unless told
+    for _ in range(5):  # 10 s of the drive, no viewer connected, a small server buffer
+        drive(MemoryBus(network), 2.0)
+        while node.drain(node.cfg.batch):
+            pass
+    node.close()
+    assert node.queue.counts.dropped == 0  # the sink kept up: nothing waited on a viewer
+    assert node.logged > 300

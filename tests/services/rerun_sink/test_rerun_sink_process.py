@@ -4,6 +4,7 @@ override its section, as `zennav up` passes them."""
 
 from __future__ import annotations
 
+import re
 import signal
 import subprocess
 import sys
@@ -39,13 +40,18 @@ def test_the_sink_process_writes_what_it_hears_to_its_rrd(tmp_path: Path, rrd_re
     rrd = tmp_path / "given.rrd"
     t = Topics("sink-smoke")
     ready = threading.Event()
+    logged = [0]
+
+    def on_status(s: m.ServiceStatus) -> None:
+        if s.state == "ready":
+            ready.set()
+        found = re.search(r": (\d+) logged", s.detail)
+        if found:
+            logged[0] = int(found.group(1))
+
     listen, connect = mesh(endpoints, UP)
     with ZenohBus.open(listen, connect) as bus:
-        bus.subscribe(
-            t.status("rerun_sink"),
-            m.ServiceStatus,
-            lambda s: ready.set() if s.state == "ready" else None,
-        )
+        bus.subscribe(t.status("rerun_sink"), m.ServiceStatus, on_status)
         proc = subprocess.Popen(
             [
                 sys.executable,
@@ -79,10 +85,14 @@ def test_the_sink_process_writes_what_it_hears_to_its_rrd(tmp_path: Path, rrd_re
                     bus.publish(t.pose, pose)
                     bus.publish(t.cmd_vel, m.Twist(m.Header(0.1 * i, i), 0.3, 0.0))
                 heard = int(bus.has_subscribers(t.pose))
-            for _ in range(20):
+            # more until its status says it logged 20 (its counts, once a second)
+            while logged[0] < 20:
+                assert time.monotonic() < deadline, f"{logged[0]} logged"
+                assert proc.poll() is None, proc.communicate()[1].decode()[-2000:]
                 i += 1
                 pose = m.PoseStamped(m.Header(0.1 * i, i), m.Pose2D(0.1 * i, 1.0, 0.0))
                 bus.publish(t.pose, pose)
+                time.sleep(0.02)  # a 50 Hz publisher, not a wait for the result
         finally:
             proc.send_signal(signal.SIGTERM)
             _, err = proc.communicate(timeout=TIMEOUT)
