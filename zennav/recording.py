@@ -7,8 +7,9 @@ log_time (a heap over the files' own log_time-ordered streams), so a message at 
 neither lost nor out of order. The Foxglove view channels (schemas ``foxglove.*``) are views
 of the same messages for other tools and are skipped.
 
-``FILE`` may be one file, a folder (every ``*.mcap`` in it), or the first file of a split set
-named ``<stem>_<n>.mcap`` / ``<stem>.<n>.mcap`` (its siblings with the same stem come too).
+``FILE`` may be one file, a folder (every ``*.mcap`` in it), or a split set: the recorder
+writes ``NAME_0000.mcap``, ``NAME_0001.mcap``, ... for a recording asked for as ``NAME.mcap``,
+and either name, or any member's, reads the whole set in order.
 A file the mcap reader cannot read, or a message that is not a valid message of its type, is
 a one-line :class:`RecordingError` naming the file (and the channel).
 """
@@ -61,15 +62,15 @@ def split_set(path: Path) -> list[Path]:
         if not files:
             raise RecordingError(f"{path}: no .mcap file in this folder")
         return files
-    if not path.exists():
-        raise RecordingError(f"{path}: no such file")
     m = _SPLIT.match(path.stem)
-    stem = m.group("stem") if m else path.stem
+    stem = m.group("stem") if m and path.exists() else path.stem
     siblings = []
     for p in path.parent.glob("*.mcap"):
         sm = _SPLIT.match(p.stem)
         if p == path or (sm is not None and sm.group("stem") == stem):
             siblings.append(p)
+    if not siblings:
+        raise RecordingError(f"{path}: no such file (nor a split set {stem}_<n>.mcap)")
     return sorted(siblings, key=_order)
 
 

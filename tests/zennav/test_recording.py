@@ -62,6 +62,8 @@ def test_a_split_set_reads_as_one_recording_in_order(tmp_path: Path) -> None:
     ]
     got = [r.msg for r in read_recording(tmp_path / "run_1.mcap") if r.topic == "pose"]
     assert got == a + b + c  # nothing lost at a split, nothing out of order
+    asked = [r.msg for r in read_recording(tmp_path / "run.mcap") if r.topic == "pose"]
+    assert asked == a + b + c  # the name the recording was asked for (never written itself)
     folder = [r for r in read_recording(tmp_path) if r.topic == "pose"]
     assert len(folder) == 9 + 3  # a folder is every file in it
 
