@@ -68,6 +68,8 @@ def test_bench_bus_measures_again_with_the_observers_running(tmp_path: Path) -> 
             "20",
             "--json",
             "--observers",
+            "--blocks",
+            "2",
             "--observers-dir",
             str(tmp_path),
         ],

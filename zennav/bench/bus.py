@@ -20,10 +20,13 @@ The two peers connect to each other over loopback TCP (multicast scouting off), 
 does. Progress goes to stderr; ``--json`` prints {"processes", "rate_hz", "duration_s",
 "cycles", "lost", "pose_to_cmd_ms": {"median", "p99", "max"}, "late_fraction"}.
 
-``--observers`` measures the same loop again, in the same run and with the same worker, with
-the observers running as the stack runs them (:data:`OBSERVERS`: the rerun_sink, its own
-process joined to both peers, subscribed to every key it views); the JSON then also has
-"with_observers" (the same figures) and "worse_p99", "worse_median" (observed / alone - 1).
+``--observers`` measures the same loop with and without the observers running as the stack
+runs them (:data:`OBSERVERS`: the rerun_sink, its own process joined to both peers,
+subscribed to every key it views), side by side in one run with one worker: ``--blocks``
+blocks of each in turn (--duration in all for each), the observers started before and
+stopped after each observed block. The JSON's top-level figures are then the blocks alone;
+"with_observers" has the same figures for the observed blocks, and "worse_p99",
+"worse_median" are observed / alone - 1.
 """
 
 from __future__ import annotations
@@ -63,6 +66,12 @@ def add_parser(sub: Any) -> None:
         "--observers",
         action="store_true",
         help="measure again with the observers (rerun_sink) running, side by side",
+    )
+    p.add_argument(
+        "--blocks",
+        type=int,
+        default=4,
+        help="--observers: alternate this many blocks alone and observed (default 4)",
     )
     p.add_argument(
         "--observers-dir",
@@ -118,16 +127,35 @@ def run(args: argparse.Namespace) -> int:
                 raise CliError(f"the bench worker was not ready within {READY_TIMEOUT:.0f} s")
             time.sleep(0.05)
         state = RobotState(sc.start[0], sc.start[1], sc.start_yaw)
-        _say(f"{n_cycles} poses at {rate:g} Hz over {duration:g} s")
-        state = loop.measure(bus, topics, state, 0, n_cycles, period)
-        phases.append(loop.result(0, n_cycles, period))
-        if args.observers:
+        if not args.observers:
+            _say(f"{n_cycles} poses at {rate:g} Hz over {duration:g} s")
+            state = loop.measure(bus, topics, state, 0, n_cycles, period)
+            phases.append(loop.result([(0, n_cycles)], period))
+        else:
+            # Side by side: blocks alone and observed in turn, so that what else the machine
+            # does weighs on both alike; the observers start and stop between blocks.
+            blocks = max(1, int(args.blocks))
+            per = max(1, n_cycles // blocks)
             ends = [endpoint(base + 2 + i) for i in range(len(OBSERVERS))]
-            observers = start_observers(Path(args.observers_dir), robot, mine, theirs, ends)
-            wait_observers(bus, topics, observers)
-            _say(f"again with {', '.join(OBSERVERS)} running: {n_cycles} poses")
-            loop.measure(bus, topics, state, n_cycles, n_cycles, period)
-            phases.append(loop.result(n_cycles, n_cycles, period))
+            alone: list[tuple[int, int]] = []
+            seen: list[tuple[int, int]] = []
+            first = 0
+            for b in range(blocks):
+                _say(f"block {b + 1}/{blocks}: {per} poses alone")
+                state = loop.measure(bus, topics, state, first, per, period)
+                alone.append((first, per))
+                first += per
+                observers = start_observers(Path(args.observers_dir), robot, mine, theirs, ends)
+                wait_observers(bus, topics, observers)
+                _say(f"block {b + 1}/{blocks}: {per} poses with {', '.join(OBSERVERS)}")
+                state = loop.measure(bus, topics, state, first, per, period)
+                seen.append((first, per))
+                first += per
+                for p in observers:
+                    _stop(p)
+                observers = []
+            phases.append(loop.result(alone, period))
+            phases.append(loop.result(seen, period))
     finally:
         bus.close()
         for p in [*observers, *([proc] if proc is not None else [])]:
@@ -218,10 +246,12 @@ class Loop:
         time.sleep(DRAIN)
         return state
 
-    def result(self, first: int, n_cycles: int, period: float) -> dict[str, Any]:
+    def result(self, ranges: list[tuple[int, int]], period: float) -> dict[str, Any]:
+        """The figures over the poses of ``ranges`` ((first seq, count) each)."""
+        n_cycles = sum(n for _, n in ranges)
         with self.lock:
             lat_ms = sorted(
-                1e3 * v for s, v in self.latency.items() if first <= s < first + n_cycles
+                1e3 * v for s, v in self.latency.items() if any(a <= s < a + n for a, n in ranges)
             )
         if not lat_ms:
             raise CliError("no command came back from the bench worker")
