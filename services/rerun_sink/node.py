@@ -152,6 +152,21 @@ class RerunSinkNode(Node):
         self.rec.disconnect()
 
 
+def renice(increment: int) -> None:
+    """Lower every thread of this process by ``increment`` (Linux niceness is per thread, and
+    the bus's threads are already running); later threads inherit it from their creators."""
+    if increment <= 0 or not hasattr(os, "setpriority"):
+        return
+    tasks = Path("/proc/self/task")
+    tids = [int(p.name) for p in tasks.iterdir()] if tasks.is_dir() else [0]
+    for tid in tids:
+        try:
+            now = os.getpriority(os.PRIO_PROCESS, tid)
+            os.setpriority(os.PRIO_PROCESS, tid, min(19, now + increment))
+        except OSError:  # a thread that ended meanwhile
+            continue
+
+
 def parse_overrides(argv: Sequence[str]) -> tuple[dict[str, str], list[str]]:
     """``--sink`` and ``--rrd`` (what `zennav up` passes) and the rest for run_service."""
     p = argparse.ArgumentParser(add_help=False)
@@ -169,8 +184,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def make(ctx: NodeContext) -> RerunSinkNode:
         ctx.config = dataclasses.replace(ctx.config, **overrides)
-        if ctx.config.nice:
-            os.nice(ctx.config.nice)  # this process only: a viewer waits, the robot does not
+        renice(ctx.config.nice)  # this process only: a viewer waits, the robot does not
         return RerunSinkNode(ctx)
 
     return run_service("rerun_sink", RerunSinkConfig, make, rest)
