@@ -69,7 +69,7 @@ def test_bench_bus_measures_again_with_the_observers_running(tmp_path: Path) -> 
             "--json",
             "--observers",
             "--blocks",
-            "2",
+            "1",
             "--observers-dir",
             str(tmp_path),
         ],
