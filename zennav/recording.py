@@ -35,7 +35,7 @@ from common.topics import topic
 FOXGLOVE_PREFIX = "foxglove."  # schema names of the recorder's view channels
 _TYPES = {cls.__name__: cls for cls in MESSAGE_TYPES}
 Keep = Callable[[str, str], bool]  # (topic name, Zenoh key) -> read this channel
-_SPLIT = re.compile(r"^(?P<stem>.+?)[._-](?P<n>\d+)$")
+_SPLIT = re.compile(r"^(?P<stem>.+)_(?P<n>\d{4,})$")  # the recorder's NAME_0000
 
 
 class RecordingError(ValueError):

@@ -58,6 +58,7 @@ from zennav.recording import Keep, Recorded, RecordingError, read_recording
 from zennav.status_cmd import add_common, stack_endpoints
 
 WAIT = 5.0  # [s] wall, for a subscriber before the first message
+SPIN = 0.002  # [s] the last of each wait is spent awake: a woken thread can start ms late
 SAME = 1e-9  # largest difference that is no difference (float noise)
 MEASURED = {"PlanResult": frozenset({"plan_ms"})}  # fields that time the run, not its result
 
@@ -155,9 +156,12 @@ def play(
     stats = PlayStats()
     start = clock()
     for due, r in schedule(records, rate):
-        wait = start + due - clock()
+        at = start + due
+        wait = at - clock() - SPIN
         if wait > 0 and stop.wait(wait):
             break
+        while clock() < at and not stop.is_set():
+            time.sleep(0)  # yield, but stay runnable
         if stop.is_set():
             break
         publish(rekey(r.key, robot), encode(r.msg))

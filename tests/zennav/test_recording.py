@@ -51,16 +51,16 @@ def test_one_file_reads_back_in_log_time_order_with_its_times_and_sequence(
 
 
 def test_a_split_set_reads_as_one_recording_in_order(tmp_path: Path) -> None:
-    a = write(tmp_path / "run_0.mcap", range(1, 4))
-    b = write(tmp_path / "run_1.mcap", range(4, 8))
-    c = write(tmp_path / "run_2.mcap", range(8, 10))
-    (tmp_path / "other_0.mcap").write_bytes((tmp_path / "run_0.mcap").read_bytes())
-    assert [p.name for p in split_set(tmp_path / "run_0.mcap")] == [
-        "run_0.mcap",
-        "run_1.mcap",
-        "run_2.mcap",
+    a = write(tmp_path / "run_0000.mcap", range(1, 4))
+    b = write(tmp_path / "run_0001.mcap", range(4, 8))
+    c = write(tmp_path / "run_0002.mcap", range(8, 10))
+    (tmp_path / "other_0000.mcap").write_bytes((tmp_path / "run_0000.mcap").read_bytes())
+    assert [p.name for p in split_set(tmp_path / "run_0000.mcap")] == [
+        "run_0000.mcap",
+        "run_0001.mcap",
+        "run_0002.mcap",
     ]
-    got = [r.msg for r in read_recording(tmp_path / "run_1.mcap") if r.topic == "pose"]
+    got = [r.msg for r in read_recording(tmp_path / "run_0001.mcap") if r.topic == "pose"]
     assert got == a + b + c  # nothing lost at a split, nothing out of order
     asked = [r.msg for r in read_recording(tmp_path / "run.mcap") if r.topic == "pose"]
     assert asked == a + b + c  # the name the recording was asked for (never written itself)

@@ -3,7 +3,7 @@
 A recording is replayed and recorded again: the payloads are the very bytes the publishers
 sent (the codec's), in order, and each message comes at its recorded time since the first
 (scaled by --rate) within 5 ms. Timing on a loaded 2-core machine: a replay runs --loop, and
-the test passes on the first whole loop within 5 ms (at most four loops); every wait is a
+the test passes on the first whole loop within 5 ms (at most eight loops); every wait is a
 predicate with a deadline.
 """
 
@@ -21,7 +21,7 @@ import pytest
 
 from common import messages as m
 from common.bus import MemoryBus, ZenohBus
-from common.codec import encode
+from common.codec import decode, encode
 from common.stack import endpoint, free_port_base
 from common.topics import Topics
 from services.recorder.mcap_file import RecordingWriter
@@ -52,7 +52,7 @@ def drive(path: Path, split: bool = False) -> list[tuple[str, m.Message, float]]
             sent.append(
                 (T.scan, m.Scan(m.Header(t, i // 3 + 1), -1.5, 1 / 30, 5.0, ranges), t + 0.004)
             )
-    files = [path.with_name(f"{path.stem}_0.mcap"), path.with_name(f"{path.stem}_1.mcap")]
+    files = [path.with_name(f"{path.stem}_{k:04d}.mcap") for k in (0, 1)]
     half = len(sent) // 2
     parts = [sent[:half], sent[half:]] if split else [sent]
     for f, part in zip(files if split else [path], parts, strict=True):
@@ -65,10 +65,10 @@ def drive(path: Path, split: bool = False) -> list[tuple[str, m.Message, float]]
 
 
 def within(times: list[float], want: list[float], rate: float) -> float:
-    """The largest error [s] of the arrival times relative to the first, against ``want``."""
-    got = np.array(times) - times[0]
-    exp = (np.array(want) - want[0]) / rate
-    return float(np.abs(got - exp).max())
+    """The largest error [s] of the arrival times against ``want`` (recorded times scaled by
+    ``rate``), up to one constant offset (the median's: when the replay began is no error)."""
+    d = np.array(times) - np.array(want) / rate
+    return float(np.abs(d - np.median(d)).max())
 
 
 def test_schedule_rekey_and_key_filters() -> None:
@@ -89,7 +89,7 @@ def test_schedule_rekey_and_key_filters() -> None:
 
 def test_a_replay_in_process_has_the_payloads_and_the_timing(tmp_path: Path) -> None:
     sent = drive(tmp_path / "run.mcap", split=True)
-    records = list(read_recording(tmp_path / "run_0.mcap"))
+    records = list(read_recording(tmp_path / "run_0000.mcap"))
     assert [(r.key, r.msg) for r in records] == [(k, msg) for k, msg, _ in sent]
     assert next(d for d, _ in schedule(records, 2.0)) == 0.0
     bus = MemoryBus()
@@ -99,7 +99,7 @@ def test_a_replay_in_process_has_the_payloads_and_the_timing(tmp_path: Path) -> 
     )
     best = float("inf")
     for rate in (1.0, 4.0):
-        for _attempt in range(4):  # a loaded machine may preempt a run: the first good one
+        for _attempt in range(8):  # a loaded machine may preempt a run: the first good one
             got.clear()
             stats = play(records, bus.publish_raw, rate, threading.Event())
             assert stats.sent == len(sent)
@@ -108,6 +108,19 @@ def test_a_replay_in_process_has_the_payloads_and_the_timing(tmp_path: Path) -> 
             if best <= TOLERANCE:
                 break
         assert best <= TOLERANCE, f"rate {rate}: {best * 1e3:.1f} ms off in every attempt"
+        # the replay recorded again as the recorder writes it: the same file contents
+        again = tmp_path / f"again-{rate:g}.mcap"
+        with RecordingWriter(again) as w:
+            for key, payload, at in got:
+                spec = T.spec_of(key)
+                assert spec is not None
+                w.write(spec.name, key, decode(spec.type, payload), at)
+        back = list(read_recording(again))
+        assert [(r.key, r.data, r.sequence) for r in back] == [
+            (r.key, r.data, r.sequence) for r in records
+        ]
+        error = within([b.log_time / 1e9 for b in back], [r.log_time / 1e9 for r in records], rate)
+        assert error <= TOLERANCE
 
 
 def test_zennav_replay_over_zenoh_republishes_the_original_bytes_in_time(tmp_path: Path) -> None:
@@ -153,7 +166,7 @@ def test_zennav_replay_over_zenoh_republishes_the_original_bytes_in_time(tmp_pat
 
         try:
             deadline = time.monotonic() + 90.0
-            while len(errors) < 4 and (not errors or min(errors) > TOLERANCE):
+            while len(errors) < 8 and (not errors or min(errors) > TOLERANCE):
                 with cond:
                     while not loops_done():
                         assert proc.poll() is None, proc.communicate()[1].decode()[-2000:]

@@ -36,10 +36,10 @@ def record(path: Path, first: int, last: int) -> None:
 def test_view_writes_an_rrd_that_verifies_and_holds_the_view(
     tmp_path: Path, rrd_reader: Any, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    record(tmp_path / "run_0.mcap", 0, 6)
-    record(tmp_path / "run_1.mcap", 6, 10)  # a split set
+    record(tmp_path / "run_0000.mcap", 0, 6)
+    record(tmp_path / "run_0001.mcap", 6, 10)  # a split set
     out = tmp_path / "view.rrd"
-    assert main(["view", str(tmp_path / "run_0.mcap"), "--rrd", str(out)]) == 0
+    assert main(["view", str(tmp_path / "run_0000.mcap"), "--rrd", str(out)]) == 0
     assert capsys.readouterr().out.strip() == str(out)
     rrd_reader.verify(out)
     rows = rrd_reader.entities(out)
