@@ -33,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
         status_cmd,
         topics_cmd,
         up_cmd,
+        vehicle_cmd,
         view_cmd,
     )
 
@@ -48,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     goal_cmd.add_parser(sub)
     topics_cmd.add_parser(sub)
     info_cmd.add_parser(sub)
+    vehicle_cmd.add_parser(sub)
     view_cmd.add_parser(sub)
     replay_cmd.add_parser(sub)
     return parser
