@@ -28,11 +28,13 @@ def build_parser() -> argparse.ArgumentParser:
         goal_cmd,
         info_cmd,
         plan_cmd,
+        replay_cmd,
         simulate_cmd,
         status_cmd,
         topics_cmd,
         up_cmd,
         vehicle_cmd,
+        view_cmd,
     )
 
     parser = _Parser(prog="zennav", description="Improved A* + DWA navigation stack.")
@@ -48,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     topics_cmd.add_parser(sub)
     info_cmd.add_parser(sub)
     vehicle_cmd.add_parser(sub)
+    view_cmd.add_parser(sub)
+    replay_cmd.add_parser(sub)
     return parser
 
 

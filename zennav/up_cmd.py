@@ -25,7 +25,8 @@ With --until-goal it ends: exit 0 when the goal status is ``succeeded`` (or worl
 ``reached``), 1 when it is ``aborted`` (the reason is printed), on a sim collision or timeout,
 or after --timeout wall seconds. --json prints one line {"reached", "collisions", "time_s",
 "goal": {"id", "state", "reason"}, "services": {name: {"pid", "restarts", "state"}},
-"recording", "rerun"} at the end (no recorder or viewer yet: both null). While it runs, its
+"recording", "rerun"} at the end ("rerun": the rerun_sink's .rrd, or its viewer's address;
+null without one; no recorder yet: "recording" is null). While it runs, its
 endpoints are in a runtime file (zennav/status_cmd.py), where `zennav status` and `zennav goal`
 find the mesh.
 """
@@ -37,6 +38,7 @@ import contextlib
 import importlib.util
 import json
 import math
+import os
 import random
 import signal
 import subprocess
@@ -60,7 +62,9 @@ from common.messages import (
     PoseStamped,
     ServiceStatus,
     SimOutcome,
+    TrackedObstacles,
 )
+from common.messages import Path as PathMsg
 from common.node import service_config
 from common.stack import UP, LoadedStack, load_stack, local_endpoints, mesh
 from common.topics import Topics
@@ -69,8 +73,10 @@ from services.keypoint_manager.config import KeypointManagerConfig
 from services.local_planner.config import LocalPlannerConfig
 from services.map_server.config import MapServerConfig
 from services.mavlink_bridge.config import MavlinkBridgeConfig
+from services.rerun_sink.config import RerunSinkConfig
 from services.world_sim.config import WorldSimConfig
 from sim.scenario import Scenario, load_scenario
+from zennav.drive_figure import DriveTrace, draw_drive
 from zennav.errors import CliError
 from zennav.status_cmd import remove_runtime, write_runtime
 
@@ -85,11 +91,14 @@ SERVICE_CONFIGS: dict[str, type[Any]] = {
     "local_planner": LocalPlannerConfig,
     "world_sim": WorldSimConfig,
     "mavlink_bridge": MavlinkBridgeConfig,
+    "rerun_sink": RerunSinkConfig,
 }
 """Every service zennav knows: its name (``python -m services.<name>``) and config class."""
 
 GOAL_HOLDER = "keypoint_manager"  # takes Goal requests, publishes and serves goal_status
 SIM = "world_sim"
+RERUN = "rerun_sink"
+RRD_NAME = "rerun.rrd"  # in --out
 
 BACKOFF_FIRST = 0.5  # [s] before the first restart of a service
 BACKOFF_MAX = 10.0  # [s]
@@ -118,7 +127,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--headless",
         action="store_true",
-        help="run without a viewer (there is no viewer yet: up always runs headless)",
+        help="no viewer: the rerun_sink writes an .rrd (into --out); without it, a viewer is "
+        "spawned where a display exists",
     )
     p.add_argument(
         "--until-goal", action="store_true", help="exit when the goal succeeded or failed"
@@ -203,6 +213,32 @@ def stack_goal(loaded: LoadedStack) -> tuple[float, float] | None:
 def new_goal_id() -> int:
     """A fresh goal id: random, 31 bits, never 0."""
     return random.SystemRandom().randrange(1, 2**31)
+
+
+def has_display() -> bool:
+    """Whether a viewer window could open here (X11 or Wayland)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def rerun_args(headless: bool, section: Any, out: Path | None) -> tuple[list[str], str]:
+    """The rerun_sink's --sink/--rrd for this run, and where the view will be: --headless
+    writes an .rrd (into --out if given, else the section's file); otherwise a section that
+    serves a viewer serves it, and where a display exists a viewer is spawned."""
+    url = f"rerun+http://127.0.0.1:{section.grpc_port}/proxy"
+    if not headless and section.sink == "serve":
+        return ["--sink", "serve"], url
+    if not headless and has_display():
+        return ["--sink", "spawn"], f"viewer at {url}"
+    rrd = (out / RRD_NAME) if out is not None else Path(section.rrd)
+    return ["--sink", "rrd", "--rrd", str(rrd)], str(rrd.resolve())
+
+
+def rerun_seen(where: str | None) -> str | None:
+    """What --json reports as "rerun": the .rrd if it was written (rerun-sdk may be missing),
+    the viewer's address, or None without a rerun_sink."""
+    if where is None or where.startswith(("viewer", "rerun+")):
+        return where
+    return where if Path(where).is_file() else None
 
 
 # --- children --------------------------------------------------------------------------------
@@ -292,6 +328,7 @@ class Watch:
     goals: dict[int, GoalStatus] = field(default_factory=dict)  # newest status of each goal id
     newest_goal: GoalStatus | None = None  # the newest status heard, of any goal
     poses: list[tuple[float, float, float]] = field(default_factory=list)  # (stamp, x, y)
+    drive: DriveTrace = field(default_factory=DriveTrace)  # for the figure of the run
 
     def ready(self, services: tuple[str, ...], pids: Mapping[str, int | None]) -> set[str]:
         """The services alive and ready (a local one: its current process's heartbeat)."""
@@ -355,6 +392,9 @@ def listen_stack(bus: ZenohBus, topics: Topics, watch: Watch) -> None:
     bus.subscribe(topics.keypoint, KeyPoint, on_keypoint)
     bus.subscribe(topics.goal_status, GoalStatus, on_goal_status)
     bus.subscribe(topics.pose, PoseStamped, on_pose)
+    bus.subscribe(topics.pose, PoseStamped, watch.drive.on_pose)
+    bus.subscribe(topics.path, PathMsg, watch.drive.on_path)
+    bus.subscribe(topics.obstacles, TrackedObstacles, watch.drive.on_obstacles)
 
 
 # --- up --------------------------------------------------------------------------------------
@@ -377,6 +417,7 @@ def run_cmd(args: argparse.Namespace) -> int:
     if out is not None:
         (out / "logs").mkdir(parents=True, exist_ok=True)
 
+    rerun_where: str | None = None
     picked = not cfg.endpoints
     endpoints = local_endpoints(cfg.services) if picked else dict(cfg.endpoints)
     topics = Topics(cfg.namespace)
@@ -387,6 +428,9 @@ def run_cmd(args: argparse.Namespace) -> int:
             listen, connect = mesh(endpoints, name)
             argv += [a for ep in listen for a in ("--listen", ep)]
             argv += [a for ep in connect for a in ("--connect", ep)]
+        if name == RERUN:
+            extra, rerun_where = rerun_args(args.headless, plan.sections[name], out)
+            argv += extra
         log_path = out / "logs" / f"{name}.log" if out is not None else None
         children[name] = Child(name, argv, log_path)
 
@@ -430,8 +474,19 @@ def run_cmd(args: argparse.Namespace) -> int:
                 c.log.close()
     if summary is None:
         summary = sup.summary()
+    summary["rerun"] = rerun_seen(rerun_where)
     if out is not None:
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        figure = out / "drive.png"
+        if plan.scenario is not None and watch.drive.poses:
+            state = "reached" if summary["reached"] else "not reached"
+            title = f"{plan.scenario.name}: {state} at {summary['time_s']:.1f} s"
+            draw_drive(figure, plan.scenario, watch.drive, title)
+        _say(f"the run is in {out}:")
+        _say(f"  recording  {summary['recording'] or '- (no recorder in this stack)'}")
+        rrd = summary["rerun"]
+        _say(f"  rerun      {f'{rrd} (open: rerun {rrd})' if rrd else '- (no rerun_sink)'}")
+        _say(f"  figure     {figure if figure.is_file() else '- (no sim pose heard)'}")
     if args.json:
         sys.stdout.write(json.dumps(summary) + "\n")
         sys.stdout.flush()

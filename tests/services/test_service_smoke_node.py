@@ -35,6 +35,7 @@ SERVICES = (
     "local_planner",
     "world_sim",
     "mavlink_bridge",
+    "rerun_sink",
 )
 WAITS_FOR = {  # alone on the bus (no map server, no vehicle): what each says it waits for
     "global_planner": "waiting for: map",
@@ -65,7 +66,8 @@ def write_config(
         "services": [service],
         "endpoints": endpoints,
         "robot": {},
-        service: section(service),
+        service: section(service)
+        | ({"rrd": str(tmp_path / "sink.rrd")} if service == "rerun_sink" else {}),
         **overrides,
     }
     p = tmp_path / "stack.yaml"
