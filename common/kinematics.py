@@ -1,4 +1,9 @@
-"""Unicycle kinematics shared by the world sim and the local planner's rollouts.
+"""Unicycle and car-like kinematics shared by the world sim and the local planner's rollouts.
+
+``unicycle`` (differential drive, skid steer) turns on the spot; ``car`` (Ackermann steering)
+cannot: its turning radius is at least ``min_turn_radius``, so |w| <= |v| / min_turn_radius,
+and at v = 0 it has w = 0. The yaw rate then follows the speed (the steering angle, not the
+yaw rate, is what the car holds), so :func:`limit_command` applies the curvature bound last.
 
 Frames follow REP-103/105: positions in the ENU world frame [m], yaw counter-clockwise from +x
 (east) [rad], body velocities in FLU (v forward [m/s], w counter-clockwise [rad/s]).
@@ -13,7 +18,7 @@ from typing import Literal
 
 @dataclass(frozen=True)
 class RobotParams:
-    """A differential-drive robot's size and limits. These defaults are the only defaults."""
+    """A robot's size, limits and kinematics. These defaults are the only defaults."""
 
     radius: float = 0.25  # [m] footprint disc
     max_speed: float = 1.0  # [m/s] forward
@@ -22,7 +27,19 @@ class RobotParams:
     max_accel: float = 1.0  # [m/s^2] |dv/dt| limit, speeding up
     max_brake: float = 1.0  # [m/s^2] |dv/dt| limit, slowing down (the paper's v'_b)
     max_yaw_accel: float = 3.0  # [rad/s^2] |dw/dt| limit
-    kinematics: Literal["unicycle"] = "unicycle"  # [-] turns on the spot (differential drive)
+    # unicycle: differential drive or skid steer, turns on the spot; car: Ackermann steering
+    kinematics: Literal["unicycle", "car"] = "unicycle"  # [-] unicycle, or car (|w| <= |v|/r)
+    min_turn_radius: float = 1.0  # [m] r: a car's tightest turn (unused by a unicycle)
+
+    @property
+    def is_car(self) -> bool:
+        return self.kinematics == "car"
+
+    def max_yaw_rate_at(self, v: float) -> float:
+        """[rad/s] the largest |w| allowed at forward speed ``v`` [m/s]."""
+        if self.is_car:
+            return min(self.max_yaw_rate, abs(v) / self.min_turn_radius)
+        return self.max_yaw_rate
 
     def __post_init__(self) -> None:
         for name in (
@@ -32,6 +49,7 @@ class RobotParams:
             "max_accel",
             "max_brake",
             "max_yaw_accel",
+            "min_turn_radius",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -101,6 +119,9 @@ def limit_command(
     w_target = min(max(w_cmd, -params.max_yaw_rate), params.max_yaw_rate)
     dw_max = params.max_yaw_accel * dt
     w = state.w + min(max(w_target - state.w, -dw_max), dw_max)
+    if params.is_car:
+        bound = params.max_yaw_rate_at(v)
+        w = min(max(w, -bound), bound)
     return v, w
 
 

@@ -1,4 +1,5 @@
-"""The kinematic world: a unicycle robot among known, unknown and moving obstacles.
+"""The kinematic world: a unicycle or car-like robot (the robot profile's ``kinematics``)
+among known, unknown and moving obstacles.
 
 Time advances in fixed steps of ``dt``. A step changes the robot's velocity within its limits
 and drives the exact arc (``common.kinematics.step``); then the end pose is checked against

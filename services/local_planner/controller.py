@@ -5,6 +5,13 @@ closer within ``stuck_time``, or no command is admissible, it recovers by rotati
 (the disc footprint makes that safe from static obstacles), alternating sides, like Nav2's
 spin behaviour. After ``max_recoveries`` in a row without progress it reports STUCK, which the
 key-point manager turns into a replan request.
+
+A car (``RobotParams.kinematics == "car"``) cannot turn on the spot: it never commands w != 0
+at v = 0. It does not first turn to face a target behind it (the DWA's arcs take it round),
+and its recovery backs along its tightest arc at ``reverse_speed`` (forward if the profile
+cannot reverse), the first leg of a three-point turn, toward the same alternating sides. That
+arc sweeps ground, so it is checked against the clearance before it starts (the other side is
+tried if that one is blocked) and at every cycle while it runs; a blocked arc ends it.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from services.local_planner.dwa import (
     DwaResult,
     Evaluation,
     Evasion,
+    arc_is_clear,
     evade,
     evaluate,
 )
@@ -51,6 +59,11 @@ class ControllerConfig:
     rotate_time: float = 1.5  # [s] one in-place rotation
     rotate_rate: float = 1.0  # [rad/s] its yaw rate
     max_recoveries: int = 3  # [-] in a row without progress, then STUCK
+    reverse_speed: float = 0.2  # [m/s] a car's recovery: backing along its tightest arc
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.reverse_speed) and self.reverse_speed > 0):
+            raise ValueError(f"reverse_speed must be > 0 m/s, got {self.reverse_speed!r}")
 
 
 @dataclass(frozen=True)
@@ -86,6 +99,16 @@ class LocalPlanner:
         self._recoveries = 0
         self._rotate_until = -math.inf
 
+    def _recovery(self, sign: float) -> tuple[float, float]:
+        """The recovery's command turning toward ``sign`` (+1 counter-clockwise): a unicycle
+        rotates in place; a car backs (or, unable to reverse, drives) along its tightest arc."""
+        if not self.robot.is_car:
+            return 0.0, sign * self.control.rotate_rate
+        speed = self.control.reverse_speed
+        v = max(self.robot.min_speed, -speed) if self.robot.min_speed < 0 else speed
+        v = min(v, self.robot.max_speed)
+        return v, sign * self.robot.max_yaw_rate_at(v)
+
     def _threatened(self, state: RobotState, moving: list[MovingObstacleEstimate]) -> bool:
         """A mover predicted to come within a metre of the robot's disc in the next 2 s: no time
         to turn on the spot blind."""
@@ -113,13 +136,29 @@ class LocalPlanner:
             self._target = target
             self._window_start, self._window_best = t, dist
             self._recoveries = 0
+        half = self.robot.max_speed * self.dwa.horizon + self.dwa.reach + self.robot.radius
+        fields: list[DistanceField] = []
+
+        def local() -> DistanceField:  # built once per cycle, only when needed
+            if not fields:
+                fld, _ = local_field(
+                    self.known, (state.x, state.y), half, scan_points, self.dwa.reach
+                )
+                fields.append(fld)
+            return fields[0]
+
         if t < self._rotate_until and not self._threatened(state, moving):
-            return LocalCommand(
-                0.0, self._rotate_sign * self.control.rotate_rate, LocalStatus.RECOVERING, None
-            )
+            v, w = self._recovery(self._rotate_sign)
+            if not self.robot.is_car or arc_is_clear(
+                state, v, w, self._rotate_until - t, self.robot, self.dwa, local()
+            ):
+                return LocalCommand(v, w, LocalStatus.RECOVERING, None)
+            self._rotate_until = -math.inf  # the car's arc is blocked now: stop backing
 
         bearing = wrap_angle(math.atan2(target[1] - state.y, target[0] - state.x) - state.yaw)
-        if self._turning:
+        if self.robot.is_car:
+            keep = False  # no turning on the spot: the DWA's arcs take a car round
+        elif self._turning:
             # Turn until facing the target and nearly at rest: the DWA's window reaches only
             # max_yaw_accel x control_period from the current yaw rate, so a hand-over at the
             # full turn rate leaves it nothing but sharp turns, which overshoot the heading.
@@ -141,8 +180,7 @@ class LocalPlanner:
             return LocalCommand(0.0, rate, LocalStatus.ROTATING, None)
 
         self._last_t = None
-        half = self.robot.max_speed * self.dwa.horizon + self.dwa.reach + self.robot.radius
-        fld, _ = local_field(self.known, (state.x, state.y), half, scan_points, self.dwa.reach)
+        fld = local()
         result = evaluate(state, target, self.robot, self.dwa, fld, moving, self.mode)
 
         progressed = dist < self._window_best - self.control.min_progress
@@ -166,12 +204,23 @@ class LocalPlanner:
             self._recoveries += 1
             # First toward the target's side, then alternate.
             side = 1.0 if bearing >= 0 else -1.0
-            self._rotate_sign = side if self._recoveries % 2 == 1 else -side
+            sign = side if self._recoveries % 2 == 1 else -side
+            if self.robot.is_car:
+                # A car's arc sweeps ground: the first side whose arc is clear, else none.
+                duration = self.control.rotate_time
+                clear = [
+                    s
+                    for s in (sign, -sign)
+                    if arc_is_clear(state, *self._recovery(s), duration, self.robot, self.dwa, fld)
+                ]
+                if not clear:
+                    return LocalCommand(0.0, 0.0, LocalStatus.STUCK, result)
+                sign = clear[0]
+            self._rotate_sign = sign
             self._rotate_until = t + self.control.rotate_time
             self._window_start, self._window_best = t + self.control.rotate_time, dist
-            return LocalCommand(
-                0.0, self._rotate_sign * self.control.rotate_rate, LocalStatus.RECOVERING, result
-            )
+            v, w = self._recovery(sign)
+            return LocalCommand(v, w, LocalStatus.RECOVERING, result)
         if not result.found:
             return LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, result)
         return LocalCommand(result.v, result.w, LocalStatus.OK, result)

@@ -200,16 +200,29 @@ def dynamic_window(
 
 
 def sample_window(state: RobotState, robot: RobotParams, cfg: DwaConfig) -> FloatArray:
-    """The (n, 2) grid of (v, w) over the dynamic window, ends included; w = 0 kept if inside."""
+    """The (n, 2) grid of (v, w) over the dynamic window, ends included; w = 0 kept if inside.
+
+    A car's window is not a rectangle: at each sampled v its yaw rates are the window's
+    [w_lo, w_hi] clamped into |w| <= |v| / min_turn_radius (where common.kinematics'
+    limit_command takes a command), so at v = 0 every candidate has w = 0; the grid keeps its
+    shape (nv x nw rows) and such a row repeats one pair."""
     v_lo, v_hi, w_lo, w_hi = dynamic_window(state, robot, cfg)
+    if robot.is_car:
+        return _car_window_grid(
+            v_lo,
+            v_hi,
+            cfg.v_samples,
+            w_lo,
+            w_hi,
+            cfg.w_samples,
+            1.0 / robot.min_turn_radius,
+            robot.max_yaw_rate,
+        )
     return _window_grid(v_lo, v_hi, cfg.v_samples, w_lo, w_hi, cfg.w_samples)
 
 
-@numba.njit(cache=True, nogil=True)
-def _window_grid(
-    v_lo: float, v_hi: float, nv: int, w_lo: float, w_hi: float, nw: int
-) -> FloatArray:
-    # Compiled: numpy's linspace and meshgrid cost more than the rollouts' own bookkeeping.
+@numba.njit(cache=True, nogil=True, inline="always")
+def _speeds(v_lo: float, v_hi: float, nv: int) -> FloatArray:
     vs = np.empty(nv)
     if nv > 1:
         for i in range(nv):
@@ -217,6 +230,52 @@ def _window_grid(
         vs[nv - 1] = v_hi
     else:
         vs[0] = v_hi
+    return vs
+
+
+@numba.njit(cache=True, nogil=True)
+def _car_window_grid(
+    v_lo: float,
+    v_hi: float,
+    nv: int,
+    w_lo: float,
+    w_hi: float,
+    nw: int,
+    curvature: float,
+    max_yaw_rate: float,
+) -> FloatArray:
+    """_window_grid with each speed's yaw rates clamped into |w| <= min(|v| curvature,
+    max_yaw_rate) (curvature [1/m] = 1 / min_turn_radius)."""
+    vs = _speeds(v_lo, v_hi, nv)
+    out = np.empty((nv * nw, 2))
+    for i in range(nv):
+        b = min(abs(vs[i]) * curvature, max_yaw_rate)
+        lo = min(max(w_lo, -b), b)
+        hi = min(max(w_hi, -b), b)
+        row = _yaw_rates(lo, hi, nw)
+        for j in range(nw):
+            out[i * nw + j, 0] = vs[i]
+            out[i * nw + j, 1] = row[j]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _window_grid(
+    v_lo: float, v_hi: float, nv: int, w_lo: float, w_hi: float, nw: int
+) -> FloatArray:
+    # Compiled: numpy's linspace and meshgrid cost more than the rollouts' own bookkeeping.
+    vs = _speeds(v_lo, v_hi, nv)
+    ws = _yaw_rates(w_lo, w_hi, nw)
+    out = np.empty((nv * nw, 2))
+    for i in range(nv):
+        for j in range(nw):
+            out[i * nw + j, 0] = vs[i]
+            out[i * nw + j, 1] = ws[j]
+    return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _yaw_rates(w_lo: float, w_hi: float, nw: int) -> FloatArray:
     ws = np.empty(nw)
     if nw > 1:
         for j in range(nw):
@@ -230,12 +289,7 @@ def _window_grid(
             if abs(ws[j]) < abs(ws[nearest]):
                 nearest = j
         ws[nearest] = 0.0  # driving straight must be a candidate
-    out = np.empty((nv * nw, 2))
-    for i in range(nv):
-        for j in range(nw):
-            out[i * nw + j, 0] = vs[i]
-            out[i * nw + j, 1] = ws[j]
-    return out
+    return ws
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -390,6 +444,56 @@ def _rollouts(
         coll_dist[i] = abs(v) * collided_at * dt if collided_at >= 0 else np.inf
         hit_time[i] = (moving_at + 1) * dt if moving_at >= 0 else np.inf
         raw_moving[i] = violation
+
+
+def arc_is_clear(
+    state: RobotState,
+    v: float,
+    w: float,
+    duration: float,
+    robot: RobotParams,
+    cfg: DwaConfig,
+    field: DistanceField,
+) -> bool:
+    """Whether driving (v [m/s], w [rad/s]) for ``duration`` [s] from ``state`` keeps the
+    robot's disc (plus the safety margin, soft as in the rollouts) off the static obstacles
+    of ``field``: the check of a manoeuvre outside the window, such as a car's recovery."""
+    steps = max(1, math.ceil(duration / cfg.dt - 1e-9))
+    cand = np.array([[v, w]], dtype=np.float64)
+    traj = np.empty((1, steps, 2))
+    terms = np.empty((1, 4))
+    coll = np.empty(1)
+    hit = np.empty(1)
+    raw_moving = np.empty(1)
+    movers = _movers_array([])
+    _rollouts(
+        state.x,
+        state.y,
+        state.yaw,
+        cand,
+        steps,
+        cfg.dt,
+        robot.radius + cfg.safety_margin,
+        field.values,
+        field.origin[0],
+        field.origin[1],
+        field.resolution,
+        movers,
+        np.empty((0, steps, 2)),
+        state.x,
+        state.y,
+        cfg.target_radius,
+        cfg.reach,
+        traj,
+        terms,
+        coll,
+        hit,
+        cfg.moving_margin,
+        raw_moving,
+        robot.radius,
+        0,
+    )
+    return not math.isfinite(coll[0])
 
 
 def evaluate(
@@ -586,13 +690,14 @@ def _ramps(
     bare: FloatArray,
     heading: FloatArray,
 ) -> None:
-    v_min, v_max, w_max, acc, brake, w_acc = (
+    v_min, v_max, w_max, acc, brake, w_acc, curvature = (
         limits[0],
         limits[1],
         limits[2],
         limits[3],
         limits[4],
         limits[5],
+        limits[6],  # a car's 1 / min_turn_radius [1/m]; 0: a unicycle, no bound
     )
     radius, floor = _soft_radius(field, fox, foy, fres, x0, y0, radius, hard_radius)
     m = movers.shape[0]
@@ -616,6 +721,9 @@ def _ramps(
             v = _speed_after(v, vg, dt, v_min, v_max, acc, brake)
             wg = min(max(wg, -w_max), w_max)
             w = w + min(max(wg - w, -w_acc * dt), w_acc * dt)
+            if curvature > 0.0:  # common.kinematics.limit_command's car bound
+                b = min(abs(v) * curvature, w_max)
+                w = min(max(w, -b), b)
             if k == 0:
                 first[i, 0] = v
                 first[i, 1] = w
@@ -665,10 +773,13 @@ def evade(
     ws = np.linspace(-robot.max_yaw_rate, robot.max_yaw_rate, cfg.evade_w_samples)
     ramps = np.stack(np.meshgrid(vs, ws, indexing="ij"), axis=-1).reshape(-1, 2)
     # Arcs alone cannot leave a tight corner (slow and sharp, they circle on the spot), so
-    # the robot may also turn to face a heading first and then drive off along it.
+    # the robot may also turn to face a heading first and then drive off along it; a car
+    # cannot turn on the spot, so it has the arcs alone.
     headings = np.linspace(-math.pi, math.pi, cfg.evade_headings, endpoint=False)
     cruise = robot.max_speed * np.array([0.3, 0.6, 1.0])
     turns = np.stack(np.meshgrid(headings, cruise, indexing="ij"), axis=-1).reshape(-1, 2)
+    if robot.is_car:
+        turns = turns[:0]
     goals = np.concatenate(
         [
             np.column_stack([np.full(len(ramps), RAMP), ramps]),
@@ -692,6 +803,7 @@ def evade(
             robot.max_accel,
             robot.max_brake,
             robot.max_yaw_accel,
+            1.0 / robot.min_turn_radius if robot.is_car else 0.0,
         ]
     )
     _ramps(

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -57,6 +58,20 @@ def test_constant_command_drives_the_closed_form_circle(v: float, w: float) -> N
         assert res.state.x == pytest.approx(ex, abs=1e-9)
         assert res.state.y == pytest.approx(ey, abs=1e-9)
         assert wrap_angle(res.state.yaw - eyaw) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_car_robot_drives_its_tightest_circle_and_never_turns_on_the_spot() -> None:
+    car = dataclasses.replace(INSTANT, kinematics="car", min_turn_radius=2.0)
+    world = World(free(), robot=car, start=RobotState(20.5, 20.5, 0.0))
+    for _ in range(10):
+        res = world.step(0.0, 2.0)  # asked to spin: it stays put, heading and all
+        assert (res.state.x, res.state.y, res.state.yaw, res.state.w) == (20.5, 20.5, 0.0, 0.0)
+    # asked for w = 2 at v = 1: it turns at 1 / 2 rad/s, on a circle of radius 2 m
+    cx, cy = 20.5, 22.5
+    for _ in range(60):
+        res = world.step(1.0, 2.0)
+        assert (res.state.v, res.state.w) == (1.0, 0.5)
+        assert math.hypot(res.state.x - cx, res.state.y - cy) == pytest.approx(2.0, abs=1e-9)
 
 
 def test_straight_line() -> None:
