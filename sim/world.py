@@ -180,6 +180,7 @@ class World:
         labels.setflags(write=False)
         self._labels: Labels = labels
         self._steps = 0
+        self._time = 0.0  # [s] steps * dt, or where place() put the world
         self._state = start
         self._hit: str | None = None
         # The movers' states and discs at the latest time asked for: a step asks three times.
@@ -192,8 +193,9 @@ class World:
 
     @property
     def time(self) -> float:
-        """[s] since the start; steps * dt, so it does not drift with the step count."""
-        return self._steps * self.dt
+        """[s] since the start; steps * dt, so it does not drift with the step count (or the
+        time of the latest :meth:`place`)."""
+        return self._time
 
     @property
     def steps(self) -> int:
@@ -221,8 +223,21 @@ class World:
             raise RunOver(f"the robot collided with {self._hit} at t={self.time:.3f} s")
         self._state = step(self._state, v_cmd, w_cmd, self.dt, self.robot)
         self._steps += 1
+        self._time = self._steps * self.dt
         self._hit = self.collision_at(self._state, self.time)
         return StepResult(self._steps, self.time, self._state, self._hit is not None, self._hit)
+
+    def place(self, state: RobotState, t: float) -> str | None:
+        """Put the robot where something outside says it is (a vehicle's pose) at time t [s],
+        not before the world's time; sensing afterwards is at that pose and time. Returns what
+        the robot's disc overlaps there (as :meth:`collision_at`); the verdict is the
+        caller's, since the world does not move this robot."""
+        if not (math.isfinite(state.x) and math.isfinite(state.y) and math.isfinite(state.yaw)):
+            raise ValueError(f"a placed pose must be finite, got {state}")
+        if not t >= self._time:
+            raise ValueError(f"time must not run backwards: {t!r} < {self._time!r} s")
+        self._state, self._time = state, float(t)
+        return self.collision_at(state, self._time)
 
     def collision_at(self, state: RobotState, t: float) -> str | None:
         """What the robot's disc at ``state``'s position overlaps at time t [s], or None."""

@@ -171,6 +171,7 @@ def validate(loaded: LoadedStack) -> Plan:
         elif isinstance(section, MapServerConfig) and section.scenario is not None:
             _load(loaded, f"{name}.scenario", section.scenario, load_scenario)
         elif isinstance(section, WorldSimConfig):
+            section.check_time_base(cfg.time_base, f"{where}: {name}")
             scenario = _load(loaded, f"{name}.scenario", section.scenario, load_scenario)
     goal = cfg.goal if cfg.goal is not None else scenario.goal if scenario is not None else None
     if goal is not None and scenario is not None:

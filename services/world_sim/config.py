@@ -4,20 +4,36 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from common.clock import TimeBase
+from common.config import ConfigError
+
 
 @dataclass(frozen=True)
 class WorldSimConfig:
     """These defaults are the only defaults; ``scenario`` is required."""
 
     scenario: str  # [-] the scenario file (map, start, obstacles, sensors), relative
-    speedup: float = 1.0  # [-] sim seconds per wall second
+    speedup: float = 1.0  # [-] sim seconds per wall second (sensors_only: 1, unused)
     stale_after: float = 0.5  # [s] sim, a command older than this stops the robot
     start_on_goal: bool = True  # [-] the clock waits at 0 for the first goal
     paused_period: float = 0.1  # [s] wall, between frames while paused or over
     max_catch_up: int = 5  # [-] steps per tick at most when behind the wall clock
+    sensors_only: bool = False  # [-] true: the robot is a vehicle whose pose comes from the bus;
+    # the sim supplies the world around it (scan, movers, verdict) on wall time
+    pose_max_age: float = 0.5  # [s] wall, sensors_only: no sensing around an older pose
 
     def __post_init__(self) -> None:
         if not self.speedup > 0:
             raise ValueError(f"speedup must be > 0, got {self.speedup!r}")
         if not (self.stale_after > 0 and self.paused_period > 0 and self.max_catch_up >= 1):
             raise ValueError("stale_after, paused_period must be > 0, max_catch_up >= 1")
+        if not self.pose_max_age > 0:
+            raise ValueError(f"pose_max_age must be > 0 s, got {self.pose_max_age!r}")
+
+    def check_time_base(self, time_base: TimeBase, where: str) -> None:
+        """The stack's time base must fit the mode: a vehicle has no sim clock, so
+        sensors_only needs ``time_base: wall``; the sim's own robot needs ``sim``."""
+        want = "wall" if self.sensors_only else "sim"
+        if time_base != want:
+            mode = "sensors_only: true" if self.sensors_only else "the sim's own robot"
+            raise ConfigError(f"{where}: {mode} needs time_base: {want}, got {time_base!r}")

@@ -10,6 +10,19 @@ With ``start_on_goal`` the clock stands at 0 until the first Goal arrives (the f
 republished every ``paused_period`` wall seconds), so a run starts when the stack is ready and
 the moving obstacles meet the robot as in the lockstep run. The sim decides ``reached``
 (within the scenario's goal tolerance of the goal) and ``collision``; both freeze the world.
+
+With ``sensors_only`` (:class:`SensorsOnlyNode`) the robot is a vehicle: its pose comes from
+the bus (the MAVLink bridge publishes it) instead of from integrating cmd_vel, and the sim
+supplies only the virtual world around it: the scan of the map and the unknown obstacles, the
+tracked moving obstacles, and its verdict. Time is the wall clock (a vehicle has no sim
+clock, so it publishes no ``clock``, no pose and no odometry): the movers start when the first
+goal arrives (with ``start_on_goal``) and move in wall seconds. Every ``dt`` of the scenario it
+senses around the newest fresh pose it has not sensed yet, and stamps the scan, the movers and
+the verdict with that pose's own stamp, so a planner places the scan at exactly that pose
+(both on the vehicle's clock). The verdict is judged as in the sim: ``reached``, ``collision``
+(the vehicle's disc overlaps an obstacle of the world: latched, a new goal does not undo it)
+and ``timeout`` (the scenario's, in wall seconds since the run started); after a verdict the
+movers stand still, and the sensing goes on around the vehicle.
 """
 
 from __future__ import annotations
@@ -21,6 +34,7 @@ from collections.abc import Callable
 import numpy as np
 
 from common.config import ConfigError
+from common.kinematics import RobotState
 from common.maps.errors import MapFormatError
 from common.messages import (
     Goal,
@@ -36,6 +50,9 @@ from common.messages import (
 from common.node import Node, NodeContext, run_service
 from services.world_sim.config import WorldSimConfig
 from sim.scenario import Scenario, build_world, load_scenario
+from sim.sensors import Scan as SensedScan
+from sim.sensors import TrackedObstacle as SensedObstacle
+from sim.world import World
 
 
 def load(ctx: NodeContext) -> Scenario:
@@ -56,6 +73,7 @@ class WorldSimNode(Node):
         """``scenario``: one already in memory (the lockstep runner's), instead of the file."""
         super().__init__(ctx)
         self.cfg: WorldSimConfig = ctx.config
+        self.cfg.check_time_base(ctx.time_base, "world_sim")
         sc = scenario if scenario is not None else load(ctx)
         self.scenario = sc
         self.world = build_world(sc, ctx.robot)
@@ -136,36 +154,147 @@ class WorldSimNode(Node):
         tp = self.topics
         # The clock first: what follows arrives at this step's time on every node's clock.
         b.publish(tp.clock, self.header(tp.clock, t))
-        b.publish(
-            tp.obstacles,
-            TrackedObstacles(
-                self.header(tp.obstacles, t),
-                tuple(TrackedObstacle(o.id, o.x, o.y, o.vx, o.vy, o.radius) for o in tracked),
-            ),
-        )
-        inc = float(scan.angles[1] - scan.angles[0]) if len(scan.angles) > 1 else 0.0
-        b.publish(
-            tp.scan,
-            Scan(
-                self.header(tp.scan, t),
-                float(scan.angles[0]),
-                inc,
-                scan.max_range,
-                scan.ranges.astype(np.float32),
-            ),
-        )
+        publish_senses(self, t, scan, tracked)
         b.publish(tp.odom, Twist(self.header(tp.odom, t), st.v, st.w))
         b.publish(tp.pose, PoseStamped(self.header(tp.pose, t), Pose2D(st.x, st.y, st.yaw)))
-        d = math.dist((st.x, st.y), self.goal)
-        progress = min(1.0, max(0.0, 1.0 - d / self.d0))
-        b.publish(
-            tp.sim_outcome,
-            SimOutcome(
-                self.header(tp.sim_outcome, t), self.state, self.hit, st.x, st.y, d, progress
-            ),
-        )
+        publish_outcome(self, t, self.world, self.state, self.hit, self.goal, self.d0)
         self.last_pub = self.wall()
 
 
+class SensorsOnlyNode(Node):
+    """world_sim around a vehicle: the pose from the bus, the world's senses and verdict back
+    (see the module docstring)."""
+
+    def __init__(self, ctx: NodeContext, scenario: Scenario | None = None) -> None:
+        super().__init__(ctx)
+        self.cfg: WorldSimConfig = ctx.config
+        self.cfg.check_time_base(ctx.time_base, "world_sim")
+        sc = scenario if scenario is not None else load(ctx)
+        self.scenario = sc
+        self.world = build_world(sc, ctx.robot)
+        self.period = sc.spec.dt  # [s] wall, between senses
+        self.tick_period = min(0.01, self.period / 2)
+        self.timeout = sc.timeout(ctx.robot)
+        self.goal_tol = sc.spec.goal_tolerance
+        self.goal = sc.goal
+        self.d0 = max(math.dist(sc.start, sc.goal), 1e-9)
+        self.running = not self.cfg.start_on_goal
+        self.state: SimState = "running" if self.running else "paused"
+        self.hit = ""
+        self.wall0 = self.clock.now()  # [s] wall when the world's time last resumed ...
+        self.time0 = 0.0  # [s] ... from this world time
+        self.last_sense = -math.inf  # [s] wall
+        self.sensed: tuple[float, int] | None = None  # the stamp and seq sensed last
+
+    def start(self) -> None:
+        self.pose = self.latest("pose", self.topics.pose, PoseStamped, self.cfg.pose_max_age)
+        self.subscribe(self.topics.goal, Goal, self._on_goal)
+
+    def waiting_for(self) -> list[str]:
+        return ["pose"] if self.pose.last() is None else []
+
+    def world_time(self, now: float) -> float:
+        """[s] the movers' time: wall seconds while running, frozen otherwise."""
+        return self.time0 + (now - self.wall0) if self.running else self.world.time
+
+    def _on_goal(self, msg: Goal) -> None:
+        with self.lock:
+            self.goal = (msg.x, msg.y)
+            st = self.world.state
+            self.d0 = max(math.dist((st.x, st.y), self.goal), 1e-9)
+            if self.state in ("paused", "reached"):
+                self.log.info("goal %.2f,%.2f: the world runs on wall time", msg.x, msg.y)
+                self.time0, self.wall0 = self.world.time, self.clock.now()
+                self.state = "running"
+                self.running = True
+        self.wake.set()
+
+    def tick(self) -> None:
+        now = self.clock.now()
+        if now - self.last_sense < self.period - 1e-9:
+            return
+        msg = self.pose.fresh()
+        if msg is None:
+            self.detail = f"not sensing: {self.pose.why_not()}"
+            return
+        if self.sensed == (msg.header.stamp, msg.header.seq):
+            return  # nothing new to sense around
+        p = msg.pose  # finite: the codec drops a message that is not
+        self.detail = ""
+        self.last_sense, self.sensed = now, (msg.header.stamp, msg.header.seq)
+        with self.lock:
+            t = max(self.world_time(now), self.world.time)
+            hit = self.world.place(RobotState(p.x, p.y, p.yaw), t)
+            if self.running:
+                self.judge(hit, t)
+        self.publish_frame(msg.header.stamp)
+
+    def judge(self, hit: str | None, t: float) -> None:
+        st = self.world.state
+        if hit is not None:
+            self.state, self.hit = "collision", hit
+            self.log.warning("collision with %s at t=%.2f s", hit, t)
+        elif math.dist((st.x, st.y), self.goal) <= self.goal_tol:
+            self.state = "reached"
+            self.log.info("reached the goal at t=%.2f s", t)
+        elif t >= self.timeout - 1e-9:
+            self.state = "timeout"
+            self.log.warning("scenario timeout at t=%.2f s", t)
+        self.running = self.state == "running"
+
+    def publish_frame(self, stamp: float) -> None:
+        scan, tracked = self.world.sense()
+        publish_senses(self, stamp, scan, tracked)
+        publish_outcome(self, stamp, self.world, self.state, self.hit, self.goal, self.d0)
+
+
+def publish_senses(
+    node: Node, stamp: float, scan: SensedScan, tracked: list[SensedObstacle]
+) -> None:
+    """The tracked movers and the scan, stamped ``stamp`` [s]."""
+    b, tp = node.bus, node.topics
+    b.publish(
+        tp.obstacles,
+        TrackedObstacles(
+            node.header(tp.obstacles, stamp),
+            tuple(TrackedObstacle(o.id, o.x, o.y, o.vx, o.vy, o.radius) for o in tracked),
+        ),
+    )
+    inc = float(scan.angles[1] - scan.angles[0]) if len(scan.angles) > 1 else 0.0
+    b.publish(
+        tp.scan,
+        Scan(
+            node.header(tp.scan, stamp),
+            float(scan.angles[0]),
+            inc,
+            scan.max_range,
+            scan.ranges.astype(np.float32),
+        ),
+    )
+
+
+def publish_outcome(
+    node: Node,
+    stamp: float,
+    world: World,
+    state: SimState,
+    hit: str,
+    goal: tuple[float, float],
+    d0: float,
+) -> None:
+    """The verdict (SimOutcome) on the robot where ``world`` has it, stamped ``stamp`` [s]."""
+    st = world.state
+    d = math.dist((st.x, st.y), goal)
+    progress = min(1.0, max(0.0, 1.0 - d / d0))
+    key = node.topics.sim_outcome
+    node.bus.publish(key, SimOutcome(node.header(key, stamp), state, hit, st.x, st.y, d, progress))
+
+
+def make_node(ctx: NodeContext) -> Node:
+    """The sim's own robot, or with ``sensors_only`` the world around a vehicle."""
+    cfg: WorldSimConfig = ctx.config
+    return SensorsOnlyNode(ctx) if cfg.sensors_only else WorldSimNode(ctx)
+
+
 def main() -> int:
-    return run_service("world_sim", WorldSimConfig, WorldSimNode)
+    return run_service("world_sim", WorldSimConfig, make_node)
