@@ -13,8 +13,14 @@ goal: null                 # [m] ENU, what `zennav up` sends; null = the scenari
 timeout: 300.0             # [s] wall, `zennav up --until-goal` gives up after this
 ready_timeout: 60.0        # [s] wall, for every service to report ready
 robot: {radius: 0.25, max_speed: 1.0}   # the robot profile every planner reads
+vehicle: null              # a simulated vehicle `zennav up` runs too: {module: sim.X, args: [...]}
 map_server: {map: maps/office.yaml}      # one section per service listed in `services`
 ```
+
+A ``vehicle`` is not a service: it is not on the bus and has no section; it is what a bridge
+talks to (configs/rover-emulator.yaml: the MAVLink rover emulator, `python -m
+sim.rover_emulator ARGS`). `zennav up` starts it before the services, restarts it like one
+if it dies, and stops it with them. A real vehicle (or a SITL started by hand) needs none.
 
 Networking (one rule, for `zennav up` and for a service started by hand): every process
 listens on its own endpoint and connects to every other one's, an explicit full mesh with
@@ -47,6 +53,21 @@ ENDPOINT_PATTERN = r"(tcp|udp|tls|quic)/\S+:\d{1,5}"
 
 
 @dataclass(frozen=True)
+class VehicleProcess:
+    """A simulated vehicle `zennav up` runs beside the services: ``python -m MODULE ARGS``."""
+
+    module: str  # [-] a module of the sim package, e.g. sim.rover_emulator
+    args: tuple[str, ...] = ()  # [-] its command-line arguments
+
+    def __post_init__(self) -> None:
+        if re.fullmatch(r"sim(\.[A-Za-z_][A-Za-z0-9_]*)+", self.module) is None:
+            raise ValueError(
+                f"module must be a module of the sim package (a simulated vehicle), "
+                f"got {self.module!r}"
+            )
+
+
+@dataclass(frozen=True)
 class StackConfig:
     """These defaults are the only defaults; services, time_base and robot are required."""
 
@@ -59,6 +80,7 @@ class StackConfig:
     goal: tuple[float, float] | None = None  # [m] ENU; None = the scenario's goal
     timeout: float = 300.0  # [s] wall, --until-goal gives up after this
     ready_timeout: float = 60.0  # [s] wall, for all services to report ready
+    vehicle: VehicleProcess | None = None  # [-] a simulated vehicle up runs; None: none
 
     def __post_init__(self) -> None:
         try:

@@ -5,12 +5,16 @@ Before anything starts it validates the stack config (common/stack.py): every se
 in ``services`` must have a module ``services.<name>`` and its section must build into that
 service's config class (:data:`SERVICE_CONFIGS`); the goal comes from ``goal:``, else from the
 scenario of world_sim's section. A bad config stops it with one line naming the file and the
-key, exit 2, with nothing started.
+key, exit 2, with nothing started. ``--check`` stops there: it prints ``ok: FILE`` and exits 0.
 
 Networking: with no ``endpoints`` in the config, it picks free loopback ports for itself and
 every service (``local_endpoints``) and passes each child its ``--listen``/``--connect`` of the
 full mesh. With ``endpoints``, the children read theirs from the config file (it passes
 nothing), and ``up`` listens on the ``up`` endpoint if there is one (else it only connects).
+
+A ``vehicle`` (common/stack.py: a simulated vehicle such as the MAVLink rover emulator) is
+started first as ``python -m MODULE ARGS`` and supervised like a service, but it is not one:
+nothing waits for it on the bus.
 
 It starts every service of ``services`` as ``python -m services.<name> --config FILE``, waits
 until every service of the stack (``stack_services``: these and the remote ones of
@@ -125,6 +129,7 @@ def add_parser(sub: Any) -> None:
         "--timeout", type=float, default=None, help="[s] wall, in all (default: the config's)"
     )
     p.add_argument("--out", type=Path, default=None, help="folder for logs and summary.json")
+    p.add_argument("--check", action="store_true", help="validate the config only, start nothing")
     p.add_argument("--json", action="store_true", help="one JSON line on stdout at the end")
     p.set_defaults(func=run_cmd)
 
@@ -164,6 +169,13 @@ def validate(loaded: LoadedStack) -> Plan:
                 f"{where}: services: {name!r} has no config class in zennav.up_cmd.SERVICE_CONFIGS"
             )
         sections[name] = service_config(loaded, name, cls)
+    if cfg.vehicle is not None:
+        try:
+            found = importlib.util.find_spec(cfg.vehicle.module) is not None
+        except ModuleNotFoundError:
+            found = False
+        if not found:
+            raise ConfigError(f"{where}: vehicle.module: no module {cfg.vehicle.module!r}")
     scenario = None
     for name, section in sections.items():  # the files the sections name load
         if isinstance(section, MapServerConfig) and section.map is not None:
@@ -363,6 +375,9 @@ def run_cmd(args: argparse.Namespace) -> int:
     path: Path = args.config if args.config is not None else DEFAULT_CONFIG
     loaded = load_stack(path)  # ConfigError: one line, exit 2 (cli.main)
     plan = validate(loaded)
+    if args.check:
+        print(f"ok: {loaded.path}")
+        return 0
     cfg = loaded.config
     timeout = args.timeout if args.timeout is not None else cfg.timeout
     if not (math.isfinite(timeout) and timeout > 0):
@@ -380,6 +395,10 @@ def run_cmd(args: argparse.Namespace) -> int:
     endpoints = local_endpoints(cfg.services) if picked else dict(cfg.endpoints)
     topics = Topics(cfg.namespace)
     children: dict[str, Child] = {}
+    if cfg.vehicle is not None:  # first: the bridge connects to it
+        log_path = out / "logs" / "vehicle.log" if out is not None else None
+        argv = [sys.executable, "-m", cfg.vehicle.module, *cfg.vehicle.args]
+        children["vehicle"] = Child("vehicle", argv, log_path)
     for name in cfg.services:
         argv = [sys.executable, "-m", f"services.{name}", "--config", str(loaded.path)]
         if picked:

@@ -182,6 +182,18 @@ BAD_CONFIGS: dict[str, tuple[dict[str, Any], tuple[str, ...]]] = {
         {"world_sim": {"scenario": "nope.yaml"}},
         ("world_sim.scenario", "nope.yaml"),
     ),
+    "a sensors-only sim on sim time": (
+        {"world_sim": {"scenario": str(SCENARIO), "sensors_only": True}},
+        ("world_sim", "sensors_only: true needs time_base: wall"),
+    ),
+    "a vehicle that is no simulation": (
+        {"vehicle": {"module": "os.path"}},
+        (".vehicle: module must be a module of the sim package",),
+    ),
+    "a missing vehicle module": (
+        {"vehicle": {"module": "sim.nope"}},
+        ("vehicle.module", "no module 'sim.nope'"),
+    ),
 }
 
 
