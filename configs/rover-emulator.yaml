@@ -1,0 +1,37 @@
+# The whole stack driving a MAVLink vehicle instead of the sim's robot: the rover emulator
+# (sim/rover_emulator.py, an ArduPilot-Rover-like vehicle over MAVLink on TCP 5770, car-like
+# by default) started by `zennav up` as this config's `vehicle`, mavlink_bridge talking to
+# it, and world_sim in sensors_only mode supplying the paper scenario's world around the
+# vehicle's pose (the scan, the unknown and the moving obstacles, the verdict).
+#
+#   zennav up --config configs/rover-emulator.yaml --headless --until-goal
+#
+# Skid steer instead: robot.kinematics: unicycle and --kinematics skid below (both at once:
+# the planners must plan for the vehicle that drives). The emulator's speed and acceleration
+# limits are its defaults, the robot profile's defaults; its car turns at min_turn_radius.
+namespace: robot0
+time_base: wall            # a vehicle has no sim clock
+services: [map_server, global_planner, keypoint_manager, local_planner, mavlink_bridge, world_sim]
+timeout: 300.0             # [s] wall, --until-goal gives up after this
+robot:
+  kinematics: car          # ArduPilot's default rover steers like a car; unicycle for skid
+  min_turn_radius: 0.9     # [m] the same as the emulator's --min-turn-radius
+vehicle:
+  module: sim.rover_emulator
+  args: [--tcp, "127.0.0.1:5770", --kinematics, car, --min-turn-radius, "0.9",
+         --arm-delay, "2",              # [s] arming (and the EKF origin) after this
+         "--home=-35.363261,149.165230,584,45"]  # heading 45 deg: the start_yaw
+map_server:
+  scenario: ../zennav/scenarios/paper_fusion.yaml
+global_planner: {}
+keypoint_manager: {}
+local_planner: {}
+mavlink_bridge:
+  connection: tcp:127.0.0.1:5770
+  set_guided: true
+  arm: true
+  map_origin: [1.5, 1.5]   # [m] the vehicle's EKF origin (home) is the scenario's start
+  map_heading: 0.0         # [rad] the local frame's east is the map's +x
+world_sim:
+  scenario: ../zennav/scenarios/paper_fusion.yaml
+  sensors_only: true       # the pose comes from the bridge; the world around it from here
