@@ -174,7 +174,9 @@ def run(sc: Scenario, arm: Arm, settings: StackSettings | None = None) -> RunRes
         lp_cfg = dataclasses.replace(lp_cfg, mode=Evaluation.TRADITIONAL)
     elif arm is Arm.FUSION_ASTAR:
         gp_cfg = dataclasses.replace(gp_cfg, algorithm="astar")
-    ws_cfg = build(WorldSimConfig, {**s.world_sim, "scenario": label, "start_on_goal": True})
+    # the sim's own robot, whatever the config's world_sim drives (sensors_only: a vehicle)
+    ws = {**s.world_sim, "scenario": label, "start_on_goal": True, "sensors_only": False}
+    ws_cfg = build(WorldSimConfig, ws)
     ms_cfg = build(MapServerConfig, {**s.map_server, "scenario": label})
 
     world = WorldSimNode(ctx("world_sim", ws_cfg), scenario=sc)

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from sim.scenario import load_scenario
-from zennav.lockstep import Arm, run
+from zennav.lockstep import Arm, default_settings, run
 
 
 def add_parser(sub: Any) -> None:
@@ -27,6 +27,13 @@ def add_parser(sub: Any) -> None:
         default=None,
         help="seed of the scanner's noise (only matters with scanner.noise_std > 0)",
     )
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="a stack config whose robot profile and planners' sections to use "
+        "(default: every default)",
+    )
     p.add_argument("--json", action="store_true")
     p.add_argument("--png", metavar="OUT.png", type=Path, help="draw the run like Figure 6")
     p.set_defaults(func=run_cmd)
@@ -40,7 +47,7 @@ def run_cmd(args: argparse.Namespace) -> int:
         )
         sc = dataclasses.replace(sc, spec=spec)
     arm = Arm(args.planner)
-    r = run(sc, arm)
+    r = run(sc, arm, default_settings(args.config))
     if args.png is not None:
         from zennav.draw import draw_runs
         from zennav.experiments.fusion import panel

@@ -210,6 +210,31 @@ def test_the_robot_profile_drives_the_run() -> None:
     assert r.time_s > 1.5 * fast.time_s
 
 
+def test_a_car_facing_away_drives_round_instead_of_turning_on_the_spot() -> None:
+    sc = tiny(OPEN, (1.5, 1.5), (8.5, 8.5), -3 * math.pi / 4)
+    # a car that can back out (min_speed < 0): this one starts 1.5 m from two walls
+    robot = dataclasses.replace(ROBOT, kinematics="car", min_turn_radius=1.0, min_speed=-0.25)
+    car = dataclasses.replace(SETTINGS, robot=robot)
+    uni = run(sc, Arm.FUSION, SETTINGS)
+    r = run(sc, Arm.FUSION, car)
+    assert r.outcome is Outcome.REACHED
+    assert r.collisions == 0
+    check_trajectory(r, sc, car.robot)
+    # the unicycle turns on the spot and drives the diagonal; the car loops round to face it
+    assert r.path_length > uni.path_length + 1.0
+
+
+def test_a_rover_configs_settings_run_in_lockstep_with_the_sims_robot(paper: Scenario) -> None:
+    """configs/rover-emulator.yaml's robot profile (a car) and sections drive the lockstep run;
+    its world_sim's sensors_only (a vehicle's) does not apply to the sim's own robot."""
+    settings = default_settings(REPO / "configs" / "rover-emulator.yaml")
+    assert settings.robot.kinematics == "car"
+    assert settings.world_sim["sensors_only"] is True
+    r = run(paper, Arm.FUSION, settings)
+    assert r.outcome is Outcome.REACHED
+    assert r.collisions == 0
+
+
 @pytest.mark.parametrize("arm", [Arm.FUSION, Arm.FUSION_ASTAR])
 def test_goal_walled_off_ends_stuck_at_once(arm: Arm) -> None:
     sc = tiny(WALLED, (1.5, 5.5), (8.5, 5.5), 0.0)

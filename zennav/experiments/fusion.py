@@ -30,7 +30,7 @@ from sim.scenario import Scenario, load_scenario, save_scenario
 from zennav.draw import RunPanel, draw_runs
 from zennav.errors import CliError
 from zennav.fusion_scenarios import random_scenario
-from zennav.lockstep import Arm, Outcome, RunResult, run
+from zennav.lockstep import Arm, Outcome, RunResult, default_settings, run
 from zennav.progress import Progress
 
 DEFAULT_ARMS = (Arm.FUSION, Arm.DWA_GOAL)
@@ -71,19 +71,21 @@ def record(name: str, arm: Arm, r: RunResult) -> Record:
     )
 
 
-def _run_seed(job: tuple[int, tuple[str, ...], Path | None]) -> list[Record]:
-    """One random scenario under every arm; drawn into ``draw`` (a directory) if given, so that
-    the figures need no second run."""
-    seed, arms, draw = job
+def _run_seed(job: tuple[int, tuple[str, ...], Path | None, Path | None]) -> list[Record]:
+    """One random scenario under every arm, with the settings of the stack config ``config``
+    (None: every default); drawn into ``draw`` (a directory) if given, so that the figures
+    need no second run."""
+    seed, arms, draw, config = job
     sc = random_scenario(seed)
-    runs = {Arm(a): run(sc, Arm(a)) for a in arms}
+    settings = default_settings(config)
+    runs = {Arm(a): run(sc, Arm(a), settings) for a in arms}
     if draw is not None:
         draw_runs(draw / f"{sc.name}.png", [panel(sc, a, r) for a, r in runs.items()])
     return [record(sc.name, a, r) for a, r in runs.items()]
 
 
-def _run_paper(arm: Arm) -> RunResult:
-    return run(paper_scenario(), arm)
+def _run_paper(arm: Arm, config: Path | None) -> RunResult:
+    return run(paper_scenario(), arm, default_settings(config))
 
 
 def summarise(records: list[Record]) -> dict[str, float]:
@@ -139,6 +141,13 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
     p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="a stack config whose robot profile and planners' sections to use "
+        "(default: every default)",
+    )
+    p.add_argument(
         "--figures",
         type=int,
         default=4,
@@ -166,19 +175,21 @@ def run_cmd(args: argparse.Namespace) -> int:
             save_scenario(random_scenario(s), args.save_scenarios / f"random_{s:04d}.yaml")
         save_scenario(paper, args.save_scenarios / "paper_fusion.yaml")
     drawn = set(seeds[: args.figures])
-    jobs = [(s, tuple(a.value for a in arms), out if s in drawn else None) for s in seeds]
+    config: Path | None = args.config
+    default_settings(config)  # a bad config: one line, before any worker starts
+    jobs = [(s, tuple(a.value for a in arms), out if s in drawn else None, config) for s in seeds]
     progress = Progress("experiment fusion", len(seeds))
     records: list[Record] = []
     paper_arms = (Arm.DWA_GOAL, Arm.FUSION)
     if args.jobs == 1:
-        paper_runs = {a: _run_paper(a) for a in paper_arms}
+        paper_runs = {a: _run_paper(a, config) for a in paper_arms}
         for recs in map(_run_seed, jobs):
             records += recs
             progress.step(_note(recs))
     else:
         # The paper's scenario runs in the pool beside the random ones.
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            paper_futures = {a: pool.submit(_run_paper, a) for a in paper_arms}
+            paper_futures = {a: pool.submit(_run_paper, a, config) for a in paper_arms}
             for recs in pool.map(_run_seed, jobs, chunksize=1):
                 records += recs
                 progress.step(_note(recs))
