@@ -10,7 +10,7 @@ node packs into MAVLink). Everything it decides is here, so it is tested exactly
   speed), yaw_rate = -w (MAVLink is clockwise-positive), clamped to the robot profile; a
   non-finite command is refused and never sent;
 - the newest command is repeated at the command rate; none fresh for ``command_timeout`` s
-  (the dead-man) means zero, and zero keeps being sent;
+  (the dead-man) means zero, sent that moment, and zero keeps being sent;
 - nothing is sent unless the link is up, the vehicle is in GUIDED and armed; a period with a
   command withheld counts as suppressed;
 - GUIDED is asked for (when configured) until the vehicle has been seen in it once; after
@@ -173,6 +173,11 @@ class DeadMan:
     def current(self, now: float) -> tuple[float, float]:
         return self._cmd if self.fresh(now) else (0.0, 0.0)
 
+    @property
+    def expires(self) -> float:
+        """[s] when the newest command stops being fresh."""
+        return self._at + self.timeout
+
 
 @dataclass(frozen=True)
 class BridgeSettings:
@@ -183,6 +188,7 @@ class BridgeSettings:
     command_timeout: float  # [s]
     telemetry_rate: float  # [Hz] LOCAL_POSITION_NED, ATTITUDE
     status_rate: float  # [Hz] GLOBAL_POSITION_INT, SYS_STATUS, GPS_RAW_INT
+    heartbeat_rate: float  # [Hz] the vehicle's HEARTBEAT (a mode change is seen sooner)
     heartbeat_timeout: float  # [s]
     request_period: float  # [s] between repeats of an unanswered request
     mode_period: float  # [s] between GUIDED requests
@@ -229,6 +235,7 @@ class ArmBackoff:
 SLACK = 1e-6  # [s] a tick this early still counts as on time (float rounding)
 
 STREAMED = (
+    p.MSG_HEARTBEAT,
     p.MSG_LOCAL_POSITION_NED,
     p.MSG_ATTITUDE,
     p.MSG_GLOBAL_POSITION_INT,
@@ -275,6 +282,7 @@ class BridgeCore:
         self.refused = 0
         self.suppressed = 0
         self.sent_cmd = (0.0, 0.0)  # (v, w) of the last target sent
+        self.moving_target = False  # the last target sent moves the vehicle
         # the preflight's "targets ignored": commanding motion without the position moving
         self.moving_since: float | None = None
         self.moving_from: tuple[float, float] | None = None
@@ -284,6 +292,8 @@ class BridgeCore:
     def on_link(self, up: bool, now: float, note: str = "") -> None:
         """The transport connected (up) or dropped; a drop stops all commanding at once."""
         if up == self.link_up:
+            if not up and note:
+                self.link_note = note  # still down: the newest reason
             return
         self.link_up = up
         if up:
@@ -320,6 +330,8 @@ class BridgeCore:
             self.on_link(True, now)
         if self.heartbeat_at == -math.inf and self.heartbeats:
             self.events.append("vehicle heartbeat back")
+        if now - self.heartbeat_at <= 1.5 / self.s.heartbeat_rate:
+            self.seen.add(p.MSG_HEARTBEAT)  # at the rate asked for (or near it)
         self.heartbeat_at = now
         self.heartbeats += 1
         self.vehicle_type, self.autopilot = hb.type, hb.autopilot
@@ -374,6 +386,8 @@ class BridgeCore:
         if msg.command == p.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.result == p.MAV_RESULT_ACCEPTED:
                 self.events.append("arming accepted")
+                # the heartbeat will say so; until then (or its timeout) no second attempt
+                self.backoff.next_at = now + self.s.heartbeat_timeout
             else:
                 self.events.append(
                     f"arming refused (result {msg.result}), attempt {self.backoff.attempts}; "
@@ -425,12 +439,19 @@ class BridgeCore:
                 self.suppressed += 1
             return out
         out += self._startup(now)
-        if self._command_period(now):
+        # A moving target whose command went stale is replaced by zero at once, not at the
+        # next period: the vehicle hears "stop" within command_timeout of the last command.
+        expired = self.moving_target and not self.deadman.fresh(now)
+        if expired or self._command_period(now):
+            if expired:  # handled now: zero sent, or nothing can be sent at all
+                self.moving_target = False
+                self.next_command = now + 1.0 / self.s.command_rate
             if self.commanding_allowed(now):
                 v, w = self.deadman.current(now)
                 target = velocity_target(v, w, self.robot)
                 self.sent += 1
                 self.sent_cmd = (v, w)
+                self.moving_target = (v, w) != (0.0, 0.0)
                 out.append(target)
                 self._command_motion(v, now)
             else:
@@ -438,6 +459,13 @@ class BridgeCore:
                 if self.deadman.fresh(now):
                     self.suppressed += 1
         return out
+
+    def next_wake(self) -> float:
+        """[s] when ``due`` next has a command to send: the next period, or sooner the moment
+        the moving command goes stale."""
+        if self.moving_target:
+            return min(self.next_command, self.deadman.expires + SLACK)
+        return self.next_command
 
     def _command_period(self, now: float) -> bool:
         """Whether a command period starts at ``now``: on a fixed schedule of 1/command_rate
@@ -463,6 +491,7 @@ class BridgeCore:
             if msg_id not in self.seen and self._again(f"interval {msg_id}", now, s.request_period):
                 fast = msg_id in (p.MSG_LOCAL_POSITION_NED, p.MSG_ATTITUDE)
                 rate = s.telemetry_rate if fast else s.status_rate
+                rate = s.heartbeat_rate if msg_id == p.MSG_HEARTBEAT else rate
                 out.append(RequestInterval(msg_id, round(1e6 / rate)))
         if self.origin is None and self.local is None:
             if self._again("origin?", now, s.request_period):

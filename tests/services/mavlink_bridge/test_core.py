@@ -86,6 +86,44 @@ def test_the_dead_man_sends_zero_half_a_second_after_the_last_command() -> None:
     assert core.sent == 12
 
 
+def test_the_zero_goes_out_the_moment_the_command_goes_stale() -> None:
+    core = make(command_rate=10.0, command_timeout=0.5)
+    ready(core)
+    core.on_command(0.8, 0.0, 0.0)
+    assert core.next_wake() == -math.inf  # no period yet: at once
+    sent = {}
+    for i in range(70):
+        now = round(0.01 * i, 2)
+        for t in targets(core.due(now)):
+            sent[now] = t.vx
+        if now == 0.4:
+            assert core.next_wake() == pytest.approx(0.5)  # the next period, before expiry
+        if now == 0.5:
+            assert core.next_wake() == pytest.approx(0.5 + c.SLACK)  # the expiry itself
+    assert sent == {
+        0.0: 0.8,
+        0.1: 0.8,
+        0.2: 0.8,
+        0.3: 0.8,
+        0.4: 0.8,
+        0.5: 0.8,
+        0.51: 0.0,
+        0.61: 0.0,
+    }
+    assert not core.moving_target
+    assert core.next_wake() == pytest.approx(0.71)  # back on the period, from the zero
+
+
+def test_a_stale_command_the_vehicle_cannot_hear_does_not_spin() -> None:
+    core = make(command_timeout=0.5)
+    ready(core)
+    core.on_command(0.8, 0.0, 0.0)
+    core.due(0.0)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_HOLD), 0.1)  # the pilot took over
+    assert targets(core.due(0.6)) == []  # stale, and nothing may be sent
+    assert core.next_wake() == pytest.approx(0.7)  # not the past expiry: no busy loop
+
+
 def test_the_newest_command_is_repeated_at_the_command_rate() -> None:
     core = make(command_rate=5.0)
     ready(core)
@@ -149,12 +187,13 @@ def test_a_pilots_mode_change_is_respected_and_reported() -> None:
 
 
 def test_start_up_asks_for_the_streams_the_origin_and_guided() -> None:
-    core = make(telemetry_rate=20.0, status_rate=2.0, set_guided=True, arm=False)
+    core = make(telemetry_rate=20.0, status_rate=2.0, heartbeat_rate=10.0, set_guided=True)
     core.on_link(True, 0.0)
     core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
     actions = core.due(0.0)
     assert actions == [
         c.SendHeartbeat(),
+        c.RequestInterval(0, 100_000),
         c.RequestInterval(32, 50_000),
         c.RequestInterval(30, 50_000),
         c.RequestInterval(33, 500_000),
@@ -165,7 +204,13 @@ def test_start_up_asks_for_the_streams_the_origin_and_guided() -> None:
     ]
     assert core.due(0.5) == []  # nothing repeats before its period
     core.on_local_position(c.LocalPosition(0, 0, 0, 0), 0.6)
-    assert c.RequestInterval(32, 50_000) not in core.due(2.0)  # a stream that arrives: done
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.7)  # 0.7 s after the last
+    again = core.due(2.0)
+    assert c.RequestInterval(32, 50_000) not in again  # a stream that arrives: done
+    assert c.RequestInterval(0, 100_000) in again  # heartbeats still at 1 Hz: asked again
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 2.1)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 2.2)
+    assert c.RequestInterval(0, 100_000) not in core.due(4.0)
 
 
 def test_the_ekf_origin_is_set_only_without_gps_and_when_configured() -> None:
@@ -235,6 +280,10 @@ def test_the_pose_is_ned_to_enu_placed_on_the_map() -> None:
 def test_the_preflight_in_words() -> None:
     core = make(arm=False)
     assert core.preflight(0.0) == ["no heartbeat from the vehicle (no link yet)"]
+    core.on_link(False, 0.0, "tcp:127.0.0.1:5760: Connection refused")
+    assert core.preflight(0.0) == [
+        "no heartbeat from the vehicle (tcp:127.0.0.1:5760: Connection refused)"
+    ]
     core.on_link(True, 0.0)
     core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
     assert core.preflight(0.5) == [
