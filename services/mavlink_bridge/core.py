@@ -141,12 +141,13 @@ Action: TypeAlias = (
 
 
 def clamp_command(v: float, w: float, robot: RobotParams) -> tuple[float, float]:
-    """(v, w) within the robot profile's speed and yaw-rate limits; CommandRefused if either
-    is not finite."""
+    """(v, w) within the robot profile's speed and yaw-rate limits (a car's |w| <= |v| / r_min
+    too); CommandRefused if either is not finite."""
     if not (math.isfinite(v) and math.isfinite(w)):
         raise CommandRefused(f"velocity command ({v}, {w}) is not finite")
     v = min(max(v, robot.min_speed), robot.max_speed)
-    w = min(max(w, -robot.max_yaw_rate), robot.max_yaw_rate)
+    limit = robot.max_yaw_rate_at(v)
+    w = min(max(w, -limit), limit)
     return v, w
 
 

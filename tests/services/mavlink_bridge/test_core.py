@@ -56,6 +56,13 @@ def test_a_command_is_clamped_to_the_robot_profile() -> None:
     assert c.clamp_command(0.5, 0.25, ROBOT) == (0.5, 0.25)
 
 
+def test_a_car_is_clamped_to_its_turning_radius() -> None:
+    car = RobotParams(kinematics="car", min_turn_radius=2.0)
+    assert c.clamp_command(1.0, 1.5, car) == (1.0, 0.5)  # |w| <= |v| / r_min
+    assert c.clamp_command(-0.2, -1.0, car) == (-0.2, -0.1)
+    assert c.clamp_command(0.0, 1.0, car) == (0.0, 0.0)  # no turn at rest
+
+
 @pytest.mark.parametrize(("v", "w"), [(math.nan, 0.0), (0.0, math.inf), (-math.inf, math.nan)])
 def test_a_non_finite_command_is_refused(v: float, w: float) -> None:
     with pytest.raises(c.CommandRefused):
