@@ -373,6 +373,11 @@ class Bus:
 
     # --- receiving -----------------------------------------------------------------------
 
+    def decode(self, key: str, payload: bytes, cls: type[M]) -> M | None:
+        """``payload`` (received raw on ``key``, e.g. through ``transport``) as a ``cls``
+        message, or None: dropped and counted as a subscription's bad payload is."""
+        return self._decode(key, payload, cls)
+
     def _decode(self, key: str, payload: bytes, cls: type[M]) -> M | None:
         memo = payload.memo if isinstance(payload, SharedPayload) else None
         if memo is not None and cls in memo:

@@ -28,6 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
         goal_cmd,
         info_cmd,
         plan_cmd,
+        record_cmd,
+        recover_cmd,
         simulate_cmd,
         status_cmd,
         topics_cmd,
@@ -46,6 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     goal_cmd.add_parser(sub)
     topics_cmd.add_parser(sub)
     info_cmd.add_parser(sub)
+    record_cmd.add_parser(sub)
+    recover_cmd.add_parser(sub)
     return parser
 
 

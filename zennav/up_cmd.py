@@ -68,6 +68,7 @@ from services.global_planner.config import GlobalPlannerConfig
 from services.keypoint_manager.config import KeypointManagerConfig
 from services.local_planner.config import LocalPlannerConfig
 from services.map_server.config import MapServerConfig
+from services.recorder.config import RecorderConfig
 from services.world_sim.config import WorldSimConfig
 from sim.scenario import Scenario, load_scenario
 from zennav.errors import CliError
@@ -83,6 +84,7 @@ SERVICE_CONFIGS: dict[str, type[Any]] = {
     "keypoint_manager": KeypointManagerConfig,
     "local_planner": LocalPlannerConfig,
     "world_sim": WorldSimConfig,
+    "recorder": RecorderConfig,
 }
 """Every service zennav knows: its name (``python -m services.<name>``) and config class."""
 

@@ -1,1 +1,1 @@
-"""recorder: the bus to MCAP (issue 10; the service and its commands are still to come)."""
+"""recorder: the bus to MCAP (issue 10): one channel per key, JSON with JSON Schemas."""

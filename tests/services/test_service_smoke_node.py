@@ -28,15 +28,24 @@ from common.topics import REGISTRY, Topics
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = REPO_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
-SERVICES = ("map_server", "global_planner", "keypoint_manager", "local_planner", "world_sim")
+SERVICES = (
+    "map_server",
+    "global_planner",
+    "keypoint_manager",
+    "local_planner",
+    "world_sim",
+    "recorder",
+)
 NEEDS_MAP = {"global_planner", "keypoint_manager", "local_planner"}  # alone: waiting for a map
 TIMEOUT = 60.0  # [s] start-up includes importing numpy/scipy/numba and loading the kernels
 GARBAGE = b"\x93not a zennav message"
 
 
-def section(service: str) -> dict[str, Any]:
+def section(service: str, tmp_path: Path) -> dict[str, Any]:
     if service in ("map_server", "world_sim"):
         return {"scenario": str(SCENARIO)}
+    if service == "recorder":  # never into the checkout
+        return {"out": str(tmp_path / "recording.mcap")}
     return {}
 
 
@@ -51,7 +60,7 @@ def write_config(
         "services": [service],
         "endpoints": endpoints,
         "robot": {},
-        service: section(service),
+        service: section(service, tmp_path),
         **overrides,
     }
     p = tmp_path / "stack.yaml"

@@ -1,0 +1,29 @@
+"""recorder's config section."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from common.config import require_positive
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """These defaults are the only defaults."""
+
+    keys: str | None = None  # [-] Zenoh key expression to record; None = every key of the robot
+    out: str = "recordings/zennav-{time}.mcap"  # [-] relative to the working directory; {time}
+    # is the start time (UTC, 20261215T041000Z); `zennav up --out DIR` records into DIR instead
+    queue: int = 200_000  # [messages] between the Zenoh callbacks and the writer thread
+    flush_period: float = 1.0  # [s] wall, the open chunk is written at least this often
+    chunk_size: int = 64 * 1024  # [bytes] zstd chunks close at this size too
+    split_size: int = 0  # [bytes] a new file when one reaches this; 0 = never
+    split_duration: float = 0.0  # [s] wall, a new file after this; 0 = never
+    views: bool = True  # [-] Foxglove view channels (view/map, view/scan, ...) beside the data
+
+    def __post_init__(self) -> None:
+        require_positive(self, "queue", "flush_period", "chunk_size")
+        if self.split_size < 0 or self.split_duration < 0:
+            raise ValueError("split_size and split_duration must be >= 0 (0 = never)")
+        if not self.out.endswith(".mcap"):
+            raise ValueError(f"out must name an .mcap file, got {self.out!r}")
