@@ -5,7 +5,8 @@
 # Zenoh runs as an explicit full mesh of loopback peers (multicast scouting off), each service
 # listening on its own endpoint of the config and connecting to all the others': 7447 is the
 # supervisor and the command-line tools ("up"), map_server 7448, global_planner 7449,
-# keypoint_manager 7450, local_planner 7451, world_sim 7452. No router is needed, and a
+# keypoint_manager 7450, local_planner 7451, world_sim 7452, recorder 7453 (it writes its MCAP
+# recordings into ./build/recordings on the host). No router is needed, and a
 # container is `python -m services.<name> --config FILE` and nothing more: the same command
 # runs the service on a robot with that robot's config.
 #
@@ -68,3 +69,13 @@ services:
       - -m
       - services.world_sim
       - --config=/opt/zennav/configs/compose.yaml
+
+  recorder:
+    <<: *zennav
+    command:
+      - python
+      - -m
+      - services.recorder
+      - --config=/opt/zennav/configs/compose.yaml
+    volumes:
+      - ./build/recordings:/recordings

@@ -3,11 +3,12 @@
 # host network every process listens on its own endpoint and connects to all the others (a
 # full mesh, multicast scouting off): the supervisor and the command-line tools ("up") on
 # 7447, then map_server 7448, global_planner 7449, keypoint_manager 7450, local_planner 7451,
-# world_sim 7452. Each container runs `python -m services.<name> --config` this file and
-# reads its endpoints from here.
+# world_sim 7452, recorder 7453 (it writes into /recordings, a volume of docker-compose.yml).
+# Each container runs `python -m services.<name> --config` this file and reads its endpoints
+# from here.
 namespace: robot0
 time_base: sim
-services: [map_server, global_planner, keypoint_manager, local_planner, world_sim]
+services: [map_server, global_planner, keypoint_manager, local_planner, world_sim, recorder]
 endpoints:
   up: tcp/127.0.0.1:7447
   map_server: tcp/127.0.0.1:7448
@@ -15,6 +16,7 @@ endpoints:
   keypoint_manager: tcp/127.0.0.1:7450
   local_planner: tcp/127.0.0.1:7451
   world_sim: tcp/127.0.0.1:7452
+  recorder: tcp/127.0.0.1:7453
 robot: {}
 map_server:
   scenario: ../zennav/scenarios/paper_fusion.yaml
@@ -23,3 +25,5 @@ keypoint_manager: {}
 local_planner: {}
 world_sim:
   scenario: ../zennav/scenarios/paper_fusion.yaml
+recorder:
+  out: /recordings/zennav-{time}.mcap   # a volume: the host's build/recordings

@@ -3,7 +3,7 @@
 # section's keys with their defaults and units (an empty section takes them all).
 namespace: robot0
 time_base: sim
-services: [map_server, global_planner, keypoint_manager, local_planner, world_sim]
+services: [map_server, global_planner, keypoint_manager, local_planner, world_sim, recorder]
 robot: {}               # the robot profile: radius, speed, yaw-rate and acceleration limits
 map_server:
   scenario: ../zennav/scenarios/paper_fusion.yaml   # its known map (a real robot: map: FILE)
@@ -12,3 +12,4 @@ keypoint_manager: {}
 local_planner: {}
 world_sim:
   scenario: ../zennav/scenarios/paper_fusion.yaml
+recorder: {}            # every key of the robot into MCAP (zennav up --out DIR: DIR/recording.mcap)

@@ -25,7 +25,9 @@ With --until-goal it ends: exit 0 when the goal status is ``succeeded`` (or worl
 ``reached``), 1 when it is ``aborted`` (the reason is printed), on a sim collision or timeout,
 or after --timeout wall seconds. --json prints one line {"reached", "collisions", "time_s",
 "goal": {"id", "state", "reason"}, "services": {name: {"pid", "restarts", "state"}},
-"recording", "rerun"} at the end (no recorder or viewer yet: both null). While it runs, its
+"recording", "rerun"} at the end ("recording": the recorder's first file when it runs here,
+else null; no viewer yet: "rerun" null). The recorder writes into ``--out``'s
+``recording.mcap`` (else its section's ``out``); `up` says where at the start and the end. While it runs, its
 endpoints are in a runtime file (zennav/status_cmd.py), where `zennav status` and `zennav goal`
 find the mesh.
 """
@@ -69,6 +71,8 @@ from services.keypoint_manager.config import KeypointManagerConfig
 from services.local_planner.config import LocalPlannerConfig
 from services.map_server.config import MapServerConfig
 from services.recorder.config import RecorderConfig
+from services.recorder.mcap_file import fresh_out, split_name
+from services.recorder.node import out_path
 from services.world_sim.config import WorldSimConfig
 from sim.scenario import Scenario, load_scenario
 from zennav.errors import CliError
@@ -90,6 +94,7 @@ SERVICE_CONFIGS: dict[str, type[Any]] = {
 
 GOAL_HOLDER = "keypoint_manager"  # takes Goal requests, publishes and serves goal_status
 SIM = "world_sim"
+RECORDER = "recorder"  # given --out: where `up` says the recording is
 
 BACKOFF_FIRST = 0.5  # [s] before the first restart of a service
 BACKOFF_MAX = 10.0  # [s]
@@ -188,6 +193,26 @@ def _load(loaded: LoadedStack, key: str, relative: str, loader: Callable[[Path],
         return loader(loaded.resolve(relative))
     except (ConfigError, MapFormatError) as exc:
         raise ConfigError(f"{loaded.path}: {key}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Where the recorder of a run writes: the path it is given, and its first file."""
+
+    requested: Path
+    first: Path
+
+
+def recording_path(plan: Plan, out: Path | None) -> Recording | None:
+    """The recorder's file when it runs here: ``OUT/recording.mcap`` with --out, else its
+    section's ``out`` (absolute, never an existing recording's name); None without it."""
+    section = plan.sections.get(RECORDER)
+    if not isinstance(section, RecorderConfig):
+        return None
+    wanted = out / "recording.mcap" if out is not None else out_path(section.out)
+    path = fresh_out(wanted.absolute())
+    split = section.split_size > 0 or section.split_duration > 0
+    return Recording(path, split_name(path, 0) if split else path)
 
 
 def stack_goal(loaded: LoadedStack) -> tuple[float, float] | None:
@@ -380,9 +405,12 @@ def run_cmd(args: argparse.Namespace) -> int:
     picked = not cfg.endpoints
     endpoints = local_endpoints(cfg.services) if picked else dict(cfg.endpoints)
     topics = Topics(cfg.namespace)
+    recording = recording_path(plan, out)
     children: dict[str, Child] = {}
     for name in cfg.services:
         argv = [sys.executable, "-m", f"services.{name}", "--config", str(loaded.path)]
+        if name == RECORDER and recording is not None:
+            argv += ["--out", str(recording.requested)]
         if picked:
             listen, connect = mesh(endpoints, name)
             argv += [a for ep in listen for a in ("--listen", ep)]
@@ -400,6 +428,9 @@ def run_cmd(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     watch = Watch()
     sup = Supervisor(args, plan, topics, watch, children, timeout, stop)
+    sup.recording = recording.first if recording is not None else None
+    if recording is not None:
+        _say(f"recording to {recording.first}")
     runtime: Path | None = None
     bus: ZenohBus | None = None
     code = 1
@@ -430,6 +461,8 @@ def run_cmd(args: argparse.Namespace) -> int:
                 c.log.close()
     if summary is None:
         summary = sup.summary()
+    if recording is not None:
+        _say(f"the recording: {recording.first} (zennav info {recording.first})")
     if out is not None:
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if args.json:
@@ -471,6 +504,7 @@ class Supervisor:
         self.reached = False
         self.collisions = 0
         self.last_state = ""
+        self.recording: Path | None = None  # the recorder's first file
 
     # -- the goal ----------------------------------------------------------------------------
 
@@ -692,7 +726,7 @@ class Supervisor:
                 "reason": gs.reason if gs is not None else "",
             },
             "services": services,
-            "recording": None,
+            "recording": str(self.recording) if self.recording is not None else None,
             "rerun": None,
         }
 

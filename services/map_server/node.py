@@ -20,7 +20,7 @@ from common.config import ConfigError
 from common.grid import OccupancyGrid
 from common.maps import load_map
 from common.maps.errors import MapFormatError
-from common.messages import MapMsg
+from common.messages import Header, MapMsg
 from common.node import (
     Node,
     NodeContext,
@@ -67,12 +67,20 @@ class MapServerNode(Node):
             version = self.version
         return MapMsg.from_grid(self.header(self.topics.map), self.grid(), version)
 
+    def served_map(self) -> MapMsg:
+        """The newest layer for a late joiner's get(), under the seq of the last publication:
+        seq counts what went out on the key (a recorder finds gaps by it), a reply is not."""
+        with self.lock:
+            version = self.version
+        header = Header(max(0.0, self.clock.now()), self._seq.get(self.topics.map, 0))
+        return MapMsg.from_grid(header, self.grid(), version)
+
     def start(self) -> None:
         c = self.cfg
         self.sensors = self.sensor_inputs(
             c.pose_max_age, math.inf, c.obstacles_max_age, c.scan_pose_gap
         )
-        self._subs.append(self.bus.serve(self.topics.map, self.map_msg))
+        self._subs.append(self.bus.serve(self.topics.map, self.served_map))
         self.publish()
 
     def publish(self) -> None:

@@ -9,11 +9,12 @@ from common.config import require_positive
 
 @dataclass(frozen=True)
 class RecorderConfig:
-    """These defaults are the only defaults."""
+    """These defaults are the only defaults. ``out`` is relative to the working directory (a
+    run's output, not an input beside the config); ``{time}`` in it is the UTC start time
+    (20261215T041000Z). `zennav up --out DIR` records into DIR/recording.mcap instead."""
 
     keys: str | None = None  # [-] Zenoh key expression to record; None = every key of the robot
-    out: str = "recordings/zennav-{time}.mcap"  # [-] relative to the working directory; {time}
-    # is the start time (UTC, 20261215T041000Z); `zennav up --out DIR` records into DIR instead
+    out: str = "recordings/zennav-{time}.mcap"  # [-] file, relative to the working dir; {time}: UTC start
     queue: int = 200_000  # [messages] between the Zenoh callbacks and the writer thread
     flush_period: float = 1.0  # [s] wall, the open chunk is written at least this often
     chunk_size: int = 64 * 1024  # [bytes] zstd chunks close at this size too

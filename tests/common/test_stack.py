@@ -237,6 +237,7 @@ def test_the_shipped_stack_config_loads_and_every_section_builds() -> None:
     from services.keypoint_manager.config import KeypointManagerConfig
     from services.local_planner.config import LocalPlannerConfig
     from services.map_server.config import MapServerConfig
+    from services.recorder.config import RecorderConfig
     from services.world_sim.config import WorldSimConfig
 
     path = REPO_ROOT / "configs" / "stack.yaml"
@@ -247,6 +248,7 @@ def test_the_shipped_stack_config_loads_and_every_section_builds() -> None:
         "keypoint_manager": KeypointManagerConfig,
         "local_planner": LocalPlannerConfig,
         "world_sim": WorldSimConfig,
+        "recorder": RecorderConfig,
     }
     assert set(loaded.config.services) == set(classes)
     assert loaded.config.time_base == "sim"

@@ -33,7 +33,9 @@ PORTS = {  # the fixed endpoints the compose files and scripts/compose_test.sh a
     "keypoint_manager": 7450,
     "local_planner": 7451,
     "world_sim": 7452,
+    "recorder": 7453,
 }
+RECORDINGS_IN_IMAGE = "/recordings"  # the recorder's out, a volume on the host's build/recordings
 
 
 def compose() -> dict[str, Any]:
@@ -51,8 +53,8 @@ def test_compose_keeps_to_what_docker_compose_1_29_and_v2_accept() -> None:
     assert "name" not in doc  # compose v2 only
     assert set(doc) <= {"services", "x-zennav"}
     keys = {"image", "build", "network_mode", "restart", "stop_grace_period", "command"}
-    for svc in doc["services"].values():
-        assert set(svc) <= keys
+    for name, svc in doc["services"].items():
+        assert set(svc) <= keys | ({"volumes"} if name == "recorder" else set())
 
 
 def test_one_compose_service_per_service_with_the_names_of_zennav_up() -> None:
@@ -95,9 +97,14 @@ def test_the_compose_config_is_the_stack_config_with_explicit_endpoints() -> Non
     stack = load_stack(STACK_CONFIG)
     boxed = load_stack(COMPOSE_CONFIG)
     assert dataclasses.replace(boxed.config, endpoints={}) == stack.config
-    assert {n: dict(s) for n, s in boxed.sections.items()} == {
-        n: dict(s) for n, s in stack.sections.items()
-    }
+    # the same sections, but the recorder writes into its volume
+    sections = {n: dict(s) for n, s in boxed.sections.items()}
+    out = sections["recorder"].pop("out")
+    assert out.startswith(f"{RECORDINGS_IN_IMAGE}/")
+    assert sections == {n: dict(s) for n, s in stack.sections.items()}
+    assert compose()["services"]["recorder"]["volumes"] == [
+        f"./build/recordings:{RECORDINGS_IN_IMAGE}"
+    ]
     scenario = boxed.sections["world_sim"]["scenario"]
     assert boxed.resolve(scenario).is_file()
     # the scenario the config names is where the image puts it, relative to the config
@@ -182,6 +189,7 @@ def test_the_supervisor_script_drives_the_compose_services_to_a_goal(tmp_path: P
     doc["map_server"] = {"scenario": scenario}
     doc["world_sim"] = {"scenario": scenario, "speedup": 3.0}
     doc["goal"] = [4.5, 1.5]  # 3 m east of the start, in the open
+    doc["recorder"] = {"out": str(tmp_path / "recording.mcap")}  # not the container's volume
     cfg = tmp_path / "compose.yaml"
     cfg.write_text(yaml.safe_dump(doc, sort_keys=False))
     procs: list[subprocess.Popen[bytes]] = []

@@ -13,14 +13,23 @@ from typing import Any
 
 import pytest
 import yaml
+from mcap.reader import make_reader
 
 from common.kinematics import RobotParams
 from common.stack import endpoint, free_port_base
+from common.topics import REGISTRY
 from sim.scenario import load_scenario
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = REPO_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
-SERVICES = ["map_server", "global_planner", "keypoint_manager", "local_planner", "world_sim"]
+SERVICES = [
+    "map_server",
+    "global_planner",
+    "keypoint_manager",
+    "local_planner",
+    "world_sim",
+    "recorder",
+]
 
 
 def write_stack(path: Path, **overrides: Any) -> Path:
@@ -36,6 +45,7 @@ def write_stack(path: Path, **overrides: Any) -> Path:
         "keypoint_manager": {},
         "local_planner": {},
         "world_sim": {"scenario": str(SCENARIO)},
+        "recorder": {"out": str(path.parent / "recordings" / "r-{time}.mcap")},  # without --out
     }
     for key, value in overrides.items():
         if value is None:
@@ -101,9 +111,11 @@ def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path) -> None:
     assert all(isinstance(p, int) for p in pids)
     assert all(s["restarts"] == 0 for s in services.values())
     assert all(s["state"] == "ready" for s in services.values())
-    assert doc["recording"] is None
+    assert doc["recording"] == str(out / "recording.mcap")
+    assert f"zennav up: recording to {out / 'recording.mcap'}" in r.stderr
     assert doc["rerun"] is None
     assert json.loads((out / "summary.json").read_text()) == doc
+    check_recording(out / "recording.mcap")
     for name in services:
         assert "stopped" in (out / "logs" / f"{name}.log").read_text()
     # progress once a second on stderr, with the distance to the goal
@@ -121,6 +133,38 @@ def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path) -> None:
     ]
     assert replans
     assert any(re.search(r": ok\b", line) for line in replans)
+
+
+def check_recording(path: Path) -> None:
+    """The run's recording, finished on SIGTERM: a channel per key the stack published, every
+    reliable key complete by its sequence numbers, and the Foxglove views."""
+    info = subprocess.run(
+        [sys.executable, "-m", "zennav", "info", str(path), "--json"],
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60.0,
+        check=False,
+    )
+    assert info.returncode == 0, info.stderr
+    channels = {c["topic"]: c for c in json.loads(info.stdout)["channels"]}
+    for topic in ("map", "pose", "cmd_vel", "scan", "path", "goal", "goal_status", "clock"):
+        assert channels[topic]["count"] > 0, topic
+    for name in SERVICES:
+        if name != "recorder":  # its own status may end with the recording
+            assert channels[f"status/{name}"]["count"] > 0, name
+    for view in ("view/map", "view/pose", "view/tf", "view/scan", "view/path", "view/robot"):
+        assert channels[view]["count"] > 0, view
+    reliable = {t.name for t in REGISTRY if t.delivery == "reliable"}
+    for topic, c in channels.items():
+        if topic.split("/")[0] in reliable and not topic.startswith("view/"):
+            assert c["missing"] == 0, (topic, c)
+    # the Foxglove app opens it: JSON messages with JSON Schemas
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    assert {ch.message_encoding for ch in summary.channels.values()} == {"json"}
+    assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
 
 
 def test_up_with_explicit_endpoints_reaches_the_config_goal(tmp_path: Path) -> None:
@@ -206,6 +250,7 @@ def test_until_goal_needs_a_goal_without_a_sim(tmp_path: Path) -> None:
         local_planner=None,
         keypoint_manager=None,
         world_sim=None,
+        recorder=None,
     )
     r = run_up(["--config", str(cfg), "--until-goal"], 30.0)
     one_line_exit_2(r, cfg, "goal", "--until-goal")
@@ -227,6 +272,7 @@ def test_up_waits_for_the_remote_services_and_says_what_each_waits_for(tmp_path:
         keypoint_manager=None,
         local_planner=None,
         world_sim=None,
+        recorder=None,
     )
     out = tmp_path / "out"
     r = run_up(["--config", str(cfg), "--until-goal", "--json", "--out", str(out)], 60.0)

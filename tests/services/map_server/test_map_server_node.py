@@ -114,6 +114,16 @@ def test_the_map_is_published_and_served_at_start_with_version_0(rig: Rig) -> No
     assert rig.node.waiting_for() == []
 
 
+def test_a_served_map_uses_no_sequence_number(rig: Rig) -> None:
+    """seq counts the publications on the key (a recorder finds gaps by it): the replies to
+    late joiners carry the last one's and take none of their own."""
+    assert rig.served().header.seq == rig.published[-1].header.seq == 1
+    assert rig.served().header.seq == 1
+    rig.node.publish()
+    assert [m.header.seq for m in rig.published] == [1, 2]
+    assert rig.served().header.seq == 2
+
+
 def test_a_map_file_instead_of_a_scenario(tmp_path: Path) -> None:
     (tmp_path / "tiny.map").write_text("type octile\nheight 2\nwidth 3\nmap\n.@.\n...\n")
     cfg = MapServerConfig(map="tiny.map")
