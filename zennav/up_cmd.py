@@ -27,9 +27,9 @@ or after --timeout wall seconds. --json prints one line {"reached", "collisions"
 "goal": {"id", "state", "reason"}, "services": {name: {"pid", "restarts", "state"}},
 "recording", "rerun"} at the end ("recording": the recorder's first file when it runs here,
 else null; no viewer yet: "rerun" null). The recorder writes into ``--out``'s
-``recording.mcap`` (else its section's ``out``); `up` says where at the start and the end. While it runs, its
-endpoints are in a runtime file (zennav/status_cmd.py), where `zennav status` and `zennav goal`
-find the mesh.
+``recording.mcap`` (else its section's ``out``); `up` says where at the start and the end.
+While it runs, its endpoints are in a runtime file (zennav/status_cmd.py), where `zennav
+status` and `zennav goal` find the mesh.
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ class RecorderConfig:
     (20261215T041000Z). `zennav up --out DIR` records into DIR/recording.mcap instead."""
 
     keys: str | None = None  # [-] Zenoh key expression to record; None = every key of the robot
-    out: str = "recordings/zennav-{time}.mcap"  # [-] file, relative to the working dir; {time}: UTC start
+    out: str = "recordings/zennav-{time}.mcap"  # [-] the file, relative to the working dir
     queue: int = 200_000  # [messages] between the Zenoh callbacks and the writer thread
     flush_period: float = 1.0  # [s] wall, the open chunk is written at least this often
     chunk_size: int = 64 * 1024  # [bytes] zstd chunks close at this size too
