@@ -6,10 +6,11 @@ from typing import Any
 
 
 def add_parser(sub: Any) -> None:
-    from zennav.bench import astar, bus, dwa
+    from zennav.bench import astar, bus, dwa, record
 
     p = sub.add_parser("bench", help="measure speed")
     b = p.add_subparsers(dest="bench", required=True, parser_class=type(p))
     astar.add_parser(b)
     dwa.add_parser(b)
     bus.add_parser(b)
+    record.add_parser(b)
