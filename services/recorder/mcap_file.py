@@ -41,7 +41,7 @@ from typing import IO, Any
 from mcap.writer import CompressionType, Writer
 
 from common.json_form import json_schema, schema_name, to_json
-from common.messages import Message
+from common.messages import Header, Message
 from services.recorder.accounting import KeyStats
 
 CHUNK_SIZE = 64 * 1024  # [bytes] small: a killed writer loses at most the last chunk
@@ -52,6 +52,15 @@ _MEMBER = re.compile(r"^(?P<set>.+)_(?P<index>\d{4,})\.mcap$")
 
 def _ns(t: float) -> int:
     return max(0, round(t * 1e9))
+
+
+def header_of(msg: Message) -> Header | None:
+    """A message's header: its ``header``, or the message itself for a bare Header (the
+    ``clock`` key); None for a part without one."""
+    if isinstance(msg, Header):
+        return msg
+    header = getattr(msg, "header", None)
+    return header if isinstance(header, Header) else None
 
 
 def split_name(out: Path, index: int) -> Path:
@@ -131,7 +140,7 @@ class RecordingWriter:
     def write(self, topic: str, key: str, msg: Message, received: float) -> None:
         """One message that arrived on ``key`` at ``received`` [s] (the receiver's clock)."""
         cls = type(msg)
-        header: Any = getattr(msg, "header", None)
+        header = header_of(msg)
         stamp = header.stamp if header is not None else received
         seq = int(header.seq) if header is not None else 0
         cid = self._channels.get(topic)
@@ -254,7 +263,7 @@ class RecordingSet:
     def write(self, topic: str, key: str, msg: Message, received: float) -> None:
         self.rotate_if_due(received)
         self.writer.write(topic, key, msg, received)
-        header: Any = getattr(msg, "header", None)
+        header = header_of(msg)
         self.stats.setdefault(key, KeyStats()).add(int(header.seq) if header is not None else 0)
 
     def close(self) -> None:

@@ -32,7 +32,7 @@ from pathlib import Path
 from common.node import STATUS_PERIOD, Node, NodeContext, run_service
 from services.recorder.config import RecorderConfig
 from services.recorder.foxglove import VIEWS, schema_stub
-from services.recorder.mcap_file import RecordingSet, RecordingWriter
+from services.recorder.mcap_file import RecordingSet, RecordingWriter, header_of
 
 _STOP = None  # the writer thread's end-of-queue marker
 Item = tuple[str, bytes, float] | None  # (key, payload, receipt time [s] Unix)
@@ -131,9 +131,10 @@ class RecorderNode(Node):
         try:
             self.set.write(topic, key, msg, received)
             self.written += 1
-            if self.cfg.views:
-                header = msg.header  # type: ignore[attr-defined]  # every registry type has one
-                for v in VIEWS.get(spec.name, ()):
+            views = VIEWS.get(spec.name, ()) if self.cfg.views else ()
+            header = header_of(msg)
+            if views and header is not None:
+                for v in views:
                     doc = v.convert(msg, self.ctx.robot.radius)
                     self.set.writer.write_view(
                         v.channel,

@@ -61,6 +61,7 @@ def traffic() -> list[tuple[str, m.Message]]:
         t = 0.05 * i
         out.append((T.pose, m.PoseStamped(h(t, i), m.Pose2D(0.1 * i, 0.0, 0.0))))
         out.append((T.cmd_vel, m.Twist(h(t, i), 0.5, 0.0)))
+        out.append((T.clock, h(t, i)))  # a bare Header: its own stamp and seq
         if i % 5 == 0:
             ranges = np.full(8, 4.0, dtype=np.float32)
             out.append((T.scan, m.Scan(h(t, i // 5), -1.0, 0.25, 4.0, ranges)))
@@ -106,6 +107,7 @@ def test_every_key_recorded_valid_and_equal_with_views(
         "cmd_vel",
         "scan",
         "obstacles",
+        "clock",
     }
     assert by_topic["status/world_sim"].metadata["zenoh_key"] == T.status("world_sim")
     counts = Counter(by_topic_of(summary, msg) for _, _, msg in msgs)
@@ -113,7 +115,7 @@ def test_every_key_recorded_valid_and_equal_with_views(
     sent_counts["status/world_sim"] = sent_counts.pop("status")
     assert {t: counts[t] for t in data} == dict(sent_counts)
     # every data message: valid against its schema, and equal to the one sent
-    originals = {(k, msg.header.seq): msg for k, msg in sent}  # type: ignore[attr-defined]
+    originals = {(k, header(msg).seq): msg for k, msg in sent}
     for schema, channel, msg in msgs:
         doc = json.loads(msg.data)
         if channel.topic.startswith("view/"):
@@ -123,7 +125,7 @@ def test_every_key_recorded_valid_and_equal_with_views(
         key = channel.metadata["zenoh_key"]
         original = originals[(key, msg.sequence)]
         assert m.messages_equal(from_json(type(original), doc), original)
-        assert msg.publish_time == round(original.header.stamp * 1e9)  # type: ignore[attr-defined]
+        assert msg.publish_time == round(header(original).stamp * 1e9)
     # the view channels: one per conversion of each viewed message
     assert counts["view/map"] == 1
     assert counts["view/pose"] == counts["view/tf"] == counts["view/robot"] == 50
@@ -132,11 +134,17 @@ def test_every_key_recorded_valid_and_equal_with_views(
     assert by_topic["view/tf"].metadata == {"view_of": T.pose}
     acct = meta["zennav.recorder"]
     assert (acct["dropped"], acct["undecodable"], acct["unknown_keys"]) == ("0", "1", "1")
+    assert acct["failed_writes"] == "0"
     keys = {k: json.loads(v) for k, v in meta["zennav.keys"].items()}
     assert keys[T.pose]["count"] == "50"
     assert keys[T.pose]["missing"] == "0"
     assert "50 msgs" not in rec.detail  # the detail is from before the last messages...
     rec.tick()  # ...and is refreshed at most once a second: still a status line
+
+
+def header(msg: m.Message) -> m.Header:
+    """A message's header (a bare Header, as on ``clock``, is its own)."""
+    return msg if isinstance(msg, m.Header) else msg.header  # type: ignore[attr-defined]
 
 
 def by_topic_of(summary: Any, msg: Any) -> str:
