@@ -49,6 +49,9 @@ M = TypeVar("M", bound=Message)
 Provider = Callable[[], Message | None]
 
 LOG_PERIOD = 5.0  # [s] at most one log line per key and kind of trouble in this period
+TX_QUEUE_DATA = 16  # [batches] a link's transmit queue at priority DATA
+ZENOH_TX_QUEUE_DATA = 2  # [batches] zenoh's own default for it
+TX_QUEUE_KEY = "transport/link/tx/queue/size/data"
 ENCODING = "application/msgpack"  # what ZenohTransport labels every payload (the codec's)
 
 
@@ -706,6 +709,13 @@ def zenoh_config(
     config.insert_json5("connect/endpoints", json.dumps(endpoints_connect))
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("transport/shared_memory/enabled", "false")
+    # Room for a burst: a node publishes several express samples at once (world_sim's clock,
+    # pose, odom, scan, obstacles each step), each its own batch; with zenoh's 2 batches a
+    # link, a subscriber of them all (local_planner, the recorder) lost some (DROP after 1 ms)
+    # whenever the TX task was not scheduled at once, as on a loaded machine. Real congestion
+    # still drops. A file that sets its own size keeps it.
+    if json.loads(config.get_json(TX_QUEUE_KEY)) == ZENOH_TX_QUEUE_DATA:
+        config.insert_json5(TX_QUEUE_KEY, str(TX_QUEUE_DATA))
     return config
 
 

@@ -315,6 +315,8 @@ def test_config_has_explicit_endpoints_and_no_multicast() -> None:
     assert json.loads(config.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7447"]
     assert json.loads(config.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7448"]
     assert json.loads(config.get_json("mode")) == "peer"
+    # room for a node's burst of express samples (zenoh's default of 2 batches dropped some)
+    assert json.loads(config.get_json("transport/link/tx/queue/size/data")) == 16
     with pytest.raises(ValueError, match="mode"):
         zenoh_config([], [], mode="bridge")
 
@@ -395,6 +397,7 @@ def test_droppable_state_gets_through(bus: ZenohBus, peer: Callable[..., ZenohBu
     assert got == sorted(got)
 
 
+TX_QUEUE = "transport/link/tx/queue/size/data"
 CONFIG_FILE = """\
 // The deployment's own zenoh settings; zennav puts its endpoints on top.
 {
@@ -414,6 +417,10 @@ def test_a_config_file_is_the_base_and_the_stack_settings_go_on_top(
     listen = [endpoint(free_port())]
     config = zenoh_config(listen, [endpoint(parent_port)], config_file=path)
     assert json.loads(config.get_json("queries_default_timeout")) == 4321
+    assert json.loads(config.get_json("transport/link/tx/queue/size/data")) == 16
+    path.write_text("{transport: {link: {tx: {queue: {size: {data: 4}}}}}}")
+    assert json.loads(zenoh_config([], [], config_file=path).get_json(TX_QUEUE)) == 4
+    path.write_text(CONFIG_FILE)
     assert json.loads(config.get_json("mode")) == "peer"
     assert json.loads(config.get_json("listen/endpoints")) == listen
     assert json.loads(config.get_json("scouting/multicast/enabled")) is False
