@@ -16,7 +16,9 @@
 #     mesh as the supervisor ("up", port 7447), waits for every service to be ready, sends the
 #     scenario's goal (a random id) and follows its GoalStatus and world_sim's SimOutcome:
 #     exit 0 when the goal succeeded (or the sim says reached), 1 otherwise.
-#  6. `docker-compose down`, always; the services' logs are kept in build/compose-test/.
+#  6. `docker-compose down`, always; the services' logs are kept in build/compose-test/. After a
+#     run that reached the goal, the recorder's file (build/recordings/, the recorder
+#     container's volume) is checked: finished, every key of the drive, nothing missed.
 #
 # Bounded: every step has its own timeout and the whole run gives up after COMPOSE_TEST_TIMEOUT
 # seconds (default 600). Environment: PYTHON (the venv's python, for pip), COMPOSE (the compose
@@ -225,6 +227,9 @@ if busy:
 PY
 STACK_UP=1
 export ZENNAV_IMAGE=$IMAGE
+RECORDINGS=$ROOT/build/recordings # the recorder container's /recordings
+rm -rf "$RECORDINGS"
+mkdir -p "$RECORDINGS"
 bounded 60 "${COMPOSE_DOWN[@]}" >/dev/null 2>&1 || true
 say "docker-compose up: $(compose config --services | tr '\n' ' ')"
 bounded 120 "${COMPOSE_CMD[@]}" up -d --no-build >"$OUT/up.log" 2>&1 ||
@@ -388,7 +393,37 @@ PY
 rc=$?
 set -e
 case $rc in
-0) say "PASSED: the robot reached the goal in containers ($((SECONDS - T0)) s in all)" ;;
+0) say "the robot reached the goal in containers" ;;
 124 | 137) die "the supervisor ran out of time" ;;
 *) die "the robot did not reach the goal (supervisor exit $rc)" ;;
 esac
+
+# -- 6. the recording: down first (SIGTERM: the recorder finishes its file), then read it --------
+compose logs --no-color >"$OUT/services.log" 2>&1 || true
+bounded 90 "${COMPOSE_DOWN[@]}" >/dev/null 2>&1 || die "docker-compose down failed"
+STACK_UP=0
+"$PYTHON" - "$RECORDINGS" <<'PY' || die "the recording in build/recordings is not complete"
+"""The recorder container's file: finished, every key of the drive, nothing missed."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+files = sorted(Path(sys.argv[1]).glob("*.mcap"))
+if len(files) != 1:
+    sys.exit(f"compose-test: expected one recording in {sys.argv[1]}, found {len(files)}")
+r = subprocess.run([sys.executable, "-m", "zennav", "info", str(files[0]), "--json"],
+                   capture_output=True, text=True, check=False)
+if r.returncode != 0:
+    sys.exit(f"compose-test: {r.stderr.strip()}")
+channels = {c["topic"]: c for c in json.loads(r.stdout)["channels"]}
+want = ["map", "pose", "scan", "cmd_vel", "path", "goal", "goal_status", "view/map", "view/pose"]
+empty = [t for t in want if channels.get(t, {}).get("count", 0) == 0]
+missed = {t: c["missing"] for t, c in channels.items() if c["missing"]}
+if empty or missed:
+    sys.exit(f"compose-test: recording {files[0]}: no messages on {empty}, missed {missed}")
+total = sum(c["count"] for c in channels.values())
+print(f"compose-test: recording {files[0].name}: {len(channels)} channels, {total} messages, "
+      "none missed", file=sys.stderr)
+PY
+say "PASSED: the robot reached the goal in containers, recorded whole ($((SECONDS - T0)) s in all)"
