@@ -116,7 +116,7 @@ class RecorderNode(Node):
             self.set.writer.flush()
         except Exception:
             self.failed += 1
-            self.log.exception("flushing %s failed", self.set.writer)
+            self.log.exception("flushing %s failed", self.set.files[-1])
 
     def _write(self, key: str, payload: bytes, received: float) -> None:
         assert self.set is not None
