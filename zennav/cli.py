@@ -34,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
         status_cmd,
         topics_cmd,
         up_cmd,
+        vehicle_cmd,
     )
 
     parser = _Parser(prog="zennav", description="Improved A* + DWA navigation stack.")
@@ -50,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     info_cmd.add_parser(sub)
     record_cmd.add_parser(sub)
     recover_cmd.add_parser(sub)
+    vehicle_cmd.add_parser(sub)
     return parser
 
 

@@ -70,6 +70,7 @@ from services.global_planner.config import GlobalPlannerConfig
 from services.keypoint_manager.config import KeypointManagerConfig
 from services.local_planner.config import LocalPlannerConfig
 from services.map_server.config import MapServerConfig
+from services.mavlink_bridge.config import MavlinkBridgeConfig
 from services.recorder.config import RecorderConfig
 from services.recorder.mcap_file import fresh_out, split_name
 from services.recorder.node import out_path
@@ -88,6 +89,7 @@ SERVICE_CONFIGS: dict[str, type[Any]] = {
     "keypoint_manager": KeypointManagerConfig,
     "local_planner": LocalPlannerConfig,
     "world_sim": WorldSimConfig,
+    "mavlink_bridge": MavlinkBridgeConfig,
     "recorder": RecorderConfig,
 }
 """Every service zennav knows: its name (``python -m services.<name>``) and config class."""
