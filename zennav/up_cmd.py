@@ -29,10 +29,11 @@ With --until-goal it ends: exit 0 when the goal status is ``succeeded`` (or worl
 ``reached``), 1 when it is ``aborted`` (the reason is printed), on a sim collision or timeout,
 or after --timeout wall seconds. --json prints one line {"reached", "collisions", "time_s",
 "goal": {"id", "state", "reason"}, "services": {name: {"pid", "restarts", "state"}},
-"recording", "rerun"} at the end ("rerun": the rerun_sink's .rrd, or its viewer's address;
-null without one; no recorder yet: "recording" is null). While it runs, its
-endpoints are in a runtime file (zennav/status_cmd.py), where `zennav status` and `zennav goal`
-find the mesh.
+"recording", "rerun"} at the end ("recording": the recorder's first file when it runs here,
+else null; "rerun": the rerun_sink's .rrd, or its viewer's address; null without one). The
+recorder writes into ``--out``'s ``recording.mcap`` (else its section's ``out``); `up` says
+where at the start and the end. While it runs, its endpoints are in a runtime file
+(zennav/status_cmd.py), where `zennav status` and `zennav goal` find the mesh.
 """
 
 from __future__ import annotations
@@ -77,6 +78,9 @@ from services.keypoint_manager.config import KeypointManagerConfig
 from services.local_planner.config import LocalPlannerConfig
 from services.map_server.config import MapServerConfig
 from services.mavlink_bridge.config import MavlinkBridgeConfig
+from services.recorder.config import RecorderConfig
+from services.recorder.mcap_file import fresh_out, split_name
+from services.recorder.node import out_path
 from services.rerun_sink.config import RerunSinkConfig
 from services.world_sim.config import WorldSimConfig
 from sim.scenario import Scenario, load_scenario
@@ -95,12 +99,14 @@ SERVICE_CONFIGS: dict[str, type[Any]] = {
     "local_planner": LocalPlannerConfig,
     "world_sim": WorldSimConfig,
     "mavlink_bridge": MavlinkBridgeConfig,
+    "recorder": RecorderConfig,
     "rerun_sink": RerunSinkConfig,
 }
 """Every service zennav knows: its name (``python -m services.<name>``) and config class."""
 
 GOAL_HOLDER = "keypoint_manager"  # takes Goal requests, publishes and serves goal_status
 SIM = "world_sim"
+RECORDER = "recorder"  # given --out: where `up` says the recording is
 RERUN = "rerun_sink"
 RRD_NAME = "rerun.rrd"  # in --out
 
@@ -211,6 +217,26 @@ def _load(loaded: LoadedStack, key: str, relative: str, loader: Callable[[Path],
         return loader(loaded.resolve(relative))
     except (ConfigError, MapFormatError) as exc:
         raise ConfigError(f"{loaded.path}: {key}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Where the recorder of a run writes: the path it is given, and its first file."""
+
+    requested: Path
+    first: Path
+
+
+def recording_path(plan: Plan, out: Path | None) -> Recording | None:
+    """The recorder's file when it runs here: ``OUT/recording.mcap`` with --out, else its
+    section's ``out`` (absolute, never an existing recording's name); None without it."""
+    section = plan.sections.get(RECORDER)
+    if not isinstance(section, RecorderConfig):
+        return None
+    wanted = out / "recording.mcap" if out is not None else out_path(section.out)
+    path = fresh_out(wanted.absolute())
+    split = section.split_size > 0 or section.split_duration > 0
+    return Recording(path, split_name(path, 0) if split else path)
 
 
 def stack_goal(loaded: LoadedStack) -> tuple[float, float] | None:
@@ -437,6 +463,7 @@ def run_cmd(args: argparse.Namespace) -> int:
     picked = not cfg.endpoints
     endpoints = local_endpoints(cfg.services) if picked else dict(cfg.endpoints)
     topics = Topics(cfg.namespace)
+    recording = recording_path(plan, out)
     children: dict[str, Child] = {}
     if cfg.vehicle is not None:  # first: the bridge connects to it
         log_path = out / "logs" / "vehicle.log" if out is not None else None
@@ -444,6 +471,8 @@ def run_cmd(args: argparse.Namespace) -> int:
         children["vehicle"] = Child("vehicle", argv, log_path)
     for name in cfg.services:
         argv = [sys.executable, "-m", f"services.{name}", "--config", str(loaded.path)]
+        if name == RECORDER and recording is not None:
+            argv += ["--out", str(recording.requested)]
         if picked:
             listen, connect = mesh(endpoints, name)
             argv += [a for ep in listen for a in ("--listen", ep)]
@@ -464,6 +493,9 @@ def run_cmd(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     watch = Watch()
     sup = Supervisor(args, plan, topics, watch, children, timeout, stop)
+    sup.recording = recording.first if recording is not None else None
+    if recording is not None:
+        _say(f"recording to {recording.first}")
     runtime: Path | None = None
     bus: ZenohBus | None = None
     code = 1
@@ -495,6 +527,8 @@ def run_cmd(args: argparse.Namespace) -> int:
     if summary is None:
         summary = sup.summary()
     summary["rerun"] = rerun_seen(rerun_where)
+    if recording is not None and out is None:  # with --out the lines below say it
+        _say(f"the recording: {recording.first} (zennav info {recording.first})")
     if out is not None:
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         figure = out / "drive.png"
@@ -546,6 +580,7 @@ class Supervisor:
         self.reached = False
         self.collisions = 0
         self.last_state = ""
+        self.recording: Path | None = None  # the recorder's first file
 
     # -- the goal ----------------------------------------------------------------------------
 
@@ -767,7 +802,7 @@ class Supervisor:
                 "reason": gs.reason if gs is not None else "",
             },
             "services": services,
-            "recording": None,
+            "recording": str(self.recording) if self.recording is not None else None,
             "rerun": None,
         }
 

@@ -35,6 +35,7 @@ SERVICES = (
     "local_planner",
     "world_sim",
     "mavlink_bridge",
+    "recorder",
     "rerun_sink",
 )
 WAITS_FOR = {  # alone on the bus (no map server, no vehicle): what each says it waits for
@@ -47,9 +48,13 @@ TIMEOUT = 60.0  # [s] start-up includes importing numpy/scipy/numba and loading 
 GARBAGE = b"\x93not a zennav message"
 
 
-def section(service: str) -> dict[str, Any]:
+def section(service: str, tmp_path: Path) -> dict[str, Any]:
     if service in ("map_server", "world_sim"):
         return {"scenario": str(SCENARIO)}
+    if service == "recorder":  # never into the checkout
+        return {"out": str(tmp_path / "recording.mcap")}
+    if service == "rerun_sink":
+        return {"rrd": str(tmp_path / "sink.rrd")}
     if service == "mavlink_bridge":  # a port where no vehicle listens
         return {"connection": f"tcp:127.0.0.1:{free_port_base(1)}"}
     return {}
@@ -66,8 +71,7 @@ def write_config(
         "services": [service],
         "endpoints": endpoints,
         "robot": {},
-        service: section(service)
-        | ({"rrd": str(tmp_path / "sink.rrd")} if service == "rerun_sink" else {}),
+        service: section(service, tmp_path),
         **overrides,
     }
     p = tmp_path / "stack.yaml"

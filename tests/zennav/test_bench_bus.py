@@ -82,13 +82,14 @@ def test_bench_bus_measures_again_with_the_observers_running(tmp_path: Path) -> 
     assert r.returncode == 0, r.stderr[-3000:]
     doc = json.loads(r.stdout.strip().splitlines()[-1])
     alone, observed = doc, doc["with_observers"]
-    assert observed["observers"] == ["rerun_sink"]
+    assert observed["observers"] == ["recorder", "rerun_sink"]
     for phase in (alone, observed):
         assert phase["cycles"] == 40
         assert 0 <= phase["lost"] < phase["cycles"]
         assert phase["pose_to_cmd_ms"]["median"] > 0
     p99 = observed["pose_to_cmd_ms"]["p99"] / alone["pose_to_cmd_ms"]["p99"] - 1.0
     assert doc["worse_p99"] == pytest.approx(p99, abs=1e-4)
-    # the observer heard the loop: its .rrd holds the poses it was sent
+    # the observers heard the loop: the .rrd and the recording hold the poses they were sent
     assert (tmp_path / "bench.rrd").stat().st_size > 0
     assert "logged" in (tmp_path / "rerun_sink.log").read_text()
+    assert list(tmp_path.glob("bench*.mcap"))

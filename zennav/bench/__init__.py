@@ -6,11 +6,12 @@ from typing import Any
 
 
 def add_parser(sub: Any) -> None:
-    from zennav.bench import astar, bridge, bus, dwa
+    from zennav.bench import astar, bridge, bus, dwa, record
 
     p = sub.add_parser("bench", help="measure speed")
     b = p.add_subparsers(dest="bench", required=True, parser_class=type(p))
     astar.add_parser(b)
     dwa.add_parser(b)
     bus.add_parser(b)
+    record.add_parser(b)
     bridge.add_parser(b)

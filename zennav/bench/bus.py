@@ -21,12 +21,12 @@ does. Progress goes to stderr; ``--json`` prints {"processes", "rate_hz", "durat
 "cycles", "lost", "pose_to_cmd_ms": {"median", "p99", "max"}, "late_fraction"}.
 
 ``--observers`` measures the same loop with and without the observers running as the stack
-runs them (:data:`OBSERVERS`: the rerun_sink, its own process joined to both peers,
-subscribed to every key it views), side by side in one run with one worker: ``--blocks``
-blocks of each in turn (--duration in all for each), the observers started before and
-stopped after each observed block. The JSON's top-level figures are then the blocks alone;
-"with_observers" has the same figures for the observed blocks, and "worse_p99",
-"worse_median" are observed / alone - 1.
+runs them (:data:`OBSERVERS`: the recorder and the rerun_sink, each its own process joined
+to both peers, subscribed to every key it records or views), side by side in one run with
+one worker: ``--blocks`` blocks of each in turn (--duration in all for each), the observers
+started before and stopped after each observed block. The JSON's top-level figures are then
+the blocks alone; "with_observers" has the same figures for the observed blocks, and
+"worse_p99", "worse_median" are observed / alone - 1.
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--observers",
         action="store_true",
-        help="measure again with the observers (rerun_sink) running, side by side",
+        help="measure again with the observers (recorder, rerun_sink) running, side by side",
     )
     p.add_argument(
         "--blocks",
@@ -189,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-OBSERVERS = ("rerun_sink",)  # what --observers runs beside the loop (the recorder: when it lands)
+OBSERVERS = ("recorder", "rerun_sink")  # what --observers runs beside the loop
 
 
 class Loop:
@@ -282,6 +282,7 @@ def start_observers(
         "time_base": "wall",
         "services": list(OBSERVERS),
         "robot": {},
+        "recorder": {"out": str(folder / "bench.mcap")},
         "rerun_sink": {"rrd": str(folder / "bench.rrd")},
     }
     cfg.write_text(yaml.safe_dump(doc))
