@@ -69,7 +69,10 @@ class DwaConfig:
     target_radius: float = 0.3  # [m] a rollout passing this near the target has reached it
     reach: float = 0.6  # [m] clearances beyond this score the same
     safety_margin: float = 0.05  # [m] added to the robot's radius in rollouts
-    moving_margin: float = 0.3  # [m] more room kept from movers: their future is a guess
+    # A rollout that comes nearer a mover is out while another is not (their future is a guess,
+    # and people expect space); given up only when every rollout does (a passage too narrow:
+    # evasion then keeps farthest out of the movers' way).
+    comfort_distance: float = 0.5  # [m] kept from movers beyond the safety margin, given room
     moving_lookahead: float = 3.0  # [s] dist_m also holds the rollout's end pose this long
     evade_v_samples: int = 9  # [-] target speeds over the whole speed range, for evasion
     evade_w_samples: int = 13  # [-] target yaw rates over the whole yaw-rate range
@@ -344,7 +347,7 @@ def _rollouts(
     terms: FloatArray,
     coll_dist: FloatArray,
     hit_time: FloatArray,
-    moving_margin: float,
+    comfort_distance: float,
     raw_moving: FloatArray,
     hard_radius: float,
     held_steps: int,
@@ -394,9 +397,8 @@ def _rollouts(
             for j in range(m):
                 ox = predicted[j, k, 0]
                 oy = predicted[j, k, 1]
-                cm = (
-                    math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius - moving_margin
-                )
+                gap = math.sqrt((x - ox) ** 2 + (y - oy) ** 2)
+                cm = gap - movers[j, 4] - radius - comfort_distance
                 if cm < closest:
                     closest = cm
             if closest < min_moving:
@@ -420,16 +422,16 @@ def _rollouts(
             u = ((x - ex) * sx + (y - ey) * sy) / ss if ss > 0.0 else 0.0
             u = min(max(u, 0.0), 1.0)
             gap = math.sqrt((x - ex - u * sx) ** 2 + (y - ey - u * sy) ** 2)
-            if gap - movers[j, 4] - radius - moving_margin > reach + 1e-9:
+            if gap - movers[j, 4] - radius - comfort_distance > reach + 1e-9:
                 continue
             for q in range(1, held_steps + 1):
                 ox = predicted[j, steps - 1 + q, 0]
                 oy = predicted[j, steps - 1 + q, 1]
                 cm = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - radius
-                cm -= moving_margin
+                cm -= comfort_distance
                 if cm < min_moving:
                     min_moving = cm
-                if cm + moving_margin < 0.0:
+                if cm + comfort_distance < 0.0:
                     violation += -cm
                     if moving_at < 0:
                         moving_at = steps - 1 + q
@@ -488,7 +490,7 @@ def arc_is_clear(
         terms,
         coll,
         hit,
-        cfg.moving_margin,
+        cfg.comfort_distance,
         raw_moving,
         robot.radius,
         0,
@@ -541,7 +543,7 @@ def evaluate(
         terms,
         coll,
         hit,
-        cfg.moving_margin,
+        cfg.comfort_distance,
         raw_moving,
         robot.radius,
         held,
@@ -680,7 +682,7 @@ def _ramps(
     fres: float,
     movers: FloatArray,
     predicted: FloatArray,
-    moving_margin: float,
+    comfort_distance: float,
     tx: float,
     ty: float,
     traj: FloatArray,
@@ -745,8 +747,8 @@ def _ramps(
                 ox = predicted[j, k, 0]
                 oy = predicted[j, k, 1]
                 d = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - hard_radius
-                if d < moving_margin:
-                    viol += (moving_margin - d) * dt
+                if d < comfort_distance:
+                    viol += (comfort_distance - d) * dt
                 if d < 0.0:
                     deep += -d * dt
         bearing = math.atan2(ty - y, tx - x)
@@ -824,7 +826,7 @@ def evade(
         field.resolution,
         movers,
         predict_movers(movers, steps, cfg.dt, field),
-        cfg.safety_margin + cfg.moving_margin,
+        cfg.safety_margin + cfg.comfort_distance,
         float(target[0]),
         float(target[1]),
         traj,

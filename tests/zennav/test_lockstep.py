@@ -53,7 +53,7 @@ DWA = DwaConfig(
     target_radius=0.3,
     reach=0.6,
     safety_margin=0.05,
-    moving_margin=0.3,
+    comfort_distance=0.3,
 )
 CONTROL = ControllerConfig(
     rotate_above=1.2,

@@ -34,7 +34,7 @@ UNICYCLE = dataclasses.replace(CAR, kinematics="unicycle")
 DWA = DwaConfig(
     v_samples=5, w_samples=5, horizon=2.0, dt=0.125, control_period=0.25, heading_weight=1.0,
     velocity_weight=1.0, clearance_weight=1.0, moving_weight=1.0, target_radius=0.25, reach=1.0,
-    safety_margin=0.125, moving_margin=0.0, moving_lookahead=0.0, evade_v_samples=5,
+    safety_margin=0.125, comfort_distance=0.0, moving_lookahead=0.0, evade_v_samples=5,
     evade_w_samples=5, evade_headings=8,
 )  # fmt: skip
 

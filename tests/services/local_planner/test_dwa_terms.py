@@ -38,7 +38,7 @@ def cfg(**kw: float) -> DwaConfig:
         "target_radius": 0.25,
         "reach": 0.6,
         "safety_margin": 0.1,
-        "moving_margin": 0.0,
+        "comfort_distance": 0.0,
         "moving_lookahead": 0.0,  # the held end pose has its own tests
     }
     base.update(kw)
@@ -245,9 +245,9 @@ def test_dist_m_takes_the_nearest_of_several_movers() -> None:
     assert r.terms[0, 3] == pytest.approx(d_b, abs=1e-12)
 
 
-def test_dist_m_keeps_moving_margin_more_room() -> None:
+def test_dist_m_keeps_comfort_distance_more_room() -> None:
     state, _, rb = straight_run()
-    c = cfg(v_samples=1, w_samples=1, reach=0.6, moving_margin=0.125)
+    c = cfg(v_samples=1, w_samples=1, reach=0.6, comfort_distance=0.125)
     mover = MovingObstacleEstimate(1.0, -2.0, 0.0, 1.0, 0.1)
     r = evaluate(state, (5.0, 0.0), rb, c, open_field(), [mover], Evaluation.IMPROVED)
     assert r.terms[0, 3] == pytest.approx(math.sqrt(0.5) - 0.1 - R_EFF - 0.125, abs=1e-12)

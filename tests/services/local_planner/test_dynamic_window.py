@@ -38,7 +38,7 @@ def cfg(**kw: float) -> DwaConfig:
         "target_radius": 0.25,
         "reach": 1.0,
         "safety_margin": 0.1,
-        "moving_margin": 0.0,  # radius + margin = 0.225: never a tie with the fields' values
+        "comfort_distance": 0.0,  # radius + margin = 0.225: never a tie with the fields' values
         "moving_lookahead": 0.0,  # the held end pose has its own tests
     }
     base.update(kw)

@@ -41,7 +41,7 @@ def cfg(**kw: float) -> DwaConfig:
         "target_radius": 0.25,
         "reach": 1.0,
         "safety_margin": 0.1,
-        "moving_margin": 0.0,
+        "comfort_distance": 0.0,
         "moving_lookahead": 0.0,
         "evade_v_samples": 5,
         "evade_w_samples": 5,
