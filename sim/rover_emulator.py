@@ -60,22 +60,18 @@ from common.mavlink_signing import read_signing_key
 
 Kinematics = Literal["skid", "car"]
 
+# Rover's settable custom modes, from the dialect's ROVER_MODE enum (INITIALISING is a state
+# Rover reports, never a mode it takes; ENUM_END is no mode).
 MODES = {
-    0: "MANUAL",
-    1: "ACRO",
-    3: "STEERING",
-    4: "HOLD",
-    5: "LOITER",
-    6: "FOLLOW",
-    7: "SIMPLE",
-    8: "DOCK",
-    9: "CIRCLE",
-    10: "AUTO",
-    11: "RTL",
-    12: "SMART_RTL",
-    15: "GUIDED",
+    k: e.name.removeprefix("ROVER_MODE_")
+    for k, e in mavlink2.enums["ROVER_MODE"].items()
+    if k < mavlink2.ROVER_MODE_INITIALIZING
 }
-MANUAL, HOLD, GUIDED = 0, 4, 15
+MANUAL, HOLD, GUIDED = (
+    mavlink2.ROVER_MODE_MANUAL,
+    mavlink2.ROVER_MODE_HOLD,
+    mavlink2.ROVER_MODE_GUIDED,
+)
 NEEDS_POSITION = {5, 6, 8, 9, 10, 11, 12, 15}  # Rover's modes that need a position estimate
 FRAMES = {1, 7, 8, 9}  # LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED
 BODY_FRAMES = {8, 9}
