@@ -45,6 +45,7 @@ import numpy.typing as npt
 from common.bus import DROPPABLE, RELIABLE, Bus, BusError, QoS, Subscription, Token, ZenohBus
 from common.clock import Clock, SimClock, TimeBase, WallClock
 from common.config import ConfigError, build
+from common.cpu import CpuShare, apply_cpu_policy
 from common.kinematics import RobotParams, wrap_angle
 from common.messages import (
     Header,
@@ -462,10 +463,14 @@ def run_service(
     config_cls: type[Any],
     make_node: Callable[[NodeContext], Node],
     argv: Sequence[str] | None = None,
+    cpu: Callable[[Any], CpuShare] | None = None,
 ) -> int:
     """``python -m services.<name> --config FILE``: run the node until SIGINT/SIGTERM; 0 on a
     clean stop, 2 on a bad config, 1 on a failure. The endpoints come from the config (or
-    --listen/--connect, which `zennav up` passes when it picked the ports itself)."""
+    --listen/--connect, which `zennav up` passes when it picked the ports itself).
+
+    ``cpu(section)`` is the process's CPU share (:mod:`common.cpu`), applied before the Zenoh
+    session opens so that every thread of its runtime inherits it (None: as any process)."""
     parser = argparse.ArgumentParser(prog=f"python -m services.{name}")
     parser.add_argument("--config", required=True, help="stack config YAML")
     parser.add_argument("--listen", action="append", default=None, metavar="ENDPOINT")
@@ -492,6 +497,8 @@ def run_service(
     except (ConfigError, OSError) as exc:
         log.error("bad config: %s", exc)
         return 2
+    if cpu is not None:
+        log.info("cpu: %s", apply_cpu_policy(cpu(config)))
     cfg = loaded.config
     listen, connect = mesh(cfg.endpoints, name)
     listen = args.listen if args.listen is not None else listen

@@ -21,6 +21,7 @@ from typing import Any
 
 from common.clock import WallClock
 from common.config import ConfigError, build
+from common.cpu import apply_cpu_policy
 from common.kinematics import RobotParams
 from common.node import NodeContext
 from services.recorder.config import RecorderConfig
@@ -64,6 +65,9 @@ def run_cmd(args: argparse.Namespace) -> int:
     endpoints = stack_endpoints(topics.robot, args.connect)
     if not endpoints:
         raise CliError(f"no running zennav up for robot {topics.robot!r} (give --connect)")
+    log = logging.getLogger("zennav.record")
+    # as the recorder service does: before the session, so that its threads inherit it
+    log.info("cpu: %s", apply_cpu_policy(config.cpu()))
     bus = open_client(endpoints)
     stop = threading.Event()
 
@@ -71,7 +75,6 @@ def run_cmd(args: argparse.Namespace) -> int:
         stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    log = logging.getLogger("zennav.record")
     ctx = NodeContext("record", bus, topics, WallClock(), config, RobotParams(), "wall", log=log)
     try:
         node = RecorderNode(ctx, out=out_path(config.out))

@@ -1,8 +1,9 @@
 """recorder: every key of the robot (or the section's key expression) into MCAP.
 
 It must never slow the control loop, so the Zenoh callback only appends the raw payload and
-its receipt time to a bounded queue; one writer thread decodes, converts to JSON and writes
-(services/recorder/mcap_file.py). A payload the queue has no room for is dropped and counted
+its receipt time to a bounded queue; one writer thread, woken every ``batch_period`` (not by
+each message: fewer wake-ups beside the loop), decodes, converts to JSON and writes what is
+queued (services/recorder/mcap_file.py). A payload the queue has no room for is dropped and counted
 (per key, in the status and in the file's ``zennav.recorder`` metadata), never silently; a
 payload that does not decode is dropped and counted as every service counts bad messages
 (ServiceStatus.dropped); a key outside the topic registry is counted as ``unknown``.
@@ -34,8 +35,7 @@ from services.recorder.config import RecorderConfig
 from services.recorder.foxglove import VIEWS, schema_stub
 from services.recorder.mcap_file import RecordingSet, RecordingWriter, header_of
 
-_STOP = None  # the writer thread's end-of-queue marker
-Item = tuple[str, bytes, float] | None  # (key, payload, receipt time [s] Unix)
+Item = tuple[str, bytes, float]  # (key, payload, receipt time [s] Unix)
 
 
 def out_path(template: str, now: float | None = None) -> Path:
@@ -61,6 +61,7 @@ class RecorderNode(Node):
         self._dropped_in_file = 0  # the drop total when the current file opened
         self.set: RecordingSet | None = None
         self._writer = threading.Thread(target=self._run, name="recorder-writer", daemon=True)
+        self._stop_writer = threading.Event()
         self._cpu0, self._wall0 = time.process_time(), time.monotonic()
         self._last_detail = -float("inf")
         self._root = f"{ctx.topics.root}/"
@@ -98,17 +99,22 @@ class RecorderNode(Node):
         period = self.cfg.flush_period
         next_flush = time.monotonic() + period
         while True:
-            try:
-                item = self.queue.get(timeout=max(0.0, next_flush - time.monotonic()))
-            except queue.Empty:
-                pass  # nothing came: flush when due
-            else:
-                if item is _STOP:
-                    return
-                self._write(*item)
+            stopping = self._stop_writer.wait(self.cfg.batch_period)
+            self._drain()
+            if stopping:
+                return  # what was queued before the stop is written
             if time.monotonic() >= next_flush:
                 self._flush()
                 next_flush = time.monotonic() + period
+
+    def _drain(self) -> None:
+        """Write everything queued now."""
+        while True:
+            try:
+                item = self.queue.get_nowait()
+            except queue.Empty:
+                return
+            self._write(*item)
 
     def _flush(self) -> None:
         assert self.set is not None
@@ -193,7 +199,7 @@ class RecorderNode(Node):
         """Stop receiving, write what is queued, finish the file(s)."""
         super().close()  # no callback puts after this
         if self._writer.is_alive():
-            self.queue.put(_STOP)
+            self._stop_writer.set()
             self._writer.join()
         if self.set is not None:
             self.set.close()
@@ -211,5 +217,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None)
     known, rest = parser.parse_known_args(argv)
     return run_service(
-        "recorder", RecorderConfig, lambda ctx: RecorderNode(ctx, out=known.out), rest
+        "recorder",
+        RecorderConfig,
+        lambda ctx: RecorderNode(ctx, out=known.out),
+        rest,
+        cpu=RecorderConfig.cpu,
     )

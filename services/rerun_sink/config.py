@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from common.config import require_positive
+from common.cpu import CpuPolicy, CpuShare, check_cpu_share
 
 
 @dataclass(frozen=True)
@@ -36,16 +37,20 @@ class RerunSinkConfig:
     grpc_port: int = 9876  # [-] the served (or spawned) viewer's gRPC port
     bind: str = "127.0.0.1"  # [-] the served viewer's address (0.0.0.0: other machines too)
     memory_limit: str = "256MB"  # [-] most a served viewer's buffer holds (the oldest goes)
-    nice: int = 10  # [-] added to the process's niceness: the robot's processes run first
+    cpu_policy: CpuPolicy = "idle"  # [-] normal | nice | idle (SCHED_IDLE): common/cpu.py
+    nice: int = 10  # [-] added to every thread's niceness under cpu_policy nice (0..19)
     queue: int = 2000  # [messages] waiting to be logged at most; beyond, the oldest is dropped
-    batch: int = 200  # [messages] logged per tick at most (the heartbeat keeps going)
+    batch: int = 500  # [messages] logged per 0.1 s tick at most (the heartbeat keeps going)
     trail: int = 50  # [points] of each mover's trail
     max_trails: int = 32  # [-] movers whose trails are kept at once
     throttle: ThrottleConfig = field(default_factory=ThrottleConfig)
 
     def __post_init__(self) -> None:
         require_positive(self, "queue", "batch", "trail", "max_trails")
-        if not 0 <= self.nice <= 19:
-            raise ValueError(f"nice must be 0..19, got {self.nice}")
+        check_cpu_share(self.cpu_policy, self.nice)
         if not 0 < self.grpc_port < 65536:
             raise ValueError(f"grpc_port must be 1..65535, got {self.grpc_port}")
+
+    def cpu(self) -> CpuShare:
+        """The process's CPU share: a viewer waits, the robot does not."""
+        return CpuShare(self.cpu_policy, self.nice)

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -59,7 +58,7 @@ def load_rr_log() -> ModuleType:
 
 
 class RerunSinkNode(Node):
-    tick_period = 0.02
+    tick_period = 0.1  # [s] a viewer needs no more; fewer wake-ups beside the control loop
 
     def __init__(self, ctx: NodeContext, loader: Callable[[], ModuleType] = load_rr_log) -> None:
         super().__init__(ctx)
@@ -152,21 +151,6 @@ class RerunSinkNode(Node):
         self.rec.disconnect()
 
 
-def renice(increment: int) -> None:
-    """Lower every thread of this process by ``increment`` (Linux niceness is per thread, and
-    the bus's threads are already running); later threads inherit it from their creators."""
-    if increment <= 0 or not hasattr(os, "setpriority"):
-        return
-    tasks = Path("/proc/self/task")
-    tids = [int(p.name) for p in tasks.iterdir()] if tasks.is_dir() else [0]
-    for tid in tids:
-        try:
-            now = os.getpriority(os.PRIO_PROCESS, tid)
-            os.setpriority(os.PRIO_PROCESS, tid, min(19, now + increment))
-        except OSError:  # a thread that ended meanwhile
-            continue
-
-
 def parse_overrides(argv: Sequence[str]) -> tuple[dict[str, str], list[str]]:
     """``--sink`` and ``--rrd`` (what `zennav up` passes) and the rest for run_service."""
     p = argparse.ArgumentParser(add_help=False)
@@ -184,7 +168,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def make(ctx: NodeContext) -> RerunSinkNode:
         ctx.config = dataclasses.replace(ctx.config, **overrides)
-        renice(ctx.config.nice)  # this process only: a viewer waits, the robot does not
         return RerunSinkNode(ctx)
 
-    return run_service("rerun_sink", RerunSinkConfig, make, rest)
+    return run_service("rerun_sink", RerunSinkConfig, make, rest, cpu=RerunSinkConfig.cpu)

@@ -21,8 +21,9 @@ does. Progress goes to stderr; ``--json`` prints {"processes", "rate_hz", "durat
 "cycles", "lost", "pose_to_cmd_ms": {"median", "p99", "max"}, "late_fraction"}.
 
 ``--observers`` measures the same loop with and without the observers running as the stack
-runs them (:data:`OBSERVERS`: the recorder and the rerun_sink, each its own process joined
-to both peers, subscribed to every key it records or views), side by side in one run with
+runs them (:data:`OBSERVERS`: the recorder and the rerun_sink, each its own process in its
+own session as `zennav up` starts it, with its section's defaults, joined to both peers,
+subscribed to every key it records or views), side by side in one run with
 one worker: ``--blocks`` blocks of each in turn (--duration in all for each), the observers
 started before and stopped after each observed block. The JSON's top-level figures are then
 the blocks alone; "with_observers" has the same figures for the observed blocks, and
@@ -291,7 +292,13 @@ def start_observers(
         argv = [sys.executable, "-m", f"services.{name}", "--config", str(cfg)]
         argv += ["--listen", own, "--connect", mine, "--connect", theirs, "--peer", name]
         log = (folder / f"{name}.log").open("ab")
-        procs.append(subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log))
+        # its own session, as `zennav up` starts a service: with the kernel's autogroups the
+        # session decides the CPU share, so sharing this one would measure another stack
+        procs.append(
+            subprocess.Popen(
+                argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log, start_new_session=True
+            )
+        )
         log.close()
     return procs
 

@@ -9,6 +9,7 @@ wait is on a predicate with a deadline.
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -146,6 +147,10 @@ def test_sigterm_finishes_the_file_with_every_message(
 ) -> None:
     proc, bus, t, out = recorder
     wait_ready(proc, bus, t)
+    if hasattr(os, "SCHED_IDLE"):  # its section's default: every thread, Zenoh's too
+        tids = [int(p.name) for p in Path(f"/proc/{proc.pid}/task").iterdir()]
+        assert len(tids) > 3
+        assert {os.sched_getscheduler(tid) for tid in tids} == {os.SCHED_IDLE}
     sent = publish_poses(bus, t, 1.0)
     # every pose received (the status says so, refreshed once a second) before the stop
     statuses: list[ServiceStatus] = []

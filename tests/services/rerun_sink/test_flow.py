@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import pytest
 
 from services.rerun_sink.flow import DropOldest, Throttle
@@ -50,23 +48,3 @@ def test_throttled_messages_never_enter_the_queue() -> None:
 def test_capacity_must_be_positive() -> None:
     with pytest.raises(ValueError, match="capacity"):
         DropOldest(0, Throttle({}))
-
-
-def test_renice_lowers_every_thread_of_the_process() -> None:
-    import subprocess
-    import sys
-
-    code = (
-        "import os, threading\n"
-        "from services.rerun_sink.node import renice\n"
-        "ev = threading.Event(); t = threading.Thread(target=ev.wait); t.start()\n"
-        "renice(4)\n"
-        "print(sorted({os.getpriority(os.PRIO_PROCESS, int(p)) "
-        "for p in os.listdir('/proc/self/task')}))\n"
-        "ev.set(); t.join()\n"
-    )
-    r = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
-    )
-    base = os.getpriority(os.PRIO_PROCESS, 0)
-    assert r.stdout.strip() == str([min(19, base + 4)])  # both threads, not just the caller

@@ -4,6 +4,7 @@ override its section, as `zennav up` passes them."""
 
 from __future__ import annotations
 
+import os
 import re
 import signal
 import subprocess
@@ -74,6 +75,10 @@ def test_the_sink_process_writes_what_it_hears_to_its_rrd(tmp_path: Path, rrd_re
             while not ready.wait(0.2):
                 assert proc.poll() is None, proc.communicate()[1].decode()[-2000:]
                 assert time.monotonic() < deadline, "no ready status"
+            if hasattr(os, "SCHED_IDLE"):  # its section's default: rerun's threads too
+                tids = [int(p.name) for p in Path(f"/proc/{proc.pid}/task").iterdir()]
+                assert len(tids) > 3
+                assert {os.sched_getscheduler(tid) for tid in tids} == {os.SCHED_IDLE}
             heard = 0
             i = 0
             # publish until the sink has subscribed (its route may lag its status)
