@@ -18,6 +18,7 @@ moving_obstacles:
   - {id: 0, radius: 0.3, waypoints: [[3.0, 5.0], [6.0, 5.0]], speed: 0.4, loop: false}
   - {id: 1, radius: 0.3, start: [2.0, 8.0], velocity: [0.3, 0.0]}   # bounces off the map edge
 timeout: 60.0              # [s] of simulated time; omitted: see default_timeout()
+route_length: 42.0         # [m] optional: the shortest robot-sized route on the true map
 goal_tolerance: 0.3        # [m] the sim calls the goal reached this near it
 dt: 0.1                    # [s] world step
 scanner: {beams: 180, max_range: 6.0, noise_std: 0.0, seed: 0}
@@ -114,6 +115,9 @@ class ScenarioFile:
     unknown_obstacles: tuple[UnknownSpec, ...] = ()
     moving_obstacles: tuple[MovingSpec, ...] = ()
     timeout: float | None = None  # [s]
+    # [m] the shortest route a robot of the default radius fits along on the true map (known
+    # and unknown obstacles), as the random generator computes it; None: not known
+    route_length: float | None = None
     goal_tolerance: float = 0.3  # [m] the sim's verdict "reached"
     dt: float = 0.1  # [s]
     name: str = ""
@@ -122,6 +126,10 @@ class ScenarioFile:
     def __post_init__(self) -> None:
         if not (self.goal_tolerance > 0 and self.dt > 0):
             raise ValueError("goal_tolerance and dt must be > 0")
+        if self.route_length is not None and not (
+            math.isfinite(self.route_length) and self.route_length >= 0
+        ):
+            raise ValueError(f"route_length must be >= 0 m, got {self.route_length!r}")
 
 
 @dataclass(frozen=True)
@@ -162,8 +170,15 @@ def build_world(sc: Scenario, robot: RobotParams) -> World:
 
 
 def default_timeout(sc: Scenario, robot: RobotParams) -> float:
-    """[s] 30 s plus four times the straight-line time at full speed."""
+    """[s] 30 s plus four times the time the route takes at full speed: the file's
+    ``route_length`` when it gives one, else the straight line.
+
+    Why the route: behind a door or an aisle that an unknown obstacle closes, the shortest way
+    round can be twice the straight line or more (the indoor classes), and a budget from the
+    straight line then fails a robot that drives it well."""
     d = math.dist(sc.start, sc.goal)
+    if sc.spec.route_length is not None:
+        d = max(d, sc.spec.route_length)
     return 30.0 + 4.0 * d / robot.max_speed
 
 
@@ -260,6 +275,8 @@ def to_yaml(sc: Scenario) -> str:
     doc["moving_obstacles"] = moving
     if spec.timeout is not None:
         doc["timeout"] = spec.timeout
+    if spec.route_length is not None:
+        doc["route_length"] = spec.route_length
     doc["goal_tolerance"] = spec.goal_tolerance
     doc["dt"] = spec.dt
     for key, default in (("scanner", ScannerSpec()),):

@@ -171,6 +171,10 @@ def random_scenario(seed: int, map_class: MapClass = "paper") -> Scenario:
             MovingSpec(len(moving), radius, (ends[0], ends[1]), speed=float(rng.uniform(0.2, 0.5)))
         )
 
+    # The budget of default_timeout: the planner's route on the true map (known + unknown).
+    true_plan = GridPlanner(truth).plan(cell_start, cell_goal, options)
+    route = np.array([grid.cell_to_world(float(x), float(y)) for x, y in true_plan.key_points])
+    route_length = round(float(np.hypot(*np.diff(route, axis=0).T).sum()), 3)
     spec = ScenarioFile(
         start=start,
         goal=goal,
@@ -179,6 +183,7 @@ def random_scenario(seed: int, map_class: MapClass = "paper") -> Scenario:
         resolution=grid.resolution,
         unknown_obstacles=tuple(UnknownSpec(u.x, u.y, u.width, u.height) for u in unknown),
         moving_obstacles=tuple(moving),
+        route_length=route_length,
         name=scenario_name(seed, map_class),
     )
     movers = tuple(

@@ -130,6 +130,7 @@ class RunResult:
     replans: int  # paths after the first
     route_flips: int  # replans that returned to a route abandoned earlier (routes.py)
     recoveries: int  # control cycles spent rotating in recovery
+    refused: int  # commands the local planner's final clearance check replaced by braking
     trajectory: npt.NDArray[np.float64]  # (n, 3) x [m], y [m], t [s]
     global_paths: list[npt.NDArray[np.float64]] = field(default_factory=list)  # key points [m]
     obstacle_trails: dict[int, npt.NDArray[np.float64]] = field(default_factory=dict)
@@ -267,7 +268,10 @@ def run(
     for n in nodes:
         n.close()
     flips = count_flips(rec.paths, gp_cfg.commitment.same_route)
-    return _result(world, outcome, trail, rec, recoveries, (min_static, min_movers), flips)
+    refused = local.local.refused if local.local is not None else 0
+    return _result(
+        world, outcome, trail, rec, (recoveries, refused), (min_static, min_movers), flips
+    )
 
 
 def _result(
@@ -275,7 +279,7 @@ def _result(
     outcome: Outcome,
     trail: list[tuple[float, float, float]],
     rec: Recorder,
-    recoveries: int,
+    counts: tuple[int, int],
     clearances: tuple[float, float],
     flips: int,
 ) -> RunResult:
@@ -297,7 +301,8 @@ def _result(
         hit=w.hit,
         replans=max(0, len(rec.paths) - 1),
         route_flips=flips,
-        recoveries=recoveries,
+        recoveries=counts[0],
+        refused=counts[1],
         trajectory=traj,
         global_paths=rec.paths,
         obstacle_trails=trails,

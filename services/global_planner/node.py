@@ -113,15 +113,26 @@ class GlobalPlannerNode(Node):
             self.commitment.reset()
         start_xy = (pose.pose.x, pose.pose.y)
         goal_xy = (goal.x, goal.y)
-        grid = msg.to_grid("map_server")
+        plain = msg.to_grid("map_server")
+        grid = plain
         if self.cfg.commit:
             grid = remembered_blocks(
-                grid, self.commitment.remembered(now), self.radius, start_xy, goal_xy
+                plain, self.commitment.remembered(now), self.radius, start_xy, goal_xy
             )
         self.last_plan = now
         planner = GridPlanner(grid)
         try:
-            res, kps = planner.plan_from_pose(start_xy, goal_xy, self.options, self.radius)
+            try:
+                res, kps = planner.plan_from_pose(start_xy, goal_xy, self.options, self.radius)
+            except PlanningError:
+                if grid is plain:
+                    raise
+                # The remembered places close every way: they are a guess (a mover may have
+                # left), the map is not, so plan on the map alone.
+                self.log.info("%s: the remembered blocked places close every way; without", why)
+                grid = plain
+                planner = GridPlanner(grid)
+                res, kps = planner.plan_from_pose(start_xy, goal_xy, self.options, self.radius)
         except PlanningError as exc:
             self.log.warning("%s: %s (%s)", why, exc.code, exc)
             self.bus.publish(

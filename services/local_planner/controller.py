@@ -17,6 +17,7 @@ tried if that one is blocked) and at every cycle while it runs; a blocked arc en
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -32,6 +33,7 @@ from services.local_planner.dwa import (
     Evaluation,
     Evasion,
     arc_is_clear,
+    command_is_clear,
     evade,
     evaluate,
 )
@@ -60,10 +62,13 @@ class ControllerConfig:
     rotate_rate: float = 1.0  # [rad/s] its yaw rate
     max_recoveries: int = 3  # [-] in a row without progress, then STUCK
     reverse_speed: float = 0.2  # [m/s] a car's recovery: backing along its tightest arc
+    evade_hold: float = 1.0  # [s] an evasion goes on this long after the last threatened cycle
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.reverse_speed) and self.reverse_speed > 0):
             raise ValueError(f"reverse_speed must be > 0 m/s, got {self.reverse_speed!r}")
+        if not (math.isfinite(self.evade_hold) and self.evade_hold >= 0):
+            raise ValueError(f"evade_hold must be >= 0 s, got {self.evade_hold!r}")
 
 
 @dataclass(frozen=True)
@@ -89,15 +94,18 @@ class LocalPlanner:
     _window_best: float = field(default=math.inf, init=False)
     _recoveries: int = field(default=0, init=False)
     _rotate_until: float = field(default=-math.inf, init=False)
+    _evade_until: float = field(default=-math.inf, init=False)  # [s] evasion held until
     _rotate_sign: float = field(default=1.0, init=False)
     _turning: bool = field(default=False, init=False)
     _last_t: float | None = field(default=None, init=False)  # [s] last cycle spent turning
+    refused: int = field(default=0, init=False)  # [-] commands the final check replaced
 
     def reset(self) -> None:
         self._target = None
         self._turning = False
         self._recoveries = 0
         self._rotate_until = -math.inf
+        self._evade_until = -math.inf
 
     def _recovery(self, sign: float) -> tuple[float, float]:
         """The recovery's command turning toward ``sign`` (+1 counter-clockwise): a unicycle
@@ -130,12 +138,13 @@ class LocalPlanner:
     ) -> LocalCommand:
         """The command for time ``t`` [s] toward ``target`` [m]. ``scan_points`` are the world
         points the scan hit; for the improved mode, leave out those on tracked movers (see
-        :func:`static_points`) since ``moving`` accounts for them with their motion."""
-        dist = math.hypot(target[0] - state.x, target[1] - state.y)
-        if self._target != target:
-            self._target = target
-            self._window_start, self._window_best = t, dist
-            self._recoveries = 0
+        :func:`static_points`) since ``moving`` accounts for them with their motion.
+
+        Whatever produced it (the DWA, evasion, turning, recovery), a command that moves the
+        robot passes one last check before it goes out: its sweep until the robot could have
+        stopped (one control period at the command, then braking at ``max_brake``) must keep
+        the disc off the known map and the scan (:func:`command_is_clear`). One that does not
+        is replaced by braking and counted in ``refused``."""
         half = self.robot.max_speed * self.dwa.horizon + self.dwa.reach + self.robot.radius
         fields: list[DistanceField] = []
 
@@ -147,6 +156,27 @@ class LocalPlanner:
                 fields.append(fld)
             return fields[0]
 
+        cmd = self._command(t, state, target, moving, local)
+        if (cmd.v != 0.0 or cmd.w != 0.0) and not command_is_clear(
+            state, cmd.v, cmd.w, self.robot, self.dwa, local()
+        ):
+            self.refused += 1
+            return LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, cmd.dwa)
+        return cmd
+
+    def _command(
+        self,
+        t: float,
+        state: RobotState,
+        target: tuple[float, float],
+        moving: list[MovingObstacleEstimate],
+        local: Callable[[], DistanceField],
+    ) -> LocalCommand:
+        dist = math.hypot(target[0] - state.x, target[1] - state.y)
+        if self._target != target:
+            self._target = target
+            self._window_start, self._window_best = t, dist
+            self._recoveries = 0
         if t < self._rotate_until and not self._threatened(state, moving):
             v, w = self._recovery(self._rotate_sign)
             if not self.robot.is_car or arc_is_clear(
@@ -187,10 +217,14 @@ class LocalPlanner:
         if progressed:
             self._window_start, self._window_best = t, dist
             self._recoveries = 0
-        if result.threatened:
-            # Braking or turning on the spot would wait for the mover to arrive.
+        if result.threatened or (t < self._evade_until and moving):
+            # Braking or turning on the spot would wait for the mover to arrive. Once begun,
+            # an evasion goes on for evade_hold: handing back to the DWA the moment one cycle
+            # looks clear made the two alternate, each undoing the other, while the mover came.
             ev = evade(state, target, self.robot, self.dwa, fld, moving)
             if ev is not None:
+                if result.threatened:
+                    self._evade_until = t + self.control.evade_hold
                 return LocalCommand(ev.v, ev.w, LocalStatus.EVADING, result, ev)
         if not progressed and not result.found and abs(state.v) > 0.05:
             # Nothing admissible while moving: brake first (straight, as little sweep as

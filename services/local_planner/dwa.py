@@ -3,7 +3,11 @@
 One step: sample (v, w) over V_m ∩ V_d (eq. 5-6), roll each pair out as an exact arc over the
 horizon, drop those that break the braking constraint V_a (eq. 7), score the rest and pick the
 best. The terms, each divided by its sum over the admissible candidates (the normalisation the
-DWA literature uses, so the weights compare like with like):
+DWA literature uses, so the weights compare like with like; the paper gives none). One
+exception, ours: dist's sum is never taken below (candidates x ``clearance_scale``). When every
+candidate passes close to an obstacle, the plain sum turns clearance differences of a few
+centimetres into the deciding term, and a robot at the mouth of a passage slightly tighter
+than where it stands scored standing still above every way in, for minutes:
 
 * head: pi - |bearing error| at the rollout's end pose, toward the final goal (traditional)
   or the current key turning point (improved, the paper's Chead). A rollout that passes within
@@ -69,6 +73,10 @@ class DwaConfig:
     target_radius: float = 0.3  # [m] a rollout passing this near the target has reached it
     reach: float = 0.6  # [m] clearances beyond this score the same
     safety_margin: float = 0.05  # [m] added to the robot's radius in rollouts
+    # dist is divided by its sum over the candidates, but never by less than their number x
+    # this: where every candidate is tight, a few centimetres between them must not outweigh
+    # moving at all (0: the plain sum, under which a robot stood at a pallet corner for good).
+    clearance_scale: float = 0.1  # [m] floor of dist's mean in its normalisation
     # A rollout that comes nearer a mover is out while another is not (their future is a guess,
     # and people expect space); given up only when every rollout does (a passage too narrow:
     # evasion then keeps farthest out of the movers' way).
@@ -93,6 +101,8 @@ class DwaConfig:
                 raise ValueError(f"dwa.{name} must be positive, got {getattr(self, name)!r}")
         if not self.moving_lookahead >= 0:
             raise ValueError(f"dwa.moving_lookahead must be >= 0, got {self.moving_lookahead!r}")
+        if not (math.isfinite(self.clearance_scale) and self.clearance_scale >= 0):
+            raise ValueError(f"dwa.clearance_scale must be >= 0 m, got {self.clearance_scale!r}")
         if self.dt > self.horizon:
             raise ValueError("dwa.dt must not exceed dwa.horizon")
 
@@ -448,6 +458,23 @@ def _rollouts(
         raw_moving[i] = violation
 
 
+def command_is_clear(
+    state: RobotState,
+    v: float,
+    w: float,
+    robot: RobotParams,
+    cfg: DwaConfig,
+    field: DistanceField,
+) -> bool:
+    """Whether the command (v [m/s], w [rad/s]) keeps the disc off ``field``'s obstacles
+    until the robot could have stopped: one control period at it, then its braking distance
+    v^2 / (2 max_brake) along the same arc (swept at v, which covers the same ground). This
+    is V_a (eq. 7) for one command: what the DWA admits passes; a turn on the spot sweeps
+    nothing a disc could touch."""
+    duration = cfg.control_period + abs(v) / (2.0 * robot.max_brake)
+    return arc_is_clear(state, v, w, duration, robot, cfg, field)
+
+
 def arc_is_clear(
     state: RobotState,
     v: float,
@@ -561,6 +588,8 @@ def evaluate(
         sub = terms[admissible]
         for j, wgt in enumerate(weights):
             total = sub[:, j].sum()
+            if j == 2:
+                total = max(total, len(sub) * cfg.clearance_scale)
             if total > 0:
                 g += wgt * sub[:, j] / total
         scores[admissible] = g

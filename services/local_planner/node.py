@@ -194,7 +194,13 @@ class LocalPlannerNode(Node):
             pts = static_points(pts, moving)
         else:
             moving = []
+        refused = self.local.refused
         cmd = self.local.step(t, state, (kp.x, kp.y), pts, moving)
+        if self.local.refused != refused:
+            self.log.warning(
+                "a command that would touch an obstacle was refused (%d so far)",
+                self.local.refused,
+            )
         self.last_cmd = (cmd.v, cmd.w)
         self.bus.publish(self.topics.cmd_vel, Twist(self.header(self.topics.cmd_vel), cmd.v, cmd.w))
         self.publish_candidates(t, cmd)

@@ -13,11 +13,13 @@ import pytest
 
 from common.kinematics import RobotParams
 from services.global_planner.config import GlobalPlannerConfig
+from services.global_planner.planner import IMPROVED, GridPlanner, for_costmap
 from services.keypoint_manager.config import KeypointManagerConfig
 from services.local_planner.config import LocalPlannerConfig
 from services.local_planner.controller import ControllerConfig
 from services.local_planner.dwa import DwaConfig
-from sim.scenario import Scenario, ScenarioFile, from_file_spec, load_scenario
+from sim.obstacles import true_grid
+from sim.scenario import Scenario, ScenarioFile, from_file_spec, load_scenario, save_scenario
 from zennav.fusion_scenarios import random_scenario
 from zennav.lockstep import (
     Arm,
@@ -275,3 +277,24 @@ def test_the_paper_class_is_the_scenario_it_always_was() -> None:
     assert sc.name == "random_0005"
     assert sc.grid.resolution == 1.0
     assert random_scenario(5, "paper").grid.blocked.tolist() == sc.grid.blocked.tolist()
+
+
+def test_a_random_scenario_budgets_its_time_by_the_route_on_the_true_map(tmp_path: Path) -> None:
+    """Behind a door an unknown box closes the way round can be twice the straight line:
+    the timeout is 30 s plus 4 x the true route at full speed, and the file keeps it."""
+    sc = random_scenario(22, "rooms")
+    length = sc.spec.route_length
+    assert length is not None
+    truth = true_grid(sc.grid, list(sc.unknown))
+    plan = GridPlanner(truth).plan(
+        truth.world_to_cell(*sc.start),
+        truth.world_to_cell(*sc.goal),
+        for_costmap(IMPROVED, "inflated", RobotParams().radius),
+    )
+    pts = np.array([truth.cell_to_world(float(x), float(y)) for x, y in plan.key_points])
+    assert length == pytest.approx(float(np.hypot(*np.diff(pts, axis=0).T).sum()), abs=1e-3)
+    assert length > 1.5 * math.dist(sc.start, sc.goal)  # this one goes a long way round
+    assert sc.timeout(RobotParams()) == pytest.approx(30.0 + 4.0 * length / 1.0)
+    again = load_scenario(save_scenario(sc, tmp_path / "rooms_0022.yaml"))
+    assert again.spec.route_length == length
+    assert again.timeout(RobotParams()) == sc.timeout(RobotParams())

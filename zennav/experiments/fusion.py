@@ -61,6 +61,7 @@ class Record:
     min_clearance_static: float  # [m] to walls and static obstacles
     min_clearance_movers: float  # [m] to moving obstacles (inf: the scenario has none)
     route_flips: int
+    refused: int  # commands the final clearance check replaced by braking
 
 
 def record(sc: Scenario, map_class: str, seed: int, arm: Arm, r: RunResult) -> Record:
@@ -79,6 +80,7 @@ def record(sc: Scenario, map_class: str, seed: int, arm: Arm, r: RunResult) -> R
         r.min_clearance_static,
         r.min_clearance_movers,
         r.route_flips,
+        r.refused,
     )
 
 
@@ -123,6 +125,7 @@ def summarise(records: list[Record]) -> dict[str, float]:
         "timeouts_with_flips": float(
             sum(r.outcome == Outcome.TIMEOUT and r.route_flips > 0 for r in records)
         ),
+        "refused_commands": float(sum(r.refused for r in records)),
     }
 
 
@@ -334,6 +337,7 @@ def write_csv(path: Path, records: list[Record]) -> None:
                 "min_clearance_static_m",
                 "min_clearance_movers_m",
                 "route_flips",
+                "refused_commands",
             ]
         )
         for r in records:
@@ -353,6 +357,7 @@ def write_csv(path: Path, records: list[Record]) -> None:
                     f"{r.min_clearance_static:.4f}",
                     f"{r.min_clearance_movers:.4f}",
                     r.route_flips,
+                    r.refused,
                 ]
             )
 

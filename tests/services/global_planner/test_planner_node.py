@@ -355,3 +355,38 @@ def test_without_commitment_every_replan_takes_the_new_route() -> None:
     assert south(rig.paths[-1])
     assert north(replan(rig, 2, north_open=True, south_open=False))
     assert south(replan(rig, 3, north_open=False, south_open=True))
+
+
+def narrow_north_map(version: int, north_open: bool, south_open: bool) -> MapMsg:
+    """wall_map with a north gap of one cell (row 1), which a remembered disc closes."""
+    b = np.zeros((15, 20), dtype=np.bool_)
+    b[0:12, 10] = True
+    b[1, 10] = not north_open
+    b[12:15, 10] = not south_open
+    return MapMsg.from_grid(Header(float(version), version), OccupancyGrid(b, 1.0), version)
+
+
+def test_remembered_blocks_that_close_every_way_are_set_aside() -> None:
+    rig = Rig()
+    rig.map = narrow_north_map(1, north_open=True, south_open=False)
+    rig.pose(1.5, 7.5)
+    rig.status(1, 18.5, 7.5)
+    rig.node.tick()
+    assert north(rig.paths[-1])
+
+    def replan_on(version: int, **kw: bool) -> PathMsg:
+        where = ahead(rig.paths[-1], 1.0)
+        rig.map = narrow_north_map(version, **kw)
+        rig.clock.advance(float(version))
+        rig.pose(*where)
+        rig.other.publish(T.replan, ReplanRequest(Header(rig.clock.now(), version), "blocked"))
+        rig.node.tick()
+        return rig.paths[-1]
+
+    assert south(replan_on(2, north_open=False, south_open=True))
+    assert rig.node.commitment.remembered(rig.clock.now())  # the north gap, remembered
+    # Now the south closes and the north opens again, well within the memory: the remembered
+    # north place would leave no way at all, so the plan is made on the map alone.
+    back = replan_on(3, north_open=True, south_open=False)
+    assert north(back)
+    assert rig.results[-1].status == "ok"

@@ -347,3 +347,34 @@ def test_a_mover_no_window_rollout_escapes_makes_the_robot_evade() -> None:
     assert cmd.evasion is not None
     assert (cmd.v, cmd.w) == (cmd.evasion.v, cmd.evasion.w)
     assert cmd.w != 0.0  # it turns out of the lane
+
+
+def test_an_evasion_goes_on_for_evade_hold_after_the_threat() -> None:
+    """Handing back to the DWA the first cycle a mover looks harmless made the two alternate
+    (each undoing the other) while the mover came on: evasion is held for evade_hold."""
+    lp = planner(stuck_time=100.0)  # evade_hold: the default 1 s; no recovery meanwhile
+    at = RobotState(10.0, 10.0, 0.0)
+    coming = MovingObstacleEstimate(12.0, 10.0, -0.75, 0.0, 0.3)
+    assert lp.step(0.0, at, (14.0, 10.0), NO_POINTS, [coming]).status is LocalStatus.EVADING
+    # The same mover, now standing aside: no rollout meets it, yet the evasion goes on ...
+    aside = MovingObstacleEstimate(12.0, 12.5, 0.0, 0.0, 0.3)
+    cmd = lp.step(0.5, at, (14.0, 10.0), NO_POINTS, [aside])
+    assert cmd.dwa is not None
+    assert not cmd.dwa.threatened
+    assert cmd.status is LocalStatus.EVADING
+    # ... until evade_hold has passed since the last threatened cycle, and not without movers.
+    assert lp.step(1.125, at, (14.0, 10.0), NO_POINTS, [aside]).status is LocalStatus.OK
+    held = planner(stuck_time=100.0)
+    held.step(0.0, at, (14.0, 10.0), NO_POINTS, [coming])
+    assert held.step(0.25, at, (14.0, 10.0), NO_POINTS, []).status is LocalStatus.OK
+
+
+def test_without_evade_hold_the_dwa_takes_over_at_once() -> None:
+    lp = LocalPlanner(
+        ROBOT, known(), Evaluation.IMPROVED, DWA, control(evade_hold=0.0, stuck_time=100.0)
+    )
+    at = RobotState(10.0, 10.0, 0.0)
+    coming = MovingObstacleEstimate(12.0, 10.0, -0.75, 0.0, 0.3)
+    assert lp.step(0.0, at, (14.0, 10.0), NO_POINTS, [coming]).status is LocalStatus.EVADING
+    aside = MovingObstacleEstimate(12.0, 12.5, 0.0, 0.0, 0.3)
+    assert lp.step(0.5, at, (14.0, 10.0), NO_POINTS, [aside]).status is LocalStatus.OK

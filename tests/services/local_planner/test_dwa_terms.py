@@ -40,6 +40,7 @@ def cfg(**kw: float) -> DwaConfig:
         "safety_margin": 0.1,
         "comfort_distance": 0.0,
         "moving_lookahead": 0.0,  # the held end pose has its own tests
+        "clearance_scale": 0.0,  # dist divided by its plain sum (its floor has its own tests)
     }
     base.update(kw)
     return DwaConfig(**base)  # type: ignore[arg-type]
@@ -264,11 +265,13 @@ def test_traditional_ignores_moving_obstacles() -> None:
 # ---------------------------------------------------------------- normalisation
 
 
-def recomputed_scores(r: DwaResult, weights: list[float]) -> np.ndarray:
+def recomputed_scores(r: DwaResult, weights: list[float], scale: float = 0.0) -> np.ndarray:
     sub = r.terms[r.admissible]
     g = np.zeros(len(sub))
     for j, wgt in enumerate(weights):
         total = sub[:, j].sum()
+        if j == 2:
+            total = max(total, len(sub) * scale)
         if total > 0:
             g += wgt * sub[:, j] / total
     out = np.full(len(r.terms), -np.inf)
@@ -338,3 +341,39 @@ def test_a_term_that_is_zero_everywhere_adds_nothing() -> None:
     assert np.isfinite(r.scores).all()
     w = [c.heading_weight, c.velocity_weight, c.clearance_weight, c.moving_weight]
     np.testing.assert_allclose(r.scores, recomputed_scores(r, w), rtol=1e-12)
+
+
+def tighter_ahead_field(res: float = 0.125, half: float = 8.0) -> DistanceField:
+    """0.30 m of clearance for x < 0 and 0.25 m from x = 0 on: every way forward is a few
+    centimetres tighter than where the robot stands (a pallet's corner at a rack end)."""
+    n = round(2 * half / res)
+    west = -half + np.arange(n) * res < 0.0
+    row = np.where(west, 0.30, 0.25).astype(np.float32)
+    return DistanceField(np.tile(row[None, :], (n, 1)), (-half, -half), res)
+
+
+def test_clearance_scale_floors_the_sum_dist_is_divided_by() -> None:
+    state, c, rb, field, movers = busy_case()
+    c = cfg(v_samples=4, w_samples=5, control_period=0.5, clearance_scale=0.5)
+    r = evaluate(state, (4.0, 0.5), rb, c, field, movers, Evaluation.IMPROVED)
+    sub = r.terms[r.admissible]
+    assert sub[:, 2].sum() < len(sub) * 0.5  # the floor is what divides here
+    w = [c.heading_weight, c.velocity_weight, c.clearance_weight, c.moving_weight]
+    expected = recomputed_scores(r, w, scale=0.5)
+    np.testing.assert_allclose(r.scores[r.admissible], expected[r.admissible], rtol=1e-12)
+    assert r.best == int(np.argmax(expected))
+
+
+def test_a_few_centimetres_of_clearance_do_not_outweigh_moving_at_all() -> None:
+    """At rest where every way on is 5 cm tighter: divided by their plain sum, the tiny
+    clearances decide and the robot stays put for good; with the floor it drives on."""
+    at = RobotState(x=-0.0625, y=0.0, yaw=0.0)
+    field = tighter_ahead_field()
+    plain = evaluate(at, (4.0, 0.0), robot(), cfg(), field, [], Evaluation.IMPROVED)
+    assert plain.admissible.all()
+    np.testing.assert_allclose(sorted(set(plain.terms[:, 2].round(6))), [0.025, 0.075])
+    assert plain.v == 0.0
+    floored = evaluate(
+        at, (4.0, 0.0), robot(), cfg(clearance_scale=0.1), field, [], Evaluation.IMPROVED
+    )
+    assert (floored.v, floored.w) == (0.25, 0.0)
