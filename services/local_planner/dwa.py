@@ -318,12 +318,15 @@ def _soft_radius(
 ) -> tuple[float, float]:
     """The radius to plan with from (x0, y0) and the clearance below which a pose collides.
 
-    The safety margin is soft: a robot already inside it (a late-seen obstacle, a swerve round
-    a mover) plans against its bare radius, so it can always move out again; the field is a
-    lower bound, so that still never lets it touch. Only a start pose inside even the bare
-    radius falls back to "no pose closer than now"."""
+    The safety margin is soft: a robot inside it or within one margin of it (a late-seen
+    obstacle, a swerve round a mover, a gap that leaves no more) plans against its bare radius,
+    so it can always move out again and through; the field is a lower bound, so that still
+    never lets it touch. Why the band: with the switch exactly at the margin, a robot standing
+    just outside it in a 0.75 m gap found every way on "colliding" with the margin, and V_a let
+    it creep at 1 cm/s until the time ran out (warehouse_0059). Only a start pose inside even
+    the bare radius falls back to "no pose closer than now"."""
     f0 = lookup(field, fox, foy, fres, x0, y0)
-    if f0 - radius < 0.0:
+    if f0 - radius < radius - hard_radius:  # within one margin of the margin
         radius = hard_radius
     return radius, min(f0 - radius, 0.0)
 
@@ -865,6 +868,12 @@ def evade(
         bare,
         heading,
     )
+    # The first step must also pass the controller's last check (command_is_clear: could the
+    # robot stop on this arc?), or the manoeuvre chosen would be vetoed and the robot brake in
+    # the mover's way; the ramp's later steps may curve away, the check assumes they do not.
+    for k in np.flatnonzero(static_ok):
+        if not command_is_clear(state, float(first[k, 0]), float(first[k, 1]), robot, cfg, field):
+            static_ok[k] = False
     if not static_ok.any():
         return None
     # Lexicographic, with a small tolerance so that near-ties go to the better heading.

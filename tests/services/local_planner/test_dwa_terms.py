@@ -344,11 +344,11 @@ def test_a_term_that_is_zero_everywhere_adds_nothing() -> None:
 
 
 def tighter_ahead_field(res: float = 0.125, half: float = 8.0) -> DistanceField:
-    """0.30 m of clearance for x < 0 and 0.25 m from x = 0 on: every way forward is a few
-    centimetres tighter than where the robot stands (a pallet's corner at a rack end)."""
+    """0.35 m of clearance for x < 0 and 0.25 m from x = 0 on: every way forward is tighter
+    than where the robot stands (a pallet's corner at a rack end), by 10 cm."""
     n = round(2 * half / res)
     west = -half + np.arange(n) * res < 0.0
-    row = np.where(west, 0.30, 0.25).astype(np.float32)
+    row = np.where(west, 0.35, 0.25).astype(np.float32)
     return DistanceField(np.tile(row[None, :], (n, 1)), (-half, -half), res)
 
 
@@ -365,15 +365,34 @@ def test_clearance_scale_floors_the_sum_dist_is_divided_by() -> None:
 
 
 def test_a_few_centimetres_of_clearance_do_not_outweigh_moving_at_all() -> None:
-    """At rest where every way on is 5 cm tighter: divided by their plain sum, the tiny
+    """At rest where every way on is tighter: divided by their plain sum, the small
     clearances decide and the robot stays put for good; with the floor it drives on."""
     at = RobotState(x=-0.0625, y=0.0, yaw=0.0)
     field = tighter_ahead_field()
     plain = evaluate(at, (4.0, 0.0), robot(), cfg(), field, [], Evaluation.IMPROVED)
     assert plain.admissible.all()
-    np.testing.assert_allclose(sorted(set(plain.terms[:, 2].round(6))), [0.025, 0.075])
+    np.testing.assert_allclose(sorted(set(plain.terms[:, 2].round(6))), [0.025, 0.125])
     assert plain.v == 0.0
     floored = evaluate(
-        at, (4.0, 0.0), robot(), cfg(clearance_scale=0.1), field, [], Evaluation.IMPROVED
+        at, (4.0, 0.0), robot(), cfg(clearance_scale=0.2), field, [], Evaluation.IMPROVED
     )
     assert (floored.v, floored.w) == (0.25, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("wall_y", "radius", "why"),
+    [
+        (0.55, R_EFF, "0.2 m beyond the margin: the margin holds"),
+        (0.4, 0.125, "within one margin of the margin: the bare radius"),
+    ],
+)
+def test_the_safety_margin_gives_way_near_obstacles(wall_y: float, radius: float, why: str) -> None:
+    """A robot at rest facing a wall: its standing candidate's clearance is measured against
+    the radius and margin, or, once the robot is within one margin of the margin (a 0.75 m gap
+    leaves no more), against its bare radius, so that it can move through at all."""
+    at = RobotState(yaw=math.pi / 2)
+    field = north_wall_field(wall_y)
+    f0 = wall_y - 0.125  # the robot's cell's north edge is at y = 0.125
+    r = evaluate(at, (0.0, 3.0), robot(), cfg(), field, [], Evaluation.IMPROVED)
+    standing = int(np.flatnonzero((r.candidates == 0.0).all(axis=1))[0])
+    assert r.terms[standing, 2] == pytest.approx(f0 - radius, abs=1e-6), why

@@ -16,6 +16,7 @@ from services.local_planner.dwa import (
     DwaConfig,
     Evaluation,
     Evasion,
+    command_is_clear,
     dynamic_window,
     evade,
     evaluate,
@@ -125,13 +126,13 @@ def test_a_ramp_is_the_robots_kinematics_at_constant_command() -> None:
 
 
 def test_a_robot_facing_a_wall_turns_on_the_spot_then_drives_off() -> None:
-    """Facing a wall 0.45 m ahead, with a mover coming down the line it stands on: any forward
-    arc runs into the wall or circles on the spot in the mover's way, so the way out is to
-    face south (away from the mover) and drive."""
+    """Facing a wall 0.35 m ahead (the disc 0.1 m from it), with a mover coming down the line
+    it stands on: any forward arc runs into the wall or circles on the spot in the mover's way,
+    so the way out is to face south (away from the mover) and drive."""
     c = cfg()
     state = RobotState()
     mover = MovingObstacleEstimate(0.0, 1.8, 0.0, -0.5, 0.3)
-    field = wall_ahead(0.45)
+    field = wall_ahead(0.35)
     ev = evade(state, (5.0, 0.0), ROBOT, c, field, [mover])
     assert ev is not None
     assert ev.goal[0] == TURN_THEN_DRIVE
@@ -139,7 +140,7 @@ def test_a_robot_facing_a_wall_turns_on_the_spot_then_drives_off() -> None:
     assert ev.violation == 0.0
     traj = replay(state, ev, c, ROBOT)
     np.testing.assert_allclose(ev.trajectory, traj, atol=1e-9)
-    assert traj[:, 0].max() <= 0.45 - ROBOT.radius - c.safety_margin
+    assert traj[:, 0].max() <= 0.35 - ROBOT.radius  # inside the margin: the bare radius
 
 
 def test_no_evasion_when_every_manoeuvre_meets_a_wall() -> None:
@@ -148,3 +149,19 @@ def test_no_evasion_when_every_manoeuvre_meets_a_wall() -> None:
     state = RobotState(v=1.0)
     mover = MovingObstacleEstimate(-1.0, 0.0, 0.5, 0.0, 0.3)
     assert evade(state, (5.0, 0.0), ROBOT, c, wall_ahead(0.45), [mover]) is None
+
+
+def test_the_first_step_of_an_evasion_passes_the_controllers_last_check() -> None:
+    """At 0.75 m/s toward a wall 0.65 m ahead, a mover coming from behind on the left: the
+    ramp that keeps farthest from the mover starts at full speed, which could not stop short
+    of the wall on its arc (command_is_clear), so the controller would veto it and brake in
+    the mover's way. The evasion takes the best ramp whose first step passes instead."""
+    c = cfg()
+    state = RobotState(yaw=0.4, v=0.75)
+    mover = MovingObstacleEstimate(-1.0, -1.5, 0.5, 0.5, 0.3)
+    field = wall_ahead(0.65)
+    ev = evade(state, (5.0, 0.0), ROBOT, c, field, [mover])
+    assert ev is not None
+    assert (ev.v, ev.w) == (0.625, 0.5)
+    assert command_is_clear(state, ev.v, ev.w, ROBOT, c, field)
+    assert not command_is_clear(state, 0.75, 0.5, ROBOT, c, field)  # the one it would have been
