@@ -17,9 +17,13 @@ Policies:
 Linux's autogroups (``/proc/sys/kernel/sched_autogroup_enabled``, on by default) share the
 CPU fairly between sessions first, and niceness counts only within a session: `zennav up`
 starts every service in its own session, so a niced observer still got a whole session's share
-against the loop's processes. A process that leads its own session (as the services `zennav up`
-starts do) therefore lowers its autogroup too: to nice 19 under ``idle``, to ``nice`` under
-``nice``. One that shares its session (a command run in a terminal) leaves the session alone.
+against the loop's processes. Under ``nice`` a process that leads its own session (as the
+services `zennav up` starts do) therefore puts its autogroup at ``nice`` too; one that shares
+its session (a command run in a terminal) leaves the session alone. ``idle`` leaves the
+autogroup as it is: a loop thread that wakes still preempts the observer at once (that check
+is per thread), while under saturation the observer keeps its session's share and so keeps up
+and finishes its files (with its autogroup at nice 19 too, a saturated machine starved the
+rerun_sink so that it was killed before it finished its .rrd).
 
 Going back from ``idle`` or from a higher niceness needs privileges, so a process cannot undo
 this; it is set once, at start.
@@ -107,11 +111,9 @@ def apply_cpu_policy(share: CpuShare) -> str:
     if share.policy == "normal":
         return "normal"
     if share.policy == "idle" and sched_idle():
-        said = "SCHED_IDLE (only on an otherwise idle core)"
-        group = MAX_NICE
-    else:
-        renice(share.nice)
-        said = f"nice +{share.nice}"
-        said += " (this OS has no SCHED_IDLE)" if share.policy == "idle" else ""
-        group = share.nice
-    return said + (f", its session's autogroup at nice {group}" if lower_autogroup(group) else "")
+        return "SCHED_IDLE (only on an otherwise idle core)"
+    renice(share.nice)
+    said = f"nice +{share.nice}"
+    said += " (this OS has no SCHED_IDLE)" if share.policy == "idle" else ""
+    lowered = lower_autogroup(share.nice)
+    return said + (f", its session's autogroup at nice {share.nice}" if lowered else "")

@@ -60,13 +60,13 @@ def test_idle_puts_every_thread_under_sched_idle_and_new_ones_inherit_it() -> No
 
 
 @linux_only
-def test_a_session_leader_lowers_its_autogroup_too() -> None:
+def test_under_nice_a_session_leader_lowers_its_autogroup_too() -> None:
     if not os.path.exists("/proc/self/autogroup"):
         pytest.skip("no autogroups in this kernel")
     idle = probe("idle", 10, own_session=True)
     assert idle["policies"] == [os.SCHED_IDLE]
-    assert idle["autogroup_nice"] == "19"
-    assert str(idle["said"]).endswith("its session's autogroup at nice 19")
+    assert idle["autogroup_nice"] == "0"  # idle keeps its session's share under saturation
+    assert idle["said"] == "SCHED_IDLE (only on an otherwise idle core)"
     niced = probe("nice", 7, own_session=True)
     assert niced["autogroup_nice"] == "7"
     assert niced["said"] == "nice +7, its session's autogroup at nice 7"
