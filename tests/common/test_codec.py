@@ -22,89 +22,7 @@ from common.codec import (
     encode,
     type_tag,
 )
-
-H = m.Header(stamp=1234.5, seq=42)
-
-
-def samples() -> list[m.Message]:
-    """At least one instance of every message type (checked below), with awkward values."""
-    rng = np.random.default_rng(1)
-    return [
-        H,
-        m.Header(0.0, 0),
-        m.Pose2D(1.5, -2.25, math.pi),
-        m.TrackedObstacle(7, 1.0, 2.0, -0.5, 0.25, 0.3),
-        m.PoseStamped(H, m.Pose2D(3.0, 4.0, -0.5)),
-        m.Twist(H, 0.8, -1.2),
-        m.MapMsg(H, 5, 3, 0.05, (-1.0, 2.5), bytes(rng.integers(0, 2, 15, dtype=np.uint8))),
-        m.Path(H, rng.normal(size=(50, 2)), rng.normal(size=(4, 2))),
-        m.Path(H, np.zeros((0, 2)), np.zeros((0, 2))),
-        m.KeyPoint(H, 2, 1.0, 2.0, 0.25, 12.5, "following"),
-        m.Scan(H, -math.pi, 2 * math.pi / 360, 8.0, rng.uniform(0, 8, 360).astype(np.float32)),
-        m.Scan(H, 0.0, 0.0, 1.0, np.zeros(0, dtype=np.float32)),
-        m.TrackedObstacles(H, (m.TrackedObstacle(1, 0, 0, 0, 0, 0.2),) * 3),
-        m.TrackedObstacles(H, ()),
-        m.Goal(H, 10.0, -3.0),
-        m.Goal(H, 10.0, -3.0, 1.25),
-        m.ReplanRequest(H, "obstacle on the path: ünïcödé ✓"),
-        m.PlanResult(H, "ok", "", 17.3, 1234, 5.5, rng.normal(size=(6, 2))),
-        m.PlanResult(H, "no_path", "goal unreachable", 0.0, 99, 0.1, np.zeros((0, 2))),
-        m.Candidates(
-            H,
-            rng.normal(size=(6, 30, 2)).astype(np.float32),
-            rng.uniform(0, 1, 6).astype(np.float32),
-            np.array([1, 0, 1, 1, 0, 1], dtype=np.uint8),
-            3,
-        ),
-        m.Candidates(
-            H, np.zeros((0, 0, 2), np.float32), np.zeros(0, np.float32), np.zeros(0, np.uint8), -1
-        ),
-        m.ServiceStatus(H, "global_planner", 4242, "host-1", "ready", 3.5, 2),
-        m.ServiceStatus(H, "local_planner", 1, "h", "ready", 0.5, 0, "stopped: pose stale"),
-        m.GoalStatus(H, 7, 1.0, -2.0, None, "accepted", ""),
-        m.GoalStatus(H, 8, 1.0, -2.0, 0.5, "aborted", "no_path: goal unreachable"),
-        m.SimOutcome(H, "collision", "static", 3.0, 4.0, 2.5, 0.75),
-        m.MapMsg(H, 1, 1, 1.0, (0.0, 0.0), b"\x01", 12),
-        m.Path(H, np.zeros((2, 2)), np.ones((2, 2)), 3, 9),
-        m.VehicleStatus(
-            H,
-            "up",
-            0.4,
-            "tcp:127.0.0.1:5760",
-            "GUIDED",
-            1,
-            3,
-            12.6,
-            87.0,
-            120,
-            1,
-            4,
-            0,
-            0.5,
-            -0.25,
-            "",
-            "mode MANUAL -> GUIDED",
-        ),
-        m.VehicleStatus(
-            H,
-            "down",
-            None,
-            "udpin:0.0.0.0:14550",
-            "",
-            0,
-            -1,
-            None,
-            None,
-            0,
-            0,
-            0,
-            2,
-            0.0,
-            0.0,
-            "no heartbeat from the vehicle",
-        ),
-    ]
-
+from tests.common.message_samples import H, first, samples
 
 SAMPLES = samples()
 
@@ -131,10 +49,10 @@ def test_round_trip(msg: m.Message) -> None:
 
 
 def test_arrays_decode_read_only_with_the_documented_dtype() -> None:
-    path = decode(m.Path, encode(SAMPLES[7]))
+    path = decode(m.Path, encode(first(m.Path)))
     assert path.poses.dtype == np.float64
     assert not path.poses.flags.writeable
-    scan = decode(m.Scan, encode(SAMPLES[10]))
+    scan = decode(m.Scan, encode(first(m.Scan)))
     assert scan.ranges.dtype == np.float32
 
 

@@ -14,6 +14,7 @@ import pytest
 from common import messages as m
 from common.codec import decode, encode
 from common.grid import OccupancyGrid
+from tests.common.message_samples import of_type
 
 H = m.Header(stamp=12.5, seq=3)
 
@@ -193,101 +194,10 @@ def test_new_fields_default_to_zero_and_empty() -> None:
     assert m.MapMsg.from_grid(H, OccupancyGrid(np.zeros((1, 1), np.bool_)), 7).version == 7
 
 
-def sample(cls: type[m.Message]) -> list[m.Message]:
-    """Instances of every wire type, the new goal and sim types with every state."""
-    rng = np.random.default_rng(3)
-    pose = m.Pose2D(1.0, -2.0, 0.5)
-    by_type: dict[type[m.Message], list[m.Message]] = {
-        m.Header: [H],
-        m.Pose2D: [pose],
-        m.TrackedObstacle: [m.TrackedObstacle(2, 1.0, 2.0, 0.1, -0.2, 0.3)],
-        m.PoseStamped: [m.PoseStamped(H, pose)],
-        m.Twist: [m.Twist(H, 0.5, -0.25)],
-        m.MapMsg: [m.MapMsg(H, 3, 2, 0.5, (1.0, -1.0), bytes([0, 1, 0, 1, 1, 0]), 12)],
-        m.Path: [m.Path(H, rng.normal(size=(9, 2)), rng.normal(size=(3, 2)), 5, 17)],
-        m.KeyPoint: [
-            m.KeyPoint(H, 1, 2.0, 3.0, 0.5, 4.0, state)
-            for state in ("following", "blocked", "arrived")
-        ],
-        m.Scan: [m.Scan(H, -1.0, 0.25, 6.0, rng.uniform(0, 6, 9).astype(np.float32))],
-        m.TrackedObstacles: [m.TrackedObstacles(H, (m.TrackedObstacle(0, 0, 0, 0, 0, 0.2),))],
-        m.Goal: [m.Goal(H, 3.0, 4.0, None, 9), m.Goal(H, 3.0, 4.0, -1.5, 0)],
-        m.GoalStatus: [
-            m.GoalStatus(H, 9, 3.0, 4.0, None, "accepted", ""),
-            m.GoalStatus(H, 9, 3.0, 4.0, 1.25, "active", ""),
-            m.GoalStatus(H, 9, 3.0, 4.0, None, "succeeded", ""),
-            m.GoalStatus(H, 9, 3.0, 4.0, None, "aborted", "no_path: the goal is walled off"),
-        ],
-        m.SimOutcome: [
-            m.SimOutcome(H, "paused", "", 1.5, 1.5, 24.0, 0.0),
-            m.SimOutcome(H, "running", "", 5.0, 6.0, 17.5, 0.3),
-            m.SimOutcome(H, "reached", "", 18.4, 18.5, 0.1, 1.0),
-            m.SimOutcome(H, "timeout", "", 8.0, 9.0, 12.0, 0.5),
-            m.SimOutcome(H, "collision", "moving:0", 7.0, 7.5, 15.6, 0.35),
-        ],
-        m.ReplanRequest: [m.ReplanRequest(H, "blocked")],
-        m.PlanResult: [
-            m.PlanResult(H, "ok", "", 3.5, 40, 1.5, rng.normal(size=(3, 2)), 17),
-            m.PlanResult(H, "no_path", "walled off", 0.0, 9, 0.5, np.zeros((0, 2)), 18),
-        ],
-        m.Candidates: [
-            m.Candidates(
-                H,
-                rng.normal(size=(2, 4, 2)).astype(np.float32),
-                np.array([0.5, 0.0], np.float32),
-                np.array([1, 0], np.uint8),
-                0,
-            )
-        ],
-        m.ServiceStatus: [
-            m.ServiceStatus(H, "map_server", 7, "host", "starting", 1.0, 3, "waiting for: map")
-        ],
-        m.VehicleStatus: [
-            m.VehicleStatus(
-                H,
-                "up",
-                0.4,
-                "tcp:127.0.0.1:5760",
-                "GUIDED",
-                1,
-                3,
-                12.6,
-                87.0,
-                120,
-                1,
-                4,
-                0,
-                0.5,
-                -0.25,
-                "",
-                "mode MANUAL -> GUIDED",
-            ),
-            m.VehicleStatus(
-                H,
-                "down",
-                None,
-                "udpin:0.0.0.0:14550",
-                "",
-                0,
-                -1,
-                None,
-                None,
-                0,
-                0,
-                0,
-                2,
-                0.0,
-                0.0,
-                "no heartbeat from the vehicle",
-            ),
-        ],
-    }
-    return by_type[cls]
-
-
 @pytest.mark.parametrize("cls", m.MESSAGE_TYPES, ids=lambda c: c.__name__)
 def test_every_wire_type_round_trips_through_the_codec(cls: type[m.Message]) -> None:
-    for msg in sample(cls):  # a KeyError here: a new type in MESSAGE_TYPES needs a sample
+    assert of_type(cls), f"tests/common/message_samples.py has no {cls.__name__}"
+    for msg in of_type(cls):
         assert type(msg) is cls
         payload = encode(msg)
         back = decode(cls, payload)
