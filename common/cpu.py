@@ -18,15 +18,18 @@ Linux's autogroups (``/proc/sys/kernel/sched_autogroup_enabled``, on by default)
 CPU fairly between sessions first, and niceness counts only within a session: `zennav up`
 starts every service in its own session, so a niced observer still got a whole session's share
 against the loop's processes. Under ``nice`` a process that leads its own session (as the
-services `zennav up` starts do) therefore puts its autogroup at ``nice`` too; one that shares
-its session (a command run in a terminal) leaves the session alone. ``idle`` leaves the
-autogroup as it is: a loop thread that wakes still preempts the observer at once (that check
-is per thread), while under saturation the observer keeps its session's share and so keeps up
-and finishes its files (with its autogroup at nice 19 too, a saturated machine starved the
-rerun_sink so that it was killed before it finished its .rrd).
+services `zennav up` starts do) therefore puts its autogroup at ``nice`` too, under ``nice``
+and under ``idle``; one that shares its session (a command run in a terminal) leaves the
+session alone. Why under ``idle`` too: the loop's wake-ups preempt an idle thread at once, but
+an observer's session still took its fair share of a core beside the loop's sessions (the
+control loop's p99 was 10-39% worse with the observers under SCHED_IDLE alone, 0-15% with
+their sessions at nice 19). Why not 19 by default: under saturation a session at 19 gets
+about 1.5% of a core, and the rerun_sink starved so that `zennav up` killed it before it
+finished its .rrd; at the default 10 (about 10%) it keeps up and finishes its files.
 
-Going back from ``idle`` or from a higher niceness needs privileges, so a process cannot undo
-this; it is set once, at start.
+Going back from ``idle`` or from a higher niceness needs privileges. A process that has them
+(root with CAP_SYS_NICE) takes a normal share back when it stops (:func:`finish_share`), so it
+finishes its files on a saturated machine; one without them stays as it was.
 """
 
 from __future__ import annotations
@@ -111,9 +114,43 @@ def apply_cpu_policy(share: CpuShare) -> str:
     if share.policy == "normal":
         return "normal"
     if share.policy == "idle" and sched_idle():
-        return "SCHED_IDLE (only on an otherwise idle core)"
+        said = "SCHED_IDLE (only on an otherwise idle core)"
+        lowered = share.nice > 0 and lower_autogroup(share.nice)
+        return said + (f", its session's autogroup at nice {share.nice}" if lowered else "")
     renice(share.nice)
     said = f"nice +{share.nice}"
     said += " (this OS has no SCHED_IDLE)" if share.policy == "idle" else ""
     lowered = lower_autogroup(share.nice)
     return said + (f", its session's autogroup at nice {share.nice}" if lowered else "")
+
+
+def finish_share() -> str:
+    """Give a stopping process back what it can of a normal share, so that it finishes its
+    files however busy the machine is (at nice 10 beside four busy processes the recorder
+    missed `zennav up`'s 5 s grace and left a torn file): its session's autogroup to nice 0
+    where it leads its session, and every thread back to SCHED_OTHER. Either needs privileges
+    (CAP_SYS_NICE, or an RLIMIT_NICE that allows it); without them the process stays as it
+    was. What it did, for a log line."""
+    done = []
+    group = Path("/proc/self/autogroup")
+    if group.is_file() and os.getsid(0) == os.getpid():
+        try:
+            group.write_text("0")
+            done.append("its session's autogroup at nice 0")
+        except OSError:
+            pass
+    other = getattr(os, "SCHED_OTHER", None)
+    if other is not None and hasattr(os, "sched_setscheduler"):
+        moved = 0
+        for tid in _threads():
+            try:
+                if os.sched_getscheduler(tid) != other:
+                    os.sched_setscheduler(tid, other, os.sched_param(0))
+                    moved += 1
+            except ProcessLookupError:  # a thread that ended meanwhile
+                continue
+            except PermissionError:
+                break
+        if moved:
+            done.append(f"{moved} threads back to SCHED_OTHER")
+    return ", ".join(done) if done else "unchanged (no privilege to raise it)"

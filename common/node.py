@@ -45,7 +45,7 @@ import numpy.typing as npt
 from common.bus import DROPPABLE, RELIABLE, Bus, BusError, QoS, Subscription, Token, ZenohBus
 from common.clock import Clock, SimClock, TimeBase, WallClock
 from common.config import ConfigError, build
-from common.cpu import CpuShare, apply_cpu_policy
+from common.cpu import CpuShare, apply_cpu_policy, finish_share
 from common.kinematics import RobotParams, wrap_angle
 from common.messages import (
     Header,
@@ -548,6 +548,8 @@ def run_service(
         log.exception("failed")
         code = 1
     finally:
+        if cpu is not None:
+            log.info("cpu while stopping: %s", finish_share())
         if heartbeat is not None:
             heartbeat.publish("stopping" if code == 0 else "error")
             heartbeat.close()

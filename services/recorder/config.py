@@ -24,7 +24,7 @@ class RecorderConfig:
     split_duration: float = 0.0  # [s] wall, a new file after this; 0 = never
     views: bool = True  # [-] Foxglove view channels (view/map, view/scan, ...) beside the data
     cpu_policy: CpuPolicy = "idle"  # [-] normal | nice | idle (SCHED_IDLE): common/cpu.py
-    nice: int = 10  # [-] added to every thread's niceness under cpu_policy nice (0..19)
+    nice: int = 10  # [-] under nice: every thread's niceness + this; nice, idle: its session's
 
     def __post_init__(self) -> None:
         require_positive(self, "queue", "flush_period", "batch_period", "chunk_size")

@@ -38,7 +38,7 @@ class RerunSinkConfig:
     bind: str = "127.0.0.1"  # [-] the served viewer's address (0.0.0.0: other machines too)
     memory_limit: str = "256MB"  # [-] most a served viewer's buffer holds (the oldest goes)
     cpu_policy: CpuPolicy = "idle"  # [-] normal | nice | idle (SCHED_IDLE): common/cpu.py
-    nice: int = 10  # [-] added to every thread's niceness under cpu_policy nice (0..19)
+    nice: int = 10  # [-] under nice: every thread's niceness + this; nice, idle: its session's
     queue: int = 2000  # [messages] waiting to be logged at most; beyond, the oldest is dropped
     batch: int = 500  # [messages] logged per 0.1 s tick at most (the heartbeat keeps going)
     trail: int = 50  # [points] of each mover's trail

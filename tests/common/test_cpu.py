@@ -60,13 +60,17 @@ def test_idle_puts_every_thread_under_sched_idle_and_new_ones_inherit_it() -> No
 
 
 @linux_only
-def test_under_nice_a_session_leader_lowers_its_autogroup_too() -> None:
+def test_a_session_leader_lowers_its_autogroup_too() -> None:
     if not os.path.exists("/proc/self/autogroup"):
         pytest.skip("no autogroups in this kernel")
     idle = probe("idle", 10, own_session=True)
     assert idle["policies"] == [os.SCHED_IDLE]
-    assert idle["autogroup_nice"] == "0"  # idle keeps its session's share under saturation
-    assert idle["said"] == "SCHED_IDLE (only on an otherwise idle core)"
+    assert idle["autogroup_nice"] == "10"  # its session's fair share lowered too
+    assert (
+        idle["said"]
+        == "SCHED_IDLE (only on an otherwise idle core), its session's autogroup at nice 10"
+    )
+    assert probe("idle", 0, own_session=True)["autogroup_nice"] == "0"
     niced = probe("nice", 7, own_session=True)
     assert niced["autogroup_nice"] == "7"
     assert niced["said"] == "nice +7, its session's autogroup at nice 7"
@@ -109,3 +113,37 @@ def test_bad_shares_name_the_field(policy: str, nice: int, match: str) -> None:
         check_cpu_share(policy, nice)
     with pytest.raises(ValueError, match=match):
         CpuShare(policy, nice)  # type: ignore[arg-type]  # what a bad YAML value would be
+
+
+FINISH = """
+import json, os, threading
+from common.cpu import CpuShare, apply_cpu_policy, finish_share
+hold = threading.Event()
+t = threading.Thread(target=hold.wait); t.start()
+apply_cpu_policy(CpuShare("idle", 10))
+group = lambda: open("/proc/self/autogroup").read().split()[-1]
+before = (group(), sorted({os.sched_getscheduler(int(x)) for x in os.listdir("/proc/self/task")}))
+said = finish_share()
+after = (group(), sorted({os.sched_getscheduler(int(x)) for x in os.listdir("/proc/self/task")}))
+print(json.dumps({"before": before, "after": after, "said": said}))
+hold.set(); t.join()
+"""
+
+
+@linux_only
+@pytest.mark.skipif(os.geteuid() != 0, reason="taking a share back needs privileges")
+def test_a_stopping_process_takes_a_normal_share_back() -> None:
+    if not os.path.exists("/proc/self/autogroup"):
+        pytest.skip("no autogroups in this kernel")
+    r = subprocess.run(
+        [sys.executable, "-c", FINISH],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+        start_new_session=True,
+    )
+    got = json.loads(r.stdout)
+    assert got["before"] == ["10", [os.SCHED_IDLE]]
+    assert got["after"] == ["0", [os.SCHED_OTHER]]
+    assert got["said"] == "its session's autogroup at nice 0, 2 threads back to SCHED_OTHER"
