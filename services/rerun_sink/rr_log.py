@@ -10,6 +10,8 @@ are. The map is an image placed by its own transform (row 0, the north edge, at 
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 from typing import Literal
 
@@ -67,8 +69,20 @@ def connect(
         )
         rec.set_sinks(server, default_blueprint=bp)
         return f"rerun+http://{bind}:{grpc_port}/proxy"
+    os.environ["PATH"] = viewer_path(os.environ.get("PATH", ""))
     rec.spawn(port=grpc_port, memory_limit=memory_limit, default_blueprint=bp)
     return f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+
+
+def viewer_path(path: str) -> str:
+    """``path`` (a PATH value) with this interpreter's scripts directory first when the
+    viewer (rerun-sdk's ``rerun`` executable) is installed there: rerun-sdk looks for it on
+    PATH only, and a stack started as ``.venv/bin/zennav up`` without the venv activated
+    failed with "Failed to find Rerun Viewer executable in PATH"."""
+    scripts = Path(sys.executable).parent
+    if not (scripts / "rerun").is_file() or str(scripts) in path.split(os.pathsep):
+        return path
+    return os.pathsep.join([str(scripts), path]) if path else str(scripts)
 
 
 def log_frame(rec: rr.RecordingStream, frame: Frame) -> None:
