@@ -157,7 +157,8 @@ class LocalPlanner:
             return fields[0]
 
         cmd = self._command(t, state, target, moving, local)
-        if (cmd.v != 0.0 or cmd.w != 0.0) and not command_is_clear(
+        # A turn on the spot sweeps nothing a disc could touch: no field needed for it.
+        if cmd.v != 0.0 and not command_is_clear(
             state, cmd.v, cmd.w, self.robot, self.dwa, local()
         ):
             self.refused += 1

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -265,14 +266,16 @@ def test_a_transport_hiccup_plans_on_the_last_map_it_heard(
     assert len(record.getMessage()) < 200  # a line, not the map's bytes
 
 
-def wall_map(version: int, north_open: bool, south_open: bool, wall: bool = True) -> MapMsg:
-    """20 m x 15 m, a wall down column 10 (rows 2-11) with a gap above (rows 0-1) and a
-    wider one below (rows 12-14), either of which may be closed. From the start (row 7) the
-    south gap is a little nearer."""
+def wall_map(
+    version: int, north_open: bool, south_open: bool, wall: bool = True, north_gap: int = 2
+) -> MapMsg:
+    """20 m x 15 m, a wall down column 10 (rows 2-11) with a gap above (rows 0-1, or only
+    row 1 with ``north_gap`` 1) and a wider one below (rows 12-14), either of which may be
+    closed. From the start (row 7) the south gap is a little nearer."""
     b = np.zeros((15, 20), dtype=np.bool_)
     if wall:
-        b[2:12, 10] = True
-        b[0:2, 10] = not north_open
+        b[0:12, 10] = True
+        b[2 - north_gap : 2, 10] = not north_open
         b[12:15, 10] = not south_open
     return MapMsg.from_grid(Header(float(version), version), OccupancyGrid(b, 1.0), version)
 
@@ -284,8 +287,9 @@ def ahead(path: PathMsg, d: float) -> tuple[float, float]:
     return float(p[0]), float(p[1])
 
 
-def replan(rig: Rig, version: int, **kw: bool) -> PathMsg:
-    """The robot a metre along the newest path asks for a replan on map ``version``."""
+def replan(rig: Rig, version: int, **kw: Any) -> PathMsg:
+    """The robot a metre along the newest path asks for a replan on map ``version``
+    (``wall_map`` of ``kw``)."""
     where = ahead(rig.paths[-1], 1.0)
     rig.map = wall_map(version, **kw)
     rig.clock.advance(float(version))  # [s] sim time: one replan a second
@@ -357,36 +361,18 @@ def test_without_commitment_every_replan_takes_the_new_route() -> None:
     assert south(replan(rig, 3, north_open=False, south_open=True))
 
 
-def narrow_north_map(version: int, north_open: bool, south_open: bool) -> MapMsg:
-    """wall_map with a north gap of one cell (row 1), which a remembered disc closes."""
-    b = np.zeros((15, 20), dtype=np.bool_)
-    b[0:12, 10] = True
-    b[1, 10] = not north_open
-    b[12:15, 10] = not south_open
-    return MapMsg.from_grid(Header(float(version), version), OccupancyGrid(b, 1.0), version)
-
-
 def test_remembered_blocks_that_close_every_way_are_set_aside() -> None:
     rig = Rig()
-    rig.map = narrow_north_map(1, north_open=True, south_open=False)
+    # a north gap of one cell, which a remembered disc closes
+    rig.map = wall_map(1, north_open=True, south_open=False, north_gap=1)
     rig.pose(1.5, 7.5)
     rig.status(1, 18.5, 7.5)
     rig.node.tick()
     assert north(rig.paths[-1])
-
-    def replan_on(version: int, **kw: bool) -> PathMsg:
-        where = ahead(rig.paths[-1], 1.0)
-        rig.map = narrow_north_map(version, **kw)
-        rig.clock.advance(float(version))
-        rig.pose(*where)
-        rig.other.publish(T.replan, ReplanRequest(Header(rig.clock.now(), version), "blocked"))
-        rig.node.tick()
-        return rig.paths[-1]
-
-    assert south(replan_on(2, north_open=False, south_open=True))
+    assert south(replan(rig, 2, north_open=False, south_open=True, north_gap=1))
     assert rig.node.commitment.remembered(rig.clock.now())  # the north gap, remembered
     # Now the south closes and the north opens again, well within the memory: the remembered
     # north place would leave no way at all, so the plan is made on the map alone.
-    back = replan_on(3, north_open=True, south_open=False)
+    back = replan(rig, 3, north_open=True, south_open=False, north_gap=1)
     assert north(back)
     assert rig.results[-1].status == "ok"
