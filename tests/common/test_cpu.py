@@ -19,16 +19,19 @@ import json, os, sys, threading
 from common.cpu import CpuShare, apply_cpu_policy
 hold = threading.Event()
 before = threading.Thread(target=hold.wait); before.start()
-said = apply_cpu_policy(CpuShare(sys.argv[1], int(sys.argv[2])))
-after = threading.Thread(target=hold.wait); after.start()
-tids = [int(t) for t in os.listdir("/proc/self/task")]
-print(json.dumps({"said": said, "threads": len(tids),
-    "policies": sorted({os.sched_getscheduler(t) for t in tids}),
-    "nice": sorted({os.getpriority(os.PRIO_PROCESS, t) for t in tids})}))
-ag = "/proc/self/autogroup"
-group = open(ag).read().split()[-1] if os.path.exists(ag) else None
-print(json.dumps({"autogroup_nice": group}))
-hold.set(); before.join(); after.join()
+try:
+    said = apply_cpu_policy(CpuShare(sys.argv[1], int(sys.argv[2])))
+    after = threading.Thread(target=hold.wait); after.start()
+    tids = [int(t) for t in os.listdir("/proc/self/task")]
+    print(json.dumps({"said": said, "threads": len(tids),
+        "policies": sorted({os.sched_getscheduler(t) for t in tids}),
+        "nice": sorted({os.getpriority(os.PRIO_PROCESS, t) for t in tids})}))
+    ag = "/proc/self/autogroup"
+    # Empty in the kernel's root autogroup (a process tree that never called setsid).
+    words = open(ag).read().split() if os.path.exists(ag) else []
+    print(json.dumps({"autogroup_nice": words[-1] if words else None}))
+finally:
+    hold.set()  # an error must not leave the child waiting on its own threads
 """
 
 linux_only = pytest.mark.skipif(not hasattr(os, "SCHED_IDLE"), reason="needs SCHED_IDLE")
@@ -78,7 +81,8 @@ def test_a_session_leader_lowers_its_autogroup_too() -> None:
 
 
 def ours_autogroup_nice() -> int:
-    """This test process's autogroup niceness (a child in our session must leave it alone)."""
+    """This test process's autogroup niceness (a child in our session must leave it alone);
+    only asked when the child found one, so ours, in the same session, is there too."""
     with open("/proc/self/autogroup") as f:
         return int(f.read().split()[-1])
 
@@ -120,13 +124,16 @@ import json, os, threading
 from common.cpu import CpuShare, apply_cpu_policy, finish_share
 hold = threading.Event()
 t = threading.Thread(target=hold.wait); t.start()
-apply_cpu_policy(CpuShare("idle", 10))
-group = lambda: open("/proc/self/autogroup").read().split()[-1]
-before = (group(), sorted({os.sched_getscheduler(int(x)) for x in os.listdir("/proc/self/task")}))
-said = finish_share()
-after = (group(), sorted({os.sched_getscheduler(int(x)) for x in os.listdir("/proc/self/task")}))
-print(json.dumps({"before": before, "after": after, "said": said}))
-hold.set(); t.join()
+try:
+    apply_cpu_policy(CpuShare("idle", 10))
+    group = lambda: open("/proc/self/autogroup").read().split()[-1]
+    tasks = lambda: sorted({os.sched_getscheduler(int(x)) for x in os.listdir("/proc/self/task")})
+    before = (group(), tasks())
+    said = finish_share()
+    after = (group(), tasks())
+    print(json.dumps({"before": before, "after": after, "said": said}))
+finally:
+    hold.set()
 """
 
 
