@@ -170,6 +170,7 @@ def random_scenario(seed: int, map_class: MapClass = "paper") -> Scenario:
         moving.append(
             MovingSpec(len(moving), radius, (ends[0], ends[1]), speed=float(rng.uniform(0.2, 0.5)))
         )
+        crossings.append(p)
 
     # The budget of default_timeout: the planner's route on the true map (known + unknown).
     true_plan = GridPlanner(truth).plan(cell_start, cell_goal, options)

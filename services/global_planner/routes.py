@@ -10,7 +10,13 @@ made less than ``min_progress`` [m] along the current one since the previous rep
 it cannot follow counts as blocked, map or no map). A route
 abandoned because it was blocked is remembered for ``blocked_memory`` seconds: the point where
 it was blocked stays an obstacle for the planner, so the route is not taken again as soon as
-the obstacle leaves the scan (a mover that stopped and went, a door closed for a moment).
+the obstacle leaves the scan (a mover that stopped and went, a door closed for a moment). A
+route abandoned for want of progress has no such point, so the route itself is remembered for
+``stall_memory`` seconds, and a later replan for want of progress does not return to it: with
+two routes that both stall (a mover patrolling across each), the robot tried one, then the
+other, then the first again, each time turning back, until the time ran out (rooms_1107). It
+stays on the route it is on instead; a route blocked on the map, or a clearly shorter one,
+still replaces it.
 
 "The same route": every point of one lies within ``same_route`` [m] of the other polyline
 (checked both ways, on the part of the older route still ahead of the newer one's start).
@@ -40,9 +46,11 @@ class CommitmentConfig:
     min_progress: float = 0.3  # [m] along the route between two replans, or it is not working
     same_route: float = 1.0  # [m] polylines this close everywhere are one route
     blocked_memory: float = 20.0  # [s] where a route was blocked stays an obstacle this long
+    stall_memory: float = 60.0  # [s] a route left for want of progress is not taken again on it
 
     def __post_init__(self) -> None:
-        for name in ("hysteresis", "min_gain", "min_progress", "same_route", "blocked_memory"):
+        names = ("hysteresis", "min_gain", "min_progress", "same_route", "blocked_memory")
+        for name in (*names, "stall_memory"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"commitment.{name} must be a number >= 0, got {value!r}")
@@ -149,11 +157,12 @@ class Commitment:
     blocked: list[tuple[Point, float]] = field(default_factory=list)  # (where, until [s])
     flips: int = 0  # returns to an abandoned route (none should pass the hysteresis)
     _abandoned: list[Route] = field(default_factory=list)
+    _stalled: list[tuple[Route, float]] = field(default_factory=list)  # (route, until [s])
     _last_rest: float = math.inf  # [m] left of the route at the previous decision
 
     def reset(self) -> None:
         """A new goal: nothing is committed or remembered."""
-        self.route, self.blocked, self._abandoned = None, [], []
+        self.route, self.blocked, self._abandoned, self._stalled = None, [], [], []
         self._last_rest = math.inf
 
     def remembered(self, now: float) -> list[Point]:
@@ -180,7 +189,15 @@ class Commitment:
             return Decision(True, f"current route blocked at {x:.1f},{y:.1f}")
         if stalled:
             # Asked again with no headway since the last replan: the route is not working
-            # (a wedge the map does not show), whatever its length says.
+            # (a wedge the map does not show), whatever its length says; unless the new one
+            # is a route that stalled too, not long ago.
+            tol = self.config.same_route
+            self._stalled = [(r, until) for r, until in self._stalled if until > now]
+            if any(same_route(candidate, r, tol) for r, _ in self._stalled):
+                return Decision(
+                    False, f"kept the current route ({cur:.1f} m left): the new one stalled too"
+                )
+            self._stalled.append((self.route, now + self.config.stall_memory))
             return Decision(True, f"no progress along the current route ({cur:.1f} m left)")
         gain = cur - new
         if gain >= self.config.min_gain and new <= (1.0 - self.config.hysteresis) * cur:

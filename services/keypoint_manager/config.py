@@ -19,6 +19,7 @@ class KeypointManagerConfig(KeypointConfig):
     status_period: float = 1.0  # [s] the goal status again, unchanged
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not self.request_period >= 0:
             raise ValueError(f"request_period must be >= 0, got {self.request_period!r}")
         require_positive(

@@ -35,13 +35,21 @@ class KeypointState(StrEnum):
 class KeypointConfig:
     """These defaults are the only defaults."""
 
-    switch_radius: float = 0.35  # [m] a key point this near counts as reached
+    switch_radius: float = 0.35  # [m] a key point this near counts as reached ...
+    blind_radius: float = 0.1  # [m] ... this near only, when the next one is out of sight
     goal_tolerance: float = 0.3  # [m] the final key point (the goal) needs this
     pass_tolerance: float = 0.5  # [m] lateral distance within which a point counts as passed
     lookahead: int = 2  # [-] path segments ahead checked for new obstacles
     blocked_clearance: float = 0.3  # [m] a new obstacle this near a segment blocks it
     no_progress_time: float = 10.0  # [s] without getting closer along the path: blocked
     min_progress: float = 0.3  # [m] what counts as getting closer
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.blind_radius <= self.switch_radius:
+            raise ValueError(
+                f"blind_radius must be 0..switch_radius ({self.switch_radius!r} m),"
+                f" got {self.blind_radius!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -101,7 +109,7 @@ class KeypointManager:
             # cannot drive straight to the next key point (the mouth of a narrow corridor):
             # there it keeps heading for the key point itself until close to it.
             in_sight = self.visible is None or self.visible(pose, nxt)
-            if d <= self.config.switch_radius and (in_sight or d <= self.config.switch_radius / 2):
+            if d <= (self.config.switch_radius if in_sight else self.config.blind_radius):
                 self.index += 1
                 continue
             if not in_sight:

@@ -3,8 +3,11 @@
 Progress is judged against the current target: if the robot has not come ``min_progress``
 closer within ``stuck_time``, or no command is admissible, it recovers by rotating in place
 (the disc footprint makes that safe from static obstacles), alternating sides, like Nav2's
-spin behaviour. After ``max_recoveries`` in a row without progress it reports STUCK, which the
-key-point manager turns into a replan request.
+spin behaviour; a robot crowded inside its safety margin backs straight off instead where that
+is clear and leaves it more room, like Nav2's back-up behaviour. After ``max_recoveries`` in a
+row without progress it reports STUCK, which the key-point manager turns into a replan request.
+A recovery, like any turn on the spot, starts only once the robot is at rest, and a threatening
+mover ends it.
 
 A car (``RobotParams.kinematics == "car"``) cannot turn on the spot: it never commands w != 0
 at v = 0. It does not first turn to face a target behind it (the DWA's arcs take it round),
@@ -24,7 +27,7 @@ from enum import StrEnum
 import numpy as np
 import numpy.typing as npt
 
-from common.clearance import DistanceField, local_field
+from common.clearance import DistanceField, local_field, lookup
 from common.kinematics import RobotParams, RobotState, wrap_angle
 from common.movers import MovingObstacleEstimate
 from services.local_planner.dwa import (
@@ -37,6 +40,8 @@ from services.local_planner.dwa import (
     evade,
     evaluate,
 )
+
+AT_REST = 0.05  # [m/s] slower than this, a robot counts as stopped (it stops within a few mm)
 
 
 class LocalStatus(StrEnum):
@@ -95,7 +100,8 @@ class LocalPlanner:
     _recoveries: int = field(default=0, init=False)
     _rotate_until: float = field(default=-math.inf, init=False)
     _evade_until: float = field(default=-math.inf, init=False)  # [s] evasion held until
-    _rotate_sign: float = field(default=1.0, init=False)
+    _evading: tuple[int, float, float] | None = field(default=None, init=False)  # its goal
+    _recovery_cmd: tuple[float, float] = field(default=(0.0, 0.0), init=False)  # [m/s, rad/s]
     _turning: bool = field(default=False, init=False)
     _last_t: float | None = field(default=None, init=False)  # [s] last cycle spent turning
     refused: int = field(default=0, init=False)  # [-] commands the final check replaced
@@ -106,6 +112,7 @@ class LocalPlanner:
         self._recoveries = 0
         self._rotate_until = -math.inf
         self._evade_until = -math.inf
+        self._evading = None
 
     def _recovery(self, sign: float) -> tuple[float, float]:
         """The recovery's command turning toward ``sign`` (+1 counter-clockwise): a unicycle
@@ -116,6 +123,26 @@ class LocalPlanner:
         v = max(self.robot.min_speed, -speed) if self.robot.min_speed < 0 else speed
         v = min(v, self.robot.max_speed)
         return v, sign * self.robot.max_yaw_rate_at(v)
+
+    def _back_off(self, state: RobotState, fld: DistanceField) -> tuple[float, float] | None:
+        """A unicycle crowded inside its safety margin backs straight off, as Nav2's BackUp
+        behaviour does, when that is clear and leaves it more room: turning on the spot
+        there keeps the obstacle where it is, and the DWA (which may not come nearer once
+        inside the margin) finds standing still best. None otherwise."""
+        if self.robot.is_car or self.robot.min_speed >= 0.0:
+            return None
+        args = (fld.values, fld.origin[0], fld.origin[1], fld.resolution)
+        here = lookup(*args, state.x, state.y)
+        if here >= self.robot.radius + self.dwa.safety_margin:
+            return None
+        v = max(self.robot.min_speed, -self.control.reverse_speed)
+        d = v * self.control.rotate_time
+        there = lookup(*args, state.x + d * math.cos(state.yaw), state.y + d * math.sin(state.yaw))
+        if there <= here or not arc_is_clear(
+            state, v, 0.0, self.control.rotate_time, self.robot, self.dwa, fld
+        ):
+            return None
+        return v, 0.0
 
     def _threatened(self, state: RobotState, moving: list[MovingObstacleEstimate]) -> bool:
         """A mover predicted to come within a metre of the robot's disc in the next 2 s: no time
@@ -157,6 +184,11 @@ class LocalPlanner:
             return fields[0]
 
         cmd = self._command(t, state, target, moving, local)
+        if cmd.v == 0.0 and cmd.w != 0.0 and abs(state.v) > AT_REST:
+            # A turn on the spot starts from rest: commanded while still moving, it brakes
+            # along a curve nothing has checked (warehouse_1085: a recovery resumed at 0.9 m/s
+            # swept into a rack). Brake straight first, along the arc V_a admitted.
+            cmd = LocalCommand(0.0, 0.0, cmd.status, cmd.dwa, cmd.evasion)
         # A turn on the spot sweeps nothing a disc could touch: no field needed for it.
         if cmd.v != 0.0 and not command_is_clear(
             state, cmd.v, cmd.w, self.robot, self.dwa, local()
@@ -178,13 +210,15 @@ class LocalPlanner:
             self._target = target
             self._window_start, self._window_best = t, dist
             self._recoveries = 0
-        if t < self._rotate_until and not self._threatened(state, moving):
-            v, w = self._recovery(self._rotate_sign)
-            if not self.robot.is_car or arc_is_clear(
+        if t < self._rotate_until and self._threatened(state, moving):
+            self._rotate_until = -math.inf  # a threat ends the recovery; it is not resumed
+        if t < self._rotate_until:
+            v, w = self._recovery_cmd
+            if v == 0.0 or arc_is_clear(
                 state, v, w, self._rotate_until - t, self.robot, self.dwa, local()
             ):
                 return LocalCommand(v, w, LocalStatus.RECOVERING, None)
-            self._rotate_until = -math.inf  # the car's arc is blocked now: stop backing
+            self._rotate_until = -math.inf  # the arc is blocked now: stop backing
 
         bearing = wrap_angle(math.atan2(target[1] - state.y, target[0] - state.x) - state.yaw)
         if self.robot.is_car:
@@ -222,18 +256,19 @@ class LocalPlanner:
             # Braking or turning on the spot would wait for the mover to arrive. Once begun,
             # an evasion goes on for evade_hold: handing back to the DWA the moment one cycle
             # looks clear made the two alternate, each undoing the other, while the mover came.
-            ev = evade(state, target, self.robot, self.dwa, fld, moving)
+            ev = evade(state, target, self.robot, self.dwa, fld, moving, self._evading)
+            self._evading = ev.goal if ev is not None else None
             if ev is not None:
                 if result.threatened:
                     self._evade_until = t + self.control.evade_hold
                 return LocalCommand(ev.v, ev.w, LocalStatus.EVADING, result, ev)
-        if not progressed and not result.found and abs(state.v) > 0.05:
-            # Nothing admissible while moving: brake first (straight, as little sweep as
-            # possible); turning on the spot waits until the robot has stopped.
+        self._evading = None
+        stuck = not result.found or t - self._window_start >= self.control.stuck_time
+        if not progressed and stuck and abs(state.v) > AT_REST:
+            # Nothing admissible, or no progress, while moving: brake first (straight, as
+            # little sweep as possible); a recovery waits until the robot has stopped.
             return LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, result)
-        if not progressed and (
-            not result.found or t - self._window_start >= self.control.stuck_time
-        ):
+        if not progressed and stuck:
             if self._recoveries >= self.control.max_recoveries:
                 return LocalCommand(0.0, 0.0, LocalStatus.STUCK, result)
             self._recoveries += 1
@@ -251,10 +286,10 @@ class LocalPlanner:
                 if not clear:
                     return LocalCommand(0.0, 0.0, LocalStatus.STUCK, result)
                 sign = clear[0]
-            self._rotate_sign = sign
             self._rotate_until = t + self.control.rotate_time
             self._window_start, self._window_best = t + self.control.rotate_time, dist
-            v, w = self._recovery(sign)
+            self._recovery_cmd = self._back_off(state, fld) or self._recovery(sign)
+            v, w = self._recovery_cmd
             return LocalCommand(v, w, LocalStatus.RECOVERING, result)
         if not result.found:
             return LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, result)

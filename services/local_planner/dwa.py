@@ -715,6 +715,7 @@ def _ramps(
     movers: FloatArray,
     predicted: FloatArray,
     comfort_distance: float,
+    held_steps: int,
     tx: float,
     ty: float,
     traj: FloatArray,
@@ -783,6 +784,17 @@ def _ramps(
                     viol += (comfort_distance - d) * dt
                 if d < 0.0:
                     deep += -d * dt
+        # The end pose held, as dist_m holds it: a manoeuvre that stops where a mover is still
+        # coming only puts the meeting off (backing slowly down a mover's lane to a dead end).
+        for q in range(1, held_steps + 1):
+            for j in range(m):
+                ox = predicted[j, steps - 1 + q, 0]
+                oy = predicted[j, steps - 1 + q, 1]
+                d = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - hard_radius
+                if d < comfort_distance:
+                    viol += (comfort_distance - d) * dt
+                if d < 0.0:
+                    deep += -d * dt
         bearing = math.atan2(ty - y, tx - x)
         err = math.atan2(math.sin(bearing - yaw), math.cos(bearing - yaw))
         static_ok[i] = ok
@@ -798,11 +810,15 @@ def evade(
     cfg: DwaConfig,
     field: DistanceField,
     moving: list[MovingObstacleEstimate],
+    keep: tuple[int, float, float] | None = None,
 ) -> Evasion | None:
     """The ramp that keeps farthest out of the movers' predicted way without touching a static
     obstacle over the horizon: least predicted overlap first, then least time inside the
-    margin, then the best heading toward ``target``. None when every ramp meets a static
-    obstacle (then braking is all that is left)."""
+    margin, then the best heading toward ``target``. ``keep``, the manoeuvre followed the cycle
+    before, goes on while it is still among the least overlapping and within 0.05 m s of the
+    least time inside the margin: re-deciding every cycle between near-equal ways out (turn
+    west, turn south) spent the time a turn takes on turning back. None when every ramp meets
+    a static obstacle (then braking is all that is left)."""
     vs = np.linspace(robot.min_speed, robot.max_speed, cfg.evade_v_samples)
     ws = np.linspace(-robot.max_yaw_rate, robot.max_yaw_rate, cfg.evade_w_samples)
     ramps = np.stack(np.meshgrid(vs, ws, indexing="ij"), axis=-1).reshape(-1, 2)
@@ -829,6 +845,7 @@ def evade(
     bare = np.empty(n)
     heading = np.empty(n)
     movers = _movers_array(moving)
+    held = round(cfg.moving_lookahead / cfg.dt)
     limits = np.array(
         [
             robot.min_speed,
@@ -857,8 +874,9 @@ def evade(
         field.origin[1],
         field.resolution,
         movers,
-        predict_movers(movers, steps, cfg.dt, field),
+        predict_movers(movers, steps + held, cfg.dt, field),
         cfg.safety_margin + cfg.comfort_distance,
+        held,
         float(target[0]),
         float(target[1]),
         traj,
@@ -879,8 +897,16 @@ def evade(
     # Lexicographic, with a small tolerance so that near-ties go to the better heading.
     idx = np.flatnonzero(static_ok)
     idx = idx[bare[idx] <= bare[idx].min() + 1e-6]
-    idx = idx[violation[idx] <= violation[idx].min() + 0.01]
-    i = int(idx[np.argmax(heading[idx])])
+    least = violation[idx].min()
+    kept = [
+        k
+        for k in idx
+        if keep is not None
+        and violation[k] <= least + 0.05
+        and (int(goals[k, 0]), float(goals[k, 1]), float(goals[k, 2])) == keep
+    ]
+    idx = idx[violation[idx] <= least + 0.01]
+    i = int(kept[0]) if kept else int(idx[np.argmax(heading[idx])])
     return Evasion(
         float(first[i, 0]),
         float(first[i, 1]),

@@ -5,6 +5,7 @@ a random scenario, and tiny maps with every setting given explicitly."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from services.local_planner.controller import ControllerConfig
 from services.local_planner.dwa import DwaConfig
 from sim.obstacles import true_grid
 from sim.scenario import Scenario, ScenarioFile, from_file_spec, load_scenario, save_scenario
-from zennav.fusion_scenarios import random_scenario
+from zennav.fusion_scenarios import MOVER_SPACING, random_scenario
 from zennav.lockstep import (
     Arm,
     Outcome,
@@ -298,3 +299,42 @@ def test_a_random_scenario_budgets_its_time_by_the_route_on_the_true_map(tmp_pat
     again = load_scenario(save_scenario(sc, tmp_path / "rooms_0022.yaml"))
     assert again.spec.route_length == length
     assert again.timeout(RobotParams()) == sc.timeout(RobotParams())
+
+
+def _crossings(lane: tuple[tuple[float, float], ...], route: np.ndarray) -> list[np.ndarray]:
+    """Where a mover's lane (a segment) crosses a polyline."""
+    (ax, ay), (bx, by) = lane
+    a, d = np.array([ax, ay]), np.array([bx - ax, by - ay])
+    out = []
+    for p, q in itertools.pairwise(route):
+        e = q - p
+        den = d[0] * e[1] - d[1] * e[0]
+        if abs(den) < 1e-12:
+            continue
+        w = p - a
+        s = (w[0] * e[1] - w[1] * e[0]) / den
+        u = (w[0] * d[1] - w[1] * d[0]) / den
+        if -1e-9 <= s <= 1 + 1e-9 and -1e-9 <= u <= 1 + 1e-9:
+            out.append(a + s * d)
+    return out
+
+
+@pytest.mark.parametrize("map_class", ["paper", "rooms", "warehouse"])
+def test_movers_cross_the_path_at_least_mover_spacing_apart(map_class: str) -> None:
+    """One gap to time at once: two movers' lanes cross the planned path MOVER_SPACING apart
+    (before this was enforced, warehouse_0048 had two movers sharing one lane)."""
+    robot = RobotParams()
+    for seed in range(12):
+        sc = random_scenario(seed, map_class)  # type: ignore[arg-type]
+        options = (
+            IMPROVED if map_class == "paper" else for_costmap(IMPROVED, "inflated", robot.radius)
+        )
+        g = sc.grid
+        plan = GridPlanner(g).plan(g.world_to_cell(*sc.start), g.world_to_cell(*sc.goal), options)
+        route = np.array([g.cell_to_world(float(x), float(y)) for x, y in plan.key_points])
+        lanes = [tuple(m.motion.waypoints) for m in sc.moving]  # type: ignore[attr-defined]
+        crossings = [_crossings(lane, route) for lane in lanes]
+        assert all(crossings), sc.name  # every lane crosses the path
+        for i, j in itertools.combinations(range(len(lanes)), 2):
+            apart = max(math.dist(p, q) for p in crossings[i] for q in crossings[j])
+            assert apart >= MOVER_SPACING - 1e-9, (sc.name, i, j)

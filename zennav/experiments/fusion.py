@@ -114,11 +114,9 @@ def summarise(records: list[Record]) -> dict[str, float]:
         "collision_rate": sum(r.outcome == Outcome.COLLISION for r in records) / n,
         "timeout_rate": sum(r.outcome == Outcome.TIMEOUT for r in records) / n,
         "stuck_rate": sum(r.outcome == Outcome.STUCK for r in records) / n,
-        "mean_time_s": float(np.mean([r.time_s for r in reached])) if reached else float("nan"),
-        "mean_path_length": (
-            float(np.mean([r.path_length for r in reached])) if reached else float("nan")
-        ),
-        "mean_min_clearance": float(np.mean([r.min_clearance for r in records])),
+        "mean_time_s": _mean([r.time_s for r in reached]),
+        "mean_path_length": _mean([r.path_length for r in reached]),
+        "mean_min_clearance": _mean([r.min_clearance for r in records]),
         "median_min_clearance_static": _median([r.min_clearance_static for r in records]),
         **{f"mover_approach_p{q}": _percentile(movers, q) for q in (5, 25, 50, 75)},
         "route_flips": float(sum(r.route_flips for r in records)),
@@ -127,6 +125,10 @@ def summarise(records: list[Record]) -> dict[str, float]:
         ),
         "refused_commands": float(sum(r.refused for r in records)),
     }
+
+
+def _mean(values: list[float]) -> float:
+    return float(np.mean(values)) if values else float("nan")
 
 
 def _median(values: list[float]) -> float:

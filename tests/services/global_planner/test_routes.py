@@ -65,6 +65,31 @@ def test_a_clear_route_is_kept_against_a_slightly_shorter_one() -> None:
     assert d.why.startswith("no progress along the current route")
 
 
+def test_no_return_on_no_progress_to_a_route_that_stalled_too() -> None:
+    """North stalls and south is taken; south stalls too: north is not taken again on that
+    ground within stall_memory (the robot would turn back and forth between them), only
+    after it."""
+    c = Commitment(CommitmentConfig(stall_memory=60.0))
+    c.commit(NORTH)
+    c.decide(1.0, (0.0, 0.0), SOUTH, None)  # the first replan: north has had its chance
+    d = c.decide(2.0, (0.0, 0.0), SOUTH, None)
+    assert d.adopt
+    assert d.why.startswith("no progress")
+    c.commit(SOUTH)
+    c.decide(3.0, (0.0, 0.0), NORTH, None)
+    d = c.decide(4.0, (0.0, 0.0), NORTH, None)
+    assert not d.adopt
+    assert d.why == "kept the current route (13.3 m left): the new one stalled too"
+    assert c.flips == 0
+    # Once north's stall is 60 s old it may be tried again (and counts as a flip).
+    d = c.decide(62.0, (0.0, 0.0), NORTH, None)
+    assert d.adopt
+    c.commit(NORTH)
+    assert c.flips == 1
+    # A route blocked on the map is still left, for whichever route.
+    assert c.decide(63.0, (0.0, 0.0), SOUTH, blocked_at=(5.0, 4.0)).adopt
+
+
 def test_a_clearly_shorter_route_replaces_the_current_one() -> None:
     c = Commitment(CommitmentConfig(hysteresis=0.15, min_gain=1.0))
     c.commit(NORTH)
@@ -116,3 +141,5 @@ def test_bad_config_is_one_line() -> None:
         CommitmentConfig(hysteresis=1.0)
     with pytest.raises(ValueError, match=r"commitment\.min_gain must be a number >= 0"):
         CommitmentConfig(min_gain=-1.0)
+    with pytest.raises(ValueError, match=r"commitment\.stall_memory must be a number >= 0"):
+        CommitmentConfig(stall_memory=float("nan"))

@@ -16,6 +16,7 @@ from services.keypoint_manager.manager import (
 def config(**kw: float) -> KeypointConfig:
     base: dict[str, float] = {
         "switch_radius": 0.5,
+        "blind_radius": 0.15,
         "goal_tolerance": 0.25,
         "pass_tolerance": 1.0,
         "lookahead": 2,
@@ -277,14 +278,15 @@ def _sight(blocked_from: float) -> Visible:
 
 def test_no_early_switch_when_the_next_key_point_is_out_of_sight() -> None:
     # 0.447 m from (4, 0): within the 0.5 m switch radius, but the robot cannot drive straight
-    # to (4, 3) from there; at 0.2 m (under half the radius) it switches all the same
+    # to (4, 3) from there; within the 0.15 m blind radius it switches all the same
     m = KeypointManager(list(L_PATH), config(), _sight(blocked_from=0.1))
     assert m.update(0.0, (3.6, 0.2)).index == 1
     assert m.update(1.0, (3.8, 0.05)).index == 2  # in sight: 0.206 m away
     m = KeypointManager(list(L_PATH), config(), _sight(blocked_from=-1.0))
     assert m.update(0.0, (3.6, 0.2)).index == 1
     assert m.update(1.0, (3.8, 0.2)).index == 1  # 0.283 m: still out of sight
-    assert m.update(2.0, (3.85, 0.15)).index == 2  # 0.212 m < 0.25 m: close enough
+    assert m.update(2.0, (3.85, 0.15)).index == 1  # 0.212 m: still out of sight
+    assert m.update(3.0, (3.9, 0.1)).index == 2  # 0.141 m < 0.15 m: close enough
 
 
 def test_passing_a_key_point_needs_the_next_in_sight_too() -> None:
@@ -299,3 +301,10 @@ def test_a_new_path_keeps_the_sight_test() -> None:
     m = KeypointManager(list(L_PATH), config(), _sight(blocked_from=-1.0))
     m.replace_path(list(L_PATH), 1.0)
     assert m.update(1.0, (3.6, 0.2)).index == 1
+
+
+def test_a_blind_radius_beyond_the_switch_radius_is_refused() -> None:
+    with pytest.raises(ValueError, match=r"blind_radius must be 0\.\.switch_radius"):
+        config(blind_radius=0.6)
+    with pytest.raises(ValueError, match=r"blind_radius must be 0\.\.switch_radius"):
+        config(blind_radius=-0.1)

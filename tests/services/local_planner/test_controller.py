@@ -378,3 +378,81 @@ def test_without_evade_hold_the_dwa_takes_over_at_once() -> None:
     assert lp.step(0.0, at, (14.0, 10.0), NO_POINTS, [coming]).status is LocalStatus.EVADING
     aside = MovingObstacleEstimate(12.0, 12.5, 0.0, 0.0, 0.3)
     assert lp.step(0.5, at, (14.0, 10.0), NO_POINTS, [aside]).status is LocalStatus.OK
+
+
+# ---------------------------------------------------------------- backing off
+
+
+def wall_points(x: float) -> np.ndarray:
+    """Scan hits along the line x [m], from y = 9 to 11."""
+    ys = np.arange(9.0, 11.0001, 0.0625)
+    return np.column_stack([np.full(len(ys), x), ys])
+
+
+def test_a_robot_crowded_by_a_wall_ahead_backs_off_instead_of_turning() -> None:
+    """0.04 m from a wall ahead (inside the 0.05 m margin) with the target beyond it, a robot
+    that can reverse backs straight off at reverse_speed for rotate_time, as Nav2's back-up
+    behaviour does: turning on the spot would leave the wall where it is."""
+    robot = RobotParams(**{**ROBOT.__dict__, "min_speed": -0.2})
+    lp = LocalPlanner(robot, known(), Evaluation.IMPROVED, DWA, control())
+    wall = wall_points(10.29)
+    for t in (0.0, 0.5):
+        assert lp.step(t, AT, AHEAD, wall, []).status is not LocalStatus.RECOVERING
+    cmd = lp.step(1.0, AT, AHEAD, wall, [])
+    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, -0.2, 0.0)
+    cmd = lp.step(1.25, AT, AHEAD, wall, [])  # the recovery goes on
+    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, -0.2, 0.0)
+    assert lp.refused == 0
+
+
+def test_a_robot_that_cannot_back_off_turns_as_before() -> None:
+    """The same wall with another 0.04 m behind: backing is not clear, so it turns; and a
+    robot that cannot reverse turns too."""
+    robot = RobotParams(**{**ROBOT.__dict__, "min_speed": -0.2})
+    slot = np.vstack([wall_points(10.29), wall_points(9.71)])
+    for lp, points in [
+        (LocalPlanner(robot, known(), Evaluation.IMPROVED, DWA, control()), slot),
+        (planner(), wall_points(10.29)),
+    ]:
+        lp.step(0.0, AT, AHEAD, points, [])
+        lp.step(0.5, AT, AHEAD, points, [])
+        cmd = lp.step(1.0, AT, AHEAD, points, [])
+        assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, 0.0, 0.75)
+
+
+# ---------------------------------------------------------------- turning starts from rest
+
+
+def test_a_turn_on_the_spot_waits_until_the_robot_has_stopped() -> None:
+    """A target behind a robot still driving at 0.5 m/s: it brakes straight (w = 0) before it
+    turns on the spot, since v = 0 with w != 0 would brake along a curve nothing checked."""
+    lp = planner()
+    moving = RobotState(x=10.0, y=10.0, yaw=0.0, v=0.5)
+    cmd = lp.step(0.0, moving, (5.0, 10.0), NO_POINTS, [])
+    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.ROTATING, 0.0, 0.0)
+    slow = RobotState(x=10.0, y=10.0, yaw=0.0, v=0.05)
+    cmd = lp.step(0.125, slow, (5.0, 10.0), NO_POINTS, [])
+    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.ROTATING, 0.0, 0.75)
+
+
+def test_no_recovery_starts_while_the_robot_moves() -> None:
+    """Out of progress at 0.5 m/s (the test never moves it): brake first, recover at rest."""
+    lp = planner()
+    moving = RobotState(x=10.0, y=10.0, yaw=0.0, v=0.5)
+    lp.step(0.0, moving, AHEAD, NO_POINTS, [])
+    cmd = lp.step(1.0, moving, AHEAD, NO_POINTS, [])
+    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.NO_COMMAND, 0.0, 0.0)
+    cmd = lp.step(1.125, AT, AHEAD, NO_POINTS, [])
+    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, 0.0, 0.75)
+
+
+def test_a_threat_ends_a_recovery_for_good() -> None:
+    """A mover interrupts a 2 s recovery rotation; once it has gone the recovery is not
+    resumed (warehouse_1085 resumed one after the DWA had driven off at speed)."""
+    lp = planner(rotate_time=2.0)
+    lp.step(0.0, AT, AHEAD, NO_POINTS, [])
+    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).status is LocalStatus.RECOVERING
+    mover = MovingObstacleEstimate(11.25, 10.0, -0.5, 0.0, 0.25)
+    assert lp.step(1.25, AT, AHEAD, NO_POINTS, [mover]).status is not LocalStatus.RECOVERING
+    cmd = lp.step(1.5, AT, AHEAD, NO_POINTS, [])  # within the 2 s, the mover gone
+    assert cmd.status is LocalStatus.OK

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState, step, wrap_angle
@@ -165,3 +166,46 @@ def test_the_first_step_of_an_evasion_passes_the_controllers_last_check() -> Non
     assert (ev.v, ev.w) == (0.625, 0.5)
     assert command_is_clear(state, ev.v, ev.w, ROBOT, c, field)
     assert not command_is_clear(state, 0.75, 0.5, ROBOT, c, field)  # the one it would have been
+
+
+def test_an_evasion_does_not_stop_where_the_mover_is_still_coming() -> None:
+    """A mover 3 m off coming down the lane the robot stands on, toward the wall that ends the
+    lane; the target lies up the lane. Over the 3 s horizon no manoeuvre comes near the mover,
+    so the horizon alone picks the best heading, which ends in the lane: the meeting is only put
+    off. With the end pose held for moving_lookahead, as dist_m holds it, the robot leaves
+    the lane instead."""
+    state = RobotState(yaw=math.pi / 2)
+    mover = MovingObstacleEstimate(-3.0, 0.0, 0.5, 0.0, 0.3)
+    field = wall_ahead(0.6)
+    lane = mover.radius + ROBOT.radius
+    blind = evade(state, (-5.0, 0.0), ROBOT, cfg(), field, [mover])
+    assert blind is not None
+    assert abs(blind.trajectory[-1, 1]) < lane  # still in the mover's way
+    held = evade(state, (-5.0, 0.0), ROBOT, cfg(moving_lookahead=3.0), field, [mover])
+    assert held is not None
+    assert held.violation == 0.0
+    end = held.trajectory[-1]
+    # where the mover is once the lookahead is over (the wall stops it at x = 0.3)
+    assert math.hypot(end[0] - min(-3.0 + 0.5 * 6.0, 0.3), end[1]) > lane
+
+
+def test_an_evasion_keeps_its_manoeuvre_while_it_is_as_good() -> None:
+    """Head-on, the ways out to the left and to the right are mirror images, equally good: the
+    one followed the cycle before goes on (re-deciding between them every cycle spent the time
+    a turn takes on turning back). A manoeuvre that is no longer among the best is dropped."""
+    c = cfg()
+    state = RobotState()
+    mover = MovingObstacleEstimate(2.5, 0.0, -0.75, 0.0, 0.3)
+    field = open_field()
+    first = evade(state, (5.0, 0.0), ROBOT, c, field, [mover])
+    assert first is not None
+    kind, a, b = first.goal
+    mirrored = (kind, -a, b) if kind == TURN_THEN_DRIVE else (kind, a, -b)
+    assert mirrored != first.goal
+    kept = evade(state, (5.0, 0.0), ROBOT, c, field, [mover], keep=mirrored)
+    assert kept is not None
+    assert kept.goal == mirrored
+    assert kept.violation == pytest.approx(first.violation, abs=1e-9)
+    head_on = evade(state, (5.0, 0.0), ROBOT, c, field, [mover], keep=(RAMP, 1.0, 0.0))
+    assert head_on is not None
+    assert head_on.goal == first.goal

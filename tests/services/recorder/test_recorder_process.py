@@ -35,7 +35,9 @@ SLACK = 1.0  # [s] beyond the flush period, for a loaded machine (scheduling, th
 
 
 @pytest.fixture
-def recorder(tmp_path: Path) -> Iterator[tuple[subprocess.Popen[bytes], ZenohBus, Topics, Path]]:
+def recorder(
+    tmp_path: Path, request: pytest.FixtureRequest
+) -> Iterator[tuple[subprocess.Popen[bytes], ZenohBus, Topics, Path]]:
     namespace = f"rec-{tmp_path.name[-12:]}".replace(".", "-")
     base = free_port_base(2)
     endpoints = {UP: endpoint(base), "recorder": endpoint(base + 1)}
@@ -46,7 +48,7 @@ def recorder(tmp_path: Path) -> Iterator[tuple[subprocess.Popen[bytes], ZenohBus
         "services": ["recorder"],
         "endpoints": endpoints,
         "robot": {},
-        "recorder": {"flush_period": FLUSH},
+        "recorder": {"flush_period": FLUSH, **getattr(request, "param", {})},
     }
     cfg.write_text(yaml.safe_dump(doc, sort_keys=False))
     out = tmp_path / "run.mcap"
@@ -103,6 +105,10 @@ def pose_seqs(path: Path) -> list[int]:
         ]
 
 
+# What a kill loses is a matter of the file's chunks, tested at a normal share: under
+# SCHED_IDLE (the default) a saturated machine starves the writer, and a kill then loses its
+# unwritten backlog too (what idle trades; the README says so).
+@pytest.mark.parametrize("recorder", [{"cpu_policy": "normal"}], indirect=True)
 def test_sigkilled_recorder_recovered_with_all_but_the_last_second(
     recorder: tuple[subprocess.Popen[bytes], ZenohBus, Topics, Path],
 ) -> None:

@@ -100,7 +100,12 @@ def test_the_sink_process_writes_what_it_hears_to_its_rrd(tmp_path: Path, rrd_re
                 time.sleep(0.02)  # a 50 Hz publisher, not a wait for the result
         finally:
             proc.send_signal(signal.SIGTERM)
-            _, err = proc.communicate(timeout=TIMEOUT)
+            try:
+                _, err = proc.communicate(timeout=TIMEOUT)
+            except subprocess.TimeoutExpired:
+                proc.kill()  # not left running into the other tests
+                proc.communicate()
+                raise
     text = err.decode(errors="replace")
     assert proc.returncode == 0, text[-2000:]
     assert f"logging the bus to {rrd}" in text
