@@ -49,8 +49,14 @@ class CommitmentConfig:
     stall_memory: float = 60.0  # [s] a route left for want of progress is not taken again on it
 
     def __post_init__(self) -> None:
-        names = ("hysteresis", "min_gain", "min_progress", "same_route", "blocked_memory")
-        for name in (*names, "stall_memory"):
+        for name in (
+            "hysteresis",
+            "min_gain",
+            "min_progress",
+            "same_route",
+            "blocked_memory",
+            "stall_memory",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"commitment.{name} must be a number >= 0, got {value!r}")

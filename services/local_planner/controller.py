@@ -257,8 +257,8 @@ class LocalPlanner:
             # an evasion goes on for evade_hold: handing back to the DWA the moment one cycle
             # looks clear made the two alternate, each undoing the other, while the mover came.
             ev = evade(state, target, self.robot, self.dwa, fld, moving, self._evading)
-            self._evading = ev.goal if ev is not None else None
             if ev is not None:
+                self._evading = ev.goal
                 if result.threatened:
                     self._evade_until = t + self.control.evade_hold
                 return LocalCommand(ev.v, ev.w, LocalStatus.EVADING, result, ev)

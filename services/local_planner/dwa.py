@@ -110,6 +110,11 @@ class DwaConfig:
     def steps(self) -> int:
         return max(1, round(self.horizon / self.dt))
 
+    @property
+    def held_steps(self) -> int:
+        """Steps past the horizon for which dist_m holds the end pose."""
+        return round(self.moving_lookahead / self.dt)
+
 
 @dataclass(frozen=True)
 class DwaResult:
@@ -549,7 +554,7 @@ def evaluate(
     hit = np.empty(n)
     raw_moving = np.empty(n)
     movers = _movers_array(moving if mode is Evaluation.IMPROVED else [])
-    held = round(cfg.moving_lookahead / cfg.dt)
+    held = cfg.held_steps
     _rollouts(
         state.x,
         state.y,
@@ -695,6 +700,34 @@ def _speed_after(
     return min(max(goal, lo), hi)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _meeting(
+    viol: float,
+    deep: float,
+    x: float,
+    y: float,
+    predicted: FloatArray,
+    k: int,
+    movers: FloatArray,
+    hard_radius: float,
+    comfort_distance: float,
+    dt: float,
+) -> tuple[float, float]:
+    """``viol`` and ``deep`` [m s] with the pose (x, y) against every mover's predicted disc at
+    step ``k``: time inside the comfort distance, and time overlapping."""
+    for j in range(movers.shape[0]):
+        d = (
+            math.sqrt((x - predicted[j, k, 0]) ** 2 + (y - predicted[j, k, 1]) ** 2)
+            - movers[j, 4]
+            - hard_radius
+        )
+        if d < comfort_distance:
+            viol += (comfort_distance - d) * dt
+        if d < 0.0:
+            deep += -d * dt
+    return viol, deep
+
+
 @numba.njit(cache=True, nogil=True)
 def _ramps(
     x0: float,
@@ -735,7 +768,6 @@ def _ramps(
         limits[6],  # a car's 1 / min_turn_radius [1/m]; 0: a unicycle, no bound
     )
     radius, floor = _soft_radius(field, fox, foy, fres, x0, y0, radius, hard_radius)
-    m = movers.shape[0]
     for i in range(goals.shape[0]):
         x, y, yaw, v, w = x0, y0, yaw0, v0, w0
         ok = True
@@ -776,25 +808,15 @@ def _ramps(
             cs = lookup(field, fox, foy, fres, x, y) - radius
             if cs <= 0.0 and cs < floor:
                 ok = False
-            for j in range(m):
-                ox = predicted[j, k, 0]
-                oy = predicted[j, k, 1]
-                d = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - hard_radius
-                if d < comfort_distance:
-                    viol += (comfort_distance - d) * dt
-                if d < 0.0:
-                    deep += -d * dt
+            viol, deep = _meeting(
+                viol, deep, x, y, predicted, k, movers, hard_radius, comfort_distance, dt
+            )
         # The end pose held, as dist_m holds it: a manoeuvre that stops where a mover is still
         # coming only puts the meeting off (backing slowly down a mover's lane to a dead end).
-        for q in range(1, held_steps + 1):
-            for j in range(m):
-                ox = predicted[j, steps - 1 + q, 0]
-                oy = predicted[j, steps - 1 + q, 1]
-                d = math.sqrt((x - ox) ** 2 + (y - oy) ** 2) - movers[j, 4] - hard_radius
-                if d < comfort_distance:
-                    viol += (comfort_distance - d) * dt
-                if d < 0.0:
-                    deep += -d * dt
+        for k in range(steps, steps + held_steps):
+            viol, deep = _meeting(
+                viol, deep, x, y, predicted, k, movers, hard_radius, comfort_distance, dt
+            )
         bearing = math.atan2(ty - y, tx - x)
         err = math.atan2(math.sin(bearing - yaw), math.cos(bearing - yaw))
         static_ok[i] = ok
@@ -845,7 +867,7 @@ def evade(
     bare = np.empty(n)
     heading = np.empty(n)
     movers = _movers_array(moving)
-    held = round(cfg.moving_lookahead / cfg.dt)
+    held = cfg.held_steps
     limits = np.array(
         [
             robot.min_speed,
