@@ -10,7 +10,8 @@ Map classes:
 On it: 2-4 unknown static obstacles, about half of them across the improved A*'s path and the
 rest beside it (1-2 cells on paper maps; boxes and pallets of 0.5-1.2 m on indoor ones); 1-3
 moving obstacles going back and forth across that path through free ground, over lanes at
-least 2.5 m long, crossing it at least 4 m apart. Every scenario stays solvable with the
+least 2.5 m long, crossing it at least 4 m apart (``mover_spacing``; 0 lets them cross
+together, as people in a group). Every scenario stays solvable with the
 unknown obstacles in place (for a point on paper maps, as the paper plans; for the default
 robot's disc on indoor ones), and nothing starts within 3 m of the robot or stands within
 2.5 m of the goal. A scenario is a pure function of (seed, class).
@@ -88,9 +89,16 @@ def scenario_name(seed: int, map_class: MapClass = "paper") -> str:
     return f"{'random' if map_class == 'paper' else map_class}_{seed:04d}"
 
 
-def random_scenario(seed: int, map_class: MapClass = "paper") -> Scenario:
+def random_scenario(
+    seed: int, map_class: MapClass = "paper", mover_spacing: float = MOVER_SPACING
+) -> Scenario:
+    """``mover_spacing`` [m]: the least distance between two movers' crossings of the path.
+    It changes only which draws are kept, so 0 gives the scenarios the generator drew before
+    it applied the spacing (a bug, fixed on 2026-12-15)."""
     if map_class not in MAP_CLASSES:
         raise ValueError(f"map class must be one of {', '.join(MAP_CLASSES)}, got {map_class!r}")
+    if not mover_spacing >= 0.0:
+        raise ValueError(f"mover_spacing must be >= 0 m, got {mover_spacing!r}")
     if map_class == "paper":
         rng = np.random.default_rng([20261213, seed])
         size = int(rng.integers(20, 46))
@@ -159,7 +167,7 @@ def random_scenario(seed: int, map_class: MapClass = "paper") -> Scenario:
         b = _free_run(truth, p, -normal, radius, float(rng.uniform(2.0, 4.0)))
         if a + b < 2.5 or not _disc_free(truth, p, radius):
             continue
-        if any(math.dist(p, c) < MOVER_SPACING for c in crossings):
+        if any(math.dist(p, c) < mover_spacing for c in crossings):
             continue
         e0, e1 = p + normal * a, p - normal * b
         ends = [(float(e0[0]), float(e0[1])), (float(e1[0]), float(e1[1]))]

@@ -1,9 +1,14 @@
-"""The fusion experiment's summary of its runs (zennav.experiments.fusion.summarise)."""
+"""The fusion experiment's summary of its runs (zennav.experiments.fusion.summarise) and its
+command line's checks."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
+import pytest
+
+from zennav.cli import main
 from zennav.experiments.fusion import Record, summarise
 
 
@@ -52,3 +57,13 @@ def test_no_runs_give_nan_means_and_no_warning() -> None:
     assert (s["runs"], s["success_rate"]) == (0, 0.0)
     for key in ("mean_time_s", "mean_min_clearance", "mover_approach_p50"):
         assert math.isnan(s[key]), key
+
+
+def test_a_negative_mover_spacing_is_a_one_line_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["experiment", "fusion", "--scenarios", "1", "--mover-spacing", "-1"]
+    assert main([*argv, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "zennav: error: --mover-spacing must be >= 0 m; got -1.0"
+    assert not any(tmp_path.iterdir())  # refused before anything ran or was written

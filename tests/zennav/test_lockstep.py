@@ -338,3 +338,16 @@ def test_movers_cross_the_path_at_least_mover_spacing_apart(map_class: str) -> N
         for i, j in itertools.combinations(range(len(lanes)), 2):
             apart = max(math.dist(p, q) for p in crossings[i] for q in crossings[j])
             assert apart >= MOVER_SPACING - 1e-9, (sc.name, i, j)
+
+
+def test_mover_spacing_changes_only_the_movers() -> None:
+    """0 m lets movers cross together (the earlier generator's sets); the map and the unknown
+    obstacles are the same draw. warehouse_0048's two movers share one lane without it."""
+    spaced = random_scenario(48, "warehouse")
+    grouped = random_scenario(48, "warehouse", mover_spacing=0.0)
+    assert grouped.grid.blocked.tolist() == spaced.grid.blocked.tolist()
+    assert grouped.unknown == spaced.unknown
+    lanes = [tuple(m.motion.waypoints) for m in grouped.moving]  # type: ignore[attr-defined]
+    assert lanes != [tuple(m.motion.waypoints) for m in spaced.moving]  # type: ignore[attr-defined]
+    with pytest.raises(ValueError, match="mover_spacing"):
+        random_scenario(48, "warehouse", mover_spacing=-1.0)

@@ -30,7 +30,7 @@ from sim.obstacles import rasterize_unknown
 from sim.scenario import Scenario, load_scenario, save_scenario
 from zennav.draw import RunPanel, draw_runs
 from zennav.errors import CliError
-from zennav.fusion_scenarios import MAP_CLASSES, MapClass, random_scenario
+from zennav.fusion_scenarios import MAP_CLASSES, MOVER_SPACING, MapClass, random_scenario
 from zennav.lockstep import Arm, Outcome, RunResult, StackSettings, default_settings, run
 from zennav.progress import Progress
 
@@ -84,14 +84,14 @@ def record(sc: Scenario, map_class: str, seed: int, arm: Arm, r: RunResult) -> R
     )
 
 
-Job = tuple[int, MapClass, tuple[str, ...], Path | None, StackSettings | None]
+Job = tuple[int, MapClass, float, tuple[str, ...], Path | None, StackSettings | None]
 
 
 def _run_seed(job: Job) -> list[Record]:
     """One random scenario under every arm; drawn into ``draw`` (a directory) if given, so that
     the figures need no second run."""
-    seed, map_class, arms, draw, settings = job
-    sc = random_scenario(seed, map_class)
+    seed, map_class, spacing, arms, draw, settings = job
+    sc = random_scenario(seed, map_class, spacing)
     runs = {Arm(a): run(sc, Arm(a), settings) for a in arms}
     if draw is not None:
         draw_runs(draw / f"{sc.name}.png", [panel(sc, a, r) for a, r in runs.items()])
@@ -165,6 +165,14 @@ def add_parser(sub: Any) -> None:
         default="paper",
         help=f"comma-separated map classes, of {', '.join(MAP_CLASSES)} (N scenarios each)",
     )
+    p.add_argument(
+        "--mover-spacing",
+        type=float,
+        default=MOVER_SPACING,
+        metavar="M",
+        help=f"[m] least distance between movers' crossings of the path (default {MOVER_SPACING}; "
+        "0: movers may cross together, as the generator drew them before 2026-12-15)",
+    )
     p.add_argument("--out", type=Path, default=Path("out/fusion"), help="where files go")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument(
@@ -203,6 +211,9 @@ def run_cmd(args: argparse.Namespace) -> int:
         ) from None
     if not arms or args.scenarios < 0 or args.jobs < 1:
         raise CliError("--arms must name at least one arm; --scenarios >= 0; --jobs >= 1")
+    if not args.mover_spacing >= 0.0:
+        raise CliError(f"--mover-spacing must be >= 0 m; got {args.mover_spacing}")
+    spacing: float = args.mover_spacing
     classes: list[MapClass] = []
     for c in (c.strip() for c in args.classes.split(",") if c.strip()):
         if c not in MAP_CLASSES:
@@ -218,14 +229,16 @@ def run_cmd(args: argparse.Namespace) -> int:
     if args.save_scenarios is not None:
         for c in classes:
             for s in seeds:
-                sc = random_scenario(s, c)
+                sc = random_scenario(s, c, spacing)
                 save_scenario(sc, args.save_scenarios / f"{sc.name}.yaml")
         save_scenario(paper, args.save_scenarios / "paper_fusion.yaml")
     drawn = set(seeds[: args.figures])
     settings = _settings(args.config)
     names = tuple(a.value for a in arms)
     jobs: list[Job] = [
-        (s, c, names, out if s in drawn else None, settings) for c in classes for s in seeds
+        (s, c, spacing, names, out if s in drawn else None, settings)
+        for c in classes
+        for s in seeds
     ]
     progress = Progress("experiment fusion", len(jobs))
     records: list[Record] = []
@@ -261,14 +274,15 @@ def run_cmd(args: argparse.Namespace) -> int:
         c: {a: summarise(rs) for a, rs in arms_.items()} for c, arms_ in by_class.items()
     }
     write_csv(out / "runs.csv", records)
-    text = markdown(summary, paper_runs, len(seeds), args.seed)
+    text = markdown(summary, paper_runs, len(seeds), args.seed, spacing)
     (out / "summary.md").write_text(text)
     first = [r for r in records if r.arm == arms[0].value]
-    _draw_failures(out, drawn, arms, first, settings)
+    _draw_failures(out, drawn, arms, first, settings, spacing)
     if args.json:
         doc = {
             "scenarios": len(seeds),
             "seed": args.seed,
+            "mover_spacing": spacing,
             "classes": {
                 c: {a: {k: _num(v) for k, v in s.items()} for a, s in per.items()}
                 for c, per in summary.items()
@@ -312,11 +326,12 @@ def _draw_failures(
     arms: tuple[Arm, ...],
     first: list[Record],
     settings: StackSettings | None,
+    spacing: float,
 ) -> None:
     """The first arm's failures (up to 8) not drawn already: run again, with trajectories."""
     failed = [r for r in first if r.outcome != Outcome.REACHED]
     for r in [r for r in failed[:8] if r.seed not in drawn or r.map_class != "paper"]:
-        sc = random_scenario(r.seed, r.map_class)  # type: ignore[arg-type]
+        sc = random_scenario(r.seed, r.map_class, spacing)  # type: ignore[arg-type]
         draw_runs(out / f"{sc.name}.png", [panel(sc, a, run(sc, a, settings)) for a in arms])
 
 
@@ -369,6 +384,7 @@ def markdown(
     paper: dict[Arm, RunResult],
     n: int,
     seed: int,
+    spacing: float,
 ) -> str:
     lines = [
         "Paper scenario: "
@@ -376,7 +392,8 @@ def markdown(
             f"{a.value} **{r.outcome.value}** at {r.time_s:.1f} s" for a, r in paper.items()
         ),
         "",
-        f"{n} random scenarios per map class from seed {seed}:",
+        f"{n} random scenarios per map class from seed {seed}, movers' crossings at least "
+        f"{spacing:g} m apart:",
         "",
         "| class | planner | success | collision | timeout | stuck | mean time to goal [s] "
         "| mean path [m] | mean min clearance [m] | walls, median [m] "
