@@ -43,6 +43,7 @@ from common.messages import (
 from common.messages import Path as PathMsg
 from common.stack import UP, free_port_base, mesh
 from common.topics import Topics
+from services.keypoint_manager.manager import KeypointConfig
 from sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -258,6 +259,7 @@ class FakeRover(threading.Thread):
         self.state = RobotState(*start)
         self.cmd: tuple[float, Twist] | None = None
         self.done = threading.Event()
+        self.track: list[tuple[float, float]] = []  # [m] every pose it published
         self.bus.subscribe(TOPICS.cmd_vel, Twist, self._cmd)
 
     def _cmd(self, m: Twist) -> None:
@@ -272,6 +274,7 @@ class FakeRover(threading.Thread):
             self.state = step(self.state, v, w, self.PERIOD, RobotParams())
             seq += 1
             s = self.state
+            self.track.append((s.x, s.y))
             pose = PoseStamped(Header(time.monotonic(), seq), Pose2D(s.x, s.y, s.yaw))
             self.bus.publish(TOPICS.pose, pose)
             next_t += self.PERIOD
@@ -322,4 +325,9 @@ def test_up_on_a_rover_without_a_sim_reaches_the_goal(tmp_path: Path) -> None:
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["reached"] is True
     assert summary["goal"]["state"] == "succeeded"
-    assert math.dist((rover.state.x, rover.state.y), goal) <= 0.5
+    # The arrival was judged on a pose within goal_tolerance; the rover then stops, on its
+    # own clock, within the braking distance of the speed it had (0.52 m once, at 0.5 m).
+    robot, tolerance = RobotParams(), KeypointConfig().goal_tolerance
+    assert min(math.dist(p, goal) for p in rover.track) <= tolerance
+    stop = robot.max_speed**2 / (2 * robot.max_brake)
+    assert math.dist((rover.state.x, rover.state.y), goal) <= tolerance + stop
