@@ -11,10 +11,10 @@ On it: 2-4 unknown static obstacles, about half of them across the improved A*'s
 rest beside it (1-2 cells on paper maps; boxes and pallets of 0.5-1.2 m on indoor ones); 1-3
 moving obstacles going back and forth across that path through free ground, over lanes at
 least 2.5 m long, crossing it at least 4 m apart (``mover_spacing``; 0 lets them cross
-together, as people in a group). Every scenario stays solvable with the
-unknown obstacles in place (for a point on paper maps, as the paper plans; for the default
-robot's disc on indoor ones), and nothing starts within 3 m of the robot or stands within
-2.5 m of the goal. A scenario is a pure function of (seed, class).
+together, as people in a group). Every scenario stays solvable with the unknown obstacles in
+place (for a point on paper maps, as the paper plans; for the default robot's disc on indoor
+ones), and nothing starts within 3 m of the robot or stands within 2.5 m of the goal. A
+scenario is a pure function of (seed, class, mover_spacing).
 """
 
 from __future__ import annotations
