@@ -32,6 +32,10 @@ class DistanceField:
     origin: tuple[float, float]  # [m] ENU of the south-west corner of values[0, 0]
     resolution: float  # [m/cell]
 
+    def at(self, x: float, y: float) -> float:
+        """[m] the field at a world point (x, y) [m]; 0 (blocked) outside the window."""
+        return lookup(self.values, self.origin[0], self.origin[1], self.resolution, x, y)
+
 
 def known_map_field(
     grid: OccupancyGrid, resolution: float = 0.05, margin: float = 2.0

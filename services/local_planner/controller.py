@@ -27,7 +27,7 @@ from enum import StrEnum
 import numpy as np
 import numpy.typing as npt
 
-from common.clearance import DistanceField, local_field, lookup
+from common.clearance import DistanceField, local_field
 from common.kinematics import RobotParams, RobotState, wrap_angle
 from common.movers import MovingObstacleEstimate
 from services.local_planner.dwa import (
@@ -131,13 +131,12 @@ class LocalPlanner:
         inside the margin) finds standing still best. None otherwise."""
         if self.robot.is_car or self.robot.min_speed >= 0.0:
             return None
-        args = (fld.values, fld.origin[0], fld.origin[1], fld.resolution)
-        here = lookup(*args, state.x, state.y)
+        here = fld.at(state.x, state.y)
         if here >= self.robot.radius + self.dwa.safety_margin:
             return None
         v = max(self.robot.min_speed, -self.control.reverse_speed)
         d = v * self.control.rotate_time
-        there = lookup(*args, state.x + d * math.cos(state.yaw), state.y + d * math.sin(state.yaw))
+        there = fld.at(state.x + d * math.cos(state.yaw), state.y + d * math.sin(state.yaw))
         if there <= here or not arc_is_clear(
             state, v, 0.0, self.control.rotate_time, self.robot, self.dwa, fld
         ):

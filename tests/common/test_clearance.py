@@ -23,10 +23,6 @@ from common.clearance import (
 from common.grid import OccupancyGrid
 
 
-def value_at(f: DistanceField, x: float, y: float) -> float:
-    return lookup(f.values, f.origin[0], f.origin[1], f.resolution, x, y)
-
-
 def true_distance(grid: OccupancyGrid, x: float, y: float) -> float:
     """[m] from (x, y) to the nearest blocked square or the map's outside (0 inside either)."""
     res = grid.resolution
@@ -68,8 +64,20 @@ def field_errors(
     x0, y0 = origin
     xs = rng.uniform(x0 - margin, x0 + grid.width * res + margin, 1500)
     ys = rng.uniform(y0 - margin, y0 + grid.height * res + margin, 1500)
-    err = [value_at(f, x, y) - true_distance(grid, x, y) for x, y in zip(xs, ys, strict=True)]
+    err = [f.at(x, y) - true_distance(grid, x, y) for x, y in zip(xs, ys, strict=True)]
     return f.resolution, np.array(err)
+
+
+def test_at_reads_the_cell_under_a_point_and_zero_outside() -> None:
+    values = np.array([[1.0, 2.0], [3.0, 4.0]], dtype=np.float32)  # row 0 south
+    f = DistanceField(values, (10.0, 20.0), 0.5)
+    assert f.at(10.1, 20.1) == 1.0
+    assert f.at(10.6, 20.1) == 2.0
+    assert f.at(10.1, 20.6) == 3.0
+    assert f.at(10.99, 20.99) == 4.0
+    for x, y in [(9.99, 20.1), (11.0, 20.1), (10.1, 19.99), (10.1, 21.0)]:
+        assert f.at(x, y) == 0.0
+    assert f.at(10.6, 20.6) == lookup(values, 10.0, 20.0, 0.5, 10.6, 20.6)
 
 
 @pytest.mark.parametrize(("seed", "res", "origin", "fine"), CASES)
@@ -107,8 +115,8 @@ def test_known_field_layout_row_zero_is_south() -> None:
     f = known_map_field(grid, resolution=0.25, margin=1.0)
     assert f.origin == (9.0, 19.0)
     assert f.values.shape == (4 * 4 + 8, 4 * 4 + 8)
-    assert value_at(f, 10.5, 23.5) == 0.0  # inside the blocked cell
-    assert value_at(f, 10.5, 20.5) > 0.0  # its mirror image in the south is free
+    assert f.at(10.5, 23.5) == 0.0  # inside the blocked cell
+    assert f.at(10.5, 20.5) > 0.0  # its mirror image in the south is free
     np.testing.assert_array_equal(f.values[::-1, :][4:8, 4:8], 0.0)  # rows flipped: the cell
 
 
@@ -116,13 +124,13 @@ def test_off_map_counts_as_blocked() -> None:
     grid = OccupancyGrid(np.zeros((6, 6), dtype=np.bool_), 1.0)
     f = known_map_field(grid, resolution=0.125, margin=1.0)
     for x, y in [(-0.3, 3.0), (6.2, 3.0), (3.0, -0.01), (3.0, 6.5), (-0.5, -0.5)]:
-        assert value_at(f, x, y) == 0.0
+        assert f.at(x, y) == 0.0
     # beyond the margin, outside the field altogether: 0 as well
-    assert value_at(f, -5.0, 3.0) == 0.0
+    assert f.at(-5.0, 3.0) == 0.0
     # 0.5 m in from the west edge of an empty map
-    assert 0.5 - 1.75 * 0.125 <= value_at(f, 0.5, 3.0) <= 0.5
+    assert 0.5 - 1.75 * 0.125 <= f.at(0.5, 3.0) <= 0.5
     # the centre: 3 m from every edge
-    assert 3.0 - 1.75 * 0.125 <= value_at(f, 3.0, 3.0) <= 3.0
+    assert 3.0 - 1.75 * 0.125 <= f.at(3.0, 3.0) <= 3.0
 
 
 # ---------------------------------------------------------------- local_field
@@ -144,10 +152,10 @@ def test_local_field_stamps_scan_points() -> None:
     rng = np.random.default_rng(7)
     for x, y in rng.uniform(4.0, 8.0, (2000, 2)):
         truth = min(math.hypot(x - p[0], y - p[1]), reach)  # the map edges are >= 2 m away
-        got = value_at(fld, x, y)
+        got = fld.at(x, y)
         assert got <= truth + 1e-6, (x, y)
         assert got >= truth - 1.5 * res, (x, y)
-    assert value_at(fld, *p) == 0.0
+    assert fld.at(*p) == 0.0
 
 
 def test_local_field_window_placement() -> None:
@@ -162,7 +170,7 @@ def test_local_field_window_placement() -> None:
     assert ox + size * res >= 8.0
     # the window's cells hold the known field's values (capped at reach)
     for x, y in [(4.1, 4.1), (6.0, 6.0), (7.9, 5.3)]:
-        assert value_at(fld, x, y) == min(value_at(known, x, y), np.float32(1.0))
+        assert fld.at(x, y) == min(known.at(x, y), np.float32(1.0))
 
 
 def test_local_field_values_are_capped_at_reach() -> None:
@@ -181,7 +189,7 @@ def test_points_on_known_walls_are_not_counted() -> None:
     blocked[5, 6] = True  # the cell [6, 7] x [6, 7] in world metres
     grid = OccupancyGrid(blocked, 1.0)
     known = known_map_field(grid, resolution=0.125, margin=1.0)
-    assert value_at(known, 6.5, 6.5) == 0.0
+    assert known.at(6.5, 6.5) == 0.0
     base, n0 = local_field(known, (6.0, 6.0), 2.0, np.zeros((0, 2)), 1.0)
     assert n0 == 0
     on_wall = np.array([[6.5, 6.5], [6.25, 6.9]])
@@ -191,7 +199,7 @@ def test_points_on_known_walls_are_not_counted() -> None:
     free = np.array([[6.5, 6.5], [4.5, 4.5], [6.25, 6.9]])
     fld, n = local_field(known, (6.0, 6.0), 2.0, free, 1.0)
     assert n == 1
-    assert value_at(fld, 4.5, 4.5) == 0.0
+    assert fld.at(4.5, 4.5) == 0.0
 
 
 def test_points_far_outside_the_window_are_ignored_near_ones_stamped() -> None:
@@ -205,7 +213,7 @@ def test_points_far_outside_the_window_are_ignored_near_ones_stamped() -> None:
     near = np.array([[10.0, 12.5]])  # just north of the window, within reach of its edge
     fld, n = local_field(known, (10.0, 10.0), 2.0, near, reach)
     assert n == 1
-    got = value_at(fld, 10.0, 11.95)
+    got = fld.at(10.0, 11.95)
     assert 0.55 - 1.5 * fld.resolution <= got <= 0.55
 
 
@@ -213,9 +221,9 @@ def test_local_field_outside_the_known_field_is_blocked() -> None:
     grid, known = empty_known(6)
     # a window around the map's corner: reaches past the known field's 1 m margin
     fld, _ = local_field(known, (0.0, 0.0), 2.5, np.zeros((0, 2)), 1.0)
-    assert value_at(fld, -2.0, -2.0) == 0.0  # outside the known field
-    assert value_at(fld, -0.5, 1.0) == 0.0  # off the map, inside the margin
-    assert value_at(fld, 1.5, 1.5) > 0.0
+    assert fld.at(-2.0, -2.0) == 0.0  # outside the known field
+    assert fld.at(-0.5, 1.0) == 0.0  # off the map, inside the margin
+    assert fld.at(1.5, 1.5) > 0.0
     assert true_distance(grid, 1.5, 1.5) == 1.5
 
 
