@@ -652,6 +652,7 @@ def _admissible(
     return ok, threatened
 
 
+EVADE_BERTH_TOLERANCE = 0.05  # [m] evasions' smallest gaps to movers this near the widest tie
 RAMP = 0  # an evasion goal (v, w) reached at the acceleration limits
 TURN_THEN_DRIVE = 1  # an evasion goal: face a heading on the spot, then drive at a speed
 
@@ -704,6 +705,7 @@ def _speed_after(
 def _meeting(
     viol: float,
     deep: float,
+    near: float,
     x: float,
     y: float,
     predicted: FloatArray,
@@ -712,9 +714,10 @@ def _meeting(
     hard_radius: float,
     comfort_distance: float,
     dt: float,
-) -> tuple[float, float]:
+) -> tuple[float, float, float]:
     """``viol`` and ``deep`` [m s] with the pose (x, y) against every mover's predicted disc at
-    step ``k``: time inside the comfort distance, and time overlapping."""
+    step ``k``: time inside the comfort distance, and time overlapping; ``near`` [m], the
+    smallest gap between the discs so far."""
     for j in range(movers.shape[0]):
         d = (
             math.sqrt((x - predicted[j, k, 0]) ** 2 + (y - predicted[j, k, 1]) ** 2)
@@ -725,7 +728,8 @@ def _meeting(
             viol += (comfort_distance - d) * dt
         if d < 0.0:
             deep += -d * dt
-    return viol, deep
+        near = min(near, d)
+    return viol, deep, near
 
 
 @numba.njit(cache=True, nogil=True)
@@ -757,6 +761,7 @@ def _ramps(
     violation: FloatArray,
     bare: FloatArray,
     heading: FloatArray,
+    gap: FloatArray,
 ) -> None:
     v_min, v_max, w_max, acc, brake, w_acc, curvature = (
         limits[0],
@@ -773,6 +778,7 @@ def _ramps(
         ok = True
         viol = 0.0
         deep = 0.0
+        near = np.inf
         driving = False
         for k in range(steps):
             if goals[i, 0] == RAMP:
@@ -808,14 +814,14 @@ def _ramps(
             cs = lookup(field, fox, foy, fres, x, y) - radius
             if cs <= 0.0 and cs < floor:
                 ok = False
-            viol, deep = _meeting(
-                viol, deep, x, y, predicted, k, movers, hard_radius, comfort_distance, dt
+            viol, deep, near = _meeting(
+                viol, deep, near, x, y, predicted, k, movers, hard_radius, comfort_distance, dt
             )
         # The end pose held, as dist_m holds it: a manoeuvre that stops where a mover is still
         # coming only puts the meeting off (backing slowly down a mover's lane to a dead end).
         for k in range(steps, steps + held_steps):
-            viol, deep = _meeting(
-                viol, deep, x, y, predicted, k, movers, hard_radius, comfort_distance, dt
+            viol, deep, near = _meeting(
+                viol, deep, near, x, y, predicted, k, movers, hard_radius, comfort_distance, dt
             )
         bearing = math.atan2(ty - y, tx - x)
         err = math.atan2(math.sin(bearing - yaw), math.cos(bearing - yaw))
@@ -823,6 +829,7 @@ def _ramps(
         violation[i] = viol
         bare[i] = deep
         heading[i] = math.pi - abs(err)
+        gap[i] = near
 
 
 def evade(
@@ -835,12 +842,14 @@ def evade(
     keep: tuple[int, float, float] | None = None,
 ) -> Evasion | None:
     """The ramp that keeps farthest out of the movers' predicted way without touching a static
-    obstacle over the horizon: least predicted overlap first, then least time inside the
-    margin, then the best heading toward ``target``. ``keep``, the manoeuvre followed the cycle
-    before, goes on while it is still among the least overlapping and within 0.05 m s of the
-    least time inside the margin: re-deciding every cycle between near-equal ways out (turn
-    west, turn south) spent the time a turn takes on turning back. None when every ramp meets
-    a static obstacle (then braking is all that is left)."""
+    obstacle over the horizon: least predicted overlap first, then the widest smallest gap to
+    a mover (within ``EVADE_BERTH_TOLERANCE``; gaps beyond the comfort distance count alike),
+    then least time inside the margin, then the best heading toward ``target``. ``keep``, the
+    manoeuvre followed the cycle before, goes on while it is still among the least overlapping
+    and widest, and within 0.05 m s of the least time inside the margin: re-deciding every
+    cycle between near-equal ways out (turn west, turn south) spent the time a turn takes on
+    turning back. None when every ramp meets a static obstacle (then braking is all that is
+    left)."""
     vs = np.linspace(robot.min_speed, robot.max_speed, cfg.evade_v_samples)
     ws = np.linspace(-robot.max_yaw_rate, robot.max_yaw_rate, cfg.evade_w_samples)
     ramps = np.stack(np.meshgrid(vs, ws, indexing="ij"), axis=-1).reshape(-1, 2)
@@ -866,6 +875,7 @@ def evade(
     violation = np.empty(n)
     bare = np.empty(n)
     heading = np.empty(n)
+    gap = np.empty(n)
     movers = _movers_array(moving)
     held = cfg.held_steps
     limits = np.array(
@@ -907,6 +917,7 @@ def evade(
         violation,
         bare,
         heading,
+        gap,
     )
     # The first step must also pass the controller's last check (command_is_clear: could the
     # robot stop on this arc?), or the manoeuvre chosen would be vetoed and the robot brake in
@@ -919,6 +930,13 @@ def evade(
     # Lexicographic, with a small tolerance so that near-ties go to the better heading.
     idx = np.flatnonzero(static_ok)
     idx = idx[bare[idx] <= bare[idx].min() + 1e-6]
+    # Then the widest berth, up to the comfort distance (all beyond it are alike): the
+    # prediction is a guess, and the least time inside the margin alone chose a tight loop
+    # round a mover that had just turned back, with 3 mm predicted to spare, over a turn away
+    # with 0.27 m (warehouse_7149, a collision).
+    comfort = cfg.safety_margin + cfg.comfort_distance
+    berth = np.minimum(gap[idx], comfort)
+    idx = idx[berth >= berth.max() - EVADE_BERTH_TOLERANCE]
     least = violation[idx].min()
     kept = [
         k

@@ -209,3 +209,34 @@ def test_an_evasion_keeps_its_manoeuvre_while_it_is_as_good() -> None:
     head_on = evade(state, (5.0, 0.0), ROBOT, c, field, [mover], keep=(RAMP, 1.0, 0.0))
     assert head_on is not None
     assert head_on.goal == first.goal
+
+
+def test_an_evasion_takes_the_widest_berth_round_a_mover_that_turned_back() -> None:
+    """Following a mover down an aisle with a rack to the south, the mover turns back toward
+    the robot. The least time inside the margin is a tight loop north and back east past the
+    mover, with 4 mm between the discs as predicted: a guess of a mover's motion is never
+    that good (a collision, warehouse_7149). The widest berth turns to face north and drives
+    off, at 0.27 m."""
+    robot = RobotParams(
+        radius=0.25, max_speed=1.0, min_speed=-0.2, max_yaw_rate=1.5, max_accel=1.0,
+        max_brake=1.0, max_yaw_accel=3.0,
+    )  # fmt: skip
+    c = DwaConfig(
+        v_samples=21, w_samples=21, horizon=3.0, dt=0.1, control_period=0.1,
+        heading_weight=0.05, velocity_weight=0.1, clearance_weight=0.2, moving_weight=0.4,
+        target_radius=0.3, reach=0.6, safety_margin=0.05, clearance_scale=0.1,
+        comfort_distance=0.5, moving_lookahead=3.0, evade_v_samples=9, evade_w_samples=13,
+        evade_headings=16,
+    )  # fmt: skip
+    res, n = 0.05, 320
+    south_edges = -8.0 + np.arange(n) * res
+    rack = np.maximum(south_edges - (-0.6), 0.0).astype(np.float32)  # y <= -0.6 blocked
+    field = DistanceField(np.tile(rack[:, None], (1, n)), (-8.0, -8.0), res)
+    state = RobotState(x=0.0, y=0.0, yaw=-0.437, v=0.45, w=0.48)
+    mover = MovingObstacleEstimate(1.708, -0.094, -0.328, 0.0, 0.394)
+    ev = evade(state, (14.8, 0.43), robot, c, field, [mover])
+    assert ev is not None
+    assert ev.goal == (TURN_THEN_DRIVE, math.pi / 2, 1.0)
+    t = c.dt * np.arange(1, c.steps + 1)
+    gap = np.hypot(ev.trajectory[:, 0] - (mover.x + mover.vx * t), ev.trajectory[:, 1] - mover.y)
+    assert float((gap - mover.radius - robot.radius).min()) > 0.25
