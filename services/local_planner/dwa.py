@@ -878,6 +878,7 @@ def evade(
     gap = np.empty(n)
     movers = _movers_array(moving)
     held = cfg.held_steps
+    comfort = cfg.safety_margin + cfg.comfort_distance  # [m] beyond the bare discs
     limits = np.array(
         [
             robot.min_speed,
@@ -907,7 +908,7 @@ def evade(
         field.resolution,
         movers,
         predict_movers(movers, steps + held, cfg.dt, field),
-        cfg.safety_margin + cfg.comfort_distance,
+        comfort,
         held,
         float(target[0]),
         float(target[1]),
@@ -934,7 +935,6 @@ def evade(
     # prediction is a guess, and the least time inside the margin alone chose a tight loop
     # round a mover that had just turned back, with 3 mm predicted to spare, over a turn away
     # with 0.27 m (warehouse_7149, a collision).
-    comfort = cfg.safety_margin + cfg.comfort_distance
     berth = np.minimum(gap[idx], comfort)
     idx = idx[berth >= berth.max() - EVADE_BERTH_TOLERANCE]
     least = violation[idx].min()

@@ -21,7 +21,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -84,18 +84,25 @@ def record(sc: Scenario, map_class: str, seed: int, arm: Arm, r: RunResult) -> R
     )
 
 
-Job = tuple[int, MapClass, float, tuple[str, ...], Path | None, StackSettings | None]
+class Job(NamedTuple):
+    """One random scenario to run under every arm, in a worker process."""
+
+    seed: int
+    map_class: MapClass
+    mover_spacing: float  # [m]
+    arms: tuple[str, ...]  # Arm values
+    draw: Path | None  # the directory its figure goes into, if drawn
+    settings: StackSettings | None
 
 
 def _run_seed(job: Job) -> list[Record]:
     """One random scenario under every arm; drawn into ``draw`` (a directory) if given, so that
     the figures need no second run."""
-    seed, map_class, spacing, arms, draw, settings = job
-    sc = random_scenario(seed, map_class, spacing)
-    runs = {Arm(a): run(sc, Arm(a), settings) for a in arms}
-    if draw is not None:
-        draw_runs(draw / f"{sc.name}.png", [panel(sc, a, r) for a, r in runs.items()])
-    return [record(sc, map_class, seed, a, r) for a, r in runs.items()]
+    sc = random_scenario(job.seed, job.map_class, job.mover_spacing)
+    runs = {Arm(a): run(sc, Arm(a), job.settings) for a in job.arms}
+    if job.draw is not None:
+        draw_runs(job.draw / f"{sc.name}.png", [panel(sc, a, r) for a, r in runs.items()])
+    return [record(sc, job.map_class, job.seed, a, r) for a, r in runs.items()]
 
 
 def _run_paper(arm: Arm, settings: StackSettings | None = None) -> RunResult:
@@ -236,7 +243,7 @@ def run_cmd(args: argparse.Namespace) -> int:
     settings = _settings(args.config)
     names = tuple(a.value for a in arms)
     jobs: list[Job] = [
-        (s, c, spacing, names, out if s in drawn else None, settings)
+        Job(s, c, spacing, names, out if s in drawn else None, settings)
         for c in classes
         for s in seeds
     ]
