@@ -523,7 +523,7 @@ def run_service(
     token: Token | None = None
     heartbeat: Heartbeat | None = None
     clock_sub: Subscription | None = None
-    code = 0
+    code, reason = 0, ""  # reason: why it failed, the last status's detail
     try:
         clock, clock_sub = make_clock(cfg.time_base, bus, topics)
         ctx = NodeContext(
@@ -543,15 +543,15 @@ def run_service(
             node.wake.clear()
     except ConfigError as exc:  # a file the section names is bad (a map, a scenario)
         log.error("bad config: %s", exc)
-        code = 2
-    except Exception:
+        code, reason = 2, f"bad config: {exc}"
+    except Exception as exc:
         log.exception("failed")
-        code = 1
+        code, reason = 1, f"{type(exc).__name__}: {exc}"
     finally:
         if cpu is not None:
             log.info("cpu while stopping: %s", finish_share())
         if heartbeat is not None:
-            heartbeat.publish("stopping" if code == 0 else "error")
+            heartbeat.publish("stopping" if code == 0 else "error", reason)
             heartbeat.close()
         if token is not None:
             token.undeclare()

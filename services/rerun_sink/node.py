@@ -47,6 +47,12 @@ REPORT_PERIOD = 10.0  # [s] wall, between log lines with the counts
 DETAIL_PERIOD = 1.0  # [s] wall, between updates of the counts in the status detail
 NO_RERUN = "rerun-sdk is not installed (pip install 'zennav[viz]'): logging nothing"
 
+
+
+class SinkFailed(RuntimeError):
+    """The configured sink (a served or spawned viewer, an .rrd) could not be started."""
+
+
 Item = tuple[str, Message, float]  # (topic, message, received [s] on the monotonic clock)
 
 
@@ -86,10 +92,9 @@ class RerunSinkNode(Node):
         rrd = Path(c.rrd) if c.sink == "rrd" else None
         try:
             self.where = rr.connect(self.rec, c.sink, rrd, c.grpc_port, c.memory_limit, c.bind)
-        except Exception as exc:  # no viewer binary, no display, a port taken: keep a file
-            fallback = Path(c.rrd)
-            self.log.warning("cannot start the %s sink (%s); writing %s", c.sink, exc, fallback)
-            self.where = rr.connect(self.rec, "rrd", fallback, c.grpc_port, c.memory_limit)
+        except Exception as exc:  # no viewer binary, no display, a port taken
+            # an error in the status, never a quiet .rrd in place of the viewer asked for
+            raise SinkFailed(f"cannot start the {c.sink} sink: {exc}") from exc
         self.log.info("logging the bus to %s", self.where)
         self.detail = f"logging to {self.where}"
         for name in VIEWED:

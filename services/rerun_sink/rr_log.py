@@ -64,7 +64,7 @@ def connect(
         return str(rrd)
     if kind == "serve":
         # the server keeps at most memory_limit, dropping the oldest: a slow viewer costs nothing
-        server = rr.GrpcServerSink(
+        server = rr.RelayServerSink(
             bind_ip=bind, port=grpc_port, server_memory_limit=memory_limit, newest_first=True
         )
         rec.set_sinks(server, default_blueprint=bp)

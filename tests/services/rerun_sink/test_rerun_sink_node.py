@@ -4,6 +4,7 @@ with `rerun rrd`), throttled per topic; without rerun-sdk it says so once and st
 from __future__ import annotations
 
 import logging
+import socket
 import sys
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ from common.kinematics import RobotParams
 from common.node import NodeContext
 from common.topics import Topics
 from services.rerun_sink.config import RerunSinkConfig, ThrottleConfig
-from services.rerun_sink.node import NO_RERUN, RerunSinkNode
+from services.rerun_sink.node import NO_RERUN, RerunSinkNode, SinkFailed
 
 T = Topics()
 
@@ -131,3 +132,14 @@ def test_a_served_viewer_nobody_watches_never_holds_the_sink_up(tmp_path: Path) 
     node.close()
     assert node.queue.counts.dropped == 0  # the sink kept up: nothing waited on a viewer
     assert node.logged > 300
+
+
+def test_a_served_viewer_whose_port_is_taken_is_an_error_not_a_quiet_rrd(tmp_path: Path) -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        node = make(tmp_path, MemoryNetwork(), sink="serve", grpc_port=port, memory_limit="8MB")
+        with pytest.raises(SinkFailed, match=f"cannot start the serve sink: .*{port}"):
+            node.start()
+    assert not (tmp_path / "run.rrd").exists()  # no fallback file in the viewer's place
