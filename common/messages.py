@@ -613,6 +613,8 @@ class VehicleStatus(Message):
     w: float  # [rad/s] CCW yaw rate of the last target sent
     preflight: str  # why the vehicle will not move, "; "-separated ("" nothing in the way)
     note: str = ""  # the newest event (a mode change by the pilot, a refused arming, ...)
+    stage: str = ""  # the bridge's start-up: no_link, booting, mode, arming, operator,
+    # driving (it commands the vehicle) or pilot (the pilot took it: hands off)
 
     def _validate(self) -> None:
         _check(self.armed in (0, 1), self, "armed", f"must be 0 or 1, got {self.armed}")

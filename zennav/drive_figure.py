@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common.geometry import polyline_distance
 from common.messages import Path as PathMsg
 from common.messages import PoseStamped, TrackedObstacles
 from sim.obstacles import rasterize_unknown
@@ -30,15 +31,40 @@ class DriveTrace:
     paths: list[np.ndarray] = field(default_factory=list)
     movers: dict[int, list[tuple[float, float]]] = field(default_factory=dict)
     radii: dict[int, float] = field(default_factory=dict)
+    # the cross-track error: each pose's distance [m] to the newest path's key-point polyline
+    track: list[float] = field(default_factory=list)
+    current: np.ndarray | None = None
 
     def on_pose(self, msg: PoseStamped) -> None:
         with self.lock:
             _bounded(self.poses).append((msg.pose.x, msg.pose.y))
+            if self.current is not None:
+                here = np.array([[msg.pose.x, msg.pose.y]])
+                d = float(polyline_distance(here, self.current)[0])
+                if len(self.track) >= MAX_POINTS:
+                    del self.track[: MAX_POINTS // 2 : 2]
+                self.track.append(d)
 
     def on_path(self, msg: PathMsg) -> None:
         with self.lock:
+            kp = np.array(msg.key_points, dtype=np.float64).reshape(-1, 2)
+            self.current = kp if kp.shape[0] else None
             if len(self.paths) < 1000:
-                self.paths.append(np.array(msg.key_points))
+                self.paths.append(kp)
+
+    def cross_track(self) -> dict[str, float] | None:
+        """The largest, 95th-percentile and mean distance [m] of the robot from the planned
+        path (the key points joined by straight lines, as it steers through them); None
+        before any pose on a path."""
+        with self.lock:
+            d = np.array(self.track)
+        if d.size == 0:
+            return None
+        return {
+            "max_m": round(float(d.max()), 3),
+            "p95_m": round(float(np.percentile(d, 95)), 3),
+            "mean_m": round(float(d.mean()), 3),
+        }
 
     def on_obstacles(self, msg: TrackedObstacles) -> None:
         with self.lock:

@@ -29,7 +29,9 @@ With --until-goal it ends: exit 0 when the goal status is ``succeeded`` (or worl
 ``reached``), 1 when it is ``aborted`` (the reason is printed), on a sim collision or timeout,
 or after --timeout wall seconds. --json prints one line {"reached", "collisions", "time_s",
 "goal": {"id", "state", "reason"}, "services": {name: {"pid", "restarts", "state"}},
-"recording", "rerun"} at the end ("recording": the recorder's first file when it runs here,
+"cross_track", "recording", "rerun"} at the end ("cross_track": the robot's largest, 95th
+percentile and mean distance from the planned path, {"max_m", "p95_m", "mean_m"}, null
+before a pose on a path; "recording": the recorder's first file when it runs here,
 else null; "rerun": the rerun_sink's .rrd, or its viewer's address; null without one). The
 recorder writes into ``--out``'s ``recording.mcap`` (else its section's ``out``); `up` says
 where at the start and the end. While it runs, its endpoints are in a runtime file
@@ -802,6 +804,7 @@ class Supervisor:
                 "reason": gs.reason if gs is not None else "",
             },
             "services": services,
+            "cross_track": self.watch.drive.cross_track(),
             "recording": str(self.recording) if self.recording is not None else None,
             "rerun": None,
         }

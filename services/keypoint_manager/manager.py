@@ -21,6 +21,8 @@ from enum import StrEnum
 import numpy as np
 import numpy.typing as npt
 
+from common.geometry import segment_distance
+
 Point = tuple[float, float]
 Visible = Callable[[Point, Point], bool]  # can the robot drive straight from a to b?
 
@@ -60,17 +62,6 @@ class KeypointStatus:
     progress: float  # [-] share of the path length covered, 0..1
     remaining: float  # [m] along the key points from the robot to the goal
     reason: str  # why BLOCKED, else ""
-
-
-def _segment_distance(p: npt.NDArray[np.float64], a: Point, b: Point) -> npt.NDArray[np.float64]:
-    """Distance [m] from each of the (k, 2) points to segment a-b."""
-    ax, ay = a
-    dx, dy = b[0] - ax, b[1] - ay
-    ll = dx * dx + dy * dy
-    px, py = p[:, 0] - ax, p[:, 1] - ay
-    t = np.clip((px * dx + py * dy) / ll, 0.0, 1.0) if ll > 0 else np.zeros(p.shape[0])
-    out: npt.NDArray[np.float64] = np.hypot(px - t * dx, py - t * dy)
-    return out
 
 
 @dataclass
@@ -117,9 +108,7 @@ class KeypointManager:
             prev = self.key_points[self.index - 1] if self.index > 0 else kp
             dx, dy = kp[0] - prev[0], kp[1] - prev[1]
             beyond = (pose[0] - kp[0]) * dx + (pose[1] - kp[1]) * dy > 0
-            near_next = (
-                _segment_distance(np.array([pose]), kp, nxt)[0] <= self.config.pass_tolerance
-            )
+            near_next = segment_distance(np.array([pose]), kp, nxt)[0] <= self.config.pass_tolerance
             if beyond and near_next and (dx or dy):
                 self.index += 1
                 continue
@@ -148,7 +137,7 @@ class KeypointManager:
             pts = np.asarray(new_obstacles, dtype=np.float64).reshape(-1, 2)
             path = [pose, *self.key_points[self.index : self.index + self.config.lookahead]]
             for a, b in itertools.pairwise(path):
-                d = _segment_distance(pts, a, b)
+                d = segment_distance(pts, a, b)
                 if d.min() <= self.config.blocked_clearance:
                     reason = (
                         f"new obstacle {d.min():.2f} m from the path toward {b[0]:.1f},{b[1]:.1f}"

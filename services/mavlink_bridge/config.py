@@ -30,10 +30,12 @@ class MavlinkBridgeConfig:
     reconnect_period: float = 1.0  # [s] between attempts to open the link
     request_period: float = 2.0  # [s] between repeats of an unanswered request
     mode_period: float = 1.0  # [s] between GUIDED requests until the vehicle is in GUIDED
-    set_guided: bool = True  # [-] ask for GUIDED (Rover mode 15) until the vehicle is in it once
+    set_guided: bool = True  # [-] ask for GUIDED (Rover mode 15) until the vehicle is in it
     arm: bool = False  # [-] arm the vehicle (retried with back-off while refused)
+    resume_after_pilot: bool = False  # [-] the pilot gave GUIDED back: take the vehicle again
     arm_retry_first: float = 1.0  # [s] first wait after a refused arming, doubled each time
-    arm_retry_max: float = 8.0  # [s] longest wait between arming attempts
+    arm_retry_max: float = 2.0  # [s] longest wait between arming attempts (a SITL arms ~40 s
+    # after boot: a longer wait only delays the first motion)
     ekf_origin: tuple[float, float, float] | None = None  # [deg, deg, m] origin to set without GPS
     map_origin: tuple[float, float] = (0.0, 0.0)  # [m] map (ENU) position of the EKF origin
     map_heading: float = 0.0  # [rad] map yaw of the local frame's east axis, CCW
@@ -89,6 +91,7 @@ class MavlinkBridgeConfig:
             mode_period=self.mode_period,
             set_guided=self.set_guided,
             arm=self.arm,
+            resume_after_pilot=self.resume_after_pilot,
             arm_retry_first=self.arm_retry_first,
             arm_retry_max=self.arm_retry_max,
             ekf_origin=self.ekf_origin,

@@ -11,16 +11,25 @@ node packs into MAVLink). Everything it decides is here, so it is tested exactly
   non-finite command is refused and never sent;
 - the newest command is repeated at the command rate; none fresh for ``command_timeout`` s
   (the dead-man) means zero, sent that moment, and zero keeps being sent;
-- nothing is sent unless the link is up, the vehicle is in GUIDED and armed; a period with a
-  command withheld counts as suppressed;
-- GUIDED is asked for (when configured) until the vehicle has been seen in it once; after
-  that a mode change is the pilot's: reported, never overridden. Arming (only with
-  ``arm``) likewise, retried with a doubling back-off while refused;
+- nothing is sent unless the link is up, the vehicle is in GUIDED and armed, and the bridge
+  has it (not the pilot); a period with a command withheld counts as suppressed;
+- start-up as the autopilot behaves (measured on ArduPilot's Rover SITL): it boots in
+  INITIALISING, where a mode change is refused ("Flight mode change failed") and it comes up
+  in MANUAL, its initial mode, which is nobody's decision; it refuses to arm ("Arm: ...",
+  "PreArm: ...") until its EKF uses GPS. So the bridge waits out the boot, asks for GUIDED
+  every ``mode_period`` until it is in it (a refusal by COMMAND_ACK, STATUSTEXT or a heartbeat
+  that reverts is simply asked again), arms with a doubling back-off while refused and keeps
+  the autopilot's own words for why. The vehicle is the bridge's once it is GUIDED and armed
+  (:class:`Stage`); only after that is a mode change or a disarm it did not ask for the
+  pilot's: reported, respected, and taken back only with ``resume_after_pilot``;
+- a vehicle that reboots (INITIALISING again, or its boot time going back) or whose link
+  comes back is started over, as configured, without restarting the bridge;
 - the preflight says in words why the vehicle will not move.
 """
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 from typing import TypeAlias
@@ -48,6 +57,15 @@ class Heartbeat:
     autopilot: int  # MAV_AUTOPILOT
     base_mode: int  # MAV_MODE_FLAG bits
     custom_mode: int  # Rover's mode number
+    system_status: int = p.MAV_STATE_ACTIVE  # MAV_STATE
+
+    @property
+    def booting(self) -> bool:
+        """The autopilot is still starting: it takes no mode change yet."""
+        return self.custom_mode == p.ROVER_MODE_INITIALISING or self.system_status in (
+            p.MAV_STATE_UNINIT,
+            p.MAV_STATE_BOOT,
+        )
 
 
 @dataclass(frozen=True)
@@ -86,6 +104,29 @@ class GpsOrigin:
 class CommandAck:
     command: int  # MAV_CMD
     result: int  # MAV_RESULT
+
+
+@dataclass(frozen=True)
+class StatusText:
+    severity: int  # MAV_SEVERITY: 0 emergency ... 7 debug
+    text: str
+
+
+MODE_FAILED = "Flight mode change failed"  # Rover's STATUSTEXT when a mode change is refused
+ARM_PREFIXES = ("PreArm:", "Arm:")  # Rover's STATUSTEXT for a pre-arm or arming refusal
+REBOOT_SLACK = 1000  # [ms] boot time this far behind the last seen: the vehicle rebooted
+
+
+class Stage(enum.Enum):
+    """Where the bridge is with the vehicle; the value is the word on the wire (VehicleStatus)."""
+
+    NO_LINK = "no_link"  # no fresh heartbeat
+    BOOTING = "booting"  # INITIALISING: no mode change takes yet
+    MODE = "mode"  # asking for GUIDED
+    ARMING = "arming"  # in GUIDED, arming (refused while the pre-arm checks fail)
+    OPERATOR = "operator"  # needs GUIDED or arming that the config leaves to someone else
+    DRIVING = "driving"  # GUIDED and armed: the bridge commands it
+    PILOT = "pilot"  # the pilot changed the mode or disarmed: hands off
 
 
 # --- what to send --------------------------------------------------------------------------
@@ -195,6 +236,7 @@ class BridgeSettings:
     mode_period: float  # [s] between GUIDED requests
     set_guided: bool
     arm: bool
+    resume_after_pilot: bool
     arm_retry_first: float  # [s]
     arm_retry_max: float  # [s]
     ekf_origin: tuple[float, float, float] | None  # [deg, deg, m]
@@ -226,6 +268,9 @@ class ArmBackoff:
 
     def due(self, now: float) -> bool:
         return now >= self.next_at
+
+    def reset(self) -> None:
+        self.next_at, self.wait, self.attempts = -math.inf, self.first, 0
 
     def tried(self, now: float) -> None:
         self.attempts += 1
@@ -269,10 +314,15 @@ class BridgeCore:
         self.local: LocalPosition | None = None
         self.attitude: Attitude | None = None
         self.reconnects = 0
-        # what we asked for, and what the pilot did
-        self.guided_seen = False  # once seen in GUIDED, mode changes are the pilot's
-        self.armed_seen = False  # once seen armed, a disarm is the pilot's
+        # the vehicle's start-up, and who has it (see Stage)
+        self.booted = False  # seen out of INITIALISING on this link
+        self.boot_ms: int | None = None  # the vehicle's newest time since boot [ms]
+        self.engaged = False  # the bridge had it GUIDED and armed (since the link or a reboot)
+        self.pilot = False  # after that, the pilot changed its mode or disarmed it
         self.pilot_note = ""
+        self.mode_asks = 0  # GUIDED requests since the start-up began
+        self.refusal = ""  # the vehicle's newest refusal of GUIDED or arming, in its words
+        self.reboots = 0
         self.events: list[str] = []  # for the log, taken by the node
         self.seen: set[int] = set()  # message ids heard since the link came up
         self._requested: dict[str, float] = {}  # request kind -> when last sent
@@ -308,12 +358,25 @@ class BridgeCore:
         self.moving_since = None
 
     def _session_reset(self) -> None:
+        """A new link or a rebooted vehicle: everything is asked for again, from the start."""
         self.seen.clear()
         self._requested.clear()
         self.custom_mode = None
         self.armed = False
         self.local = None
         self.attitude = None
+        self.booted = False
+        self.boot_ms = None
+        self.engaged = self.pilot = False
+        self.pilot_note = self.refusal = ""
+        self.mode_asks = 0
+        self.backoff.reset()
+        self.moving_since = None
+
+    def _rebooted(self, why: str) -> None:
+        self.reboots += 1
+        self.events.append(f"the vehicle rebooted ({why}): starting it over")
+        self._session_reset()
 
     def heartbeat_fresh(self, now: float) -> bool:
         return self.link_up and 0.0 <= now - self.heartbeat_at <= self.s.heartbeat_timeout
@@ -331,6 +394,8 @@ class BridgeCore:
             self.on_link(True, now)
         if self.heartbeat_at == -math.inf and self.heartbeats:
             self.events.append("vehicle heartbeat back")
+        if hb.booting and self.booted:
+            self._rebooted(f"{p.mode_name(hb.custom_mode)} again")
         if now - self.heartbeat_at <= 1.5 / self.s.heartbeat_rate:
             self.seen.add(p.MSG_HEARTBEAT)  # at the rate asked for (or near it)
         self.heartbeat_at = now
@@ -339,24 +404,49 @@ class BridgeCore:
         old_mode, old_armed = self.custom_mode, self.armed
         self.custom_mode = hb.custom_mode
         self.armed = bool(hb.base_mode & p.MAV_MODE_FLAG_SAFETY_ARMED)
+        if not hb.booting and not self.booted:
+            self.booted = True
+            self.events.append(f"the vehicle is up, in {p.mode_name(hb.custom_mode)}")
         guided = hb.custom_mode == p.ROVER_MODE_GUIDED
         if old_mode is not None and old_mode != hb.custom_mode:
-            name = p.mode_name(hb.custom_mode)
-            if self.guided_seen and not guided:
-                self.pilot_note = f"mode changed to {name} by the pilot: not commanding"
-                self.events.append(self.pilot_note)
-            else:
-                self.events.append(f"mode {p.mode_name(old_mode)} -> {name}")
-                if guided:
-                    self.pilot_note = ""
-        if guided:
-            self.guided_seen = True
-        if old_armed != self.armed and (old_mode is not None):
+            self.events.append(f"mode {p.mode_name(old_mode)} -> {p.mode_name(hb.custom_mode)}")
+        if old_mode is not None and old_armed != self.armed:
             self.events.append("armed" if self.armed else "disarmed")
         if self.armed:
-            self.armed_seen = True
-        elif self.armed_seen and old_armed:
-            self.events.append("disarmed by the pilot or the autopilot: not arming again")
+            self.refusal = ""
+        if self.engaged and not self.pilot and not (guided and self.armed):
+            self.pilot = True  # the bridge asked for neither: the pilot's (or the autopilot's)
+            what = "disarmed" if guided else f"mode changed to {p.mode_name(hb.custom_mode)}"
+            self.pilot_note = f"{what} by the pilot: not commanding"
+            self.events.append(self.pilot_note)
+        elif self.pilot and guided and old_mode != hb.custom_mode:
+            if self.s.resume_after_pilot:
+                self.pilot, self.engaged, self.pilot_note = False, False, ""
+                self.backoff.reset()
+                self.events.append("the pilot gave GUIDED back: taking the vehicle again")
+            else:
+                self.pilot_note = (
+                    "the pilot gave GUIDED back: not commanding (resume_after_pilot: false)"
+                )
+                self.events.append(self.pilot_note)
+        if self.booted and not self.pilot and guided and self.armed and not self.engaged:
+            self.engaged = True
+            self.events.append("the vehicle is GUIDED and armed: commanding")
+
+    def on_boot_time(self, ms: int, now: float) -> None:
+        """The vehicle's time since boot (ATTITUDE.time_boot_ms): going back is a reboot."""
+        if self.boot_ms is not None and ms + REBOOT_SLACK < self.boot_ms:
+            self._rebooted(f"its boot time went back from {self.boot_ms} to {ms} ms")
+            self.heartbeat_at = now  # the link is up: the next heartbeat says the rest
+        self.boot_ms = ms
+
+    def on_text(self, msg: StatusText, now: float) -> None:
+        """A STATUSTEXT: a refusal of GUIDED or of arming is kept in the vehicle's words."""
+        text = msg.text.strip()
+        if text.startswith(MODE_FAILED) or text.startswith(ARM_PREFIXES):
+            self.refusal = text
+        if text.startswith(MODE_FAILED) and self.stage(now) is Stage.MODE:
+            self._requested.pop("mode", None)  # asked again at once: it can take it now
 
     def on_local_position(self, msg: LocalPosition, now: float) -> PoseOut | None:
         """The pose to publish (None until an ATTITUDE gave the yaw)."""
@@ -391,11 +481,27 @@ class BridgeCore:
                 self.backoff.next_at = now + self.s.heartbeat_timeout
             else:
                 self.events.append(
-                    f"arming refused (result {msg.result}), attempt {self.backoff.attempts}; "
-                    f"next in {self.backoff.next_at - now:.1f} s"
+                    f"arming refused ({p.result_name(msg.result)}), attempt "
+                    f"{self.backoff.attempts}; next in {self.backoff.next_at - now:.1f} s"
                 )
         elif msg.command == p.MAV_CMD_DO_SET_MODE and msg.result != p.MAV_RESULT_ACCEPTED:
-            self.events.append(f"GUIDED refused (result {msg.result})")
+            self.refusal = f"GUIDED refused ({p.result_name(msg.result)})"
+            self.events.append(self.refusal)
+
+    def stage(self, now: float) -> Stage:
+        """Where the start-up is, from what the vehicle last said."""
+        guided = self.custom_mode == p.ROVER_MODE_GUIDED
+        if not self.heartbeat_fresh(now):
+            return Stage.NO_LINK
+        if not self.booted:
+            return Stage.BOOTING
+        if self.pilot:
+            return Stage.PILOT
+        if self.engaged:
+            return Stage.DRIVING
+        if not guided:
+            return Stage.MODE if self.s.set_guided else Stage.OPERATOR
+        return Stage.ARMING if self.s.arm else Stage.OPERATOR
 
     def pose(self) -> PoseOut | None:
         """The newest pose in the map frame and the body velocity (FLU)."""
@@ -420,8 +526,12 @@ class BridgeCore:
         return True
 
     def commanding_allowed(self, now: float) -> bool:
-        """Targets go out only to a live vehicle that is in GUIDED and armed."""
-        return self.heartbeat_fresh(now) and self.custom_mode == p.ROVER_MODE_GUIDED and self.armed
+        """Targets go out only to a live vehicle in GUIDED and armed that the bridge has."""
+        return (
+            self.stage(now) is Stage.DRIVING
+            and self.custom_mode == p.ROVER_MODE_GUIDED
+            and self.armed
+        )
 
     # --- what to send now ----------------------------------------------------------------
 
@@ -500,15 +610,11 @@ class BridgeCore:
             no_gps = self.gps_fix is None or self.gps_fix < 3
             if s.ekf_origin is not None and no_gps and self._again("origin", now, s.request_period):
                 out.append(SetOrigin(*s.ekf_origin))
-        guided = self.custom_mode == p.ROVER_MODE_GUIDED
-        if (
-            s.set_guided
-            and not self.guided_seen
-            and not guided
-            and self._again("mode", now, s.mode_period)
-        ):
+        stage = self.stage(now)
+        if stage is Stage.MODE and self._again("mode", now, s.mode_period):
+            self.mode_asks += 1
             out.append(SetMode(p.ROVER_MODE_GUIDED))
-        if s.arm and not self.armed_seen and not self.armed and guided and self.backoff.due(now):
+        if stage is Stage.ARMING and self.backoff.due(now):
             self.backoff.tried(now)
             out.append(Arm())
         return out
@@ -542,17 +648,36 @@ class BridgeCore:
             else:
                 why.append(f"no heartbeat for {age:.1f} s{note}")
             return why
-        if self.custom_mode != p.ROVER_MODE_GUIDED:
-            mode = p.mode_name(self.custom_mode) if self.custom_mode is not None else "unknown"
-            extra = f"; {self.pilot_note}" if self.pilot_note else ""
-            why.append(f"not in GUIDED (mode {mode}){extra}")
-        if not self.armed:
-            hint = "" if self.s.arm else " (arm: false: arm it yourself)"
-            if self.s.arm and self.backoff.attempts:
-                hint = f" (arming refused {self.backoff.attempts}x, retrying)"
-            why.append(f"not armed{hint}")
+        mode = p.mode_name(self.custom_mode) if self.custom_mode is not None else "unknown"
+        refused = f": {self.refusal}" if self.refusal else ""
+        stage = self.stage(now)
+        if stage is Stage.BOOTING:
+            why.append(f"the vehicle is starting ({mode})")
+        elif stage is Stage.PILOT:
+            why.append(
+                f"the pilot has it (mode {mode}, {'' if self.armed else 'not '}armed): "
+                f"{self.pilot_note}"
+            )
+        elif stage is Stage.MODE:
+            why.append(f"not in GUIDED (mode {mode}): asked {self.mode_asks}x{refused}")
+        elif stage is Stage.ARMING:
+            tries = self.backoff.attempts
+            why.append(
+                f"not armed{refused} (arming attempt {tries}, retrying)"
+                if tries
+                else "not armed: arming"
+            )
+        elif stage is Stage.OPERATOR:
+            if self.custom_mode != p.ROVER_MODE_GUIDED:
+                why.append(f"not in GUIDED (mode {mode}; set_guided: false: set it yourself)")
+            if not self.armed:
+                why.append("not armed (arm: false: arm it yourself)")
         if self.origin is None and self.local is None:
-            hint = "" if self.s.ekf_origin else " (set ekf_origin when there is no GPS)"
+            hint = " (set ekf_origin when there is no GPS)"
+            if self.s.ekf_origin:
+                hint = ""
+            elif self.gps_fix is not None and self.gps_fix >= 3:
+                hint = " (GPS has a 3D fix: the EKF is still converging)"
             why.append(f"no EKF origin: no LOCAL_POSITION_NED{hint}")
         if self.moving_since is not None and now - self.moving_since >= self.s.ignored_after:
             why.append(

@@ -175,8 +175,13 @@ class MavlinkBridgeNode(Node):
             self.commands.append((msg.v, msg.w, time.monotonic()))
 
     def waiting_for(self) -> list[str]:
+        """Ready means able to drive: else what the vehicle waits for, in the preflight's words."""
         if self.core.heartbeats == 0:
             return ["vehicle heartbeat"]
+        now = time.monotonic()
+        if self.core.stage(now) is not c.Stage.DRIVING:
+            why = "; ".join(self.core.preflight(now)) or self.core.stage(now).value
+            return [f"the vehicle ({why})"]
         return ["vehicle pose (LOCAL_POSITION_NED and ATTITUDE)"] if self.poses == 0 else []
 
     # --- the tick ------------------------------------------------------------------------
@@ -210,7 +215,7 @@ class MavlinkBridgeNode(Node):
         self.tick_period = min(TICK, max(0.0, self.core.next_wake() - time.monotonic()))
         self.detail = "; ".join(self.core.preflight(now))
         core = self.core
-        summary = (core.heartbeat_fresh(now), core.custom_mode, core.armed, self.detail)
+        summary = (core.stage(now), core.custom_mode, core.armed, self.detail)
         if now - self.last_status >= self.cfg.status_period or summary != self.last_summary:
             self.last_status, self.last_summary = now, summary
             self.last_vehicle = self.vehicle_status()
@@ -233,13 +238,17 @@ class MavlinkBridgeNode(Node):
             if msg.get_srcComponent() != self.cfg.target_component:
                 return
             core.on_heartbeat(
-                c.Heartbeat(msg.type, msg.autopilot, msg.base_mode, msg.custom_mode), at
+                c.Heartbeat(
+                    msg.type, msg.autopilot, msg.base_mode, msg.custom_mode, msg.system_status
+                ),
+                at,
             )
         elif kind == "LOCAL_POSITION_NED":
             out = core.on_local_position(c.LocalPosition(msg.x, msg.y, msg.vx, msg.vy), at)
             if out is not None:
                 self._publish_pose(out)
         elif kind == "ATTITUDE":
+            core.on_boot_time(msg.time_boot_ms, at)
             core.on_attitude(c.Attitude(msg.yaw, msg.yawspeed))
         elif kind == "SYS_STATUS":
             volts = None if msg.voltage_battery == UINT16_MAX else msg.voltage_battery / 1000.0
@@ -257,7 +266,9 @@ class MavlinkBridgeNode(Node):
             text = (
                 msg.text if isinstance(msg.text, str) else bytes(msg.text).decode(errors="replace")
             )
-            self.log.info("vehicle says: %s", text.rstrip("\x00"))
+            text = text.rstrip("\x00")
+            self.log.info("vehicle says: %s", text)
+            core.on_text(c.StatusText(msg.severity, text), at)
 
     def _publish_pose(self, out: c.PoseOut) -> None:
         t = self.topics
@@ -335,6 +346,7 @@ class MavlinkBridgeNode(Node):
             core.sent_cmd[1],
             "; ".join(core.preflight(now)),
             self.note,
+            core.stage(now).value,
         )
 
     def close(self) -> None:

@@ -11,6 +11,10 @@ MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_INVALID = 8
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
 MAV_COMP_ID_AUTOPILOT1 = 1
+MAV_STATE_UNINIT = 0
+MAV_STATE_BOOT = 1
+MAV_STATE_CALIBRATING = 2
+MAV_STATE_STANDBY = 3
 MAV_STATE_ACTIVE = 4
 
 # MAV_MODE_FLAG
@@ -60,6 +64,7 @@ MAV_RESULT_TEMPORARILY_REJECTED = 1
 MAV_RESULT_DENIED = 2
 MAV_RESULT_UNSUPPORTED = 3
 MAV_RESULT_FAILED = 4
+MAV_RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED"}
 
 # message ids
 MSG_HEARTBEAT = 0
@@ -69,6 +74,7 @@ MSG_ATTITUDE = 30
 MSG_LOCAL_POSITION_NED = 32
 MSG_GLOBAL_POSITION_INT = 33
 MSG_GPS_GLOBAL_ORIGIN = 49
+MSG_STATUSTEXT = 253
 
 # ArduPilot Rover's custom modes (HEARTBEAT.custom_mode)
 ROVER_MODES: dict[int, str] = {
@@ -90,8 +96,14 @@ ROVER_MODES: dict[int, str] = {
 ROVER_MODE_MANUAL = 0
 ROVER_MODE_HOLD = 4
 ROVER_MODE_GUIDED = 15
+ROVER_MODE_INITIALISING = 16  # while it boots: no mode change takes (measured on the SITL)
 
 
 def mode_name(custom_mode: int) -> str:
     """Rover's name for a custom mode (``MODE(n)`` for one it does not have)."""
     return ROVER_MODES.get(custom_mode, f"MODE({custom_mode})")
+
+
+def result_name(result: int) -> str:
+    """MAV_RESULT by name (``RESULT(n)`` for one not listed)."""
+    return MAV_RESULTS.get(result, f"RESULT({result})")

@@ -48,7 +48,6 @@ DETAIL_PERIOD = 1.0  # [s] wall, between updates of the counts in the status det
 NO_RERUN = "rerun-sdk is not installed (pip install 'zennav[viz]'): logging nothing"
 
 
-
 class SinkFailed(RuntimeError):
     """The configured sink (a served or spawned viewer, an .rrd) could not be started."""
 

@@ -196,3 +196,24 @@ def two_hosts() -> Iterator[TwoHosts]:
         for host in hosts.hosts:
             _wait_carrier(ip, host)
         yield hosts
+
+
+@pytest.fixture
+def loopback_host() -> Iterator[Host]:
+    """One network namespace with loopback only (a SITL listens on every interface: here that
+    is 127.0.0.1 of this namespace and nothing else); everything in it goes at teardown."""
+    ip = _ip_binary()
+    if ip is None:
+        pytest.skip("loopback_host needs the `ip` command (iproute2), not found")
+    if os.geteuid() != 0:
+        pytest.skip(f"loopback_host needs root to create network namespaces (euid {os.geteuid()})")
+    host = Host(f"zn-{os.getpid()}-{next(_runs)}-lo", "127.0.0.1", "lo", ip)
+    with contextlib.ExitStack() as cleanup:
+        try:
+            _ip(ip, "netns", "add", host.name)
+        except NetnsError as exc:
+            pytest.skip(f"cannot create network namespaces: {exc}")
+        cleanup.callback(_ip, ip, "netns", "delete", host.name)
+        cleanup.callback(host.kill_all)
+        _ip(ip, "-n", host.name, "link", "set", "lo", "up")
+        yield host

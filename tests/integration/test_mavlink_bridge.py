@@ -287,7 +287,9 @@ def test_pose_arming_dead_man_and_what_reaches_the_vehicle(tmp_path: Path, rigs:
 
 
 def test_a_pilots_mode_change_is_respected_and_reported(tmp_path: Path, rigs: list[Rig]) -> None:
-    rig = Rig(tmp_path, "bridge-pilot", ["--arm-delay", "0"], {"arm": True})
+    rig = Rig(
+        tmp_path, "bridge-pilot", ["--arm-delay", "0"], {"arm": True, "resume_after_pilot": True}
+    )
     rigs.append(rig)
     ready_to_drive(rig)
     pilot = MavLink(TcpClient("127.0.0.1", rig.vehicle_port), 255, 190)  # a ground station
@@ -300,13 +302,14 @@ def test_a_pilots_mode_change_is_respected_and_reported(tmp_path: Path, rigs: li
         assert r.returncode == 3, r.stderr
         doc = json.loads(r.stdout)
         assert (doc["link"], doc["mode"], doc["armed"]) == ("up", "HOLD", True)
-        assert doc["preflight"][0].startswith("not in GUIDED (mode HOLD)")
+        assert doc["preflight"][0].startswith("the pilot has it (mode HOLD, armed)")
         switched = next(e["mono"] for e in rig.events("set_mode") if e["sysid"] == 255)
         rig.command(0.5, 0.0, 2.0)  # the planner keeps commanding
         st = rig.wait_status(lambda s: "by the pilot" in s.preflight, "the pilot's change reported")
         assert st.preflight.startswith(
-            "not in GUIDED (mode HOLD); mode changed to HOLD by the pilot"
+            "the pilot has it (mode HOLD, armed): mode changed to HOLD by the pilot"
         )
+        assert st.stage == "pilot"
         assert st.commands_suppressed > 0
         # The bridge learns the mode from the vehicle's heartbeat (asked for at 10 Hz): targets
         # already under way may arrive just after the switch, and Rover drops them; after one
@@ -316,7 +319,7 @@ def test_a_pilots_mode_change_is_respected_and_reported(tmp_path: Path, rigs: li
         assert all(e["mono"] <= switched + 0.1 + 1 / RATE + 0.1 for e in late), late
         after = [e for e in rig.events() if e["mono"] > switched]
         assert not [e for e in after if e["event"] == "set_mode" and e["sysid"] == 1]  # no override
-        # the pilot hands back GUIDED: commanding resumes
+        # the pilot hands back GUIDED: commanding resumes (resume_after_pilot: true)
         pilot.send(pilot.mav.set_mode_encode(1, 1, p.ROVER_MODE_GUIDED))
         rig.wait_status(lambda s: s.mode == "GUIDED" and s.preflight == "", "GUIDED again")
         r = rig.zennav_vehicle()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from typing import Any
 
@@ -176,18 +177,50 @@ def test_a_pilots_mode_change_is_respected_and_reported() -> None:
     core = make(set_guided=True)
     ready(core)
     core.take_events()
+    assert core.stage(1.0) is c.Stage.DRIVING
     core.on_heartbeat(heartbeat(p.ROVER_MODE_HOLD), 1.0)
-    assert core.take_events() == ["mode changed to HOLD by the pilot: not commanding"]
+    assert core.take_events() == [
+        "mode GUIDED -> HOLD",
+        "mode changed to HOLD by the pilot: not commanding",
+    ]
+    assert core.stage(1.0) is c.Stage.PILOT
     core.on_command(0.5, 0.0, 1.0)
     actions = core.due(1.5)
     assert targets(actions) == []
     assert not [a for a in actions if isinstance(a, c.SetMode)]  # never asks for GUIDED again
     assert not [a for a in core.due(3.0) if isinstance(a, c.SetMode)]
-    assert "not in GUIDED (mode HOLD); mode changed to HOLD by the pilot" in core.preflight(1.5)[0]
-    # the pilot hands back: commanding resumes
+    assert core.preflight(1.5)[0] == (
+        "the pilot has it (mode HOLD, armed): mode changed to HOLD by the pilot: not commanding"
+    )
+    # the pilot hands GUIDED back: without resume_after_pilot the bridge keeps its hands off
     core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED), 4.0)
     core.on_command(0.5, 0.0, 4.0)
-    assert targets(core.due(4.0)) == [c.VelocityTarget(0.5, 0.0, 0.0)]
+    assert targets(core.due(4.0)) == []
+    assert core.stage(4.0) is c.Stage.PILOT
+    assert "resume_after_pilot: false" in core.preflight(4.0)[0]
+
+
+def test_with_resume_after_pilot_the_bridge_takes_guided_back() -> None:
+    core = make(resume_after_pilot=True, arm=True)
+    ready(core)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_HOLD, DISARMED), 1.0)  # HOLD and disarmed
+    assert core.stage(1.0) is c.Stage.PILOT
+    assert not [a for a in core.due(1.5) if isinstance(a, c.SetMode | c.Arm)]
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, DISARMED), 2.0)
+    assert core.stage(2.0) is c.Stage.ARMING  # started over: armed again, as configured
+    assert c.Arm() in core.due(2.0)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, ARMED), 2.5)
+    core.on_command(0.5, 0.0, 2.5)
+    assert targets(core.due(2.5)) == [c.VelocityTarget(0.5, 0.0, 0.0)]
+
+
+def test_a_disarm_the_bridge_did_not_ask_for_is_the_pilots() -> None:
+    core = make(arm=True)
+    ready(core)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, DISARMED), 1.0)
+    assert core.stage(1.0) is c.Stage.PILOT
+    assert core.pilot_note == "disarmed by the pilot: not commanding"
+    assert not [a for a in core.due(5.0) if isinstance(a, c.Arm)]  # not armed again
 
 
 # --- start-up ------------------------------------------------------------------------------
@@ -246,16 +279,18 @@ def test_arming_is_retried_with_a_doubling_back_off_only_when_configured() -> No
         if any(isinstance(a, c.Arm) for a in core.due(now)):
             attempts.append(round(now, 1))
             core.on_ack(c.CommandAck(p.MAV_CMD_COMPONENT_ARM_DISARM, p.MAV_RESULT_FAILED), now)
+            core.on_text(c.StatusText(2, "Arm: AHRS: waiting for home"), now)
     assert attempts == [0.0, 1.0, 3.0, 7.0, 11.0, 15.0, 19.0]
+    assert core.preflight(20.0)[0] == (
+        "not armed: Arm: AHRS: waiting for home (arming attempt 7, retrying)"
+    )
     core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, ARMED), 20.0)
     assert not [a for a in core.due(30.0) if isinstance(a, c.Arm)]
-    # disarmed by the pilot: not armed again
-    core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, DISARMED), 31.0)
-    assert not [a for a in core.due(40.0) if isinstance(a, c.Arm)]
     never = make(arm=False)
     never.on_link(True, 0.0)
     never.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, DISARMED), 0.0)
     assert not [a for a in never.due(0.0) if isinstance(a, c.Arm)]
+    assert never.stage(0.0) is c.Stage.OPERATOR
 
 
 def test_arming_waits_for_guided() -> None:
@@ -263,6 +298,95 @@ def test_arming_waits_for_guided() -> None:
     core.on_link(True, 0.0)
     core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
     assert not [a for a in core.due(0.0) if isinstance(a, c.Arm)]
+
+
+def booting() -> c.Heartbeat:
+    return c.Heartbeat(
+        p.MAV_TYPE_GROUND_ROVER,
+        p.MAV_AUTOPILOT_ARDUPILOTMEGA,
+        DISARMED,
+        p.ROVER_MODE_INITIALISING,
+        p.MAV_STATE_CALIBRATING,
+    )
+
+
+def test_the_sitls_start_up_as_measured_boot_refusal_manual_then_guided_and_armed() -> None:
+    """The Rover SITL's own sequence: INITIALISING (no mode change takes), a GUIDED that
+    flashes and is refused, MANUAL (its initial mode: nobody's decision), arming refused
+    until the EKF uses GPS, then GUIDED and armed: the bridge's, commanded."""
+    core = make(arm=True, mode_period=1.0, arm_retry_first=1.0, arm_retry_max=2.0)
+    core.on_link(True, 0.0)
+    core.on_heartbeat(booting(), 0.0)
+    assert core.stage(0.0) is c.Stage.BOOTING
+    assert not [a for a in core.due(0.0) if isinstance(a, c.SetMode | c.Arm)]
+    assert core.preflight(0.0)[0] == "the vehicle is starting (INITIALISING)"
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 2.3)  # up, in MANUAL
+    assert core.stage(2.3) is c.Stage.MODE
+    assert c.SetMode(p.ROVER_MODE_GUIDED) in core.due(2.3)
+    core.on_text(c.StatusText(4, "Flight mode change failed"), 2.4)
+    assert c.SetMode(p.ROVER_MODE_GUIDED) in core.due(2.5)  # refused: asked again at once
+    assert core.preflight(2.5)[0] == (
+        "not in GUIDED (mode MANUAL): asked 2x: Flight mode change failed"
+    )
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, DISARMED), 3.0)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 3.1)  # it reverted
+    assert core.stage(3.1) is c.Stage.MODE  # not the pilot's: asked again
+    assert c.SetMode(p.ROVER_MODE_GUIDED) in core.due(3.6)
+    core.on_ack(c.CommandAck(p.MAV_CMD_DO_SET_MODE, p.MAV_RESULT_DENIED), 3.6)
+    assert core.refusal == "GUIDED refused (DENIED)"
+    assert c.SetMode(p.ROVER_MODE_GUIDED) in core.due(4.7)
+    arms = []
+    for i in range(40, 420):
+        now = i * 0.1
+        core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, DISARMED), now)
+        if c.Arm() in core.due(now):
+            arms.append(round(now, 1))
+            core.on_text(c.StatusText(2, "PreArm: AHRS: not using configured AHRS type"), now)
+    assert core.stage(42.0) is c.Stage.ARMING
+    assert arms[:3] == [4.0, 5.0, 7.0]
+    assert all(b - a == 2.0 for a, b in itertools.pairwise(arms[2:]))  # at most arm_retry_max
+    assert "PreArm: AHRS: not using configured AHRS type" in core.preflight(42.0)[0]
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, ARMED), 42.1)
+    assert core.stage(42.1) is c.Stage.DRIVING
+    assert core.refusal == ""
+    core.on_command(0.5, 0.0, 42.1)
+    assert targets(core.due(42.1)) == [c.VelocityTarget(0.5, 0.0, 0.0)]
+
+
+def test_a_vehicle_that_reboots_is_started_over() -> None:
+    core = make(arm=True)
+    ready(core)
+    core.on_boot_time(60_000, 0.0)
+    core.on_command(0.5, 0.0, 0.0)
+    assert targets(core.due(0.0))
+    core.on_heartbeat(booting(), 0.5)  # INITIALISING again
+    assert core.stage(0.5) is c.Stage.BOOTING
+    assert core.reboots == 1
+    assert not core.engaged
+    assert "the vehicle rebooted (INITIALISING again): starting it over" in core.take_events()
+    core.on_command(0.5, 0.0, 0.5)
+    assert targets(core.due(0.5)) == []
+    requests = core.due(2.6)
+    assert c.RequestInterval(p.MSG_LOCAL_POSITION_NED, 50_000) in requests  # the streams again
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 3.0)
+    assert c.SetMode(p.ROVER_MODE_GUIDED) in core.due(3.0)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, DISARMED), 3.5)
+    assert c.Arm() in core.due(3.5)  # the back-off started over too
+
+
+def test_a_boot_time_that_goes_back_is_a_reboot() -> None:
+    core = make(arm=True)
+    ready(core)
+    core.on_boot_time(120_000, 0.0)
+    core.on_boot_time(120_100, 0.1)
+    assert core.reboots == 0
+    core.on_boot_time(119_500, 0.15)  # within the slack: reordered, not a reboot
+    assert core.reboots == 0
+    core.on_boot_time(800, 0.2)
+    assert core.reboots == 1
+    assert core.stage(0.2) is c.Stage.BOOTING  # until a heartbeat says it is up
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_GUIDED, ARMED), 0.3)
+    assert core.stage(0.3) is c.Stage.DRIVING  # came back GUIDED and armed: the bridge's
 
 
 # --- telemetry ------------------------------------------------------------------------------
@@ -293,8 +417,15 @@ def test_the_preflight_in_words() -> None:
     ]
     core.on_link(True, 0.0)
     core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
-    assert core.preflight(0.5) == [
-        "not in GUIDED (mode MANUAL)",
+    assert core.preflight(0.0) == [
+        "not in GUIDED (mode MANUAL): asked 0x",
+        "no EKF origin: no LOCAL_POSITION_NED (set ekf_origin when there is no GPS)",
+    ]
+    operator = make(arm=False, set_guided=False)
+    operator.on_link(True, 0.0)
+    operator.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
+    assert operator.preflight(0.5) == [
+        "not in GUIDED (mode MANUAL; set_guided: false: set it yourself)",
         "not armed (arm: false: arm it yourself)",
         "no EKF origin: no LOCAL_POSITION_NED (set ekf_origin when there is no GPS)",
     ]

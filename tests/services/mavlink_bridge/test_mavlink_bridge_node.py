@@ -87,8 +87,8 @@ def test_the_node_wires_the_vehicle_to_the_bus(
         # home, heading east (90 deg clockwise from north): ENU yaw 0, at the map origin
         p = poses[-1].pose
         assert (p.x, p.y, p.yaw) == pytest.approx((5.0, 5.0, 0.0), abs=1e-6)
-        assert node.waiting_for() == []
         run_until(node, lambda: node.core.armed and node.detail == "", "GUIDED and armed")
+        assert node.waiting_for() == []  # ready: able to drive
         seq = 0
 
         def commanded() -> bool:

@@ -16,6 +16,10 @@ def test_the_mirrored_constants_are_pymavlinks() -> None:
         "MAV_AUTOPILOT_INVALID",
         "MAV_COMP_ID_ONBOARD_COMPUTER",
         "MAV_COMP_ID_AUTOPILOT1",
+        "MAV_STATE_UNINIT",
+        "MAV_STATE_BOOT",
+        "MAV_STATE_CALIBRATING",
+        "MAV_STATE_STANDBY",
         "MAV_STATE_ACTIVE",
         "MAV_MODE_FLAG_CUSTOM_MODE_ENABLED",
         "MAV_MODE_FLAG_SAFETY_ARMED",
@@ -60,6 +64,7 @@ def test_the_mirrored_constants_are_pymavlinks() -> None:
         "MSG_LOCAL_POSITION_NED": "LOCAL_POSITION_NED",
         "MSG_GLOBAL_POSITION_INT": "GLOBAL_POSITION_INT",
         "MSG_GPS_GLOBAL_ORIGIN": "GPS_GLOBAL_ORIGIN",
+        "MSG_STATUSTEXT": "STATUSTEXT",
     }
     for ours, theirs in ids.items():
         assert getattr(p, ours) == getattr(mav, f"MAVLINK_MSG_ID_{theirs}"), ours
@@ -80,5 +85,6 @@ def test_rovers_modes_are_pymavlinks() -> None:
     theirs[16] = "INITIALISING"  # pymavlink spells it INITIALIZING; ArduPilot's GCSs say this
     assert theirs == p.ROVER_MODES
     assert (p.ROVER_MODE_MANUAL, p.ROVER_MODE_HOLD, p.ROVER_MODE_GUIDED) == (0, 4, 15)
+    assert p.ROVER_MODE_INITIALISING == mav.ROVER_MODE_INITIALIZING
     assert p.mode_name(15) == "GUIDED"
     assert p.mode_name(99) == "MODE(99)"

@@ -1,0 +1,232 @@
+"""The stack on ArduPilot's own Rover firmware (../shared/sitl/ardurover), not our emulator.
+
+Each test has its own folder and its own network namespace with loopback only (conftest.py's
+``loopback_host``: the SITL listens on every interface). The SITL, `zennav up` and a second
+MAVLink client (tests/integration/sitl_gcs.py, the pilot's ground station) all run inside it;
+the test reads what they leave: up's progress and --json summary, and the recording (MCAP,
+read back) of the bus, with the bridge's VehicleStatus in it.
+
+The SITL boots at ``--speedup 10`` until its EKF uses GPS, and then runs in real time
+(sitl_gcs.py fastboot sets SIM_SPEEDUP to 1): the autopilot's own boot, with the refused mode
+change, MANUAL and the refused arming in the same order, in a tenth of the wall time. The
+drive itself is in real time. The README's start-up figures come from runs at speedup 1.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+import common
+from common.messages import Goal, VehicleStatus
+from zennav.recording import read_recording
+
+ROOT = Path(common.__file__).resolve().parents[1]
+SITL_DIR = ROOT.parent / "shared" / "sitl"
+ARDUROVER = SITL_DIR / "ardurover"
+GCS = Path(__file__).with_name("sitl_gcs.py")
+HOME = "-35.363261,149.165230,584,45"  # heading 45 deg: the paper scenario's start_yaw
+PILOT_PORT = 5762  # SERIAL1: the pilot's ground station (the bridge has SERIAL0, 5760)
+BOOT_PORT = 5763  # SERIAL2: fastboot
+BOOT_SPEEDUP = 10
+RUN_TIMEOUT = 300.0  # [s] wall, for a whole run; reached only on failure
+
+pytestmark = pytest.mark.skipif(
+    not ARDUROVER.is_file(), reason=f"no ArduPilot Rover SITL at {ARDUROVER}"
+)
+
+MODELS = {
+    "skid": ("rover-skid", ["rover.parm", "rover-skid.parm"], "sitl-skid.yaml"),
+    "car": ("rover", ["rover.parm"], "sitl.yaml"),
+}
+
+
+def wait_for(predicate: Callable[[], bool], what: str, timeout: float = RUN_TIMEOUT) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, f"timed out after {timeout:g} s waiting for {what}"
+        time.sleep(0.1)
+
+
+class SitlRun:
+    """One SITL (started, killed, started again on the same port) and one `zennav up`."""
+
+    def __init__(self, host: Any, tmp: Path, kind: str, bridge: dict[str, Any]) -> None:
+        self.host, self.tmp, self.kind = host, tmp, kind
+        model, parms, config = MODELS[kind]
+        self.model, self.parms = model, parms
+        self.sitl: subprocess.Popen[bytes] | None = None
+        self.boots = 0
+        doc = yaml.safe_load((ROOT / "configs" / config).read_text())
+        scenario = str(ROOT / "zennav" / "scenarios" / "paper_fusion.yaml")
+        doc["map_server"]["scenario"] = doc["world_sim"]["scenario"] = scenario
+        doc["services"] = [*doc["services"], "recorder"]
+        doc["recorder"] = {"cpu_policy": "normal"}
+        doc["mavlink_bridge"] |= bridge
+        self.config = tmp / "stack.yaml"
+        self.config.write_text(yaml.safe_dump(doc, sort_keys=False))
+        self.out = tmp / "out"
+        self.up_err = tmp / "up.err"
+        self.up: subprocess.Popen[str] | None = None
+
+    def start_sitl(self) -> None:
+        """The SITL in its own folder (eeprom.bin kept across a restart, as a vehicle's)."""
+        folder = self.tmp / "sitl"
+        folder.mkdir(exist_ok=True)
+        self.boots += 1
+        log = (folder / f"sitl-{self.boots}.log").open("wb")
+        defaults = ",".join(str(SITL_DIR / p) for p in self.parms)
+        argv = [str(ARDUROVER), "--model", self.model, "--speedup", str(BOOT_SPEEDUP), "-I0",
+                "--defaults", defaults, "--home", HOME]  # fmt: skip
+        self.sitl = self.host.popen(argv, cwd=folder, stdout=log, stderr=subprocess.STDOUT)
+        log.close()
+        boot_log = (folder / f"fastboot-{self.boots}.log").open("wb")
+        self.host.popen([sys.executable, str(GCS), "fastboot", str(BOOT_PORT)], stdout=boot_log,
+                        stderr=subprocess.STDOUT)  # fmt: skip
+        boot_log.close()
+
+    def kill_sitl(self) -> None:
+        assert self.sitl is not None
+        self.sitl.kill()
+        self.sitl.wait(timeout=10)
+
+    def start_up(self) -> None:
+        err = self.up_err.open("w")
+        argv = [sys.executable, "-m", "zennav", "up", "--config", str(self.config), "--headless",
+                "--until-goal", "--json", "--out", str(self.out)]  # fmt: skip
+        self.up = self.host.popen(argv, cwd=self.tmp, stdout=subprocess.PIPE, stderr=err,
+                                  text=True)  # fmt: skip
+        err.close()
+
+    def progress(self) -> str:
+        return self.up_err.read_text() if self.up_err.exists() else ""
+
+    def summary(self) -> dict[str, Any]:
+        assert self.up is not None
+        try:
+            out, _ = self.up.communicate(timeout=RUN_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            self.up.kill()
+            out, _ = self.up.communicate()
+        lines = out.strip().splitlines()
+        assert lines, f"zennav up printed no summary\n{self.tail()}"
+        doc: dict[str, Any] = json.loads(lines[-1])
+        return doc
+
+    def gcs(self, *args: str) -> dict[str, Any]:
+        r = self.host.run([sys.executable, str(GCS), *args], timeout=60)
+        assert r.returncode == 0, r.stdout + r.stderr
+        doc: dict[str, Any] = json.loads(r.stdout.strip().splitlines()[-1])
+        return doc
+
+    def distance_left(self) -> float:
+        """[m] to the goal, from up's newest progress line (inf before one)."""
+        found = re.findall(r"dist +([0-9.]+) m", self.progress())
+        return float(found[-1]) if found else float("inf")
+
+    def vehicle(self) -> list[tuple[int, VehicleStatus]]:
+        """The bridge's VehicleStatus messages of the recording, with their log time [ns]."""
+        return [
+            (r.log_time, r.msg)
+            for r in read_recording(self.out / "recording.mcap")
+            if isinstance(r.msg, VehicleStatus)
+        ]
+
+    def goals(self) -> list[int]:
+        return [r.log_time for r in read_recording(self.out) if isinstance(r.msg, Goal)]
+
+    def tail(self) -> str:
+        logs = self.out / "logs"
+        bridge = logs / "mavlink_bridge.log"
+        text = bridge.read_text()[-3000:] if bridge.exists() else "(no bridge log)"
+        return f"--- up\n{self.progress()[-3000:]}\n--- bridge\n{text}"
+
+
+def stages(statuses: list[tuple[int, VehicleStatus]]) -> list[str]:
+    """The bridge's stages in order, each once per stretch."""
+    out: list[str] = []
+    for _, st in statuses:
+        if not out or out[-1] != st.stage:
+            out.append(st.stage)
+    return out
+
+
+def assert_reached(run: SitlRun, summary: dict[str, Any]) -> None:
+    assert summary["reached"] is True, run.tail()
+    assert summary["collisions"] == 0, run.tail()
+    assert summary["cross_track"] is not None
+
+
+@pytest.mark.parametrize("kind", ["skid", "car"])
+def test_started_before_the_sitl_the_stack_drives_it_to_the_goal(
+    loopback_host: Any, tmp_path: Path, kind: str
+) -> None:
+    run = SitlRun(loopback_host, tmp_path, kind, {})
+    run.start_up()
+    wait_for(lambda: "waiting for: vehicle heartbeat" in run.progress(), "the stack, no vehicle")
+    run.start_sitl()
+    summary = run.summary()
+    assert_reached(run, summary)
+    print(f"{kind}: to the goal in {summary['time_s']:.1f} s, cross-track {summary['cross_track']}")
+    seen = stages(run.vehicle())
+    # the autopilot's boot as it is: the bridge waits it out, asks for GUIDED, arms, drives
+    assert "booting" in seen, seen
+    assert seen.index("mode") < seen.index("arming") < seen.index("driving"), seen
+    first_driving = next(t for t, st in run.vehicle() if st.stage == "driving")
+    assert run.goals()[0] > first_driving  # the goal went out once the vehicle could move
+    assert "the scenario's timeout passed" not in run.progress()
+
+
+def test_a_pilots_hold_stops_commanding_and_guided_given_back_resumes_when_allowed(
+    loopback_host: Any, tmp_path: Path
+) -> None:
+    run = SitlRun(loopback_host, tmp_path, "skid", {"resume_after_pilot": True})
+    run.start_sitl()  # the SITL first, then the stack
+    run.start_up()
+    wait_for(lambda: run.distance_left() < 15.0, "the robot under way")
+    hold = run.gcs("mode", str(PILOT_PORT), "HOLD")
+    assert hold["result"] == 0  # accepted
+    held = "the pilot has it (mode HOLD"
+    wait_for(lambda: run.progress().count(held) >= 3, "three progress lines with the pilot's")
+    run.gcs("mode", str(PILOT_PORT), "GUIDED")
+    summary = run.summary()
+    assert_reached(run, summary)
+    statuses = run.vehicle()
+    pilot = [(t, st) for t, st in statuses if st.stage == "pilot"]
+    assert pilot, stages(statuses)
+    assert all(st.mode == "HOLD" for _, st in pilot[:1])
+    assert "the pilot has it (mode HOLD" in pilot[0][1].preflight
+    # commanding stopped at once: no velocity target went out while the pilot had it
+    sent = {st.commands_sent for _, st in pilot}
+    assert len(sent) == 1, sorted(sent)
+    assert stages(statuses)[-1] == "driving"  # taken back (resume_after_pilot: true)
+
+
+def test_a_sitl_killed_mid_run_and_started_again_is_taken_back_and_driven_on(
+    loopback_host: Any, tmp_path: Path
+) -> None:
+    run = SitlRun(loopback_host, tmp_path, "skid", {})
+    run.start_sitl()
+    run.start_up()
+    wait_for(lambda: run.distance_left() < 15.0, "the robot under way")
+    run.kill_sitl()
+    wait_for(lambda: "no heartbeat" in run.progress()[-2000:], "up to say the vehicle is gone")
+    run.start_sitl()  # the same port, the same eeprom: a vehicle that rebooted
+    summary = run.summary()
+    seen = stages(run.vehicle())
+    assert seen.count("driving") >= 2, seen  # re-armed and driven after the restart
+    assert seen[seen.index("driving") + 1] == "no_link", seen
+    if summary["reached"]:
+        assert summary["collisions"] == 0, run.tail()
+    else:  # or the goal was aborted, with the reason
+        assert summary["goal"]["state"] == "aborted", summary
+        assert summary["goal"]["reason"], summary
