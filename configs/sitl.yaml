@@ -14,12 +14,15 @@ timeout: 400.0             # [s] wall: arming alone takes the SITL about 40 s
 ready_timeout: 120.0       # [s] wall: its first LOCAL_POSITION_NED comes once the EKF has GPS
 robot:
   kinematics: car          # --model rover steers like a car
-  min_turn_radius: 1.0     # [m] the model turns on a 1.8 m circle at full steering (0.9 m)
+  min_turn_radius: 1.0     # [m] measured 0.91-0.93 m at full steering, 0.5 and 1 m/s
+  max_accel: 0.8           # [m/s^2] measured: 1 m/s step 63% in 1.06 s, 33% overshoot
+  max_yaw_accel: 2.0       # [rad/s^2] measured: full-steer yaw rate 63% in 0.5 s
 map_server:
   scenario: ../zennav/scenarios/paper_fusion.yaml
 global_planner: {}
 keypoint_manager: {}
-local_planner: {}
+local_planner:
+  latency: 0.4             # [s] measured dead time of its speed (zennav experiment vehicle)
 mavlink_bridge:
   connection: tcp:127.0.0.1:5760   # the SITL's first serial port (SERIAL0)
   set_guided: true

@@ -25,6 +25,8 @@ class LocalPlannerConfig:
     odom_max_age: float = 0.5  # [s] older odometry: the last command stands in for it
     scan_pose_gap: float = 0.25  # [s] widest gap between the poses a scan is placed between
     use_scan: bool = True  # [-] false: no range sensor; avoid the map server's map alone
+    latency: float = 0.0  # [s] the vehicle's dead time: each cycle plans from the pose it will
+    # have by then at its measured velocity (0: from the pose as heard)
 
     def __post_init__(self) -> None:
         if not (self.request_period >= 0 and self.candidates_period > 0):
@@ -38,3 +40,5 @@ class LocalPlannerConfig:
             "odom_max_age",
             "scan_pose_gap",
         )
+        if not (0.0 <= self.latency <= 1.0):
+            raise ValueError(f"latency must be 0..1 s, got {self.latency!r}")

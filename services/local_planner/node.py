@@ -18,7 +18,7 @@ import numpy as np
 
 from common.clearance import known_map_field, update_field
 from common.grid import OccupancyGrid
-from common.kinematics import RobotState
+from common.kinematics import RobotState, arc_pose, wrap_angle
 from common.messages import (
     Candidates,
     GoalStatus,
@@ -188,7 +188,10 @@ class LocalPlannerNode(Node):
         p = pose.pose
         odom = self.odom.fresh()
         v, w = (odom.v, odom.w) if odom is not None else self.last_cmd
-        state = RobotState(p.x, p.y, p.yaw, v, w)
+        x, y, yaw = p.x, p.y, p.yaw
+        if self.cfg.latency > 0.0:  # what it sends now acts only then: plan from there
+            x, y, yaw = arc_pose(x, y, yaw, v, w, self.cfg.latency)
+        state = RobotState(x, y, wrap_angle(yaw), v, w)
         moving = movers_of(self.sensors.obstacles.fresh())
         if self.cfg.mode is Evaluation.IMPROVED:
             pts = static_points(pts, moving)

@@ -224,51 +224,15 @@ class MavlinkBridgeNode(Node):
     def _link_change(self, item: LinkChange) -> None:
         was = self.core.link_up
         self.core.on_link(item.up, item.at, item.note)
-        if item.up and not was:
+        if item.up and not was:  # a drop is the core's event, logged with the others
             self.log.info("link open: %s", self.cfg.connection)
-        elif not item.up and was:
-            self.log.warning("link down: %s", item.note)
 
     def _received(self, msg: Any, at: float) -> None:
-        if msg.get_srcSystem() != self.cfg.target_system:
-            return
-        kind = msg.get_type()
-        core = self.core
-        if kind == "HEARTBEAT":
-            if msg.get_srcComponent() != self.cfg.target_component:
-                return
-            core.on_heartbeat(
-                c.Heartbeat(
-                    msg.type, msg.autopilot, msg.base_mode, msg.custom_mode, msg.system_status
-                ),
-                at,
-            )
-        elif kind == "LOCAL_POSITION_NED":
-            out = core.on_local_position(c.LocalPosition(msg.x, msg.y, msg.vx, msg.vy), at)
-            if out is not None:
-                self._publish_pose(out)
-        elif kind == "ATTITUDE":
-            core.on_boot_time(msg.time_boot_ms, at)
-            core.on_attitude(c.Attitude(msg.yaw, msg.yawspeed))
-        elif kind == "SYS_STATUS":
-            volts = None if msg.voltage_battery == UINT16_MAX else msg.voltage_battery / 1000.0
-            left = None if msg.battery_remaining < 0 else float(msg.battery_remaining)
-            core.on_sys_status(c.SysStatus(volts, left))
-        elif kind == "GPS_RAW_INT":
-            core.on_gps_raw(c.GpsRaw(msg.fix_type))
-        elif kind == "GLOBAL_POSITION_INT":
-            core.on_global_position()
-        elif kind == "GPS_GLOBAL_ORIGIN":
-            core.on_origin(c.GpsOrigin(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1e3))
-        elif kind == "COMMAND_ACK":
-            core.on_ack(c.CommandAck(msg.command, msg.result), at)
-        elif kind == "STATUSTEXT":
-            text = (
-                msg.text if isinstance(msg.text, str) else bytes(msg.text).decode(errors="replace")
-            )
-            text = text.rstrip("\x00")
-            self.log.info("vehicle says: %s", text)
-            core.on_text(c.StatusText(msg.severity, text), at)
+        out = feed(self.core, msg, at, self.cfg.target_system, self.cfg.target_component)
+        if out is not None:
+            self._publish_pose(out)
+        elif msg.get_type() == "STATUSTEXT":
+            self.log.info("vehicle says: %s", status_text(msg))
 
     def _publish_pose(self, out: c.PoseOut) -> None:
         t = self.topics
@@ -280,49 +244,17 @@ class MavlinkBridgeNode(Node):
 
     def _send(self, action: c.Action) -> None:
         cfg = self.cfg
-        ts, tc = cfg.target_system, cfg.target_component
         boot_ms = int((time.monotonic() - self.t0) * 1000) & 0xFFFFFFFF
-
-        def long(command: int, *params: float) -> Callable[[Any], Any]:
-            args = [*params, *([0.0] * (7 - len(params)))]
-            return lambda mav: mav.command_long_encode(ts, tc, command, 0, *args)
-
-        build: Callable[[Any], Any]
-        if isinstance(action, c.VelocityTarget):
-            a = action
-
-            def build(mav: Any) -> Any:
-                return mav.set_position_target_local_ned_encode(
-                    boot_ms, ts, tc, a.frame, a.type_mask, 0.0, 0.0, 0.0,
-                    a.vx, a.vy, 0.0, 0.0, 0.0, 0.0, 0.0, a.yaw_rate,
-                )  # fmt: skip
-        elif isinstance(action, c.SendHeartbeat):
-
-            def build(mav: Any) -> Any:
-                return mav.heartbeat_encode(
-                    p.MAV_TYPE_ONBOARD_CONTROLLER, p.MAV_AUTOPILOT_INVALID, 0, 0, p.MAV_STATE_ACTIVE
-                )
-        elif isinstance(action, c.RequestInterval):
-            build = long(p.MAV_CMD_SET_MESSAGE_INTERVAL, action.message_id, action.interval_us)
-        elif isinstance(action, c.RequestMessage):
-            build = long(p.MAV_CMD_REQUEST_MESSAGE, action.message_id)
-        elif isinstance(action, c.SetMode):
-            flags = p.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-            build = long(p.MAV_CMD_DO_SET_MODE, flags, action.custom_mode)
+        if isinstance(action, c.SetMode):
             self.log.info("asking for %s", p.mode_name(action.custom_mode))
         elif isinstance(action, c.Arm):
-            build = long(p.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
             self.log.info("arming (attempt %d)", self.core.backoff.attempts)
-        else:  # SetOrigin
+        elif isinstance(action, c.SetOrigin):
             o = action
-
-            def build(mav: Any) -> Any:
-                return mav.set_gps_global_origin_encode(
-                    ts, round(o.lat * 1e7), round(o.lon * 1e7), round(o.alt * 1000), 0
-                )
-
             self.log.info("setting the EKF origin to %.7f, %.7f, %.1f m", o.lat, o.lon, o.alt)
-        self.link.send(build)
+        self.link.send(
+            lambda mav: encode(mav, action, cfg.target_system, cfg.target_component, boot_ms)
+        )
 
     def vehicle_status(self) -> VehicleStatus:
         core = self.core
@@ -356,3 +288,90 @@ class MavlinkBridgeNode(Node):
 
 def main(argv: list[str] | None = None) -> int:
     return run_service("mavlink_bridge", MavlinkBridgeConfig, MavlinkBridgeNode, argv)
+
+
+def status_text(msg: Any) -> str:
+    """A STATUSTEXT's text (pymavlink gives str or bytes, NUL-padded)."""
+    text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode(errors="replace")
+    return str(text).rstrip("\x00")
+
+
+def feed(core: c.BridgeCore, msg: Any, at: float, system: int, component: int) -> c.PoseOut | None:
+    """A pymavlink message of the vehicle (``system``, its autopilot ``component``) into the
+    core, received at ``at`` [s]; the pose to publish when it was a LOCAL_POSITION_NED."""
+    if msg.get_srcSystem() != system:
+        return None
+    kind = msg.get_type()
+    if kind == "HEARTBEAT":
+        if msg.get_srcComponent() == component:
+            hb = c.Heartbeat(
+                msg.type, msg.autopilot, msg.base_mode, msg.custom_mode, msg.system_status
+            )
+            core.on_heartbeat(hb, at)
+    elif kind == "LOCAL_POSITION_NED":
+        return core.on_local_position(c.LocalPosition(msg.x, msg.y, msg.vx, msg.vy), at)
+    elif kind == "ATTITUDE":
+        core.on_boot_time(msg.time_boot_ms, at)
+        core.on_attitude(c.Attitude(msg.yaw, msg.yawspeed))
+    elif kind == "SYS_STATUS":
+        volts = None if msg.voltage_battery == UINT16_MAX else msg.voltage_battery / 1000.0
+        left = None if msg.battery_remaining < 0 else float(msg.battery_remaining)
+        core.on_sys_status(c.SysStatus(volts, left))
+    elif kind == "GPS_RAW_INT":
+        core.on_gps_raw(c.GpsRaw(msg.fix_type))
+    elif kind == "GLOBAL_POSITION_INT":
+        core.on_global_position()
+    elif kind == "GPS_GLOBAL_ORIGIN":
+        core.on_origin(c.GpsOrigin(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1e3))
+    elif kind == "COMMAND_ACK":
+        core.on_ack(c.CommandAck(msg.command, msg.result), at)
+    elif kind == "STATUSTEXT":
+        core.on_text(c.StatusText(msg.severity, status_text(msg)), at)
+    return None
+
+
+def encode(mav: Any, action: c.Action, system: int, component: int, boot_ms: int) -> Any:
+    """The pymavlink message of one of the core's actions, for the vehicle (``system``,
+    ``component``); ``boot_ms`` [ms] is the bridge's own time since start."""
+    ts, tc = system, component
+
+    def long(command: int, *params: float) -> Any:
+        args = [*params, *([0.0] * (7 - len(params)))]
+        return mav.command_long_encode(ts, tc, command, 0, *args)
+
+    if isinstance(action, c.VelocityTarget):
+        a = action
+        return mav.set_position_target_local_ned_encode(
+            boot_ms,
+            ts,
+            tc,
+            a.frame,
+            a.type_mask,
+            0.0,
+            0.0,
+            0.0,
+            a.vx,
+            a.vy,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            a.yaw_rate,
+        )
+    if isinstance(action, c.SendHeartbeat):
+        return mav.heartbeat_encode(
+            p.MAV_TYPE_ONBOARD_CONTROLLER, p.MAV_AUTOPILOT_INVALID, 0, 0, p.MAV_STATE_ACTIVE
+        )
+    if isinstance(action, c.RequestInterval):
+        return long(p.MAV_CMD_SET_MESSAGE_INTERVAL, action.message_id, action.interval_us)
+    if isinstance(action, c.RequestMessage):
+        return long(p.MAV_CMD_REQUEST_MESSAGE, action.message_id)
+    if isinstance(action, c.SetMode):
+        return long(p.MAV_CMD_DO_SET_MODE, p.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, action.custom_mode)
+    if isinstance(action, c.Arm):
+        return long(p.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    o = action  # SetOrigin
+    return mav.set_gps_global_origin_encode(
+        ts, round(o.lat * 1e7), round(o.lon * 1e7), round(o.alt * 1000), 0
+    )

@@ -29,17 +29,20 @@ def connect(port: int) -> mavutil.mavfile:
     while True:
         try:
             conn = mavutil.mavlink_connection(
-                f"tcp:127.0.0.1:{port}", source_system=255, source_component=190,
+                f"tcp:127.0.0.1:{port}",
+                source_system=255,
+                source_component=190,
                 autoreconnect=False,
-            )  # fmt: skip
+            )
             break
         except OSError:
             if time.monotonic() > deadline:
                 raise
             time.sleep(0.2)
     # a heartbeat makes the channel active: the autopilot's STATUSTEXT then comes here too
-    conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID,
-                            0, 0, 0)  # fmt: skip
+    conn.mav.heartbeat_send(
+        mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
+    )
     return conn
 
 
@@ -68,9 +71,19 @@ def fastboot(port: int) -> dict[str, object]:
 def set_mode(port: int, name: str) -> dict[str, object]:
     conn = connect(port)
     number = ROVER_MODES[name]
-    conn.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_SET_MODE, 0,
-                               mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number,
-                               0, 0, 0, 0, 0)  # fmt: skip
+    conn.mav.command_long_send(
+        1,
+        1,
+        mavutil.mavlink.MAV_CMD_DO_SET_MODE,
+        0,
+        mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+        number,
+        0,
+        0,
+        0,
+        0,
+        0,
+    )
     at = time.monotonic()
     ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=ACK_TIMEOUT)
     return {"mode": name, "sent_mono": at, "result": None if ack is None else ack.result}

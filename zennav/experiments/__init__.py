@@ -6,10 +6,11 @@ from typing import Any
 
 
 def add_parser(sub: Any) -> None:
-    from zennav.experiments import fusion, movingai, table1
+    from zennav.experiments import fusion, movingai, table1, vehicle
 
     p = sub.add_parser("experiment", help="run one of the paper's experiments")
     exp = p.add_subparsers(dest="experiment", required=True, parser_class=type(p))
     table1.add_parser(exp)
     movingai.add_parser(exp)
     fusion.add_parser(exp)
+    vehicle.add_parser(exp)
