@@ -47,6 +47,7 @@ import signal
 import socket
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -67,10 +68,11 @@ MODES = {
     for k, e in mavlink2.enums["ROVER_MODE"].items()
     if k < mavlink2.ROVER_MODE_INITIALIZING
 }
-MANUAL, HOLD, GUIDED = (
-    mavlink2.ROVER_MODE_MANUAL,
-    mavlink2.ROVER_MODE_HOLD,
-    mavlink2.ROVER_MODE_GUIDED,
+MANUAL, HOLD, GUIDED, INITIALISING = (
+    int(mavlink2.ROVER_MODE_MANUAL),
+    int(mavlink2.ROVER_MODE_HOLD),
+    int(mavlink2.ROVER_MODE_GUIDED),
+    int(mavlink2.ROVER_MODE_INITIALIZING),
 )
 NEEDS_POSITION = {5, 6, 8, 9, 10, 11, 12, 15}  # Rover's modes that need a position estimate
 FRAMES = {1, 7, 8, 9}  # LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED
@@ -79,6 +81,16 @@ POS_IGNORE, VEL_IGNORE, ACC_IGNORE = 0b111, 0b111000, 0b111000000
 YAW_IGNORE, YAW_RATE_IGNORE = 1024, 2048
 STREAMABLE = {0, 1, 24, 30, 32, 33}  # HEARTBEAT, SYS_STATUS, GPS_RAW_INT, ATTITUDE, LPN, GPI
 EARTH_RADIUS = 6378137.0  # [m] WGS-84 equatorial, for the local offsets of lat/lon
+
+
+# (speed_delay, speed_tau, yaw_delay, yaw_tau) [s] fitted to ArduPilot's Rover SITL
+# (`zennav experiment vehicle`, tests/data/sitl_response.json); a first-order answer, so the
+# SITL's speed overshoot (33% for the car) and its quicker small yaw-rate steps are not in it.
+SITL_RESPONSE: dict[Kinematics, tuple[float, float, float, float]] = {
+    "car": (0.35, 0.6, 0.15, 0.3),
+    "skid": (0.25, 0.5, 0.1, 0.35),
+}
+SITL_TURN_RADIUS = 0.92  # [m] the SITL car's at full steering, 0.5 and 1 m/s
 
 
 @dataclass(frozen=True)
@@ -95,6 +107,17 @@ class EmulatorConfig:
     heading: float = 0.0  # [deg] start heading, clockwise from north (as SITL's --home)
     start: tuple[float, float] = (0.0, 0.0)  # [m] start north, east of home
     guided_timeout: float = 3.0  # [s] Rover's GUIDED: no target this long -> stop
+    # Grounded on ArduPilot's Rover SITL (`zennav experiment vehicle`, README): it reports
+    # INITIALISING for boot_time; a mode change asked for then is acked, then fails at the end
+    # of it ("Flight mode change failed") and the rover comes up in MANUAL.
+    boot_time: float = 2.3  # [s] after start, INITIALISING (the SITL: 2.3 s)
+    # The answer to a target: the command of speed_delay ago, approached with time constant
+    # speed_tau (both 0: at once, within the acceleration limits); the same for the yaw rate.
+    # SITL_RESPONSE has the SITL's.
+    speed_delay: float = 0.0  # [s]
+    speed_tau: float = 0.0  # [s]
+    yaw_delay: float = 0.0  # [s]
+    yaw_tau: float = 0.0  # [s]
     step: float = 0.02  # [s] integration step
     battery: float = 12.6  # [V] reported in SYS_STATUS
 
@@ -102,7 +125,15 @@ class EmulatorConfig:
         for name in ("min_turn_radius", "guided_timeout", "step"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("arm_delay", "origin_delay"):
+        for name in (
+            "arm_delay",
+            "origin_delay",
+            "boot_time",
+            "speed_delay",
+            "speed_tau",
+            "yaw_delay",
+            "yaw_tau",
+        ):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
 
@@ -130,6 +161,19 @@ class RoverModel:
         self.accepted = 0
         self.dropped: dict[str, int] = {}
         self.t = 0.0
+        self.booted = cfg.boot_time <= 0.0
+        self.boot_mode_asked = False  # a mode change asked for while INITIALISING
+        self.texts: list[str] = []  # STATUSTEXT to send, taken by the server
+        self.commands: deque[tuple[float, float, float]] = deque()  # (t, v, w) the last second
+
+    @property
+    def reported_mode(self) -> int:
+        """HEARTBEAT.custom_mode: INITIALISING while booting."""
+        return self.mode if self.booted else INITIALISING
+
+    def take_texts(self) -> list[str]:
+        out, self.texts = self.texts, []
+        return out
 
     # --- state as MAVLink reports it -----------------------------------------------------
 
@@ -162,6 +206,9 @@ class RoverModel:
         """(accepted, why not)."""
         if mode not in MODES:
             return False, f"unknown mode {mode}"
+        if not self.booted:  # acked, as the SITL does, and failed at the end of the boot
+            self.boot_mode_asked = True
+            return True, ""
         if mode in NEEDS_POSITION and self.origin is None:
             return False, f"Mode change to {MODES[mode]} failed: requires position"
         if mode != self.mode:
@@ -174,8 +221,8 @@ class RoverModel:
             self.armed = False
             return True, ""
         if not self.ekf_ready(now):
-            return False, "PreArm: EKF3 waiting for GPS config data" if self.cfg.gps else (
-                "PreArm: AHRS: waiting for home"
+            return False, "Arm: AHRS: not using configured AHRS type" if self.cfg.gps else (
+                "Arm: AHRS: waiting for home"
             )
         self.armed = True
         return True, ""
@@ -237,6 +284,11 @@ class RoverModel:
     def step(self, dt: float, now: float) -> None:
         """Advance ``dt`` [s] to ``now``: the EKF, the guided timeout, then the motion."""
         self.t = now
+        if not self.booted and now >= self.cfg.boot_time:
+            self.booted = True
+            if self.boot_mode_asked:
+                self.texts.append("Flight mode change failed")
+            self.texts.append("ArduPilot Ready")
         if self.cfg.gps and self.origin is None and now >= self.cfg.origin_delay:
             self.origin = self.cfg.home
         v_cmd = w_cmd = 0.0
@@ -246,6 +298,7 @@ class RoverModel:
         if self.armed and self.mode == GUIDED and tgt is not None:
             v_cmd, w_cmd = tgt.speed, -tgt.turn_rate  # FLU: counter-clockwise
         robot = self.cfg.robot
+        v_cmd, w_cmd = self._answer(v_cmd, w_cmd, dt, now)
         v, w = limit_command(self.state, v_cmd, w_cmd, dt, robot)
         if self.cfg.kinematics == "car":
             w_max = abs(v) / self.cfg.min_turn_radius
@@ -253,6 +306,31 @@ class RoverModel:
         s = self.state
         x, y, yaw = arc_pose(s.x, s.y, s.yaw, v, w, dt)
         self.state = RobotState(x, y, wrap_angle(yaw), v, w)
+
+    def _answer(self, v_cmd: float, w_cmd: float, dt: float, now: float) -> tuple[float, float]:
+        """The (v, w) the drive tries for now: each command as of its delay ago, approached
+        with its time constant (see EmulatorConfig)."""
+        c = self.cfg
+        self.commands.append((now, v_cmd, w_cmd))
+        keep = max(c.speed_delay, c.yaw_delay) + 1.0
+        while self.commands and self.commands[0][0] < now - keep:
+            self.commands.popleft()
+
+        def as_of(delay: float, i: int) -> float:
+            value = self.commands[0][i]
+            for t, *vw in self.commands:
+                if t > now - delay + 1e-9:
+                    break
+                value = vw[i - 1]
+            return value
+
+        v_want, w_want = as_of(c.speed_delay, 1), as_of(c.yaw_delay, 2)
+        s = self.state
+        if c.speed_tau > 0.0:
+            v_want = s.v + (v_want - s.v) * (1.0 - math.exp(-dt / c.speed_tau))
+        if c.yaw_tau > 0.0:
+            w_want = s.w + (w_want - s.w) * (1.0 - math.exp(-dt / c.yaw_tau))
+        return v_want, w_want
 
 
 # --- the MAVLink side ---------------------------------------------------------------------
@@ -387,12 +465,15 @@ class EmulatorServer:
         if m.armed:
             base |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
         state = mavlink2.MAV_STATE_ACTIVE if m.armed else mavlink2.MAV_STATE_STANDBY
+        if not m.booted:
+            state = mavlink2.MAV_STATE_CALIBRATING
+        mode = m.reported_mode
         self.broadcast(
             lambda mav: mav.heartbeat_encode(
                 mavlink2.MAV_TYPE_GROUND_ROVER,
                 mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
                 base,
-                m.mode,
+                mode,
                 state,
             )
         )
@@ -613,6 +694,8 @@ class EmulatorServer:
             while now >= next_step:
                 next_step += dt
                 self.model.step(dt, next_step)
+            for text in self.model.take_texts():
+                self.statustext(text)
             if now >= next_hb:
                 next_hb += 1.0
                 if 0 not in self.intervals:  # 1 Hz unless asked for another rate
@@ -680,6 +763,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--max-brake", type=float, default=r.max_brake, help="[m/s^2]")
     p.add_argument("--max-yaw-accel", type=float, default=r.max_yaw_accel, help="[rad/s^2]")
     p.add_argument("--guided-timeout", type=float, default=d.guided_timeout, help="[s]")
+    p.add_argument("--boot-time", type=float, default=d.boot_time, help="[s] INITIALISING")
+    p.add_argument(
+        "--response",
+        type=lambda s: _pair(s, 4, "--response"),
+        default=(d.speed_delay, d.speed_tau, d.yaw_delay, d.yaw_tau),
+        help="SPEED_DELAY,SPEED_TAU,YAW_DELAY,YAW_TAU [s]: the answer to a target",
+    )
     p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file")
     p.add_argument("--events", type=Path, default=None, help="JSON lines of what it received")
     p.add_argument("--drop-for", type=float, default=2.0, help="[s] link drop on SIGUSR1")
@@ -707,6 +797,11 @@ def config_of(args: argparse.Namespace) -> EmulatorConfig:
         heading=heading,
         start=(args.start[0], args.start[1]),
         guided_timeout=args.guided_timeout,
+        boot_time=args.boot_time,
+        speed_delay=args.response[0],
+        speed_tau=args.response[1],
+        yaw_delay=args.response[2],
+        yaw_tau=args.response[3],
     )
 
 

@@ -222,7 +222,7 @@ def test_pose_arming_dead_man_and_what_reaches_the_vehicle(tmp_path: Path, rigs:
     rig = Rig(
         tmp_path,
         "bridge-main",
-        ["--arm-delay", "3", "--home=-35.36,149.16,584,90", "--start", "2,3"],
+        ["--arm-delay", "4", "--home=-35.36,149.16,584,90", "--start", "2,3"],
         {"arm": True, "arm_retry_first": 0.5, "map_origin": [10.0, 20.0], "map_heading": 0.0},
     )
     rigs.append(rig)

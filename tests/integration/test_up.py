@@ -96,11 +96,15 @@ def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path, rrd_reader: An
         "time_s",
         "goal",
         "services",
+        "cross_track",
         "recording",
         "rerun",
     }
     assert doc["reached"] is True
     assert doc["collisions"] == 0
+    track = doc["cross_track"]  # from the planned path: the DWA's detours round the unknown
+    assert set(track) == {"max_m", "p95_m", "mean_m"}
+    assert 0.0 < track["mean_m"] <= track["p95_m"] <= track["max_m"] < 3.0
     # Sim time: the fusion goes round the cup by the east side (~45 s) or, when the mover
     # holds it up there, by the west (~100 s); either way within the scenario's own timeout.
     assert 20.0 < doc["time_s"] < load_scenario(SCENARIO).timeout(RobotParams())

@@ -8,14 +8,22 @@ import math
 import pytest
 
 from common.kinematics import RobotParams
-from sim.rover_emulator import GUIDED, HOLD, MANUAL, EmulatorConfig, RoverModel, parser
+from sim.rover_emulator import (
+    GUIDED,
+    HOLD,
+    INITIALISING,
+    MANUAL,
+    EmulatorConfig,
+    RoverModel,
+    parser,
+)
 
 MASK = 1511  # velocity + yaw rate
 BODY = 8
 
 
 def rover(**kw: object) -> RoverModel:
-    cfg = EmulatorConfig(**{"arm_delay": 1.0, **kw})  # type: ignore[arg-type]
+    cfg = EmulatorConfig(**{"arm_delay": 1.0, "boot_time": 0.0, **kw})  # type: ignore[arg-type]
     return RoverModel(cfg)
 
 
@@ -41,7 +49,7 @@ def test_arming_is_refused_until_the_ekf_is_ready() -> None:
     m = rover(arm_delay=5.0)
     ok, why = m.arm(True, 4.9)
     assert not ok
-    assert why.startswith("PreArm:")
+    assert why == "Arm: AHRS: not using configured AHRS type"  # the SITL's words
     assert m.arm(True, 5.0) == (True, "")
     assert m.armed
 
@@ -162,3 +170,34 @@ def test_the_command_line_has_help() -> None:
     text = parser().format_help()
     for option in ("--tcp", "--udp", "--kinematics", "--min-turn-radius", "--arm-delay", "--home"):
         assert option in text
+
+
+def test_it_boots_as_the_sitl_does_a_mode_asked_for_then_fails_and_it_comes_up_in_manual() -> None:
+    m = rover(boot_time=2.3)
+    assert m.reported_mode == INITIALISING
+    assert m.set_mode(GUIDED) == (True, "")  # acked, as the SITL acks it
+    m.step(0.02, 1.0)
+    assert m.reported_mode == INITIALISING
+    assert m.take_texts() == []
+    m.step(0.02, 2.3)
+    assert (m.reported_mode, m.mode) == (MANUAL, MANUAL)
+    assert m.take_texts() == ["Flight mode change failed", "ArduPilot Ready"]
+    assert m.set_mode(GUIDED) == (True, "")  # up: it takes it now
+    assert m.reported_mode == GUIDED
+
+
+def test_the_answer_to_a_target_comes_after_its_dead_time_with_its_time_constant() -> None:
+    robot = RobotParams(max_speed=3.0, max_accel=50.0, max_brake=50.0, max_yaw_accel=50.0)
+    m = rover(robot=robot, speed_delay=0.4, speed_tau=0.6, yaw_delay=0.0, yaw_tau=0.0)
+    guided(m, 1.0)
+    speeds = {}
+    t = 1.0
+    for i in range(150):  # 3 s at the integration step, the target sent every step
+        m.position_target(BODY, MASK, 1.0, 0.0, 0.0, t)
+        t = round(t + m.cfg.step, 6)
+        m.step(m.cfg.step, t)
+        speeds[i + 1] = m.state.v
+    assert speeds[20] == 0.0  # 0.4 s: nothing yet
+    # one time constant after the dead time: 63%, to within the step's discretisation
+    assert speeds[50] == pytest.approx(1.0 - math.exp(-1.0), abs=0.02)
+    assert speeds[150] == pytest.approx(1.0 - math.exp(-2.6 / 0.6), abs=0.02)
