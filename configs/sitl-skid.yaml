@@ -17,7 +17,8 @@ robot:
 map_server:
   scenario: ../zennav/scenarios/paper_fusion.yaml
 global_planner: {}
-keypoint_manager: {}
+keypoint_manager:
+  vehicle_wait: 180.0      # [s] a goal whose vehicle cannot drive this long is aborted, with why
 local_planner: {}
 mavlink_bridge:
   connection: tcp:127.0.0.1:5760   # the SITL's first serial port (SERIAL0)

@@ -20,7 +20,8 @@ robot:
 map_server:
   scenario: ../zennav/scenarios/paper_fusion.yaml
 global_planner: {}
-keypoint_manager: {}
+keypoint_manager:
+  vehicle_wait: 180.0      # [s] a goal whose vehicle cannot drive this long is aborted, with why
 local_planner:
   latency: 0.4             # [s] measured dead time of its speed (zennav experiment vehicle)
 mavlink_bridge:

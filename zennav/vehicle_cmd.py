@@ -6,8 +6,10 @@ waits for the next one it publishes (every 0.5 s). Plain output is one ``key: va
 per field, the preflight's reasons one per line; ``--json`` prints one line ``{"link",
 "link_age_s", "connection", "mode", "armed", "gps_fix", "battery_v", "battery_pct",
 "commands": {"sent", "refused", "suppressed"}, "reconnects", "last_target": {"v", "w"},
-"preflight": [...], "note"}``. Exit 0 when the vehicle can be commanded (link up, nothing in
-the preflight), 3 when something is in the way; nothing heard: one line on stderr, exit 1.
+"preflight": [...], "note", "stage"}`` (stage: where the bridge is with the vehicle,
+services/mavlink_bridge/core.py's Stage). Exit 0 when the vehicle can be commanded (link up,
+nothing in the preflight), 3 when something is in the way; nothing heard: one line on
+stderr, exit 1.
 """
 
 from __future__ import annotations
@@ -90,6 +92,7 @@ def as_doc(st: VehicleStatus) -> dict[str, Any]:
         "last_target": {"v": st.v, "w": st.w},
         "preflight": [r for r in st.preflight.split("; ") if r],
         "note": st.note,
+        "stage": st.stage or None,
     }
 
 
@@ -101,6 +104,7 @@ def _text(doc: dict[str, Any]) -> str:
     lines = [
         f"link:        {doc['link']} ({doc['connection']}"
         + (f", last heartbeat {age:.1f} s ago)" if age is not None else ")"),
+        f"stage:       {show(doc['stage'])}",
         f"mode:        {show(doc['mode'])}",
         f"armed:       {'yes' if doc['armed'] else 'no'}",
         f"gps fix:     {show(doc['gps_fix'])}",

@@ -17,9 +17,14 @@ class KeypointManagerConfig(KeypointConfig):
     scan_pose_gap: float = 0.25  # [s] widest gap between the poses a scan is placed between
     obstacles_max_age: float = 0.5  # [s] tracked movers older than this are not used
     status_period: float = 1.0  # [s] the goal status again, unchanged
+    vehicle_wait: float = 0.0  # [s] an open goal whose vehicle cannot drive this long (the
+    # bridge's VehicleStatus: not GUIDED and armed, rebooting, the pilot's) is aborted with
+    # the bridge's reason; 0: it waits. Without a bridge nothing is aborted.
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if not self.vehicle_wait >= 0:
+            raise ValueError(f"vehicle_wait must be >= 0 s, got {self.vehicle_wait!r}")
         if not self.request_period >= 0:
             raise ValueError(f"request_period must be >= 0, got {self.request_period!r}")
         require_positive(

@@ -29,6 +29,7 @@ from common.messages import (
     Path,
     PlanResult,
     ReplanRequest,
+    VehicleStatus,
 )
 from common.node import (
     Node,
@@ -61,6 +62,7 @@ class KeypointManagerNode(Node):
         self.poses_used = 0
         self.last_request = -math.inf
         self.state = ""
+        self.held_since: float | None = None  # [s] since when the vehicle cannot drive
 
     def start(self) -> None:
         t = self.topics
@@ -72,6 +74,7 @@ class KeypointManagerNode(Node):
         self.subscribe(t.path, Path, self._on_path)
         self.subscribe(t.plan_result, PlanResult, self._on_plan_result)
         self._subs.append(self.bus.serve(t.goal_status, self._served_status))
+        self.vehicle = self.latest("vehicle", t.vehicle, VehicleStatus, math.inf)
         self.follow(t.map, MapMsg, self._on_map, timeout=0.5)
 
     def waiting_for(self) -> list[str]:
@@ -176,6 +179,24 @@ class KeypointManagerNode(Node):
         self.log.info("new path on map v%d: %d key points", path.map_version, len(kps))
         return True
 
+    def _watch_vehicle(self) -> None:
+        """Abort an open goal once its vehicle has not been able to drive for vehicle_wait."""
+        st = self.vehicle.last()
+        with self.lock:
+            open_goal = self.goal is not None and self.goal.open
+        if self.cfg.vehicle_wait <= 0.0 or st is None or not open_goal or st.stage == "driving":
+            self.held_since = None
+            return
+        now = self.clock.now()
+        if self.held_since is None:
+            self.held_since = now
+        elif now - self.held_since >= self.cfg.vehicle_wait:
+            self.held_since = None
+            why = st.preflight or st.stage
+            self.set_goal_state(
+                "aborted", f"the vehicle could not drive for {self.cfg.vehicle_wait:g} s: {why}"
+            )
+
     def _visible(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
         return self.field is None or segment_clear(self.field, a, b, self.radius)
 
@@ -196,6 +217,7 @@ class KeypointManagerNode(Node):
         if new_goal:  # no key point of the old path may count for the new goal
             self.manager, self.plan_grid, self.field = None, None, None
         adopted = self._adopt_path()
+        self._watch_vehicle()
         seen = self._new_obstacles()
         self.publish_status()
         pose = self.sensors.pose.fresh()

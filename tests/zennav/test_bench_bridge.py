@@ -25,6 +25,7 @@ def test_bench_bridge_reports_latency_and_command_jitter() -> None:
     lines = r.stdout.strip().splitlines()
     assert len(lines) == 1
     doc = json.loads(lines[0])
+    assert doc["vehicle"] == "emulator"
     assert doc["processes"] == 2
     assert doc["duration_s"] == 2.0
     assert (doc["telemetry_rate_hz"], doc["command_rate_hz"]) == (20.0, 10.0)
@@ -48,3 +49,16 @@ def test_bench_bridge_rejects_a_command_rate_below_5_hz() -> None:
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1
     assert r.stdout == ""
+
+
+def test_bench_bridge_needs_a_tap_beside_a_real_vehicle() -> None:
+    r = subprocess.run(
+        [*BENCH, "--vehicle", "tcp:127.0.0.1:9", "--json"],
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60.0,
+        check=False,
+    )
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1].endswith("--vehicle and --tap go together")

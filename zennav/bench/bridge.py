@@ -12,9 +12,17 @@ bridge's Zenoh mesh. Once the vehicle is GUIDED and armed it publishes a velocit
 - the command rate's jitter: the intervals between SET_POSITION_TARGET_LOCAL_NED arrivals at
   the emulator, against the period 1/command_rate.
 
-Progress goes to stderr; ``--json`` prints {"processes", "duration_s", "telemetry_rate_hz",
-"command_rate_hz", "poses", "matched", "vehicle_to_pose_ms": {"median", "p99", "max"},
-"command_interval_ms": {"median", "p99", "max"}, "command_jitter_ms": {"p99", "max"}}.
+With ``--vehicle CONNECTION --tap CONNECTION`` the bridge drives a real vehicle or a SITL
+instead (ArduPilot's Rover SITL: ``--vehicle tcp:127.0.0.1:5760 --tap tcp:127.0.0.1:5762``):
+the tap, a second client on another of its serial ports, asks for LOCAL_POSITION_NED at the
+same rate, and when it hears each stands in for when the vehicle sent it (both ports are
+written in the same scheduler pass). A vehicle does not say when a target arrived, so the
+command figures are null there.
+
+Progress goes to stderr; ``--json`` prints {"vehicle", "processes", "duration_s",
+"telemetry_rate_hz", "command_rate_hz", "poses", "matched", "vehicle_to_pose_ms":
+{"median", "p99", "max"}, "command_interval_ms": {"median", "p99", "max"},
+"command_jitter_ms": {"p99", "max"}}.
 """
 
 from __future__ import annotations
@@ -43,10 +51,12 @@ from common.messages import Header, PoseStamped, Twist, VehicleStatus
 from common.node import delivery
 from common.stack import UP, endpoint, free_port_base, mesh
 from common.topics import Topics
+from services.mavlink_bridge.link import LinkError, MavLink, open_transport
 from sim.rover_emulator import EmulatorConfig, EmulatorServer, RoverModel
 from zennav.errors import CliError
 
 READY_TIMEOUT = 60.0  # [s] for the bridge to start and the vehicle to be GUIDED and armed
+SITL_READY = 180.0  # [s] the same for a real vehicle or a SITL (which arms ~45 s after boot)
 CMD_PERIOD = 0.05  # [s] between the bench's velocity commands
 
 
@@ -55,8 +65,57 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--duration", type=float, default=20.0, help="[s] measured (default 20)")
     p.add_argument("--telemetry-rate", type=float, default=20.0, help="[Hz] LOCAL_POSITION_NED")
     p.add_argument("--command-rate", type=float, default=10.0, help="[Hz] the bridge's targets")
+    p.add_argument(
+        "--vehicle",
+        metavar="CONNECTION",
+        help="a real vehicle or SITL (tcp:HOST:PORT) instead of the emulator; needs --tap",
+    )
+    p.add_argument(
+        "--tap",
+        metavar="CONNECTION",
+        help="a second MAVLink port of that vehicle (a SITL's SERIAL1, tcp:...:5762): when it"
+        " hears each LOCAL_POSITION_NED stands in for when the vehicle sent it",
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
+
+
+class Tap:
+    """A second client of the vehicle that notes when each LOCAL_POSITION_NED arrives."""
+
+    def __init__(self, connection: str, rate: float, on_sent: Any) -> None:
+        try:
+            self.link = MavLink(open_transport(connection, 115200), 255, 190)
+        except LinkError as exc:
+            raise CliError(f"--tap {connection}: {exc}") from None
+        self.rate, self.on_sent = rate, on_sent
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, name="tap", daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        mav = self.link.mav
+        last = -math.inf
+        while not self.stop.is_set():
+            now = time.monotonic()
+            if now - last >= 1.0:  # stay an active channel, and keep asking for the stream
+                last = now
+                self.link.send(mav.heartbeat_encode(6, 8, 0, 0, 4))
+                self.link.send(
+                    mav.command_long_encode(1, 1, 511, 0, 32, 1e6 / self.rate, 0, 0, 0, 0, 0)
+                )
+            try:
+                msgs = self.link.receive(0.01)
+            except LinkError:
+                return
+            at = time.monotonic()
+            for msg in msgs:
+                self.on_sent(msg, at)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(timeout=2.0)
+        self.link.close()
 
 
 def _say(text: str) -> None:
@@ -122,14 +181,23 @@ def run(args: argparse.Namespace) -> int:
         with lock:
             statuses.append(msg)
 
-    server = EmulatorServer(
-        RoverModel(EmulatorConfig(arm_delay=0.0, origin_delay=0.0)),
-        ("127.0.0.1", vehicle_port),
-        None,
-    )
-    server.on_sent, server.on_received = on_sent, on_received
-    vehicle = threading.Thread(target=server.run, name="emulator", daemon=True)
-    vehicle.start()
+    if (args.vehicle is None) != (args.tap is None):
+        raise CliError("--vehicle and --tap go together")
+    server: EmulatorServer | None = None
+    tap: Tap | None = None
+    connection = f"tcp:127.0.0.1:{vehicle_port}"
+    if args.vehicle is None:
+        server = EmulatorServer(
+            RoverModel(EmulatorConfig(arm_delay=0.0, origin_delay=0.0)),
+            ("127.0.0.1", vehicle_port),
+            None,
+        )
+        server.on_sent, server.on_received = on_sent, on_received
+        vehicle = threading.Thread(target=server.run, name="emulator", daemon=True)
+        vehicle.start()
+    else:
+        connection = args.vehicle
+        tap = Tap(args.tap, tel, on_sent)
     proc: subprocess.Popen[bytes] | None = None
     listen, connect = mesh(endpoints, UP)
     bus = ZenohBus.open(listen, connect, qos=delivery(topics))
@@ -142,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
             "endpoints": endpoints,
             "robot": {},
             "mavlink_bridge": {
-                "connection": f"tcp:127.0.0.1:{vehicle_port}",
+                "connection": connection,
                 "arm": True,
                 "telemetry_rate": tel,
                 "command_rate": cmd_rate,
@@ -157,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
                 argv, stdin=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
             )
             _say(f"bridge pid {proc.pid}; waiting for a GUIDED, armed vehicle")
-            ready_by = time.monotonic() + READY_TIMEOUT
+            ready_by = time.monotonic() + (READY_TIMEOUT if server is not None else SITL_READY)
             while True:
                 with lock:
                     st = statuses[-1] if statuses else None
@@ -167,7 +235,7 @@ def run(args: argparse.Namespace) -> int:
                     raise CliError(f"the bridge exited with {proc.returncode}")
                 if time.monotonic() > ready_by:
                     why = st.preflight if st is not None else "no vehicle status"
-                    raise CliError(f"the vehicle was not ready within {READY_TIMEOUT:.0f} s: {why}")
+                    raise CliError(f"the vehicle was not ready in time: {why}")
                 time.sleep(0.05)
             _say(f"commanding a circle for {duration:g} s")
             measuring.set()
@@ -184,9 +252,12 @@ def run(args: argparse.Namespace) -> int:
             bus.close()
             if proc is not None:
                 _stop(proc)
-            server.stop = True
-            vehicle.join(timeout=2.0)
-            server.close()
+            if server is not None:
+                server.stop = True
+                vehicle.join(timeout=2.0)
+                server.close()
+            if tap is not None:
+                tap.close()
     with lock:
         lat_ms = [1e3 * (received[k] - sent[k]) for k in received if k in sent]
         arrivals = list(targets)
@@ -194,11 +265,12 @@ def run(args: argparse.Namespace) -> int:
     if not lat_ms:
         raise CliError("no pose on the bus matched a LOCAL_POSITION_NED the vehicle sent")
     intervals = [1e3 * (b - a) for a, b in itertools.pairwise(arrivals)]
-    if not intervals:
+    if not intervals and server is not None:
         raise CliError("no velocity targets reached the vehicle")
     period_ms = 1e3 / cmd_rate
     jitter = sorted(abs(x - period_ms) for x in intervals)
     out: dict[str, Any] = {
+        "vehicle": "emulator" if server is not None else args.vehicle,
         "processes": 2,
         "duration_s": duration,
         "telemetry_rate_hz": tel,
@@ -206,19 +278,27 @@ def run(args: argparse.Namespace) -> int:
         "poses": n_poses,
         "matched": len(lat_ms),
         "vehicle_to_pose_ms": _stats(lat_ms),
-        "command_interval_ms": _stats(intervals),
-        "command_jitter_ms": {"p99": round(_pct(jitter, 0.99), 4), "max": round(jitter[-1], 4)},
+        # a real vehicle does not say when a target arrived: measured at the emulator only
+        "command_interval_ms": _stats(intervals) if intervals else None,
+        "command_jitter_ms": {"p99": round(_pct(jitter, 0.99), 4), "max": round(jitter[-1], 4)}
+        if jitter
+        else None,
     }
     if args.json:
         sys.stdout.write(json.dumps(out) + "\n")
     else:
         lat, j = out["vehicle_to_pose_ms"], out["command_jitter_ms"]
+        commands = "commands: not observable at a real vehicle"
+        if j is not None:
+            commands = (
+                f"commands at {cmd_rate:g} Hz: interval median "
+                f"{out['command_interval_ms']['median']:.2f} ms, jitter p99 {j['p99']:.2f} ms, "
+                f"max {j['max']:.2f} ms"
+            )
         print(
             f"vehicle LOCAL_POSITION_NED -> pose on the bus ({out['matched']} matched): median "
             f"{lat['median']:.3f} ms, p99 {lat['p99']:.3f} ms, max {lat['max']:.3f} ms; "
-            f"commands at {cmd_rate:g} Hz: interval median "
-            f"{out['command_interval_ms']['median']:.2f} ms, jitter p99 {j['p99']:.2f} ms, "
-            f"max {j['max']:.2f} ms"
+            f"{commands}"
         )
     return 0
 

@@ -26,6 +26,7 @@ from common.messages import (
     PoseStamped,
     ReplanRequest,
     Scan,
+    VehicleStatus,
 )
 from common.messages import Path as PathMsg
 from common.node import NodeContext
@@ -306,3 +307,56 @@ def test_a_new_goal_never_follows_the_old_path(rig: Rig) -> None:
     assert rig.statuses[-1].id == 6
     assert rig.statuses[-1].state == "accepted"  # not succeeded: it has no path yet
     assert len(rig.kps) == n  # nothing to follow until goal 6's path arrives
+
+
+def changes(rig: Rig) -> list[str]:
+    """The goal's states in order, each once (the status is also sent again, unchanged)."""
+    out: list[str] = []
+    for state in rig.states():
+        if not out or out[-1] != state:
+            out.append(state)
+    return out
+
+
+def vehicle(stage: str, preflight: str = "") -> VehicleStatus:
+    return VehicleStatus(Header(0.0, 1), "up", 0.1, "tcp:127.0.0.1:5760", "HOLD", 1, 3, None,
+                         None, 0, 0, 0, 0, 0.0, 0.0, preflight, "", stage)  # fmt: skip
+
+
+def test_a_goal_whose_vehicle_cannot_drive_for_vehicle_wait_is_aborted_with_why() -> None:
+    rig = Rig(vehicle_wait=5.0)
+    rig.goal(5)
+    rig.node.tick()
+    rig.path(5)
+    rig.step(0.1, 1.5)
+    held = "the pilot has it (mode HOLD, armed): mode changed to HOLD by the pilot"
+    rig.other.publish(T.vehicle, vehicle("pilot", held))
+    rig.step(0.5, 1.5)  # the wait starts at the first tick that hears it
+    for _ in range(9):  # 4.5 s: still waiting
+        rig.step(0.5, 1.5)
+    assert changes(rig) == ["accepted", "active"]
+    rig.step(0.5, 1.5)  # 5 s
+    assert changes(rig) == ["accepted", "active", "aborted"]
+    assert rig.statuses[-1].reason == f"the vehicle could not drive for 5 s: {held}"
+
+
+def test_a_vehicle_that_drives_again_in_time_keeps_the_goal() -> None:
+    rig = Rig(vehicle_wait=5.0)
+    rig.goal(5)
+    rig.node.tick()
+    rig.path(5)
+    rig.other.publish(T.vehicle, vehicle("arming", "not armed: arming"))
+    for _ in range(40):
+        rig.step(0.1, 1.5)
+    rig.other.publish(T.vehicle, vehicle("driving"))
+    for _ in range(80):
+        rig.step(0.1, 1.5)
+    assert changes(rig) == ["accepted", "active"]
+    waits = Rig()  # vehicle_wait 0: it waits however long
+    waits.goal(5)
+    waits.node.tick()
+    waits.path(5)
+    waits.other.publish(T.vehicle, vehicle("no_link", "no heartbeat for 60.0 s"))
+    for _ in range(100):
+        waits.step(1.0, 1.5)
+    assert changes(waits) == ["accepted", "active"]
