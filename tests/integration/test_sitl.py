@@ -209,45 +209,44 @@ def test_started_before_the_sitl_the_stack_drives_the_skid_rover_to_the_goal(
     assert "the scenario's timeout passed" not in run.progress()
 
 
-def test_a_pilots_hold_stops_commanding_and_guided_given_back_resumes_when_allowed(
+def test_a_pilots_hold_then_a_sitl_killed_and_started_again_and_the_rover_drives_on(
     loopback_host: Any, tmp_path: Path
 ) -> None:
+    """The SITL first, then the stack. Mid-run a pilot's ground station sets HOLD: commanding
+    stops at once and the status says so; it gives GUIDED back and, as the config allows
+    (resume_after_pilot), the bridge takes the rover again. Later the SITL is killed and
+    started again on the same port (the same eeprom: a vehicle that rebooted): the bridge
+    reconnects, re-arms, and the rover reaches the goal, or the goal is aborted with why."""
     run = SitlRun(loopback_host, tmp_path, "skid", {"resume_after_pilot": True})
-    run.start_sitl()  # the SITL first, then the stack
+    run.start_sitl()
     run.start_up()
-    wait_for(lambda: run.distance_left() < 15.0, "the robot under way")
+    wait_for(lambda: run.distance_left() < 17.0, "the robot under way")
     hold = run.gcs("mode", str(PILOT_PORT), "HOLD")
     assert hold["result"] == 0  # accepted
     held = "the pilot has it (mode HOLD"
     wait_for(lambda: run.progress().count(held) >= 3, "three progress lines with the pilot's")
     run.gcs("mode", str(PILOT_PORT), "GUIDED")
+    back = run.progress().count("dist")
+    wait_for(lambda: run.progress().count("dist") > back + 3, "the drive going on")
+    wait_for(lambda: run.distance_left() < 12.0, "the robot under way again")
+    run.kill_sitl()
+    wait_for(lambda: "no heartbeat" in run.progress()[-2000:], "up to say the vehicle is gone")
+    run.start_sitl()  # the same port, the same eeprom
     summary = run.summary()
-    assert_reached(run, summary)
     statuses = run.vehicle()
+    seen = stages(statuses)
     pilot = [(t, st) for t, st in statuses if st.stage == "pilot"]
-    assert pilot, stages(statuses)
-    assert all(st.mode == "HOLD" for _, st in pilot[:1])
+    assert pilot, seen
+    assert pilot[0][1].mode == "HOLD"
     assert "the pilot has it (mode HOLD" in pilot[0][1].preflight
     # commanding stopped at once: no velocity target went out while the pilot had it
     sent = {st.commands_sent for _, st in pilot}
     assert len(sent) == 1, sorted(sent)
-    assert stages(statuses)[-1] == "driving"  # taken back (resume_after_pilot: true)
-
-
-def test_a_sitl_killed_mid_run_and_started_again_is_taken_back_and_driven_on(
-    loopback_host: Any, tmp_path: Path
-) -> None:
-    run = SitlRun(loopback_host, tmp_path, "skid", {})
-    run.start_sitl()
-    run.start_up()
-    wait_for(lambda: run.distance_left() < 15.0, "the robot under way")
-    run.kill_sitl()
-    wait_for(lambda: "no heartbeat" in run.progress()[-2000:], "up to say the vehicle is gone")
-    run.start_sitl()  # the same port, the same eeprom: a vehicle that rebooted
-    summary = run.summary()
-    seen = stages(run.vehicle())
-    assert seen.count("driving") >= 2, seen  # re-armed and driven after the restart
-    assert seen[seen.index("driving") + 1] == "no_link", seen
+    after_pilot = seen[seen.index("pilot") :]
+    assert after_pilot[1] == "driving", seen  # taken back (resume_after_pilot: true)
+    # the restart: the link gone, then the start-up again, and driving once more
+    assert "no_link" in after_pilot, seen
+    assert after_pilot[after_pilot.index("no_link") :].count("driving") == 1, seen
     if summary["reached"]:
         assert summary["collisions"] == 0, run.tail()
     else:  # or the goal was aborted, with the reason

@@ -56,6 +56,7 @@ from sim.rover_emulator import EmulatorConfig, EmulatorServer, RoverModel
 from zennav.errors import CliError
 
 READY_TIMEOUT = 60.0  # [s] for the bridge to start and the vehicle to be GUIDED and armed
+TAP_TIMEOUT = 10.0  # [s] for the tap's port to accept
 SITL_READY = 180.0  # [s] the same for a real vehicle or a SITL (which arms ~45 s after boot)
 CMD_PERIOD = 0.05  # [s] between the bench's velocity commands
 
@@ -84,10 +85,15 @@ class Tap:
     """A second client of the vehicle that notes when each LOCAL_POSITION_NED arrives."""
 
     def __init__(self, connection: str, rate: float, on_sent: Any) -> None:
-        try:
-            self.link = MavLink(open_transport(connection, 115200), 255, 190)
-        except LinkError as exc:
-            raise CliError(f"--tap {connection}: {exc}") from None
+        deadline = time.monotonic() + TAP_TIMEOUT  # a vehicle still starting: try again
+        while True:
+            try:
+                self.link = MavLink(open_transport(connection, 115200), 255, 190)
+                break
+            except LinkError as exc:
+                if time.monotonic() > deadline:
+                    raise CliError(f"--tap {connection}: {exc}") from None
+                time.sleep(0.2)
         self.rate, self.on_sent = rate, on_sent
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._run, name="tap", daemon=True)
@@ -196,8 +202,8 @@ def run(args: argparse.Namespace) -> int:
         vehicle = threading.Thread(target=server.run, name="emulator", daemon=True)
         vehicle.start()
     else:
-        connection = args.vehicle
-        tap = Tap(args.tap, tel, on_sent)
+        connection = args.vehicle  # the tap opens once the bridge has: a SITL's SERIAL1
+        # listens only after a client took SERIAL0
     proc: subprocess.Popen[bytes] | None = None
     listen, connect = mesh(endpoints, UP)
     bus = ZenohBus.open(listen, connect, qos=delivery(topics))
@@ -224,6 +230,8 @@ def run(args: argparse.Namespace) -> int:
             proc = subprocess.Popen(
                 argv, stdin=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
             )
+            if args.tap is not None:
+                tap = Tap(args.tap, tel, on_sent)
             _say(f"bridge pid {proc.pid}; waiting for a GUIDED, armed vehicle")
             ready_by = time.monotonic() + (READY_TIMEOUT if server is not None else SITL_READY)
             while True:
@@ -263,7 +271,10 @@ def run(args: argparse.Namespace) -> int:
         arrivals = list(targets)
         n_poses = len(received)
     if not lat_ms:
-        raise CliError("no pose on the bus matched a LOCAL_POSITION_NED the vehicle sent")
+        raise CliError(
+            f"no pose on the bus matched a LOCAL_POSITION_NED the vehicle sent ({n_poses} "
+            f"poses, {len(sent)} vehicle positions)"
+        )
     intervals = [1e3 * (b - a) for a, b in itertools.pairwise(arrivals)]
     if not intervals and server is not None:
         raise CliError("no velocity targets reached the vehicle")
