@@ -110,9 +110,7 @@ def draw_plan(
     draw_grid(ax, grid.blocked, layers, lines, start, goal, title)
     ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
     fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
+    save(fig, out, 120)
 
 
 @dataclass(frozen=True)
@@ -160,9 +158,7 @@ def draw_comparison(out: Path, panels: Sequence[ComparisonPanel]) -> None:
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=9)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    save(fig, out, 110)
 
 
 @dataclass(frozen=True)
@@ -231,8 +227,18 @@ def draw_runs(out: Path, panels: Sequence[RunPanel]) -> None:
         ax.set_ylabel("y [m]")
         ax.set_title(p.title, fontsize=10)
     handles, labels = axes[-1].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 8), fontsize=8)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    ncol = min(len(labels), 5 * len(panels))  # about what one panel's width holds
+    rows = -(-len(labels) // ncol)
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8)
+    fig.tight_layout(rect=(0, 0.045 * rows, 1, 1))
+    save(fig, out, 110)
+
+
+def save(fig: Any, out: Path, dpi: int) -> None:
+    """``fig`` to ``out`` and closed. The image is cut to what is drawn, legends outside the
+    axes included, with a margin: a legend wider than the figure was cut at both edges."""
+    import matplotlib.pyplot as plt
+
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=dpi, bbox_inches="tight", pad_inches=0.1)
     plt.close(fig)

@@ -79,8 +79,15 @@ def _bounded(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
     return points
 
 
-def draw_drive(out: Path, sc: Scenario, trace: DriveTrace, title: str) -> None:
-    """The drive as one Figure 6 panel, into ``out``."""
+def draw_drive(
+    out: Path,
+    sc: Scenario,
+    trace: DriveTrace,
+    title: str,
+    goal: tuple[float, float] | None = None,
+) -> None:
+    """The drive as one Figure 6 panel, into ``out``; ``goal`` [m] the one driven to (None:
+    the scenario's)."""
     with trace.lock:
         traj = np.array(trace.poses, dtype=np.float64).reshape(-1, 2)
         paths = list(trace.paths)
@@ -95,7 +102,7 @@ def draw_drive(out: Path, sc: Scenario, trace: DriveTrace, title: str) -> None:
         resolution=g.resolution,
         origin=g.origin,
         start=sc.start,
-        goal=sc.goal,
+        goal=goal if goal is not None else sc.goal,
         trajectory=traj,
         global_paths=paths,
         trails=trails,

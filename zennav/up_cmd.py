@@ -111,6 +111,7 @@ SIM = "world_sim"
 RECORDER = "recorder"  # given --out: where `up` says the recording is
 RERUN = "rerun_sink"
 RRD_NAME = "rerun.rrd"  # in --out
+STALE_POSE = 1.0  # [s] wall: no pose this long and the speed is not known
 
 BACKOFF_FIRST = 0.5  # [s] before the first restart of a service
 BACKOFF_MAX = 10.0  # [s]
@@ -369,6 +370,7 @@ class Watch:
     goals: dict[int, GoalStatus] = field(default_factory=dict)  # newest status of each goal id
     newest_goal: GoalStatus | None = None  # the newest status heard, of any goal
     poses: list[tuple[float, float, float]] = field(default_factory=list)  # (stamp, x, y)
+    pose_at: float = -math.inf  # [s] monotonic, when the newest pose arrived
     drive: DriveTrace = field(default_factory=DriveTrace)  # for the figure of the run
 
     def ready(self, services: tuple[str, ...], pids: Mapping[str, int | None]) -> set[str]:
@@ -384,10 +386,14 @@ class Watch:
                 out.add(name)
             return out
 
-    def speed(self) -> float:
-        """[m/s] over the poses of the last ~second of their own stamps."""
+    def speed(self) -> float | None:
+        """[m/s] over the poses of the last ~second of their own stamps; None when no pose
+        came for a second (a sim that stopped after the goal, a vehicle gone): not known."""
         with self.lock:
             poses = list(self.poses)
+            fresh = time.monotonic() - self.pose_at <= STALE_POSE
+        if not fresh:
+            return None
         if len(poses) < 2 or poses[-1][0] - poses[0][0] <= 0:
             return 0.0
         (t0, x0, y0), (t1, x1, y1) = poses[0], poses[-1]
@@ -424,6 +430,7 @@ def listen_stack(bus: ZenohBus, topics: Topics, watch: Watch) -> None:
             if ps and msg.header.stamp < ps[-1][0]:
                 ps.clear()  # the sender restarted
             ps.append((msg.header.stamp, msg.pose.x, msg.pose.y))
+            watch.pose_at = time.monotonic()
             while len(ps) > 2 and ps[-1][0] - ps[0][0] > 1.0:
                 ps.pop(0)
 
@@ -537,7 +544,9 @@ def run_cmd(args: argparse.Namespace) -> int:
         if plan.scenario is not None and watch.drive.poses:
             state = "reached" if summary["reached"] else "not reached"
             title = f"{plan.scenario.name}: {state} at {summary['time_s']:.1f} s"
-            draw_drive(figure, plan.scenario, watch.drive, title)
+            if sup.plan_goal != plan.goal:  # a goal sent by hand: that one, not the scenario's
+                title = f"{plan.scenario.name}, goal {sup.plan_goal}: {state}"
+            draw_drive(figure, plan.scenario, watch.drive, title, sup.plan_goal)
         _say(f"the run is in {out}:")
         _say(f"  recording  {summary['recording'] or '- (no recorder in this stack)'}")
         rrd = summary["rerun"]
@@ -583,6 +592,7 @@ class Supervisor:
         self.collisions = 0
         self.last_state = ""
         self.recording: Path | None = None  # the recorder's first file
+        self.plan_goal = plan.goal  # [m] the goal the run is following, for its figure
 
     # -- the goal ----------------------------------------------------------------------------
 
@@ -644,9 +654,16 @@ class Supervisor:
         self.send_goal(bus, f" again: {GOAL_HOLDER} {what} and does not hold goal {self.goal_id}")
 
     def follow(self, other: GoalStatus) -> None:
-        """Another client's goal replaced ours at the holder: the run is that goal's now."""
-        _say(f"goal {self.goal_id} was replaced by goal {other.id} ({other.x:g}, {other.y:g})")
+        """Another client's goal came to the holder: the run is that goal's now (ours was
+        replaced while open, or it had ended and this is the next one)."""
+        ours = self.goal_status()
+        where = f"goal {other.id} ({other.x:g}, {other.y:g})"
+        if ours is not None and not ours.open:
+            _say(f"a new {where} after goal {self.goal_id} {ours.state}")
+        else:
+            _say(f"goal {self.goal_id} was replaced by {where}")
         self.goal_id, self.goal_acked = other.id, True
+        self.plan_goal = (other.x, other.y)
 
     # -- the loop ----------------------------------------------------------------------------
 
@@ -765,10 +782,12 @@ class Supervisor:
             t = now - self.t_goal_wall if self.goal_id is not None else 0.0
             dist = kp.remaining if kp is not None else math.nan
         restarts = sum(c.restarts for c in self.children.values())
+        v = self.watch.speed()
+        speed = f"{v:4.2f} m/s" if v is not None else "   - m/s"
         goal = f"goal {gs.state}" if gs is not None else "goal -"
         sim = f"  sim {outcome.state}" if outcome is not None else ""
         line = (
-            f"t={t:6.1f} s  dist {dist:5.2f} m  speed {self.watch.speed():4.2f} m/s  {goal}{sim}"
+            f"t={t:6.1f} s  dist {dist:5.2f} m  speed {speed}  {goal}{sim}"
             f"  services {len(ready)}/{len(self.services)} ready, {restarts} restarts"
         )
         missing = self.not_ready_text(ready)

@@ -10,15 +10,23 @@ class PlanningError(Exception):
 
 
 class StartBlocked(PlanningError):
-    """The start cell is blocked or off the map."""
+    """The start cell is blocked or off the map; ``why`` says which, without the cell."""
 
     code = "start_blocked"
 
+    def __init__(self, message: str, why: str = "") -> None:
+        super().__init__(message)
+        self.why = why or message
+
 
 class GoalBlocked(PlanningError):
-    """The goal cell is blocked or off the map."""
+    """The goal cell is blocked or off the map; ``why`` says which, without the cell."""
 
     code = "goal_blocked"
+
+    def __init__(self, message: str, why: str = "") -> None:
+        super().__init__(message)
+        self.why = why or message
 
 
 class NoPath(PlanningError):

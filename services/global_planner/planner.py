@@ -207,10 +207,10 @@ class GridPlanner:
         goal = (int(goal[0]), int(goal[1]))
         if self.grid.is_blocked(*start):
             where = "off the map" if not self.grid.in_bounds(*start) else "blocked"
-            raise StartBlocked(f"start {start} is {where}")
+            raise StartBlocked(f"start {start} is {where}", where)
         if self.grid.is_blocked(*goal):
             where = "off the map" if not self.grid.in_bounds(*goal) else "blocked"
-            raise GoalBlocked(f"goal {goal} is {where}")
+            raise GoalBlocked(f"goal {goal} is {where}", where)
         params = options.inflation
         inflated = self._inflation(options.radius, params) if params is not None else None
         if inflated is None or params is None:
@@ -219,10 +219,11 @@ class GridPlanner:
         else:
             lethal = inflated.costmap.lethal
             r = options.radius
+            near = f"within the robot's radius {r} m of a wall"
             if lethal[start[1], start[0]]:
-                raise StartBlocked(f"start {start} is within the robot's radius {r} m of a wall")
+                raise StartBlocked(f"start {start} is {near}", near)
             if lethal[goal[1], goal[0]]:
-                raise GoalBlocked(f"goal {goal} is within the robot's radius {r} m of a wall")
+                raise GoalBlocked(f"goal {goal} is {near}", near)
             # Inflated plans never cut corners: the robot's disc would.
             moves = inflated.moves
             cell_cost, cost_weight = inflated.cost, params.cost_weight
@@ -317,11 +318,28 @@ class GridPlanner:
         keep_off = (
             grid.blocked if inflation is None else self.costmap(options.radius, inflation).lethal
         )
+        # The reasons a user reads are in the frame they gave: ENU metres, not cells.
+        x0, y0 = grid.origin
+        x1, y1 = x0 + grid.width * grid.resolution, y0 + grid.height * grid.resolution
+        for name, (wx, wy), error in (
+            ("start", start_xy, StartBlocked),
+            ("goal", goal_xy, GoalBlocked),
+        ):
+            if not grid.in_bounds(*grid.world_to_cell(wx, wy)):
+                span = f"the map spans x {x0:g}..{x1:g} m, y {y0:g}..{y1:g} m"
+                raise error(f"{name} ({wx:g}, {wy:g}) m is off the map: {span}", "off the map")
         start = free_cell_near(keep_off, grid.world_to_cell(*start_xy))
         goal = grid.world_to_cell(*goal_xy)
         if inflation is not None and not grid.is_blocked(*goal):
             goal = free_cell_near(keep_off, goal)
-        result = self.plan(start, goal, options, cancel)
+        try:
+            result = self.plan(start, goal, options, cancel)
+        except GoalBlocked as exc:  # said at the point asked for, not its cell
+            gx, gy = goal_xy
+            raise GoalBlocked(f"goal ({gx:g}, {gy:g}) m is {exc.why}", exc.why) from None
+        except StartBlocked as exc:
+            sx, sy = start_xy
+            raise StartBlocked(f"start ({sx:g}, {sy:g}) m is {exc.why}", exc.why) from None
         pts = [grid.cell_to_world(float(x), float(y)) for x, y in result.key_points]
         pts[-1] = goal_xy  # stop where asked, not at the cell's centre
         if len(pts) >= 2:

@@ -37,6 +37,7 @@ from services.mavlink_bridge import core as c
 from services.mavlink_bridge.config import MavlinkBridgeConfig
 from services.mavlink_bridge.link import LinkError, MavLink, open_transport
 from services.mavlink_bridge.node import encode, feed
+from zennav.draw import save
 from zennav.errors import CliError
 
 READY_TIMEOUT = 180.0  # [s] for the vehicle to be GUIDED and armed (a SITL takes ~45 s)
@@ -278,5 +279,4 @@ def draw_response(out: Path, samples: list[Sample], title: str) -> None:
     b.legend(loc="upper right")
     fig.suptitle(f"step response: {title}")
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    save(fig, out, 110)

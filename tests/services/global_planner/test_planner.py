@@ -530,3 +530,17 @@ def test_plan_from_pose_starts_from_the_nearest_free_cell() -> None:
     assert pts[0] == (2.5, 2.5)
     with pytest.raises(NoPath):
         planner_of(MOUTH.replace("#.######", "########")).plan_from_pose((1.5, 2.5), (6.5, 4.5))
+
+
+def test_a_goal_off_the_map_or_blocked_is_told_in_metres_where_asked() -> None:
+    blocked = np.zeros((10, 20), dtype=np.bool_)  # 10 m x 5 m at 0.5 m cells, origin (1, 2)
+    blocked[0, 19] = True  # the north-east corner cell
+    planner = GridPlanner(OccupancyGrid(blocked, resolution=0.5, origin=(1.0, 2.0)))
+    with pytest.raises(GoalBlocked) as off:
+        planner.plan_from_pose((2.0, 3.0), (50.0, 50.0))
+    assert str(off.value) == ("goal (50, 50) m is off the map: the map spans x 1..11 m, y 2..7 m")
+    with pytest.raises(StartBlocked, match=r"^start \(0.5, 3\) m is off the map: "):
+        planner.plan_from_pose((0.5, 3.0), (2.0, 3.0))
+    with pytest.raises(GoalBlocked) as wall:
+        planner.plan_from_pose((2.0, 3.0), (10.8, 6.8))
+    assert str(wall.value) == "goal (10.8, 6.8) m is blocked"
