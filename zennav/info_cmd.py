@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import struct
 import sys
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from zennav.errors import CliError
+from zennav.recording import RecordingError, check_magic, unreadable
 
 
 def add_parser(sub: Any) -> None:
@@ -37,6 +39,7 @@ def add_parser(sub: Any) -> None:
 def summarise(path: Path) -> dict[str, Any]:
     """The recording's summary as --json prints it; CliError for an unreadable file."""
     try:
+        check_magic(path)
         with path.open("rb") as f:
             reader = make_reader(f)
             summary = reader.get_summary()
@@ -49,8 +52,10 @@ def summarise(path: Path) -> dict[str, Any]:
                     keys = {k: json.loads(v) for k, v in record.metadata.items()}
     except OSError as exc:
         raise CliError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except (McapError, ValueError, EOFError) as exc:
-        raise CliError(f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc})") from None
+    except RecordingError as exc:
+        raise CliError(str(exc)) from None
+    except (McapError, ValueError, EOFError, struct.error) as exc:
+        raise CliError(str(unreadable(path, exc))) from None
     start, end = stats.message_start_time / 1e9, stats.message_end_time / 1e9
     duration = max(0.0, end - start)
     channels = []

@@ -42,6 +42,34 @@ class RecordingError(ValueError):
     """A recording cannot be read (one line: the file, and what is wrong)."""
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first 8 bytes of every MCAP file
+RECOVER_HINT = "truncated or unfinished? `zennav recover {}` salvages what it can"
+
+
+def check_magic(path: Path) -> None:
+    """RecordingError unless ``path`` starts as an MCAP file does (one line, in words)."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+    except OSError as exc:
+        raise RecordingError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if len(head) < len(MCAP_MAGIC):
+        raise RecordingError(
+            f"{path}: not an MCAP file ({len(head)} bytes, shorter than MCAP's 8-byte magic)"
+        )
+    if head != MCAP_MAGIC:
+        raise RecordingError(f"{path}: not an MCAP file (it does not start with MCAP's magic)")
+
+
+def unreadable(path: Path, exc: Exception) -> RecordingError:
+    """The one line for an MCAP file its reader gave up on."""
+    text = " ".join(str(exc).split())[:120]
+    return RecordingError(
+        f"{path}: not a readable MCAP file ({type(exc).__name__}: {text}); "
+        + RECOVER_HINT.format(path)
+    )
+
+
 @dataclass(frozen=True)
 class Recorded:
     """One message of a recording."""
@@ -57,6 +85,8 @@ class Recorded:
 
 def split_set(path: Path) -> list[Path]:
     """The files of the recording ``path`` names, in name order (see the module doc)."""
+    if path.is_file() and path.suffix != ".mcap":
+        return [path]  # a file by another name is read as it is (and told if not MCAP)
     if path.is_dir():
         files = sorted(path.glob("*.mcap"))
         if not files:
@@ -117,6 +147,7 @@ def _read_one(path: Path, f: IO[bytes], keep: Keep | None) -> Iterator[Recorded]
 
 
 def _guarded(path: Path, keep: Keep | None) -> Iterator[Recorded]:
+    check_magic(path)
     try:
         with path.open("rb") as f:
             yield from _read_one(path, f, keep)
@@ -125,10 +156,7 @@ def _guarded(path: Path, keep: Keep | None) -> Iterator[Recorded]:
     except RecordingError:
         raise
     except (McapError, EOFError, ValueError, KeyError, struct.error) as exc:  # a broken file
-        text = " ".join(str(exc).split())[:160]
-        raise RecordingError(
-            f"{path}: not a readable MCAP file ({type(exc).__name__}: {text})"
-        ) from None
+        raise unreadable(path, exc) from None
 
 
 def read_recording(path: str | Path, keep: Keep | None = None) -> Iterator[Recorded]:

@@ -18,7 +18,7 @@ from common.kinematics import RobotParams
 from common.stack import load_stack
 from services.rerun_sink.scene import Scene
 from zennav.errors import CliError
-from zennav.recording import RecordingError, read_recording
+from zennav.recording import RecordingError, check_magic, read_recording, split_set
 
 
 def add_parser(sub: Any) -> None:
@@ -43,6 +43,11 @@ def view(path: Path, rrd: Path | None, robot: RobotParams, spawn: bool = False) 
         from services.rerun_sink import rr_log
     except ImportError:
         raise CliError("zennav view needs rerun-sdk (pip install 'zennav[viz]')") from None
+    try:  # every file must be a recording before anything is written
+        for f in split_set(path):
+            check_magic(f)
+    except RecordingError as exc:
+        raise CliError(str(exc)) from None
     scene = Scene(robot.radius)
     rec = rr_log.new_stream()
     out = rrd if rrd is not None else path.with_suffix(".rrd")
@@ -55,6 +60,9 @@ def view(path: Path, rrd: Path | None, robot: RobotParams, spawn: bool = False) 
                 rr_log.log_frame(rec, frame)
                 n += 1
     except RecordingError as exc:
+        rec.disconnect()
+        if not spawn:
+            out.unlink(missing_ok=True)  # no stub .rrd of a view that failed
         raise CliError(str(exc)) from None
     finally:
         rec.flush()

@@ -67,3 +67,24 @@ def test_an_unreadable_file_is_one_line_and_exit_2(tmp_path: Path) -> None:
     missing = zennav("info", str(tmp_path / "nope.mcap"))
     assert missing.returncode == 2
     assert "cannot read" in missing.stderr
+
+
+def test_a_short_a_foreign_and_a_cut_file_each_say_what_they_are(tmp_path: Path) -> None:
+    six = tmp_path / "six.mcap"
+    six.write_bytes(b"abcdef")  # was a traceback (struct.error)
+    out = zennav("info", str(six))
+    assert (out.returncode, out.stdout) == (2, "")
+    assert out.stderr == (
+        f"zennav: error: {six}: not an MCAP file (6 bytes, shorter than MCAP's 8-byte magic)\n"
+    )
+    text = tmp_path / "passwd"
+    text.write_text("root:x:0:0:root:/root:/bin/bash\n")  # was its magic bytes, printed
+    out = zennav("info", str(text))
+    assert out.stderr.endswith("not an MCAP file (it does not start with MCAP's magic)\n")
+    whole = recording(tmp_path / "whole.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(whole[: len(whole) // 2])
+    out = zennav("info", str(cut))
+    assert out.returncode == 2
+    assert out.stderr.count("\n") == 1
+    assert out.stderr.endswith(f"`zennav recover {cut}` salvages what it can\n")

@@ -83,9 +83,19 @@ def test_the_foxglove_view_channels_are_skipped(tmp_path: Path) -> None:
 def test_unreadable_files_are_one_line_errors_naming_the_file(tmp_path: Path) -> None:
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"this is not an mcap file at all")
-    with pytest.raises(RecordingError, match=r"bad\.mcap: not a readable MCAP file") as e:
+    with pytest.raises(RecordingError, match=r"bad\.mcap: not an MCAP file \(it does not") as e:
         list(read_recording(bad))
     assert "\n" not in str(e.value)
+    tiny = tmp_path / "tiny.mcap"
+    tiny.write_bytes(b"\x89MCAP")
+    with pytest.raises(RecordingError, match=r"tiny\.mcap: not an MCAP file \(5 bytes, shorter"):
+        list(read_recording(tiny))
+    cut = tmp_path / "cut.mcap"  # MCAP's magic, then garbage: a file cut short, or broken
+    cut.write_bytes(b"\x89MCAP0\r\n" + b"\x59" + b"\xff" * 40)
+    with pytest.raises(RecordingError) as broken:
+        list(read_recording(cut))
+    assert str(broken.value).startswith(f"{cut}: not a readable MCAP file (")
+    assert str(broken.value).endswith(f"`zennav recover {cut}` salvages what it can")
     with pytest.raises(RecordingError, match="no such file"):
         list(read_recording(tmp_path / "missing.mcap"))
     (tmp_path / "empty").mkdir()

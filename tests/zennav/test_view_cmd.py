@@ -57,4 +57,16 @@ def test_view_of_an_unreadable_file_is_one_line_and_exit_2(
     assert main(["view", str(bad), "--rrd", str(tmp_path / "x.rrd")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
-    assert "bad.mcap: not a readable MCAP file" in err[0]
+    assert err[0].endswith("bad.mcap: not an MCAP file (4 bytes, shorter than MCAP's 8-byte magic)")
+    assert not (tmp_path / "x.rrd").exists()  # no stub left by a view that failed
+
+
+def test_view_of_an_existing_file_by_another_name_says_it_is_not_mcap(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = tmp_path / "passwd"
+    text.write_text("root:x:0:0:root:/root:/bin/bash\n")
+    assert main(["view", str(text)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("passwd: not an MCAP file (it does not start with MCAP's magic)")
+    assert not text.with_suffix(".rrd").exists()
