@@ -216,8 +216,14 @@ def validate(loaded: LoadedStack) -> Plan:
 
 def _load(loaded: LoadedStack, key: str, relative: str, loader: Callable[[Path], T]) -> T:
     """A file a section names, loaded; its error in one line naming the config and the key."""
+    path = loaded.resolve(relative)
+    if not path.exists():  # the rule is the config file's folder, not the working directory
+        raise ConfigError(
+            f"{loaded.path}: {key}: {relative!r} is {path}, which does not exist (paths in a "
+            f"config are relative to the config file's folder, {loaded.path.parent})"
+        )
     try:
-        return loader(loaded.resolve(relative))
+        return loader(path)
     except (ConfigError, MapFormatError) as exc:
         raise ConfigError(f"{loaded.path}: {key}: {exc}") from None
 
@@ -550,7 +556,7 @@ def run_cmd(args: argparse.Namespace) -> int:
         _say(f"the run is in {out}:")
         _say(f"  recording  {summary['recording'] or '- (no recorder in this stack)'}")
         rrd = summary["rerun"]
-        _say(f"  rerun      {f'{rrd} (open: rerun {rrd})' if rrd else '- (no rerun_sink)'}")
+        _say(f"  rerun      {f'{rrd} (open: {viewer()} {rrd})' if rrd else '- (no rerun_sink)'}")
         _say(f"  figure     {figure if figure.is_file() else '- (no sim pose heard)'}")
     if args.json:
         sys.stdout.write(json.dumps(summary) + "\n")
@@ -827,6 +833,13 @@ class Supervisor:
             "recording": str(self.recording) if self.recording is not None else None,
             "rerun": None,
         }
+
+
+def viewer() -> str:
+    """How to run Rerun's viewer from any shell: the one beside this interpreter (a venv
+    not activated has it off PATH), else plain ``rerun``."""
+    beside = Path(sys.executable).parent / "rerun"
+    return str(beside) if beside.is_file() else "rerun"
 
 
 def _say(text: str) -> None:

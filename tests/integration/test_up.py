@@ -134,7 +134,8 @@ def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path, rrd_reader: An
     assert "/world/candidates" in rows
     # it ends by saying where the run is: the recording, the .rrd and a figure of the drive
     assert (out / "drive.png").stat().st_size > 10_000
-    assert f"zennav up:   rerun      {rrd.resolve()} (open: rerun {rrd.resolve()})" in r.stderr
+    rerun = Path(sys.executable).parent / "rerun"  # the full path: no venv to activate
+    assert f"zennav up:   rerun      {rrd.resolve()} (open: {rerun} {rrd.resolve()})" in r.stderr
     assert f"zennav up:   figure     {out / 'drive.png'}" in r.stderr
     assert json.loads((out / "summary.json").read_text()) == doc
     check_recording(out / "recording.mcap")
