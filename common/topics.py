@@ -68,12 +68,10 @@ REGISTRY: tuple[TopicSpec, ...] = (
     ),
     TopicSpec("clock", "clock", m.Header, "droppable", False, "sim time (time_base: sim)"),
     TopicSpec(
-        "sim_outcome", "sim/outcome", m.SimOutcome, "reliable", False, "the world sim's verdict"
+        "sim_outcome", "sim_outcome", m.SimOutcome, "reliable", False, "the world sim's verdict"
     ),
     TopicSpec("status", "status/*", m.ServiceStatus, "reliable", False, "service heartbeats"),
-    TopicSpec(
-        "vehicle", "vehicle/status", m.VehicleStatus, "reliable", True, "the bridge's vehicle"
-    ),
+    TopicSpec("vehicle", "vehicle", m.VehicleStatus, "reliable", True, "the bridge's vehicle"),
 )
 """Every topic of a robot."""
 

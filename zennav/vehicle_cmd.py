@@ -1,7 +1,7 @@
 """`zennav vehicle`: the MAVLink bridge's view of the vehicle, and why it will not move.
 
 It joins the stack's bus as `zennav status` does (the runtime file `zennav up` writes, or
-``--connect``), asks for the VehicleStatus the bridge serves (``vehicle/status``), and else
+``--connect``), asks for the VehicleStatus the bridge serves (``vehicle``), and else
 waits for the next one it publishes (every 0.5 s). Plain output is one ``key: value`` line
 per field, the preflight's reasons one per line; ``--json`` prints one line ``{"link",
 "link_age_s", "connection", "mode", "armed", "gps_fix", "battery_v", "battery_pct",

@@ -41,7 +41,7 @@ def test_default_robot_namespace() -> None:
     assert t.alive("sim") == "zennav/robot0/alive/sim"
     assert t.alive_prefix == "zennav/robot0/alive"
     assert t.goal_status == "zennav/robot0/goal_status"
-    assert t.sim_outcome == "zennav/robot0/sim/outcome"
+    assert t.sim_outcome == "zennav/robot0/sim_outcome"  # one name: the key is the topic's
     assert t.odom == "zennav/robot0/odom"
     assert t.clock == "zennav/robot0/clock"
     assert not hasattr(t, "plan_map")  # the Path names its map version instead

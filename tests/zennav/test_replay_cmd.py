@@ -74,11 +74,11 @@ def within(times: list[float], want: list[float], rate: float) -> float:
 def test_schedule_rekey_and_key_filters() -> None:
     assert rekey("zennav/robot0/pose", "rover7") == "zennav/rover7/pose"
     assert rekey("zennav/robot0/status/x", None) == "zennav/robot0/status/x"
-    ke = key_filter("zennav/robot0/*")  # one chunk: not sim/outcome, not status/<name>
+    ke = key_filter("zennav/robot0/*")  # one chunk: not status/<name>
     assert ke is not None
     assert ke("pose", T.pose)
     assert ke("scan", T.scan)
-    assert not ke("sim_outcome", T.sim_outcome)
+    assert ke("sim_outcome", T.sim_outcome)  # its key is its name: one chunk
     assert not ke("status/x", T.status("x"))
     names = key_filter("pose, cmd_vel")
     assert names is not None
