@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -151,10 +152,20 @@ class SitlRun:
         doc: dict[str, Any] = json.loads(r.stdout.strip().splitlines()[-1])
         return doc
 
+    def distances(self) -> list[float]:
+        """[m] to the goal, from up's progress lines so far."""
+        return [float(d) for d in re.findall(r"dist +([0-9.]+) m", self.progress())]
+
     def distance_left(self) -> float:
         """[m] to the goal, from up's newest progress line (inf before one)."""
-        found = re.findall(r"dist +([0-9.]+) m", self.progress())
-        return float(found[-1]) if found else float("inf")
+        found = self.distances()
+        return found[-1] if found else float("inf")
+
+    def stop_up(self) -> dict[str, Any]:
+        """Ctrl-C to `zennav up`: it stops the stack (the recording finished) and sums up."""
+        assert self.up is not None
+        self.up.send_signal(signal.SIGINT)
+        return self.summary()
 
     def vehicle(self) -> list[tuple[int, VehicleStatus]]:
         """The bridge's VehicleStatus messages of the recording, with their log time [ns]."""
@@ -189,17 +200,23 @@ def assert_reached(run: SitlRun, summary: dict[str, Any]) -> None:
     assert summary["cross_track"] is not None
 
 
-def test_started_before_the_sitl_the_stack_drives_the_skid_rover_to_the_goal(
+def test_started_before_the_sitl_the_stack_takes_the_rover_and_drives_it(
     loopback_host: Any, tmp_path: Path
 ) -> None:
-    kind = "skid"  # the car does not reach the goal yet (issue 18: plans a car can drive)
-    run = SitlRun(loopback_host, tmp_path, kind, {})
+    """The stack first, then the SITL: the bridge waits out the boot, gets GUIDED and arms,
+    and only then is the goal sent. Stopped once the rover is 2 m on its way (the next test
+    drives to the goal from a clean boot). The car is not here: it does not reach the goal
+    yet (issue 18: plans a car can drive)."""
+    run = SitlRun(loopback_host, tmp_path, "skid", {})
     run.start_up()
     wait_for(lambda: "waiting for: vehicle heartbeat" in run.progress(), "the stack, no vehicle")
     run.start_sitl()
-    summary = run.summary()
-    assert_reached(run, summary)
-    print(f"{kind}: to the goal in {summary['time_s']:.1f} s, cross-track {summary['cross_track']}")
+    wait_for(lambda: len(run.distances()) > 0, "the goal under way")
+    first = run.distances()[0]
+    wait_for(lambda: run.distance_left() < first - 2.0, "the rover 2 m on its way")
+    summary = run.stop_up()
+    assert summary["collisions"] == 0, run.tail()
+    assert summary["goal"]["state"] == "active", summary
     seen = stages(run.vehicle())
     # the autopilot's boot as it is: the bridge waits it out, asks for GUIDED, arms, drives
     assert "booting" in seen, seen
@@ -216,7 +233,7 @@ def test_a_pilots_hold_then_a_sitl_killed_and_started_again_and_the_rover_drives
     stops at once and the status says so; it gives GUIDED back and, as the config allows
     (resume_after_pilot), the bridge takes the rover again. Later the SITL is killed and
     started again on the same port (the same eeprom: a vehicle that rebooted): the bridge
-    reconnects, re-arms, and the rover reaches the goal, or the goal is aborted with why."""
+    reconnects, re-arms, and the rover drives from home to the goal with no collision."""
     run = SitlRun(loopback_host, tmp_path, "skid", {"resume_after_pilot": True})
     run.start_sitl()
     run.start_up()
@@ -247,8 +264,8 @@ def test_a_pilots_hold_then_a_sitl_killed_and_started_again_and_the_rover_drives
     # the restart: the link gone, then the start-up again, and driving once more
     assert "no_link" in after_pilot, seen
     assert after_pilot[after_pilot.index("no_link") :].count("driving") == 1, seen
-    if summary["reached"]:
-        assert summary["collisions"] == 0, run.tail()
-    else:  # or the goal was aborted, with the reason
-        assert summary["goal"]["state"] == "aborted", summary
-        assert summary["goal"]["reason"], summary
+    # the rover rebooted at home and drives the paper scenario to the goal from there: the
+    # skid rover's whole course on the autopilot (a goal aborted with why would be the other
+    # outcome the issue allows; with vehicle_wait 180 s and a boot of seconds it is not this)
+    assert_reached(run, summary)
+    print(f"skid: to the goal in {summary['time_s']:.1f} s, cross-track {summary['cross_track']}")
