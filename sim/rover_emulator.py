@@ -312,7 +312,7 @@ class RoverModel:
         with its time constant (see EmulatorConfig)."""
         c = self.cfg
         self.commands.append((now, v_cmd, w_cmd))
-        keep = max(c.speed_delay, c.yaw_delay) + 2.0 * c.step  # the one as of the delay ago
+        keep = max(c.speed_delay, c.yaw_delay) + 1.0
         while self.commands and self.commands[0][0] < now - keep:
             self.commands.popleft()
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypeVar
 
 import numpy as np
 
@@ -19,7 +18,6 @@ from sim.obstacles import rasterize_unknown
 from sim.scenario import Scenario
 from zennav.draw import RunPanel, draw_runs
 
-T = TypeVar("T")
 MAX_POINTS = 200_000  # per trace: hours at 20 Hz; beyond, the oldest half is thinned
 
 
@@ -42,7 +40,10 @@ class DriveTrace:
             _bounded(self.poses).append((msg.pose.x, msg.pose.y))
             if self.current is not None:
                 here = np.array([[msg.pose.x, msg.pose.y]])
-                _bounded(self.track).append(float(polyline_distance(here, self.current)[0]))
+                d = float(polyline_distance(here, self.current)[0])
+                if len(self.track) >= MAX_POINTS:
+                    del self.track[: MAX_POINTS // 2 : 2]
+                self.track.append(d)
 
     def on_path(self, msg: PathMsg) -> None:
         with self.lock:
@@ -72,7 +73,7 @@ class DriveTrace:
                 self.radii[o.id] = o.radius
 
 
-def _bounded(points: list[T]) -> list[T]:
+def _bounded(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
     if len(points) >= MAX_POINTS:
         del points[: MAX_POINTS // 2 : 2]  # thin the older half
     return points

@@ -179,9 +179,8 @@ class MavlinkBridgeNode(Node):
         if self.core.heartbeats == 0:
             return ["vehicle heartbeat"]
         now = time.monotonic()
-        stage = self.core.stage(now)
-        if stage is not c.Stage.DRIVING:
-            why = "; ".join(self.core.preflight(now)) or stage.value
+        if self.core.stage(now) is not c.Stage.DRIVING:
+            why = "; ".join(self.core.preflight(now)) or self.core.stage(now).value
             return [f"the vehicle ({why})"]
         return ["vehicle pose (LOCAL_POSITION_NED and ATTITUDE)"] if self.poses == 0 else []
 

@@ -174,12 +174,22 @@ def drive(
     last_say = -math.inf
     try:
         while True:
+            now = time.monotonic()
             for msg in link.receive(TICK):
-                at = time.monotonic()
-                pose = feed(core, msg, at, cfg.target_system, cfg.target_component)
-                if pose is not None and started is not None:  # ENU: the default placement
+                pose = feed(core, msg, time.monotonic(), cfg.target_system, cfg.target_component)
+                if pose is not None and started is not None and core.local is not None:
+                    lp, a = core.local, core.attitude
+                    assert a is not None
                     samples.append(
-                        Sample(at - started, pose.x, pose.y, pose.yaw, pose.v, pose.w, *cmd)
+                        Sample(
+                            time.monotonic() - started,
+                            lp.y,
+                            lp.x,
+                            math.pi / 2 - a.yaw,
+                            pose.v,
+                            pose.w,
+                            *cmd,
+                        )
                     )
             now = time.monotonic()
             if started is None:
