@@ -36,6 +36,16 @@ class DistanceField:
         """[m] the field at a world point (x, y) [m]; 0 (blocked) outside the window."""
         return lookup(self.values, self.origin[0], self.origin[1], self.resolution, x, y)
 
+    def at_points(self, points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """[m] the field at each of (n, 2) world points [m], as :meth:`at` gives it."""
+        c = np.floor((points[:, 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        r = np.floor((points[:, 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        rows, cols = self.values.shape
+        inside = (r >= 0) & (c >= 0) & (r < rows) & (c < cols)
+        out = np.zeros(len(points))
+        out[inside] = self.values[r[inside], c[inside]]
+        return out
+
 
 def known_map_field(
     grid: OccupancyGrid, resolution: float = 0.05, margin: float = 2.0

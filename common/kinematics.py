@@ -12,7 +12,8 @@ Frames follow REP-103/105: positions in the ENU world frame [m], yaw counter-clo
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, fields
 from typing import Literal
 
 
@@ -69,6 +70,68 @@ class RobotState:
     yaw: float = 0.0  # [rad] CCW from east, wrapped to (-pi, pi]
     v: float = 0.0  # [m/s] forward
     w: float = 0.0  # [rad/s] CCW
+
+
+@dataclass(frozen=True)
+class Response:
+    """A vehicle's answer to a command: its speed follows the command of ``speed_delay`` ago
+    with time constant ``speed_tau`` (first order), and its yaw rate likewise; all 0: at once,
+    within the acceleration limits. `zennav experiment vehicle` measures them on a vehicle.
+    These defaults are the only defaults."""
+
+    speed_delay: float = 0.0  # [s] dead time
+    speed_tau: float = 0.0  # [s] time constant
+    yaw_delay: float = 0.0  # [s]
+    yaw_tau: float = 0.0  # [s]
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"response.{f.name} must be >= 0 s, got {value!r}")
+
+    @property
+    def instant(self) -> bool:
+        return not (self.speed_delay or self.speed_tau or self.yaw_delay or self.yaw_tau)
+
+
+class Lag:
+    """The (v, w) a vehicle with a :class:`Response` tries for now: it keeps the commands it
+    was given for as long as its dead times."""
+
+    def __init__(self, response: Response) -> None:
+        self.response = response
+        self._commands: deque[tuple[float, float, float]] = deque()  # (t [s], v, w)
+        self._before = (0.0, 0.0, 0.0)  # in force before the kept ones: at first, rest
+
+    def reset(self) -> None:
+        self._commands.clear()
+        self._before = (0.0, 0.0, 0.0)
+
+    def answer(
+        self, now: float, v_cmd: float, w_cmd: float, state: RobotState, dt: float
+    ) -> tuple[float, float]:
+        """The (v [m/s], w [rad/s]) to try over the step of ``dt`` [s] ending at ``now``."""
+        r = self.response
+        self._commands.append((now, v_cmd, w_cmd))
+        keep = max(r.speed_delay, r.yaw_delay) + 1.0
+        while self._commands and self._commands[0][0] < now - keep:
+            self._before = self._commands.popleft()
+
+        def as_of(delay: float, i: int) -> float:
+            value = self._before[i]
+            for cmd in self._commands:
+                if cmd[0] > now - delay + 1e-9:
+                    break
+                value = cmd[i]
+            return value
+
+        v_want, w_want = as_of(r.speed_delay, 1), as_of(r.yaw_delay, 2)
+        if r.speed_tau > 0.0:
+            v_want = state.v + (v_want - state.v) * (1.0 - math.exp(-dt / r.speed_tau))
+        if r.yaw_tau > 0.0:
+            w_want = state.w + (w_want - state.w) * (1.0 - math.exp(-dt / r.yaw_tau))
+        return v_want, w_want
 
 
 def wrap_angle(a: float) -> float:

@@ -7,25 +7,33 @@
 #   zennav up --config configs/rover-emulator.yaml --headless --until-goal
 #
 # Skid steer instead: robot.kinematics: unicycle and --kinematics skid below (both at once:
-# the planners must plan for the vehicle that drives). The emulator's speed and acceleration
-# limits are its defaults, the robot profile's defaults; its car turns at min_turn_radius.
+# the planners must plan for the vehicle that drives). The emulator answers as ArduPilot's
+# Rover SITL car does (its measured turning radius, dead times and time constants), and the
+# planners are set for that car as configs/sitl.yaml is.
 namespace: robot0
 time_base: wall            # a vehicle has no sim clock
 services: [map_server, global_planner, keypoint_manager, local_planner, mavlink_bridge, world_sim]
 timeout: 300.0             # [s] wall, --until-goal gives up after this
-robot:
+robot:                     # the SITL car's, as configs/sitl.yaml
   kinematics: car          # ArduPilot's default rover steers like a car; unicycle for skid
-  min_turn_radius: 0.9     # [m] the same as the emulator's --min-turn-radius
+  min_turn_radius: 1.0     # [m] the emulator's (the SITL's) 0.92 m, with a margin
+  max_accel: 0.8           # [m/s^2]
+  max_yaw_accel: 2.0       # [rad/s^2]
 vehicle:
   module: sim.rover_emulator
-  args: [--tcp, "127.0.0.1:5770", --kinematics, car, --min-turn-radius, "0.9",
+  args: [--tcp, "127.0.0.1:5770", --kinematics, car, --min-turn-radius, "0.92",
+         --response, "0.35,0.6,0.15,0.3",  # [s] the SITL car's dead times and time constants
          --arm-delay, "2",              # [s] arming (and the EKF origin) after this
          "--home=-35.363261,149.165230,584,45"]  # heading 45 deg: the start_yaw
 map_server:
   scenario: ../zennav/scenarios/paper_fusion.yaml
 global_planner: {}
-keypoint_manager: {}
-local_planner: {}
+keypoint_manager:
+  skip_ahead: 3.0          # [m] as configs/sitl.yaml: the car's carrot cuts small bends
+local_planner:             # as configs/sitl.yaml: the car's lag, and a carrot to steer for
+  latency: 0.4             # [s]
+  lookahead: 2.0           # [m]
+  dwa: {speed_tau: 0.6, yaw_tau: 0.3}  # [s]
 mavlink_bridge:
   connection: tcp:127.0.0.1:5770
   set_guided: true

@@ -22,8 +22,13 @@ map_server:
 global_planner: {}
 keypoint_manager:
   vehicle_wait: 180.0      # [s] a goal whose vehicle cannot drive this long is aborted, with why
+  skip_ahead: 3.0          # [m] the carrot cuts small bends: their key points count as passed
 local_planner:
   latency: 0.4             # [s] measured dead time of its speed (zennav experiment vehicle)
+  lookahead: 2.0           # [m] steer for the route 2 turning radii ahead (a car's carrot)
+  dwa:                     # rollouts answer as the car does (zennav experiment vehicle)
+    speed_tau: 0.6         # [s] measured: 63% of a 1 m/s step 0.8-1.1 s after it, 0.35 s dead
+    yaw_tau: 0.3           # [s] measured: 63% of a yaw-rate step 0.3-0.7 s after it
 mavlink_bridge:
   connection: tcp:127.0.0.1:5760   # the SITL's first serial port (SERIAL0)
   set_guided: true

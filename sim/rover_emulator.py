@@ -47,16 +47,23 @@ import signal
 import socket
 import sys
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import astuple, dataclass, field
 from pathlib import Path
 from types import FrameType
 from typing import IO, Any, Literal
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from common.kinematics import RobotParams, RobotState, arc_pose, limit_command, wrap_angle
+from common.kinematics import (
+    Lag,
+    Response,
+    RobotParams,
+    RobotState,
+    arc_pose,
+    limit_command,
+    wrap_angle,
+)
 from common.mavlink_signing import read_signing_key
 
 Kinematics = Literal["skid", "car"]
@@ -83,12 +90,12 @@ STREAMABLE = {0, 1, 24, 30, 32, 33}  # HEARTBEAT, SYS_STATUS, GPS_RAW_INT, ATTIT
 EARTH_RADIUS = 6378137.0  # [m] WGS-84 equatorial, for the local offsets of lat/lon
 
 
-# (speed_delay, speed_tau, yaw_delay, yaw_tau) [s] fitted to ArduPilot's Rover SITL
-# (`zennav experiment vehicle`, tests/data/sitl_response.json); a first-order answer, so the
-# SITL's speed overshoot (33% for the car) and its quicker small yaw-rate steps are not in it.
-SITL_RESPONSE: dict[Kinematics, tuple[float, float, float, float]] = {
-    "car": (0.35, 0.6, 0.15, 0.3),
-    "skid": (0.25, 0.5, 0.1, 0.35),
+# Fitted to ArduPilot's Rover SITL (`zennav experiment vehicle`, tests/data/sitl_response.json);
+# a first-order answer, so the SITL's speed overshoot (33% for the car) and its quicker small
+# yaw-rate steps are not in it.
+SITL_RESPONSE: dict[Kinematics, Response] = {
+    "car": Response(speed_delay=0.35, speed_tau=0.6, yaw_delay=0.15, yaw_tau=0.3),
+    "skid": Response(speed_delay=0.25, speed_tau=0.5, yaw_delay=0.1, yaw_tau=0.35),
 }
 SITL_TURN_RADIUS = 0.92  # [m] the SITL car's at full steering, 0.5 and 1 m/s
 
@@ -111,13 +118,7 @@ class EmulatorConfig:
     # INITIALISING for boot_time; a mode change asked for then is acked, then fails at the end
     # of it ("Flight mode change failed") and the rover comes up in MANUAL.
     boot_time: float = 2.3  # [s] after start, INITIALISING (the SITL: 2.3 s)
-    # The answer to a target: the command of speed_delay ago, approached with time constant
-    # speed_tau (both 0: at once, within the acceleration limits); the same for the yaw rate.
-    # SITL_RESPONSE has the SITL's.
-    speed_delay: float = 0.0  # [s]
-    speed_tau: float = 0.0  # [s]
-    yaw_delay: float = 0.0  # [s]
-    yaw_tau: float = 0.0  # [s]
+    response: Response = field(default_factory=Response)  # the answer to a target; SITL_RESPONSE
     step: float = 0.02  # [s] integration step
     battery: float = 12.6  # [V] reported in SYS_STATUS
 
@@ -129,10 +130,6 @@ class EmulatorConfig:
             "arm_delay",
             "origin_delay",
             "boot_time",
-            "speed_delay",
-            "speed_tau",
-            "yaw_delay",
-            "yaw_tau",
         ):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
@@ -164,7 +161,7 @@ class RoverModel:
         self.booted = cfg.boot_time <= 0.0
         self.boot_mode_asked = False  # a mode change asked for while INITIALISING
         self.texts: list[str] = []  # STATUSTEXT to send, taken by the server
-        self.commands: deque[tuple[float, float, float]] = deque()  # (t, v, w) the last second
+        self.lag = Lag(cfg.response)  # the commands of its dead time
 
     @property
     def reported_mode(self) -> int:
@@ -298,7 +295,7 @@ class RoverModel:
         if self.armed and self.mode == GUIDED and tgt is not None:
             v_cmd, w_cmd = tgt.speed, -tgt.turn_rate  # FLU: counter-clockwise
         robot = self.cfg.robot
-        v_cmd, w_cmd = self._answer(v_cmd, w_cmd, dt, now)
+        v_cmd, w_cmd = self.lag.answer(now, v_cmd, w_cmd, self.state, dt)
         v, w = limit_command(self.state, v_cmd, w_cmd, dt, robot)
         if self.cfg.kinematics == "car":
             w_max = abs(v) / self.cfg.min_turn_radius
@@ -306,31 +303,6 @@ class RoverModel:
         s = self.state
         x, y, yaw = arc_pose(s.x, s.y, s.yaw, v, w, dt)
         self.state = RobotState(x, y, wrap_angle(yaw), v, w)
-
-    def _answer(self, v_cmd: float, w_cmd: float, dt: float, now: float) -> tuple[float, float]:
-        """The (v, w) the drive tries for now: each command as of its delay ago, approached
-        with its time constant (see EmulatorConfig)."""
-        c = self.cfg
-        self.commands.append((now, v_cmd, w_cmd))
-        keep = max(c.speed_delay, c.yaw_delay) + 1.0
-        while self.commands and self.commands[0][0] < now - keep:
-            self.commands.popleft()
-
-        def as_of(delay: float, i: int) -> float:
-            value = self.commands[0][i]
-            for t, *vw in self.commands:
-                if t > now - delay + 1e-9:
-                    break
-                value = vw[i - 1]
-            return value
-
-        v_want, w_want = as_of(c.speed_delay, 1), as_of(c.yaw_delay, 2)
-        s = self.state
-        if c.speed_tau > 0.0:
-            v_want = s.v + (v_want - s.v) * (1.0 - math.exp(-dt / c.speed_tau))
-        if c.yaw_tau > 0.0:
-            w_want = s.w + (w_want - s.w) * (1.0 - math.exp(-dt / c.yaw_tau))
-        return v_want, w_want
 
 
 # --- the MAVLink side ---------------------------------------------------------------------
@@ -767,7 +739,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--response",
         type=lambda s: _pair(s, 4, "--response"),
-        default=(d.speed_delay, d.speed_tau, d.yaw_delay, d.yaw_tau),
+        default=astuple(d.response),
         help="SPEED_DELAY,SPEED_TAU,YAW_DELAY,YAW_TAU [s]: the answer to a target",
     )
     p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file")
@@ -798,10 +770,7 @@ def config_of(args: argparse.Namespace) -> EmulatorConfig:
         start=(args.start[0], args.start[1]),
         guided_timeout=args.guided_timeout,
         boot_time=args.boot_time,
-        speed_delay=args.response[0],
-        speed_tau=args.response[1],
-        yaw_delay=args.response[2],
-        yaw_tau=args.response[3],
+        response=Response(*args.response),
     )
 
 

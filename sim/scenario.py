@@ -44,7 +44,7 @@ import yaml
 
 from common.config import ConfigError, build, load_yaml
 from common.grid import OccupancyGrid
-from common.kinematics import RobotParams, RobotState
+from common.kinematics import Response, RobotParams, RobotState
 from common.maps import load_map, parse_ascii_grid, to_ascii
 from common.maps.errors import MapFormatError
 from sim.obstacles import (
@@ -150,8 +150,9 @@ class Scenario:
         return self.spec.timeout if self.spec.timeout is not None else default_timeout(self, robot)
 
 
-def build_world(sc: Scenario, robot: RobotParams) -> World:
-    """The kinematic world the scenario describes, at t = 0, with ``robot`` driving in it."""
+def build_world(sc: Scenario, robot: RobotParams, response: Response | None = None) -> World:
+    """The kinematic world the scenario describes, at t = 0, with ``robot`` driving in it
+    (answering its commands as ``response`` says; None: at once)."""
     spec = sc.spec
     return World(
         sc.grid,
@@ -166,6 +167,7 @@ def build_world(sc: Scenario, robot: RobotParams) -> World:
             noise_std=spec.scanner.noise_std,
             seed=spec.scanner.seed,
         ),
+        response=response,
     )
 
 

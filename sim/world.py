@@ -23,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from common.grid import OccupancyGrid
-from common.kinematics import RobotParams, RobotState, step
+from common.kinematics import Lag, Response, RobotParams, RobotState, step
 from sim.obstacles import (
     KNOWN,
     UNKNOWN,
@@ -159,6 +159,7 @@ class World:
         dt: float = 0.1,  # [s] fixed step
         scanner: RangeScanner | None = None,  # default: RangeScanner()
         tracker: Tracker | None = None,  # default: Tracker(scanner's max_range)
+        response: Response | None = None,  # the robot's answer to commands; default: at once
     ) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise WorldError(f"dt must be > 0 s, got {dt}")
@@ -169,6 +170,7 @@ class World:
         self.unknown = tuple(unknown)
         self.moving = tuple(moving)
         self.robot = robot if robot is not None else RobotParams()
+        self._lag = Lag(response) if response is not None and not response.instant else None
         self.dt = float(dt)  # [s]
         self.scanner = scanner if scanner is not None else RangeScanner()
         self.tracker = tracker if tracker is not None else Tracker(self.scanner.max_range)
@@ -221,6 +223,8 @@ class World:
             raise ValueError(f"commands must be finite, got v={v_cmd!r}, w={w_cmd!r}")
         if self._hit is not None:
             raise RunOver(f"the robot collided with {self._hit} at t={self.time:.3f} s")
+        if self._lag is not None:
+            v_cmd, w_cmd = self._lag.answer(self.time + self.dt, v_cmd, w_cmd, self._state, self.dt)
         self._state = step(self._state, v_cmd, w_cmd, self.dt, self.robot)
         self._steps += 1
         self._time = self._steps * self.dt

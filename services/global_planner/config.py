@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from services.global_planner.car_path import CarPathConfig
 from services.global_planner.inflation import Inflation
 from services.global_planner.planner import Costmap
 from services.global_planner.routes import CommitmentConfig
@@ -19,6 +20,7 @@ class GlobalPlannerConfig:
     inflation: Inflation = field(default_factory=Inflation)  # used by costmap: inflated
     commit: bool = True  # [-] keep the current route unless blocked or clearly beaten (routes.py)
     commitment: CommitmentConfig = field(default_factory=CommitmentConfig)
+    car: CarPathConfig = field(default_factory=CarPathConfig)  # robot.kinematics car: arcs
     replan_interval: float = 1.0  # [s] between replans at most
     map_timeout: float = 0.5  # [s] wall, for the newest grid from the map server
     pose_max_age: float = 0.5  # [s] plans start only from a pose this fresh

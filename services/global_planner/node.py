@@ -7,7 +7,8 @@ server's newest grid (``get``; the last published one if that fails), plans from
 fresh pose (the nearest free cell when the robot's own cell has been marked) and publishes
 the Path (key points in world metres, the robot's position first, the goal last; the map
 version and goal id it was planned for) and a PlanResult. A failure is a PlanResult with the
-error's status code, never silence.
+error's status code, never silence. For a car (robot.kinematics car) the key points are
+joined by arcs it can turn (car_path.py) from its heading, and the Path is that route.
 """
 
 from __future__ import annotations
@@ -16,9 +17,11 @@ import math
 
 import numpy as np
 
+from common.clearance import DistanceField, known_map_field
 from common.grid import OccupancyGrid
 from common.messages import GoalStatus, MapMsg, Path, PlanResult, PoseStamped, ReplanRequest
 from common.node import Node, NodeContext, run_service
+from services.global_planner.car_path import car_path
 from services.global_planner.config import GlobalPlannerConfig
 from services.global_planner.errors import PlanningError
 from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner, for_costmap
@@ -32,6 +35,8 @@ class GlobalPlannerNode(Node):
         super().__init__(ctx)
         self.cfg: GlobalPlannerConfig = ctx.config
         self.radius = ctx.robot.radius  # [m]
+        self.robot = ctx.robot
+        self.fields: tuple[OccupancyGrid, DistanceField] | None = None  # a car's, last grid
         base = IMPROVED if self.cfg.algorithm == "improved" else TRADITIONAL
         self.options = for_costmap(base, self.cfg.costmap, self.radius, self.cfg.inflation)
         self.map: MapMsg | None = None
@@ -152,6 +157,8 @@ class GlobalPlannerNode(Node):
         poses = [grid.cell_to_world(float(x), float(y)) for x, y in res.path]
         poses[0], poses[-1] = start_xy, goal_xy
         key_points = np.array(kps, dtype=np.float64).reshape(-1, 2)
+        if self.robot.is_car:
+            key_points, poses = self.car_route(grid, kps, pose.pose.yaw, why)
         verdict = ""
         if self.cfg.commit:
             current = self.commitment.route
@@ -197,6 +204,33 @@ class GlobalPlannerNode(Node):
                 goal.id,
             ),
         )
+
+    def car_route(
+        self, grid: OccupancyGrid, kps: list[tuple[float, float]], yaw: float, why: str
+    ) -> tuple[np.ndarray, list[tuple[float, float]]]:
+        """The key points joined by arcs the car can turn, and that route's poses."""
+        old = self.fields
+        if old is None or not (
+            old[0].resolution == grid.resolution
+            and old[0].origin == grid.origin
+            and np.array_equal(old[0].blocked, grid.blocked)
+        ):  # one field per map, not per replan; finer than 0.1 m buys the arcs nothing
+            self.fields = (grid, known_map_field(grid, min(0.1, grid.resolution)))
+        assert self.fields is not None
+        fld = self.fields[1]
+        route = car_path(
+            kps,
+            yaw,
+            self.robot.min_turn_radius,
+            self.radius,
+            fld.at_points,
+            fld.resolution / 2.0,
+            self.cfg.car,
+        )
+        if route.corners:
+            where = ", ".join(f"({x:.1f}, {y:.1f})" for x, y in route.corners)
+            self.log.warning("%s: no arc the car can turn fits at %s; kept as corners", why, where)
+        return route.key_points, [(float(x), float(y)) for x, y in route.poses]
 
 
 def remembered_blocks(

@@ -45,6 +45,11 @@ class KeypointConfig:
     blocked_clearance: float = 0.3  # [m] a new obstacle this near a segment blocks it
     no_progress_time: float = 10.0  # [s] without getting closer along the path: blocked
     min_progress: float = 0.3  # [m] what counts as getting closer
+    # 0: only the current key point can be passed. > 0: the robot on a segment up to this far
+    # along the path ahead (within pass_tolerance of it, the nearest) has passed every key
+    # point before it. A car steering for a carrot (local_planner.lookahead) cuts the small
+    # bends of its route and misses their key points, which then held it back as unreached.
+    skip_ahead: float = 0.0  # [m]
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.blind_radius <= self.switch_radius:
@@ -90,7 +95,23 @@ class KeypointManager:
         """[m] from the robot via the current key point and the rest to the goal."""
         return math.dist(pose, self.key_points[self.index]) + self._suffix[self.index]
 
+    def _skip(self, pose: Point) -> None:
+        """Move on to the end of the segment ahead that the robot is on (see skip_ahead)."""
+        kps = self.key_points
+        first = max(self.index - 1, 0)
+        best, best_d = -1, math.inf
+        for j in range(first, len(kps) - 1):
+            if self._suffix[first] - self._suffix[j] > self.config.skip_ahead:
+                break
+            d = float(segment_distance(np.array([pose]), kps[j], kps[j + 1])[0])
+            if d <= best_d:  # ties: the later segment
+                best, best_d = j, d
+        if best >= self.index and best_d <= self.config.pass_tolerance:
+            self.index = best + 1
+
     def _advance(self, pose: Point) -> None:
+        if self.config.skip_ahead > 0:
+            self._skip(pose)
         last = len(self.key_points) - 1
         while self.index < last:
             kp = self.key_points[self.index]

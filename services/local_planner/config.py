@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from common.config import require_positive
@@ -27,6 +28,10 @@ class LocalPlannerConfig:
     use_scan: bool = True  # [-] false: no range sensor; avoid the map server's map alone
     latency: float = 0.0  # [s] the vehicle's dead time: each cycle plans from the pose it will
     # have by then at its measured velocity (0: from the pose as heard)
+    # 0: the DWA heads for the current key point (the paper's). > 0: for the point this far
+    # along the newest path ahead of the robot (carrot.py): a car's, at least two turning
+    # radii, so the point is never inside its turning circles.
+    lookahead: float = 0.0  # [m]
 
     def __post_init__(self) -> None:
         if not (self.request_period >= 0 and self.candidates_period > 0):
@@ -40,5 +45,7 @@ class LocalPlannerConfig:
             "odom_max_age",
             "scan_pose_gap",
         )
+        if not (math.isfinite(self.lookahead) and self.lookahead >= 0):
+            raise ValueError(f"lookahead must be >= 0 m, got {self.lookahead!r}")
         if not (0.0 <= self.latency <= 1.0):
             raise ValueError(f"latency must be 0..1 s, got {self.latency!r}")

@@ -30,6 +30,7 @@ import numpy.typing as npt
 from common.clearance import DistanceField, local_field
 from common.kinematics import RobotParams, RobotState, wrap_angle
 from common.movers import MovingObstacleEstimate
+from services.local_planner.carrot import Aim
 from services.local_planner.dwa import (
     DwaConfig,
     DwaResult,
@@ -105,9 +106,12 @@ class LocalPlanner:
     _turning: bool = field(default=False, init=False)
     _last_t: float | None = field(default=None, init=False)  # [s] last cycle spent turning
     refused: int = field(default=0, init=False)  # [-] commands the final check replaced
+    _commanded: tuple[float, float] | None = field(default=None, init=False)  # last sent
+    _commanded_at: float = field(default=-math.inf, init=False)  # [s] when
 
     def reset(self) -> None:
         self._target = None
+        self._commanded = None
         self._turning = False
         self._recoveries = 0
         self._rotate_until = -math.inf
@@ -161,10 +165,14 @@ class LocalPlanner:
         target: tuple[float, float],
         scan_points: npt.NDArray[np.float64],
         moving: list[MovingObstacleEstimate],
+        steer: Aim | None = None,
     ) -> LocalCommand:
         """The command for time ``t`` [s] toward ``target`` [m]. ``scan_points`` are the world
         points the scan hit; for the improved mode, leave out those on tracked movers (see
         :func:`static_points`) since ``moving`` accounts for them with their motion.
+        ``steer``, when given, is the point the DWA heads for instead (a carrot along the
+        route, carrot.py), and progress is then judged by the route left (the carrot's
+        distance to the robot stays the same however well it goes).
 
         Whatever produced it (the DWA, evasion, turning, recovery), a command that moves the
         robot passes one last check before it goes out: its sweep until the robot could have
@@ -182,7 +190,7 @@ class LocalPlanner:
                 fields.append(fld)
             return fields[0]
 
-        cmd = self._command(t, state, target, moving, local)
+        cmd = self._command(t, state, target, steer, moving, local)
         if cmd.v == 0.0 and cmd.w != 0.0 and abs(state.v) > AT_REST:
             # A turn on the spot starts from rest: commanded while still moving, it brakes
             # along a curve nothing has checked (warehouse_1085: a recovery resumed at 0.9 m/s
@@ -193,7 +201,8 @@ class LocalPlanner:
             state, cmd.v, cmd.w, self.robot, self.dwa, local()
         ):
             self.refused += 1
-            return LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, cmd.dwa)
+            cmd = LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, cmd.dwa)
+        self._commanded, self._commanded_at = (cmd.v, cmd.w), t
         return cmd
 
     def _command(
@@ -201,10 +210,12 @@ class LocalPlanner:
         t: float,
         state: RobotState,
         target: tuple[float, float],
+        steer: Aim | None,
         moving: list[MovingObstacleEstimate],
         local: Callable[[], DistanceField],
     ) -> LocalCommand:
-        dist = math.hypot(target[0] - state.x, target[1] - state.y)
+        aim = (steer.x, steer.y) if steer is not None else target
+        dist = steer.remaining if steer is not None else math.dist(target, (state.x, state.y))
         if self._target != target:
             self._target = target
             self._window_start, self._window_best = t, dist
@@ -219,7 +230,7 @@ class LocalPlanner:
                 return LocalCommand(v, w, LocalStatus.RECOVERING, None)
             self._rotate_until = -math.inf  # the arc is blocked now: stop backing
 
-        bearing = wrap_angle(math.atan2(target[1] - state.y, target[0] - state.x) - state.yaw)
+        bearing = wrap_angle(math.atan2(aim[1] - state.y, aim[0] - state.x) - state.yaw)
         if self.robot.is_car:
             keep = False  # no turning on the spot: the DWA's arcs take a car round
         elif self._turning:
@@ -245,7 +256,10 @@ class LocalPlanner:
 
         self._last_t = None
         fld = local()
-        result = evaluate(state, target, self.robot, self.dwa, fld, moving, self.mode)
+        since = t - self._commanded_at
+        result = evaluate(
+            state, aim, self.robot, self.dwa, fld, moving, self.mode, self._commanded, since
+        )
 
         progressed = dist < self._window_best - self.control.min_progress
         if progressed:
@@ -255,7 +269,7 @@ class LocalPlanner:
             # Braking or turning on the spot would wait for the mover to arrive. Once begun,
             # an evasion goes on for evade_hold: handing back to the DWA the moment one cycle
             # looks clear made the two alternate, each undoing the other, while the mover came.
-            ev = evade(state, target, self.robot, self.dwa, fld, moving, self._evading)
+            ev = evade(state, aim, self.robot, self.dwa, fld, moving, self._evading)
             if ev is not None:
                 self._evading = ev.goal
                 if result.threatened:

@@ -85,6 +85,12 @@ class DwaConfig:
     evade_v_samples: int = 9  # [-] target speeds over the whole speed range, for evasion
     evade_w_samples: int = 13  # [-] target yaw rates over the whole yaw-rate range
     evade_headings: int = 16  # [-] headings to turn to on the spot and drive off along
+    # The vehicle's answer to a command, as rollouts model it: speed and yaw rate close on
+    # the command with these time constants from the measured velocity (0: at once, the
+    # paper's exact arcs). `zennav experiment vehicle` measures them; its dead time is
+    # local_planner.latency.
+    speed_tau: float = 0.0  # [s]
+    yaw_tau: float = 0.0  # [s]
 
     def __post_init__(self) -> None:
         for name in (
@@ -99,6 +105,10 @@ class DwaConfig:
         for name in ("horizon", "dt", "control_period", "reach"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"dwa.{name} must be positive, got {getattr(self, name)!r}")
+        for name in ("speed_tau", "yaw_tau"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"dwa.{name} must be >= 0 s, got {value!r}")
         if not self.moving_lookahead >= 0:
             raise ValueError(f"dwa.moving_lookahead must be >= 0, got {self.moving_lookahead!r}")
         if not (math.isfinite(self.clearance_scale) and self.clearance_scale >= 0):
@@ -109,6 +119,14 @@ class DwaConfig:
     @property
     def steps(self) -> int:
         return max(1, round(self.horizon / self.dt))
+
+    def decays(self) -> tuple[float, float]:
+        """Per rollout step, the share of the gap to the command left in speed and yaw rate."""
+
+        def decay(tau: float) -> float:
+            return math.exp(-self.dt / tau) if tau > 0 else 0.0
+
+        return decay(self.speed_tau), decay(self.yaw_tau)
 
     @property
     def held_steps(self) -> int:
@@ -205,11 +223,12 @@ def _stop_at_walls(
 
 
 def dynamic_window(
-    state: RobotState, robot: RobotParams, cfg: DwaConfig
+    state: RobotState, robot: RobotParams, cfg: DwaConfig, period: float | None = None
 ) -> tuple[float, float, float, float]:
-    """V_m ∩ V_d (eq. 5-6) as (v_lo, v_hi, w_lo, w_hi)."""
-    v_lo, v_hi = speed_range(state.v, cfg.control_period, robot)
-    dt = cfg.control_period
+    """V_m ∩ V_d (eq. 5-6) as (v_lo, v_hi, w_lo, w_hi), over ``period`` [s] (default: the
+    control period, eq. 6's Δt)."""
+    dt = cfg.control_period if period is None else period
+    v_lo, v_hi = speed_range(state.v, dt, robot)
     w_lo = max(-robot.max_yaw_rate, state.w - robot.max_yaw_accel * dt)
     w_hi = min(robot.max_yaw_rate, state.w + robot.max_yaw_accel * dt)
     if w_lo > w_hi:
@@ -217,14 +236,16 @@ def dynamic_window(
     return v_lo, v_hi, w_lo, w_hi
 
 
-def sample_window(state: RobotState, robot: RobotParams, cfg: DwaConfig) -> FloatArray:
+def sample_window(
+    state: RobotState, robot: RobotParams, cfg: DwaConfig, period: float | None = None
+) -> FloatArray:
     """The (n, 2) grid of (v, w) over the dynamic window, ends included; w = 0 kept if inside.
 
     A car's window is not a rectangle: at each sampled v its yaw rates are the window's
     [w_lo, w_hi] clamped into |w| <= |v| / min_turn_radius (where common.kinematics'
     limit_command takes a command), so at v = 0 every candidate has w = 0; the grid keeps its
     shape (nv x nw rows) and such a row repeats one pair."""
-    v_lo, v_hi, w_lo, w_hi = dynamic_window(state, robot, cfg)
+    v_lo, v_hi, w_lo, w_hi = dynamic_window(state, robot, cfg, period)
     if robot.is_car:
         return _car_window_grid(
             v_lo,
@@ -369,10 +390,20 @@ def _rollouts(
     raw_moving: FloatArray,
     hard_radius: float,
     held_steps: int,
+    v0: float,
+    w0: float,
+    speed_decay: float,
+    yaw_decay: float,
+    curvature: float,
 ) -> None:
+    """Roll each candidate out. With decays 0 the robot takes the command at once, an exact
+    arc; otherwise (a lagging vehicle) its speed and yaw rate start at (v0, w0) and close on
+    the command by the factor 1 - decay each step, a first-order answer, the yaw rate held
+    within |v| ``curvature`` (a car's steering; inf for a unicycle)."""
     n = cand.shape[0]
     m = movers.shape[0]
     radius, floor = _soft_radius(field, fox, foy, fres, x0, y0, radius, hard_radius)
+    lagging = speed_decay > 0.0 or yaw_decay > 0.0
     for i in range(n):
         v = cand[i, 0]
         w = cand[i, 1]
@@ -382,6 +413,9 @@ def _rollouts(
         sw = math.sin(w * dt)
         straight = abs(w) < 1e-9
         r = v / w if not straight else 0.0
+        vk = v0
+        wk = w0
+        travelled = 0.0  # [m] arc length before the current step
         x = x0
         y = y0
         min_static = reach
@@ -391,8 +425,29 @@ def _rollouts(
         reached = False
         violation = 0.0  # [m s / dt] how deep and how long the rollout stays too near a mover
         for k in range(steps):
+            if lagging:
+                vk = v + (vk - v) * speed_decay
+                wk = w + (wk - w) * yaw_decay
+                bound = abs(vk) * curvature
+                wk = min(max(wk, -bound), bound)
+                if collided_at < 0:
+                    travelled += abs(vk) * dt
+                cw = math.cos(wk * dt)
+                sw = math.sin(wk * dt)
+                straight = abs(wk) < 1e-9
+                r = vk / wk if not straight else 0.0
+                if straight:
+                    x += vk * dt * c
+                    y += vk * dt * s
+                else:
+                    c1 = c * cw - s * sw
+                    s1 = s * cw + c * sw
+                    x += r * (s1 - s)
+                    y -= r * (c1 - c)
+                    c = c1
+                    s = s1
             # Exact arc for one step, by rotating the heading vector (no trig in the loop).
-            if straight:
+            elif straight:
                 x += v * dt * c
                 y += v * dt * s
             else:
@@ -427,6 +482,7 @@ def _rollouts(
                 moving_at = k
             if cs <= 0.0 and cs < floor:
                 collided_at = k
+                travelled -= abs(vk) * dt  # the arc before this pose, as for an exact arc
         # The end pose held: a robot that stops where the rollout ends must not be in a
         # mover's way then either.
         for j in range(m):
@@ -461,7 +517,12 @@ def _rollouts(
         terms[i, 2] = max(min_static, 0.0)
         terms[i, 3] = max(min_moving, 0.0)
         # Arc length travelled before the first pose in collision (inf: none in the horizon).
-        coll_dist[i] = abs(v) * collided_at * dt if collided_at >= 0 else np.inf
+        if collided_at < 0:
+            coll_dist[i] = np.inf
+        elif lagging:
+            coll_dist[i] = travelled
+        else:
+            coll_dist[i] = abs(v) * collided_at * dt
         hit_time[i] = (moving_at + 1) * dt if moving_at >= 0 else np.inf
         raw_moving[i] = violation
 
@@ -529,6 +590,11 @@ def arc_is_clear(
         raw_moving,
         robot.radius,
         0,
+        v,
+        w,
+        0.0,  # the manoeuvre's own arc: what it sweeps however the vehicle lags
+        0.0,
+        np.inf,
     )
     return not math.isfinite(coll[0])
 
@@ -541,11 +607,27 @@ def evaluate(
     field: DistanceField,
     moving: list[MovingObstacleEstimate],
     mode: Evaluation,
+    commanded: tuple[float, float] | None = None,
+    since: float | None = None,
 ) -> DwaResult:
     """One DWA step. ``field`` holds the static obstacles (see clearance.local_field);
     ``moving`` is used by the improved evaluation only (the traditional one sees moving
-    obstacles as the scan points already stamped in ``field``)."""
-    cand = sample_window(state, robot, cfg)
+    obstacles as the scan points already stamped in ``field``).
+
+    For a lagging vehicle (``cfg.speed_tau`` or ``yaw_tau`` > 0) the window is taken round
+    the last command sent, ``commanded`` (v, w), not the measured velocity: the measurement
+    trails the command, and a window round it lets each command lead the vehicle by one
+    window's width only, so the commands chase the lag (a car held a right turn for seconds
+    past its key point that way). The rollouts still start from the measured velocity. The
+    window then spans what the command may change in ``since`` [s], the time since it was
+    sent (at most the control period): a vehicle heard at 20 Hz is planned for at 20 Hz, and
+    a window per cycle of the control period's width doubled its acceleration."""
+    window, period = state, None
+    if commanded is not None and (cfg.speed_tau > 0 or cfg.yaw_tau > 0):
+        window = RobotState(state.x, state.y, state.yaw, commanded[0], commanded[1])
+        if since is not None:
+            period = min(max(since, 0.0), cfg.control_period)
+    cand = sample_window(window, robot, cfg, period)
     n = cand.shape[0]
     steps = cfg.steps
     traj = np.empty((n, steps, 2))
@@ -582,6 +664,10 @@ def evaluate(
         raw_moving,
         robot.radius,
         held,
+        state.v,
+        state.w,
+        *cfg.decays(),
+        1.0 / robot.min_turn_radius if robot.is_car else np.inf,
     )
     admissible, threatened = _admissible(
         cand, coll, hit, raw_moving, cfg.control_period, robot.max_brake, robot.max_yaw_accel

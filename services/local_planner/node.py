@@ -37,6 +37,7 @@ from common.node import (
     run_service,
     scan_ends_at,
 )
+from services.local_planner.carrot import Carrot
 from services.local_planner.config import LocalPlannerConfig
 from services.local_planner.controller import LocalCommand, LocalPlanner, LocalStatus
 from services.local_planner.dwa import Evaluation
@@ -56,6 +57,8 @@ class LocalPlannerNode(Node):
         self.poses_used = 0
         self.path_seen = 0
         self.path_used = 0
+        self.route = np.zeros((0, 2))  # [m] the newest path's poses
+        self.carrot = Carrot()
         self.goal_open = True  # until a goal status says otherwise
         self.driving = False  # a key point has been received for the current goal
         self.last_cycle = -math.inf
@@ -85,9 +88,10 @@ class LocalPlannerNode(Node):
             self.map = msg
         self.wake.set()
 
-    def _on_path(self, _msg: Path) -> None:
+    def _on_path(self, msg: Path) -> None:
         with self.lock:
             self.path_seen += 1
+            self.route = msg.poses
 
     def _on_goal_status(self, msg: GoalStatus) -> None:
         with self.lock:
@@ -144,6 +148,9 @@ class LocalPlannerNode(Node):
             driving = self.driving
             new_path = self.path_seen != self.path_used
             self.path_used = self.path_seen
+            route = self.route
+        if new_path:  # before any early return: a path heard before the first key point counts
+            self.carrot.reset(route)
         if not driving:
             self.detail = "idle: no goal under way"
             return
@@ -197,8 +204,9 @@ class LocalPlannerNode(Node):
             pts = static_points(pts, moving)
         else:
             moving = []
+        steer = self.carrot.target(x, y, self.cfg.lookahead) if self.cfg.lookahead > 0 else None
         refused = self.local.refused
-        cmd = self.local.step(t, state, (kp.x, kp.y), pts, moving)
+        cmd = self.local.step(t, state, (kp.x, kp.y), pts, moving, steer)
         if self.local.refused != refused:
             self.log.warning(
                 "a command that would touch an obstacle was refused (%d so far)",

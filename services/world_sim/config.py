@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from common.clock import TimeBase
 from common.config import ConfigError
+from common.kinematics import Response
 
 
 @dataclass(frozen=True)
@@ -21,6 +22,9 @@ class WorldSimConfig:
     sensors_only: bool = False  # [-] true: the robot is a vehicle whose pose comes from the bus;
     # the sim supplies the world around it (scan, movers, verdict) on wall time
     pose_max_age: float = 0.5  # [s] wall, sensors_only: no sensing around an older pose
+    # The sim's robot answering its commands late, as a vehicle does (a measured one's:
+    # `zennav experiment vehicle`); all 0: at once, within the acceleration limits.
+    response: Response = field(default_factory=Response)
 
     def __post_init__(self) -> None:
         if not self.speedup > 0:

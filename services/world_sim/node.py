@@ -76,7 +76,7 @@ class WorldSimNode(Node):
         self.cfg.check_time_base(ctx.time_base, "world_sim")
         sc = scenario if scenario is not None else load(ctx)
         self.scenario = sc
-        self.world = build_world(sc, ctx.robot)
+        self.world = build_world(sc, ctx.robot, self.cfg.response)
         self.speedup = self.cfg.speedup
         self.tick_period = min(0.01, sc.spec.dt / self.speedup / 2)
         self.timeout = sc.timeout(ctx.robot)
@@ -171,7 +171,7 @@ class SensorsOnlyNode(Node):
         self.cfg.check_time_base(ctx.time_base, "world_sim")
         sc = scenario if scenario is not None else load(ctx)
         self.scenario = sc
-        self.world = build_world(sc, ctx.robot)
+        self.world = build_world(sc, ctx.robot, self.cfg.response)
         self.period = sc.spec.dt  # [s] wall, between senses
         self.tick_period = min(0.01, self.period / 2)
         self.timeout = sc.timeout(ctx.robot)

@@ -5,11 +5,12 @@ and steps are binary fractions so that every expectation is exact."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import pytest
 
 from common.config import ConfigError, build
-from common.kinematics import RobotParams, RobotState, limit_command, step
+from common.kinematics import Lag, Response, RobotParams, RobotState, limit_command, step
 
 CAR = RobotParams(
     radius=0.25, max_speed=1.0, min_speed=-0.5, max_yaw_rate=1.5, max_accel=1.0, max_brake=1.0,
@@ -62,3 +63,34 @@ def test_the_kinematics_option_from_config() -> None:
         build(RobotParams, {"kinematics": "tank"}, where="robot")
     with pytest.raises(ConfigError, match="min_turn_radius must be a positive number"):
         build(RobotParams, {"kinematics": "car", "min_turn_radius": 0.0}, where="robot")
+
+
+def test_a_lagging_answer_waits_its_dead_time_then_closes_at_its_time_constant() -> None:
+    lag = Lag(Response(speed_delay=0.2, speed_tau=0.5))
+    state = RobotState()
+    dt = 0.1
+    got = []
+    for k in range(1, 7):
+        v, w = lag.answer(k * dt, 1.0, 0.5, state, dt)
+        got.append(v)
+        state = RobotState(v=v, w=w)
+        assert w == 0.5  # no yaw lag: the command at once
+    # The 1 m/s sent from t = 0.1 s is in force from 0.3 s (before it, rest), approached by
+    # 1 - e^(-dt / tau) of the gap a step.
+    a = 1.0 - math.exp(-dt / 0.5)
+    assert got[:2] == [0.0, 0.0]
+    assert got[2:] == pytest.approx([1 - (1 - a) ** k for k in range(1, 5)])
+
+
+def test_a_lag_holds_the_old_command_for_its_dead_time() -> None:
+    lag = Lag(Response(speed_delay=0.3))
+    state = RobotState()
+    out = [lag.answer(t / 10, 1.0 if t >= 3 else 0.0, 0.0, state, 0.1)[0] for t in range(1, 8)]
+    assert out == [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0]  # sent at 0.3 s, in force at 0.6 s
+
+
+def test_a_response_rejects_a_negative_time() -> None:
+    with pytest.raises(ValueError, match=r"response\.yaw_tau"):
+        Response(yaw_tau=-0.1)
+    assert Response().instant
+    assert not Response(yaw_delay=0.1).instant

@@ -35,7 +35,6 @@ SPEED_TOL, YAW_TOL, RADIUS_TOL, TIME_TOL = 0.05, 0.1, 0.10, 0.2  # [m/s, rad/s, 
 
 @pytest.mark.parametrize("kind", ["car"])
 def test_the_emulator_answers_steps_as_the_sitl_did(kind: str) -> None:
-    sd, st, yd, yt = SITL_RESPONSE[kind]  # type: ignore[index]
     wide = RobotParams(
         max_speed=3.0,
         min_speed=-1.0,
@@ -45,8 +44,8 @@ def test_the_emulator_answers_steps_as_the_sitl_did(kind: str) -> None:
         max_yaw_accel=20.0,
     )  # the answer, not the limits, rules
     cfg = EmulatorConfig(robot=wide, kinematics=kind, min_turn_radius=SITL_TURN_RADIUS,
-                         arm_delay=0.0, origin_delay=0.0, speed_delay=sd, speed_tau=st,
-                         yaw_delay=yd, yaw_tau=yt)  # fmt: skip
+                         arm_delay=0.0, origin_delay=0.0,
+                         response=SITL_RESPONSE[kind])  # type: ignore[index]  # fmt: skip
     port = free_port_base(1)
     server = EmulatorServer(RoverModel(cfg), ("127.0.0.1", port), None)
     thread = threading.Thread(target=server.run, daemon=True)

@@ -1,15 +1,17 @@
 """configs/rover-emulator.yaml end to end: `zennav up --headless --until-goal` starts the rover
 emulator (its `vehicle`), the MAVLink bridge, world_sim in sensors_only mode and the planners,
 and the emulated rover reaches the paper scenario's goal over MAVLink, car-like (the config as
-it is) and skid-steer (robot.kinematics unicycle, the emulator's --kinematics skid). Each run
-is a copy of the config with a free TCP port for the vehicle and the scenario paths made
-absolute; nothing else is changed. Real time: about 70 s a run."""
+it is: the SITL car's turning and lag) and skid-steer (robot.kinematics unicycle, the
+emulator's --kinematics skid answering as the SITL skid does, the planners as
+configs/sitl-skid.yaml has them). Each run is a copy of the config with a free TCP port for
+the vehicle and the scenario paths made absolute. Real time: about 60 s a run."""
 
 from __future__ import annotations
 
 import json
 import subprocess
 import sys
+from dataclasses import astuple
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +19,7 @@ import pytest
 import yaml
 
 from common.stack import free_port_base
+from sim.rover_emulator import SITL_RESPONSE, SITL_TURN_RADIUS
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "rover-emulator.yaml"
@@ -27,9 +30,12 @@ def variant(tmp_path: Path, kinematics: str) -> Path:
     port = free_port_base(1)
     args = list(doc["vehicle"]["args"])
     args[args.index("--tcp") + 1] = f"127.0.0.1:{port}"
-    if kinematics == "skid":
+    if kinematics == "skid":  # as configs/sitl-skid.yaml, against the SITL skid's answer
         args[args.index("--kinematics") + 1] = "skid"
-        doc["robot"]["kinematics"] = "unicycle"
+        args[args.index("--response") + 1] = ",".join(map(str, astuple(SITL_RESPONSE["skid"])))
+        doc["robot"] = {"kinematics": "unicycle"}
+        doc["keypoint_manager"] = {}
+        doc["local_planner"] = {}
     doc["vehicle"]["args"] = args
     doc["mavlink_bridge"]["connection"] = f"tcp:127.0.0.1:{port}"
     for name in ("map_server", "world_sim"):
@@ -45,7 +51,13 @@ def test_the_config_runs_the_emulator_as_its_vehicle() -> None:
     assert doc["robot"]["kinematics"] == "car"
     args = doc["vehicle"]["args"]
     assert args[args.index("--kinematics") + 1] == "car"
-    assert args[args.index("--min-turn-radius") + 1] == str(doc["robot"]["min_turn_radius"])
+    # the planners plan a car no tighter than the emulator's (the SITL's) turns
+    assert float(args[args.index("--min-turn-radius") + 1]) == SITL_TURN_RADIUS
+    assert doc["robot"]["min_turn_radius"] >= SITL_TURN_RADIUS
+    response = tuple(float(x) for x in args[args.index("--response") + 1].split(","))
+    assert response == astuple(SITL_RESPONSE["car"])
+    dwa = doc["local_planner"]["dwa"]
+    assert (dwa["speed_tau"], dwa["yaw_tau"]) == (response[1], response[3])
     assert doc["mavlink_bridge"]["connection"] == f"tcp:{args[args.index('--tcp') + 1]}"
     assert doc["world_sim"]["sensors_only"] is True
     assert doc["time_base"] == "wall"

@@ -200,23 +200,18 @@ def assert_reached(run: SitlRun, summary: dict[str, Any]) -> None:
     assert summary["cross_track"] is not None
 
 
-def test_started_before_the_sitl_the_stack_takes_the_rover_and_drives_it(
+def test_started_before_the_sitl_the_stack_takes_the_car_and_drives_it_to_the_goal(
     loopback_host: Any, tmp_path: Path
 ) -> None:
-    """The stack first, then the SITL: the bridge waits out the boot, gets GUIDED and arms,
-    and only then is the goal sent. Stopped once the rover is 2 m on its way (the next test
-    drives to the goal from a clean boot). The car is not here: it does not reach the goal
-    yet (issue 18: plans a car can drive)."""
-    run = SitlRun(loopback_host, tmp_path, "skid", {})
+    """The stack first, then the SITL car (--model rover, configs/sitl.yaml): the bridge waits
+    out the boot, gets GUIDED and arms, and only then is the goal sent. The car follows its
+    plan (the key points joined by arcs it can turn, the local planner's rollouts answering
+    as the car does) to the paper scenario's goal with no collision, within 1 m of its route."""
+    run = SitlRun(loopback_host, tmp_path, "car", {})
     run.start_up()
     wait_for(lambda: "waiting for: vehicle heartbeat" in run.progress(), "the stack, no vehicle")
     run.start_sitl()
-    wait_for(lambda: len(run.distances()) > 0, "the goal under way")
-    first = run.distances()[0]
-    wait_for(lambda: run.distance_left() < first - 2.0, "the rover 2 m on its way")
-    summary = run.stop_up()
-    assert summary["collisions"] == 0, run.tail()
-    assert summary["goal"]["state"] == "active", summary
+    summary = run.summary()
     seen = stages(run.vehicle())
     # the autopilot's boot as it is: the bridge waits it out, asks for GUIDED, arms, drives
     assert "booting" in seen, seen
@@ -224,6 +219,9 @@ def test_started_before_the_sitl_the_stack_takes_the_rover_and_drives_it(
     first_driving = next(t for t, st in run.vehicle() if st.stage == "driving")
     assert run.goals()[0] > first_driving  # the goal went out once the vehicle could move
     assert "the scenario's timeout passed" not in run.progress()
+    assert_reached(run, summary)
+    assert summary["cross_track"]["max_m"] < 1.0, summary["cross_track"]
+    print(f"car: to the goal in {summary['time_s']:.1f} s, cross-track {summary['cross_track']}")
 
 
 def test_a_pilots_hold_then_a_sitl_killed_and_started_again_and_the_rover_drives_on(

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from common.kinematics import RobotParams
+from common.kinematics import Response, RobotParams
 from sim.rover_emulator import (
     GUIDED,
     HOLD,
@@ -188,7 +188,7 @@ def test_it_boots_as_the_sitl_does_a_mode_asked_for_then_fails_and_it_comes_up_i
 
 def test_the_answer_to_a_target_comes_after_its_dead_time_with_its_time_constant() -> None:
     robot = RobotParams(max_speed=3.0, max_accel=50.0, max_brake=50.0, max_yaw_accel=50.0)
-    m = rover(robot=robot, speed_delay=0.4, speed_tau=0.6, yaw_delay=0.0, yaw_tau=0.0)
+    m = rover(robot=robot, response=Response(speed_delay=0.4, speed_tau=0.6))
     guided(m, 1.0)
     speeds = {}
     t = 1.0

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from common.grid import OccupancyGrid
-from common.kinematics import RobotParams, RobotState, arc_pose, wrap_angle
+from common.kinematics import Response, RobotParams, RobotState, arc_pose, wrap_angle
 from sim.obstacles import (
     ConstantVelocityMotion,
     MovingObstacle,
@@ -368,3 +368,20 @@ def test_runs_are_deterministic() -> None:
         return out
 
     assert run() == run()
+
+
+def test_a_world_with_a_response_answers_its_commands_late() -> None:
+    instant = World(free(), start=RobotState(5.0, 5.0, 0.0), robot=INSTANT, dt=0.1)
+    late = World(
+        free(),
+        start=RobotState(5.0, 5.0, 0.0),
+        robot=INSTANT,
+        dt=0.1,
+        response=Response(speed_delay=0.2),
+    )
+    for _ in range(2):
+        assert late.step(1.0, 0.0).state.v == 0.0  # the dead time: still the first command
+        instant.step(1.0, 0.0)
+    assert late.step(1.0, 0.0).state.v == 1.0  # sent at 0.1 s, in force at 0.3 s
+    assert instant.state.v == 1.0
+    assert late.state.x == pytest.approx(5.1)

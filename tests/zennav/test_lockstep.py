@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from common.geometry import polyline_distance
 from common.kinematics import RobotParams
 from services.global_planner.config import GlobalPlannerConfig
 from services.global_planner.planner import IMPROVED, GridPlanner, for_costmap
@@ -20,6 +21,7 @@ from services.local_planner.config import LocalPlannerConfig
 from services.local_planner.controller import ControllerConfig
 from services.local_planner.dwa import DwaConfig
 from sim.obstacles import true_grid
+from sim.rover_emulator import SITL_RESPONSE
 from sim.scenario import Scenario, ScenarioFile, from_file_spec, load_scenario, save_scenario
 from zennav.fusion_scenarios import MOVER_SPACING, random_scenario
 from zennav.lockstep import (
@@ -238,6 +240,37 @@ def test_a_rover_configs_settings_run_in_lockstep_with_the_sims_robot(paper: Sce
     r = run(paper, Arm.FUSION, settings)
     assert r.outcome is Outcome.REACHED
     assert r.collisions == 0
+
+
+@pytest.mark.parametrize("config", ["sitl.yaml", "rover-emulator.yaml"])
+def test_the_car_configs_follow_their_plan_on_the_sitl_cars_lag(
+    paper: Scenario, config: str
+) -> None:
+    """The car configs' robot and planners, the sim's robot answering as the SITL car does
+    (its dead times and time constants, SITL_RESPONSE): the paper's goal with no collision,
+    the robot within 1 m of the planned route all the way (the route: the car's arcs)."""
+    settings = default_settings(REPO / "configs" / config)
+    assert settings.robot.kinematics == "car"
+    lag = dataclasses.asdict(SITL_RESPONSE["car"])
+    lagging = dataclasses.replace(settings, world_sim={**settings.world_sim, "response": lag})
+    r = run(paper, Arm.FUSION, lagging)
+    assert r.outcome is Outcome.REACHED
+    assert r.collisions == 0
+    assert r.replans == 0
+    cross_track = polyline_distance(r.trajectory[:, :2], r.global_paths[0])
+    assert cross_track.max() < 1.0
+    # The same car planned for as if it answered at once swings wide of its route (or worse).
+    plain = dataclasses.replace(
+        lagging,
+        local_planner=dataclasses.replace(
+            lagging.local_planner,
+            lookahead=0.0,
+            dwa=dataclasses.replace(lagging.local_planner.dwa, speed_tau=0.0, yaw_tau=0.0),
+        ),
+    )
+    naive = run(paper, Arm.FUSION, plain)
+    worse = naive.outcome is not Outcome.REACHED or naive.collisions or naive.replans
+    assert worse or polyline_distance(naive.trajectory[:, :2], naive.global_paths[0]).max() > 1.0
 
 
 @pytest.mark.parametrize("arm", [Arm.FUSION, Arm.FUSION_ASTAR])

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from common.bus import MemoryBus, MemoryNetwork
+from common.clearance import known_map_field
 from common.clock import SimClock
 from common.grid import OccupancyGrid
 from common.kinematics import RobotParams
@@ -54,7 +55,12 @@ def grid() -> OccupancyGrid:
 class Rig:
     """A planner, a fake map server (serving ``self.map``), and the keypoint side's bus."""
 
-    def __init__(self, serve_map: bool = True, goal: GoalStatus | None = None) -> None:
+    def __init__(
+        self,
+        serve_map: bool = True,
+        goal: GoalStatus | None = None,
+        robot: RobotParams | None = None,
+    ) -> None:
         self.net = MemoryNetwork()
         self.clock = SimClock()
         self.map = MapMsg.from_grid(Header(0.0, 1), grid(), 3)
@@ -75,7 +81,7 @@ class Rig:
             T,
             self.clock,
             cfg,
-            RobotParams(),
+            robot or RobotParams(),
             "sim",
             Path.cwd(),
             logging.getLogger("test.global_planner"),
@@ -376,3 +382,49 @@ def test_remembered_blocks_that_close_every_way_are_set_aside() -> None:
     back = replan(rig, 3, north_open=True, south_open=False, north_gap=1)
     assert north(back)
     assert rig.results[-1].status == "ok"
+
+
+# A wall across the south half with a gap in the east: from the south-west to the north-west
+# the route turns twice, round the wall's end.
+U_TURN = """\
+............
+............
+............
+............
+@@@@@@@@....
+@@@@@@@@....
+............
+............
+............
+............
+"""
+
+
+def test_a_car_gets_its_key_points_joined_by_arcs_it_can_turn() -> None:
+    car = RobotParams(kinematics="car", min_turn_radius=1.0)
+    plans = {}
+    for name, robot in (("unicycle", RobotParams()), ("car", car)):
+        rig = Rig(robot=robot)
+        rig.map = MapMsg.from_grid(Header(0.0, 1), parse_ascii_grid(U_TURN).grid, 3)
+        rig.pose(1.5, 1.5)
+        rig.status(5, 1.5, 8.5)
+        rig.node.tick()
+        assert [r.status for r in rig.results] == ["ok"]
+        plans[name] = rig.paths[0]
+    uni, path = plans["unicycle"], plans["car"]
+    assert len(uni.key_points) == 6  # start, four corners round the wall's end, goal
+    # the corners are rounded: tangent points and points along each arc instead of them
+    assert len(path.key_points) > len(uni.key_points)
+    assert tuple(path.key_points[0]) == (1.5, 1.5)
+    assert tuple(path.key_points[-1]) == (1.5, 8.5)
+    assert tuple(path.poses[0]) == (1.5, 1.5)
+    assert tuple(path.poses[-1]) == pytest.approx((1.5, 8.5))
+    d = np.diff(path.poses, axis=0)
+    heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    turn = np.abs(np.diff(heading)) / np.hypot(*d.T)[1:]
+    assert turn.max() <= 1.001  # [1/m] never tighter than its 1 m turning radius
+    assert np.hypot(*d.T).max() <= 0.1 + 1e-9  # poses every 0.1 m, for drawing and tracking
+    # the route keeps the robot's disc off the wall
+    blocked = parse_ascii_grid(U_TURN).grid
+    fld = known_map_field(blocked, 0.05)
+    assert fld.at_points(path.poses).min() >= car.radius

@@ -308,3 +308,36 @@ def test_a_blind_radius_beyond_the_switch_radius_is_refused() -> None:
         config(blind_radius=0.6)
     with pytest.raises(ValueError, match=r"blind_radius must be 0\.\.switch_radius"):
         config(blind_radius=-0.1)
+
+
+# ---------------------------------------------------------------- skip_ahead
+
+# An S of small bends, as a car's route has them: key points 1 m apart, zigzagging 0.2 m.
+S_PATH = [(0.0, 0.0), (1.0, 0.2), (2.0, 0.0), (3.0, 0.2), (4.0, 0.0), (8.0, 0.0)]
+
+
+def test_a_robot_that_cut_the_bends_is_held_back_without_skip_ahead() -> None:
+    # On the last segment, 0.3 m off the key points it never came near: they stay due.
+    m = manager(S_PATH, switch_radius=0.1, blind_radius=0.1, pass_tolerance=0.4)
+    assert m.update(0.0, (0.0, 0.0)).index == 1
+    assert m.update(1.0, (4.5, 0.3)).index == 1
+
+
+def test_skip_ahead_moves_on_to_the_segment_the_robot_is_on() -> None:
+    m = manager(S_PATH, switch_radius=0.1, blind_radius=0.1, pass_tolerance=0.4, skip_ahead=5.0)
+    assert m.update(0.0, (0.0, 0.0)).index == 1
+    s = m.update(1.0, (4.5, 0.3))
+    assert (s.index, s.target) == (5, (8.0, 0.0))
+
+
+def test_skip_ahead_looks_only_that_far_along_the_path() -> None:
+    # The last segment starts 4.08 m along from key point 0: out of reach of 3 m.
+    m = manager(S_PATH, switch_radius=0.1, blind_radius=0.1, pass_tolerance=0.4, skip_ahead=3.0)
+    m.update(0.0, (0.0, 0.0))
+    assert m.update(1.0, (4.5, 0.3)).index == 1
+
+
+def test_skip_ahead_keeps_a_key_point_of_a_segment_the_robot_is_still_on() -> None:
+    m = manager(S_PATH, switch_radius=0.1, blind_radius=0.1, pass_tolerance=0.4, skip_ahead=5.0)
+    m.update(0.0, (0.0, 0.0))
+    assert m.update(1.0, (0.5, 0.05)).index == 1  # on the first segment: (1, 0.2) is due

@@ -100,6 +100,48 @@ def test_rollouts_are_exact_arcs() -> None:
             assert r.trajectories[i, k, 1] == pytest.approx(y, abs=1e-9)
 
 
+def lagged_pose(
+    state: RobotState, v: float, w: float, c: DwaConfig, curvature: float, k: int
+) -> tuple[float, float]:
+    """The rollout's pose after k steps of a first-order answer, step by exact arcs."""
+    a_v, a_w = c.decays()
+    x, y, yaw, vk, wk = state.x, state.y, state.yaw, state.v, state.w
+    for _ in range(k):
+        vk = v + (vk - v) * a_v
+        wk = w + (wk - w) * a_w
+        wk = max(-abs(vk) * curvature, min(abs(vk) * curvature, wk))
+        x, y, yaw = arc_pose(x, y, yaw, vk, wk, c.dt)
+    return x, y
+
+
+@pytest.mark.parametrize("kinematics", ["unicycle", "car"])
+def test_lagged_rollouts_close_on_the_command_from_the_measured_velocity(kinematics: str) -> None:
+    # tau = dt / ln 2: half the gap closes each step.
+    c = cfg(v_samples=3, w_samples=3, speed_tau=0.125 / math.log(2), yaw_tau=0.125 / math.log(4))
+    assert c.decays() == pytest.approx((0.5, 0.25))
+    rob = robot(kinematics=kinematics, min_turn_radius=1.0)
+    state = RobotState(x=0.5, y=-0.25, yaw=0.75, v=0.5, w=-0.5)
+    curvature = 1.0 if kinematics == "car" else math.inf
+    r = evaluate(state, (0.0, 3.0), rob, c, open_field(), [], Evaluation.IMPROVED)
+    for i, (v, w) in enumerate(r.candidates):
+        for k in (1, 2, 5, c.steps):
+            x, y = lagged_pose(state, v, w, c, curvature, k)  # trig, not rotations: 1e-8 apart
+            assert r.trajectories[i, k - 1, 0] == pytest.approx(x, abs=1e-6)
+            assert r.trajectories[i, k - 1, 1] == pytest.approx(y, abs=1e-6)
+
+
+def test_a_lagging_vehicles_window_is_round_the_last_command() -> None:
+    c = cfg(v_samples=3, w_samples=3, speed_tau=0.5, yaw_tau=0.25)
+    state = RobotState(v=0.25, w=0.0)  # measured: the vehicle still trails the command
+    r = evaluate(state, (3.0, 0.0), robot(), c, open_field(), [], Evaluation.IMPROVED, (0.75, 0.5))
+    # round the command (0.75, 0.5): +1 m/s^2 (-4 braking) x 0.25 s and +-2 rad/s^2 x 0.25 s
+    assert sorted({float(v) for v, _ in r.candidates}) == [0.0, 0.5, 1.0]
+    assert sorted({float(w) for _, w in r.candidates}) == [0.0, 0.5, 1.0]
+    plain = evaluate(state, (3.0, 0.0), robot(), cfg(v_samples=3, w_samples=3), open_field(), [],
+                     Evaluation.IMPROVED, (0.75, 0.5))  # fmt: skip
+    assert sorted({float(v) for v, _ in plain.candidates}) == [0.0, 0.25, 0.5]  # measured
+
+
 # ---------------------------------------------------------------- head
 
 

@@ -320,3 +320,21 @@ def test_rollouts_go_out_at_a_lower_rate() -> None:
     assert 0 <= c.best < n
     assert c.admissible[c.best] == 1
     assert c.scores[c.best] == c.scores.max()
+
+
+def test_with_a_lookahead_it_steers_along_a_path_heard_before_the_first_key_point() -> None:
+    # The path swings north of the straight line to the key point: a robot steering for the
+    # key point keeps y = 2.5; one steering 2 m along the path turns north with it.
+    v = Vehicle(cfg=LocalPlannerConfig(lookahead=2.0))
+    xs = np.linspace(1.5, 14.5, 131)
+    route = np.column_stack((xs, 2.5 + 1.5 * np.sin(np.pi * (xs - 1.5) / 13.0)))
+    v.manager.publish(T.path, PathMsg(Header(0.0, 1), route, route[[0, -1]], 0, 1))
+    v.run(0.3, keypoint=False)  # the path first; nothing drives yet
+    assert v.cmds == []
+    v.run(2.0)
+    assert v.y > 2.7  # it followed the path's bend north
+    plain = Vehicle()
+    plain.manager.publish(T.path, PathMsg(Header(0.0, 1), route, route[[0, -1]], 0, 1))
+    plain.run(0.3, keypoint=False)
+    plain.run(2.0)
+    assert abs(plain.y - 2.5) < 0.05  # the key point dead ahead: straight on
