@@ -5,12 +5,12 @@
 #   zennav up --config configs/sitl.yaml --headless --until-goal
 #
 # The SITL's home is the scenario's start: start it with heading 45 deg (the start_yaw), e.g.
-# --home -35.363261,149.165230,584,45. It refuses to arm until its EKF uses GPS (about 40 s
+# --home -35.363261,149.165230,584,45. It refuses to arm until its EKF uses GPS (about 48 s
 # after start); the bridge retries with back-off and the robot moves once it is armed.
 namespace: robot0
 time_base: wall            # a vehicle has no sim clock
 services: [map_server, global_planner, keypoint_manager, local_planner, mavlink_bridge, world_sim]
-timeout: 400.0             # [s] wall: arming alone takes the SITL about 40 s
+timeout: 400.0             # [s] wall: arming alone takes the SITL about 48 s
 ready_timeout: 120.0       # [s] wall: its first LOCAL_POSITION_NED comes once the EKF has GPS
 robot:
   kinematics: car          # --model rover steers like a car

@@ -118,6 +118,10 @@ class EmulatorConfig:
     # INITIALISING for boot_time; a mode change asked for then is acked, then fails at the end
     # of it ("Flight mode change failed") and the rover comes up in MANUAL.
     boot_time: float = 2.3  # [s] after start, INITIALISING (the SITL: 2.3 s)
+    # Then Rover reads its RC mode switch once, when the RC input starts, and takes the
+    # switch's mode (MANUAL): a GUIDED taken right after the boot is lost then, with no word
+    # (the SITL: 0.5 s after "ArduPilot Ready").
+    rc_switch_delay: float = 0.5  # [s] after the boot
     response: Response = field(default_factory=Response)  # the answer to a target; SITL_RESPONSE
     step: float = 0.02  # [s] integration step
     battery: float = 12.6  # [V] reported in SYS_STATUS
@@ -130,6 +134,7 @@ class EmulatorConfig:
             "arm_delay",
             "origin_delay",
             "boot_time",
+            "rc_switch_delay",
         ):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
@@ -160,6 +165,7 @@ class RoverModel:
         self.t = 0.0
         self.booted = cfg.boot_time <= 0.0
         self.boot_mode_asked = False  # a mode change asked for while INITIALISING
+        self.rc_switch_read = False
         self.texts: list[str] = []  # STATUSTEXT to send, taken by the server
         self.lag = Lag(cfg.response)  # the commands of its dead time
 
@@ -217,6 +223,8 @@ class RoverModel:
         if not arm:
             self.armed = False
             return True, ""
+        if not self.rc_switch_read:  # the SITL: its RC input starts after the boot
+            return False, "Arm: RC not found"
         if not self.ekf_ready(now):
             return False, "Arm: AHRS: not using configured AHRS type" if self.cfg.gps else (
                 "Arm: AHRS: waiting for home"
@@ -286,6 +294,11 @@ class RoverModel:
             if self.boot_mode_asked:
                 self.texts.append("Flight mode change failed")
             self.texts.append("ArduPilot Ready")
+        rc_at = self.cfg.boot_time + self.cfg.rc_switch_delay
+        if self.booted and not self.rc_switch_read and now >= rc_at:
+            self.rc_switch_read = True
+            if self.mode != MANUAL:
+                self.mode, self.target = MANUAL, None
         if self.cfg.gps and self.origin is None and now >= self.cfg.origin_delay:
             self.origin = self.cfg.home
         v_cmd = w_cmd = 0.0
@@ -343,8 +356,12 @@ class EmulatorServer:
         key: bytes | None = None,
         events: IO[str] | None = None,
         drop_for: float = 2.0,
+        wait: bool = True,
     ) -> None:
         self.model = model
+        # As the SITL's SERIAL0 does ("Waiting for connection"), the vehicle starts (its boot,
+        # its EKF, its clock) when its first client connects.
+        self.wait = wait
         self.tcp_addr, self.udp_addr = tcp, udp
         self.key = key
         self.events = events
@@ -402,7 +419,7 @@ class EmulatorServer:
             return
         m = self.model
         doc = {
-            "t": round(self.now(), 4),  # [s] since the emulator started
+            "t": round(self.now(), 4),  # [s] since the vehicle started (its first client)
             "mono": time.monotonic(),  # [s] the machine's monotonic clock, for other processes
             "event": kind,
             "mode": MODES.get(m.mode, m.mode),
@@ -654,6 +671,9 @@ class EmulatorServer:
 
     def run(self) -> None:
         dt = self.model.cfg.step
+        while self.wait and not self.stop and not self.peers and self.udp_peer is None:
+            self.poll(0.05)
+        self.t0 = time.monotonic()
         next_step = next_hb = self.now()
         while not self.stop:
             if self.drop_requested:
@@ -745,6 +765,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file")
     p.add_argument("--events", type=Path, default=None, help="JSON lines of what it received")
     p.add_argument("--drop-for", type=float, default=2.0, help="[s] link drop on SIGUSR1")
+    p.add_argument(
+        "--no-wait", action="store_true", help="start at once, not at the first client's connect"
+    )
     return p
 
 
@@ -791,7 +814,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     events = args.events.open("a") if args.events is not None else None
     try:
-        server = EmulatorServer(RoverModel(cfg), args.tcp, args.udp, key, events, args.drop_for)
+        server = EmulatorServer(
+            RoverModel(cfg), args.tcp, args.udp, key, events, args.drop_for, not args.no_wait
+        )
     except OSError as exc:
         print(f"rover_emulator: cannot listen: {exc.strerror or exc}", file=sys.stderr)
         return 1

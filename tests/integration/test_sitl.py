@@ -39,6 +39,7 @@ HOME = "-35.363261,149.165230,584,45"  # heading 45 deg: the paper scenario's st
 PILOT_PORT = 5762  # SERIAL1: the pilot's ground station (the bridge has SERIAL0, 5760)
 BOOT_PORT = 5763  # SERIAL2: fastboot
 BOOT_SPEEDUP = 10
+EMULATOR_PORT = 5770
 RUN_TIMEOUT = 300.0  # [s] wall, for a whole run; reached only on failure
 
 pytestmark = pytest.mark.skipif(
@@ -267,3 +268,82 @@ def test_a_pilots_hold_then_a_sitl_killed_and_started_again_and_the_rover_drives
     # outcome the issue allows; with vehicle_wait 180 s and a boot of seconds it is not this)
     assert_reached(run, summary)
     print(f"skid: to the goal in {summary['time_s']:.1f} s, cross-track {summary['cross_track']}")
+
+
+# The live comparison: the plan's first steps (rest, the 1 m/s speed step, the full turn at
+# 1 m/s, straight again), and what "alike" means, as tests/integration/test_emulator_agrees.py
+# holds the emulator to the SITL's recorded figures.
+COMPARE_STEPS = 4
+SPEED_TOL, YAW_TOL, RADIUS_TOL, TIME_TOL = 0.05, 0.1, 0.10, 0.2  # [m/s, rad/s, -, s]
+# The emulator as configs/rover-emulator.yaml runs it, limits wide enough that its answer
+# (not the profile) rules, as the SITL's own.
+EMULATOR = [
+    "--kinematics", "car", "--min-turn-radius", "0.92", "--response", "0.35,0.6,0.15,0.3",
+    "--max-speed", "3", "--min-speed", "-1", "--max-yaw-rate", "3", "--max-accel", "5",
+    "--max-brake", "5", "--max-yaw-accel", "20", "--arm-delay", "2", f"--home={HOME}",
+]  # fmt: skip
+
+
+def test_the_emulator_and_the_sitl_answer_the_same_commands_alike(
+    loopback_host: Any, tmp_path: Path
+) -> None:
+    """The SITL car and the rover emulator driven at once by the same command sequence, each
+    by `zennav experiment vehicle` (the bridge's own core): their start-ups go through the
+    same stages, each refusing to arm at first in the autopilot's words, and each step's
+    steady speed and yaw rate, turning radius and dead and rise times agree within the
+    stated tolerances."""
+    run = SitlRun(loopback_host, tmp_path, "car", {})
+    run.start_sitl()
+    emulator_log = (tmp_path / "emulator.log").open("wb")
+    loopback_host.popen(
+        [sys.executable, "-m", "sim.rover_emulator", "--tcp", f"127.0.0.1:{EMULATOR_PORT}",
+         *EMULATOR], cwd=ROOT, stdout=emulator_log, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    emulator_log.close()
+    experiments = {}
+    for name, port in (("sitl", 5760), ("emulator", EMULATOR_PORT)):  # each its first client
+        err = (tmp_path / f"{name}.err").open("w")
+        argv = ["experiment", "vehicle", "--connection", f"tcp:127.0.0.1:{port}", "--steps",
+                str(COMPARE_STEPS), "--json"]  # fmt: skip
+        experiments[name] = loopback_host.popen(
+            [sys.executable, "-m", "zennav", *argv],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=err, text=True,
+        )  # fmt: skip
+        err.close()
+    docs = {}
+    for name, proc in experiments.items():
+        out, _ = proc.communicate(timeout=RUN_TIMEOUT)
+        assert proc.returncode == 0, (tmp_path / f"{name}.err").read_text()[-3000:]
+        docs[name] = json.loads(out.strip().splitlines()[-1])
+    sitl, ours = docs["sitl"], docs["emulator"]
+
+    def order(doc: dict[str, Any]) -> list[str]:
+        """The stages in order, from the first heartbeat on."""
+        stages = [e["stage"] for e in doc["timeline"] if not e["said"]]
+        return stages[1:] if stages[:1] == ["no_link"] else stages
+
+    def refusals(doc: dict[str, Any]) -> list[str]:
+        """What the vehicle said against arming, while the bridge was arming it."""
+        said = [e["said"] for e in doc["timeline"] if e["stage"] == "arming"]
+        return [t for t in said if t.startswith(("Arm: ", "PreArm: "))]
+
+    # The same start-up: INITIALISING waited out, GUIDED asked for and taken, arming refused
+    # at first, then driving. A GUIDED taken within 0.5 s of the boot's end is lost once to
+    # the RC mode switch and asked for again: the emulator (in real time) always asks that
+    # soon; the SITL, booting at 10x, nearly always (its 0.5 s are 50 ms here).
+    lost = ["booting", "mode", "arming", "mode", "arming", "driving"]
+    kept = ["booting", "mode", "arming", "driving"]
+    assert order(ours) == lost, order(ours)
+    assert order(sitl) in (lost, kept), order(sitl)
+    for doc in (sitl, ours):
+        assert refusals(doc), doc["timeline"]
+    for a, b in zip(ours["steps"], sitl["steps"], strict=True):
+        assert a["name"] == b["name"]
+        assert a["v"] == pytest.approx(b["v"], abs=SPEED_TOL), a["name"]
+        assert a["w"] == pytest.approx(b["w"], abs=YAW_TOL), a["name"]
+        assert a["changed"] == b["changed"], a["name"]
+        if b["radius"] is not None:
+            assert a["radius"] == pytest.approx(b["radius"], rel=RADIUS_TOL), a["name"]
+        if b["changed"]:
+            assert a["dead_time"] == pytest.approx(b["dead_time"], abs=TIME_TOL), a["name"]
+            assert a["rise_time"] == pytest.approx(b["rise_time"], abs=TIME_TOL), a["name"]

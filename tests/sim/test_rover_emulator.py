@@ -23,8 +23,10 @@ BODY = 8
 
 
 def rover(**kw: object) -> RoverModel:
-    cfg = EmulatorConfig(**{"arm_delay": 1.0, "boot_time": 0.0, **kw})  # type: ignore[arg-type]
-    return RoverModel(cfg)
+    base = {"arm_delay": 1.0, "boot_time": 0.0, "rc_switch_delay": 0.0, **kw}
+    m = RoverModel(EmulatorConfig(**base))  # type: ignore[arg-type]
+    m.step(0.0, 0.0)  # the boot and the RC switch, when they take no time
+    return m
 
 
 def guided(m: RoverModel, now: float = 1.0) -> None:
@@ -201,3 +203,22 @@ def test_the_answer_to_a_target_comes_after_its_dead_time_with_its_time_constant
     # one time constant after the dead time: 63%, to within the step's discretisation
     assert speeds[50] == pytest.approx(1.0 - math.exp(-1.0), abs=0.02)
     assert speeds[150] == pytest.approx(1.0 - math.exp(-2.6 / 0.6), abs=0.02)
+
+
+def test_a_guided_taken_right_after_the_boot_is_lost_to_the_rc_switch_once() -> None:
+    # The SITL: GUIDED asked for just after "ArduPilot Ready" is taken, then MANUAL (its RC
+    # mode switch read) 0.5 s later, with no word; asked again, it holds. Arming waits for
+    # the RC input.
+    m = RoverModel(EmulatorConfig(boot_time=2.3, rc_switch_delay=0.5, arm_delay=0.0))
+    m.step(0.02, 2.32)
+    assert m.set_mode(GUIDED) == (True, "")
+    assert m.arm(True, 2.4) == (False, "Arm: RC not found")
+    m.step(0.02, 2.78)
+    assert m.mode == GUIDED
+    m.step(0.02, 2.8)
+    assert m.mode == MANUAL
+    assert m.take_texts() == ["ArduPilot Ready"]
+    assert m.set_mode(GUIDED) == (True, "")
+    m.step(0.02, 10.0)
+    assert m.mode == GUIDED
+    assert m.arm(True, 10.0) == (True, "")

@@ -36,7 +36,7 @@ from common.kinematics import RobotParams
 from services.mavlink_bridge import core as c
 from services.mavlink_bridge.config import MavlinkBridgeConfig
 from services.mavlink_bridge.link import LinkError, MavLink, open_transport
-from services.mavlink_bridge.node import encode, feed
+from services.mavlink_bridge.node import encode, feed, status_text
 from zennav.draw import save
 from zennav.errors import CliError
 
@@ -148,35 +148,58 @@ def _say(text: str) -> None:
     sys.stderr.flush()
 
 
+@dataclass(frozen=True)
+class Event:
+    """The start-up as the bridge saw it: a stage begun, or words from the vehicle."""
+
+    t: float  # [s] since the link opened
+    stage: str  # the bridge's Stage then: no_link, booting, mode, arming, driving, ...
+    said: str  # the vehicle's STATUSTEXT, or "" for the stage's start
+
+
 def drive(
     connection: str,
     plan: tuple[tuple[str, float, float, float], ...] = PLAN,
     robot: RobotParams | None = None,
     ready_timeout: float = READY_TIMEOUT,
+    timeline: list[Event] | None = None,
 ) -> list[Sample]:
     """Take the vehicle at ``connection`` as the bridge does, drive ``plan``, and return what
-    it did. The command is not clamped below the profile's limits: ``robot`` (default: a
-    profile wide enough for every step of the plan) only bounds it."""
+    it did; ``timeline`` gets each stage of the start-up as it began. The command is not
+    clamped below the profile's limits: ``robot`` (default: a profile wide enough for every
+    step of the plan) only bounds it."""
     cfg = MavlinkBridgeConfig(connection=connection, arm=True)
     prof = robot or RobotParams(max_speed=3.0, min_speed=-1.0, max_yaw_rate=3.0)
     core = c.BridgeCore(cfg.settings(), prof)
-    try:
-        link = MavLink(
-            open_transport(connection, cfg.baud), cfg.source_system, cfg.source_component
-        )
-    except LinkError as exc:
-        raise CliError(f"cannot open {connection}: {exc}") from None
+    # A vehicle still starting (a SITL launched a moment ago) is waited for, as the bridge
+    # waits for it, up to ready_timeout.
+    deadline = time.monotonic() + ready_timeout
+    while True:
+        try:
+            transport = open_transport(connection, cfg.baud)
+            break
+        except LinkError as exc:
+            if time.monotonic() > deadline:
+                raise CliError(f"cannot open {connection}: {exc}") from None
+            time.sleep(0.2)
+    link = MavLink(transport, cfg.source_system, cfg.source_component)
     t0 = time.monotonic()
     core.on_link(True, t0)
     samples: list[Sample] = []
     cmd = (0.0, 0.0)
     started: float | None = None
     last_say = -math.inf
+    last_stage = ""
     try:
         while True:
             now = time.monotonic()
             for msg in link.receive(TICK):
                 pose = feed(core, msg, time.monotonic(), cfg.target_system, cfg.target_component)
+                if timeline is not None and msg.get_type() == "STATUSTEXT":
+                    at = time.monotonic()
+                    timeline.append(
+                        Event(round(at - t0, 3), core.stage(at).value, status_text(msg))
+                    )
                 if pose is not None and started is not None and core.local is not None:
                     lp, a = core.local, core.attitude
                     assert a is not None
@@ -192,6 +215,10 @@ def drive(
                         )
                     )
             now = time.monotonic()
+            stage = core.stage(now).value
+            if timeline is not None and stage != last_stage:
+                timeline.append(Event(round(now - t0, 3), stage, ""))
+            last_stage = stage
             if started is None:
                 if core.stage(now) is c.Stage.DRIVING and core.local is not None:
                     started = now
@@ -231,14 +258,26 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--connection", default="tcp:127.0.0.1:5760", help="the vehicle's MAVLink")
     p.add_argument("--json", action="store_true", help="print the results as one JSON line")
     p.add_argument("--out", type=Path, help="write response.json and response.png here")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=len(PLAN),
+        choices=range(1, len(PLAN) + 1),
+        metavar=f"1..{len(PLAN)}",
+        help="drive only the plan's first N steps",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    samples = drive(args.connection)
+    plan = PLAN[: args.steps]
+    timeline: list[Event] = []
+    samples = drive(args.connection, plan, timeline=timeline)
     if not samples:
         raise CliError(f"{args.connection}: no LOCAL_POSITION_NED while driving the plan")
-    steps = analyse(samples, PLAN)
+    for e in timeline:
+        _say(f"{e.t:7.2f} s  {e.stage}" + (f"  the vehicle: {e.said}" if e.said else ""))
+    steps = analyse(samples, plan)
     for s in steps:
         extra = f"  R {s.radius:.2f} m" if s.radius is not None else ""
         if s.changed:
@@ -247,7 +286,11 @@ def run(args: argparse.Namespace) -> int:
                 f"overshoot {s.overshoot}%"
             )
         _say(f"{s.name:>24}: v {s.v:5.2f} m/s  w {s.w:5.2f} rad/s{extra}")
-    doc = {"connection": args.connection, "steps": [asdict(s) for s in steps]}
+    doc = {
+        "connection": args.connection,
+        "timeline": [asdict(e) for e in timeline],
+        "steps": [asdict(s) for s in steps],
+    }
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         full = doc | {"samples": [asdict(s) for s in samples]}
