@@ -29,10 +29,12 @@ With --until-goal it ends: exit 0 when the goal status is ``succeeded`` (or worl
 ``reached``), 1 when it is ``aborted`` (the reason is printed), on a sim collision or timeout,
 or after --timeout wall seconds. --json prints one line {"reached", "collisions", "time_s",
 "goal": {"id", "state", "reason"}, "services": {name: {"pid", "restarts", "state"}},
-"cross_track", "recording", "rerun"} at the end ("cross_track": the robot's largest, 95th
-percentile and mean distance from the planned path, {"max_m", "p95_m", "mean_m"}, null
-before a pose on a path; "recording": the recorder's first file when it runs here,
-else null; "rerun": the rerun_sink's .rrd, or its viewer's address; null without one). The
+"cross_track", "vehicle", "recording", "rerun"} at the end ("cross_track": the robot's
+largest, 95th percentile and mean distance from the planned path, {"max_m", "p95_m",
+"mean_m"}, null before a pose on a path; "vehicle", with a mavlink_bridge: its start-up in
+seconds since up started, {"heard_s", "driving_s", "first_motion_s"}, else null;
+"recording": the recorder's first file when it runs here, else null; "rerun": the
+rerun_sink's .rrd, or its viewer's address; null without one). The
 recorder writes into ``--out``'s ``recording.mcap`` (else its section's ``out``); `up` says
 where at the start and the end. While it runs, its endpoints are in a runtime file
 (zennav/status_cmd.py), where `zennav status` and `zennav goal` find the mesh.
@@ -70,6 +72,7 @@ from common.messages import (
     ServiceStatus,
     SimOutcome,
     TrackedObstacles,
+    VehicleStatus,
 )
 from common.messages import Path as PathMsg
 from common.node import service_config
@@ -364,6 +367,43 @@ def _stop_all(children: Mapping[str, Child]) -> None:
 # --- what up hears ---------------------------------------------------------------------------
 
 
+MOVED = 0.05  # [m] from the first pose: the robot has moved (the start-up's "first motion")
+
+
+@dataclass
+class StartUp:
+    """A vehicle's start-up as up saw it, in seconds since up started: the bridge's first
+    word from it, its first "driving" (GUIDED and armed), and the robot's first motion."""
+
+    t0: float  # [s] monotonic, when up started
+    heard: float | None = None  # [s] the first VehicleStatus with the vehicle's heartbeat
+    driving: float | None = None  # [s] the first one in the driving stage
+    moved: float | None = None  # [s] the first pose MOVED from the first
+    first_pose: tuple[float, float] | None = None  # [m]
+
+    def on_vehicle(self, msg: VehicleStatus, now: float) -> None:
+        if self.heard is None and msg.link == "up":
+            self.heard = now - self.t0
+        if self.driving is None and msg.stage == "driving":
+            self.driving = now - self.t0
+
+    def on_pose(self, x: float, y: float, now: float) -> None:
+        if self.first_pose is None:
+            self.first_pose = (x, y)
+        elif self.moved is None and math.dist(self.first_pose, (x, y)) > MOVED:
+            self.moved = now - self.t0
+
+    def summary(self) -> dict[str, float | None]:
+        def r(t: float | None) -> float | None:
+            return round(t, 2) if t is not None else None
+
+        return {
+            "heard_s": r(self.heard),
+            "driving_s": r(self.driving),
+            "first_motion_s": r(self.moved),
+        }
+
+
 @dataclass
 class Watch:
     """What up hears on the bus (callbacks on zenoh threads; guarded by lock)."""
@@ -378,6 +418,7 @@ class Watch:
     poses: list[tuple[float, float, float]] = field(default_factory=list)  # (stamp, x, y)
     pose_at: float = -math.inf  # [s] monotonic, when the newest pose arrived
     drive: DriveTrace = field(default_factory=DriveTrace)  # for the figure of the run
+    start_up: StartUp = field(default_factory=lambda: StartUp(time.monotonic()))  # up's run
 
     def ready(self, services: tuple[str, ...], pids: Mapping[str, int | None]) -> set[str]:
         """The services alive and ready (a local one: its current process's heartbeat)."""
@@ -437,10 +478,16 @@ def listen_stack(bus: ZenohBus, topics: Topics, watch: Watch) -> None:
                 ps.clear()  # the sender restarted
             ps.append((msg.header.stamp, msg.pose.x, msg.pose.y))
             watch.pose_at = time.monotonic()
+            watch.start_up.on_pose(msg.pose.x, msg.pose.y, watch.pose_at)
             while len(ps) > 2 and ps[-1][0] - ps[0][0] > 1.0:
                 ps.pop(0)
 
+    def on_vehicle(msg: VehicleStatus) -> None:
+        with watch.lock:
+            watch.start_up.on_vehicle(msg, time.monotonic())
+
     bus.watch_alive(topics.alive_prefix, on_alive)
+    bus.subscribe(topics.vehicle, VehicleStatus, on_vehicle)
     bus.subscribe(topics.status_all, ServiceStatus, on_status)
     bus.subscribe(topics.sim_outcome, SimOutcome, on_outcome)
     bus.subscribe(topics.keypoint, KeyPoint, on_keypoint)
@@ -455,6 +502,7 @@ def listen_stack(bus: ZenohBus, topics: Topics, watch: Watch) -> None:
 
 
 def run_cmd(args: argparse.Namespace) -> int:
+    started = time.monotonic()  # the start-up's times count from here
     path: Path = args.config if args.config is not None else DEFAULT_CONFIG
     loaded = load_stack(path)  # ConfigError: one line, exit 2 (cli.main)
     plan = validate(loaded)
@@ -506,7 +554,7 @@ def run_cmd(args: argparse.Namespace) -> int:
         stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    watch = Watch()
+    watch = Watch(start_up=StartUp(started))
     sup = Supervisor(args, plan, topics, watch, children, timeout, stop)
     sup.recording = recording.first if recording is not None else None
     if recording is not None:
@@ -803,6 +851,7 @@ class Supervisor:
         with self.watch.lock:
             outcome = self.watch.outcome
             status = dict(self.watch.status)
+            start_up = self.watch.start_up.summary()
         if self.goal_id is None:
             time_s = 0.0
         elif outcome is not None:
@@ -830,6 +879,7 @@ class Supervisor:
             },
             "services": services,
             "cross_track": self.watch.drive.cross_track(),
+            "vehicle": start_up if "mavlink_bridge" in self.services else None,
             "recording": str(self.recording) if self.recording is not None else None,
             "rerun": None,
         }

@@ -63,9 +63,16 @@ def test_the_config_runs_the_emulator_as_its_vehicle() -> None:
     assert doc["time_base"] == "wall"
 
 
+SITL = ROOT.parent / "shared" / "sitl" / "ardurover"
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("kinematics", ["car", "skid"])
 def test_up_drives_the_emulated_rover_to_the_paper_goal(tmp_path: Path, kinematics: str) -> None:
+    if kinematics == "skid" and SITL.is_file():
+        # The real thing drives the skid course (tests/integration/test_sitl.py); the
+        # emulated run stands in for it where there is no SITL.
+        pytest.skip("the SITL skid rover drives this course in test_sitl.py")
     config = variant(tmp_path, kinematics)
     out = tmp_path / "out"
     argv = ["up", "--config", str(config), "--headless", "--until-goal", "--json", "--out"]
@@ -84,3 +91,5 @@ def test_up_drives_the_emulated_rover_to_the_paper_goal(tmp_path: Path, kinemati
     assert summary["collisions"] == 0
     assert summary["goal"]["state"] == "succeeded"
     assert all(s["state"] == "ready" for s in summary["services"].values()), summary
+    v = summary["vehicle"]  # heard, driving (GUIDED and armed) and moving, in that order
+    assert 0 < v["heard_s"] < v["driving_s"] < v["first_motion_s"], v

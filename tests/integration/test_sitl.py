@@ -222,7 +222,11 @@ def test_started_before_the_sitl_the_stack_takes_the_car_and_drives_it_to_the_go
     assert "the scenario's timeout passed" not in run.progress()
     assert_reached(run, summary)
     assert summary["cross_track"]["max_m"] < 1.0, summary["cross_track"]
-    print(f"car: to the goal in {summary['time_s']:.1f} s, cross-track {summary['cross_track']}")
+    # up's summary times the start-up: heard, then driving, then moving
+    v = summary["vehicle"]
+    assert 0 < v["heard_s"] < v["driving_s"] < v["first_motion_s"], v
+    print(f"car: start-up {v}, to the goal in {summary['time_s']:.1f} s,"
+          f" cross-track {summary['cross_track']}")  # fmt: skip
 
 
 def test_a_pilots_hold_then_a_sitl_killed_and_started_again_and_the_rover_drives_on(

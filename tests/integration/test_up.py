@@ -97,9 +97,11 @@ def test_up_drives_the_paper_scenario_to_the_goal(tmp_path: Path, rrd_reader: An
         "goal",
         "services",
         "cross_track",
+        "vehicle",
         "recording",
         "rerun",
     }
+    assert doc["vehicle"] is None  # no MAVLink bridge in this stack
     assert doc["reached"] is True
     assert doc["collisions"] == 0
     track = doc["cross_track"]  # from the planned path: the DWA's detours round the unknown
