@@ -114,7 +114,7 @@ class Lag:
         """The (v [m/s], w [rad/s]) to try over the step of ``dt`` [s] ending at ``now``."""
         r = self.response
         self._commands.append((now, v_cmd, w_cmd))
-        keep = max(r.speed_delay, r.yaw_delay) + 1.0
+        keep = max(r.speed_delay, r.yaw_delay) + 2.0 * dt  # older ones live on in _before
         while self._commands and self._commands[0][0] < now - keep:
             self._before = self._commands.popleft()
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -18,6 +19,7 @@ from sim.obstacles import rasterize_unknown
 from sim.scenario import Scenario
 from zennav.draw import RunPanel, draw_runs
 
+T = TypeVar("T")
 MAX_POINTS = 200_000  # per trace: hours at 20 Hz; beyond, the oldest half is thinned
 
 
@@ -40,10 +42,7 @@ class DriveTrace:
             _bounded(self.poses).append((msg.pose.x, msg.pose.y))
             if self.current is not None:
                 here = np.array([[msg.pose.x, msg.pose.y]])
-                d = float(polyline_distance(here, self.current)[0])
-                if len(self.track) >= MAX_POINTS:
-                    del self.track[: MAX_POINTS // 2 : 2]
-                self.track.append(d)
+                _bounded(self.track).append(float(polyline_distance(here, self.current)[0]))
 
     def on_path(self, msg: PathMsg) -> None:
         with self.lock:
@@ -73,7 +72,7 @@ class DriveTrace:
                 self.radii[o.id] = o.radius
 
 
-def _bounded(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+def _bounded(points: list[T]) -> list[T]:
     if len(points) >= MAX_POINTS:
         del points[: MAX_POINTS // 2 : 2]  # thin the older half
     return points

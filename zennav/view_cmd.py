@@ -53,6 +53,7 @@ def view(path: Path, rrd: Path | None, robot: RobotParams, spawn: bool = False) 
     out = rrd if rrd is not None else path.with_suffix(".rrd")
     where = rr_log.connect(rec, "spawn" if spawn else "rrd", out, 9876, "75%")
     n = 0
+    failed: RecordingError | None = None
     try:
         for r in read_recording(path):
             frame = scene.frame(r.topic.split("/")[0], r.msg, r.log_time / 1e9)
@@ -60,13 +61,14 @@ def view(path: Path, rrd: Path | None, robot: RobotParams, spawn: bool = False) 
                 rr_log.log_frame(rec, frame)
                 n += 1
     except RecordingError as exc:
-        rec.disconnect()
-        if not spawn:
-            out.unlink(missing_ok=True)  # no stub .rrd of a view that failed
-        raise CliError(str(exc)) from None
+        failed = exc
     finally:
         rec.flush()
         rec.disconnect()
+    if failed is not None:
+        if not spawn:
+            out.unlink(missing_ok=True)  # no stub .rrd of a view that failed
+        raise CliError(str(failed)) from None
     return where, n
 
 

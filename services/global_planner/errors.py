@@ -9,24 +9,25 @@ class PlanningError(Exception):
     code = "error"
 
 
-class StartBlocked(PlanningError):
-    """The start cell is blocked or off the map; ``why`` says which, without the cell."""
+class Blocked(PlanningError):
+    """The start or the goal is blocked or off the map; ``why`` says which, without the
+    place (so a caller can say it at the point it was asked for)."""
+
+    def __init__(self, message: str, why: str = "") -> None:
+        super().__init__(message)
+        self.why = why or message
+
+
+class StartBlocked(Blocked):
+    """The start cell is blocked or off the map."""
 
     code = "start_blocked"
 
-    def __init__(self, message: str, why: str = "") -> None:
-        super().__init__(message)
-        self.why = why or message
 
-
-class GoalBlocked(PlanningError):
-    """The goal cell is blocked or off the map; ``why`` says which, without the cell."""
+class GoalBlocked(Blocked):
+    """The goal cell is blocked or off the map."""
 
     code = "goal_blocked"
-
-    def __init__(self, message: str, why: str = "") -> None:
-        super().__init__(message)
-        self.why = why or message
 
 
 class NoPath(PlanningError):

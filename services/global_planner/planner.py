@@ -24,7 +24,7 @@ import numpy.typing as npt
 
 from common.grid import OccupancyGrid
 from services.global_planner import astar, smoothing
-from services.global_planner.errors import Cancelled, GoalBlocked, NoPath, StartBlocked
+from services.global_planner.errors import Blocked, Cancelled, GoalBlocked, NoPath, StartBlocked
 from services.global_planner.inflation import CostMap, Inflation, inflate
 
 Cell = tuple[int, int]  # (x = column, y = row), (0, 0) the top-left cell
@@ -334,12 +334,11 @@ class GridPlanner:
             goal = free_cell_near(keep_off, goal)
         try:
             result = self.plan(start, goal, options, cancel)
-        except GoalBlocked as exc:  # said at the point asked for, not its cell
-            gx, gy = goal_xy
-            raise GoalBlocked(f"goal ({gx:g}, {gy:g}) m is {exc.why}", exc.why) from None
-        except StartBlocked as exc:
-            sx, sy = start_xy
-            raise StartBlocked(f"start ({sx:g}, {sy:g}) m is {exc.why}", exc.why) from None
+        except Blocked as exc:  # said at the point asked for, not its cell
+            name, (wx, wy) = (
+                ("goal", goal_xy) if isinstance(exc, GoalBlocked) else ("start", start_xy)
+            )
+            raise type(exc)(f"{name} ({wx:g}, {wy:g}) m is {exc.why}", exc.why) from None
         pts = [grid.cell_to_world(float(x), float(y)) for x, y in result.key_points]
         pts[-1] = goal_xy  # stop where asked, not at the cell's centre
         if len(pts) >= 2:

@@ -526,12 +526,9 @@ class BridgeCore:
         return True
 
     def commanding_allowed(self, now: float) -> bool:
-        """Targets go out only to a live vehicle in GUIDED and armed that the bridge has."""
-        return (
-            self.stage(now) is Stage.DRIVING
-            and self.custom_mode == p.ROVER_MODE_GUIDED
-            and self.armed
-        )
+        """Targets go out only to a live vehicle in GUIDED and armed that the bridge has: the
+        DRIVING stage (a heartbeat out of GUIDED or disarmed turns it into PILOT)."""
+        return self.stage(now) is Stage.DRIVING
 
     # --- what to send now ----------------------------------------------------------------
 

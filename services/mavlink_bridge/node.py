@@ -179,8 +179,9 @@ class MavlinkBridgeNode(Node):
         if self.core.heartbeats == 0:
             return ["vehicle heartbeat"]
         now = time.monotonic()
-        if self.core.stage(now) is not c.Stage.DRIVING:
-            why = "; ".join(self.core.preflight(now)) or self.core.stage(now).value
+        stage = self.core.stage(now)
+        if stage is not c.Stage.DRIVING:
+            why = "; ".join(self.core.preflight(now)) or stage.value
             return [f"the vehicle ({why})"]
         return ["vehicle pose (LOCAL_POSITION_NED and ATTITUDE)"] if self.poses == 0 else []
 

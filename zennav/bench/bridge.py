@@ -51,7 +51,10 @@ from common.messages import Header, PoseStamped, Twist, VehicleStatus
 from common.node import delivery
 from common.stack import UP, endpoint, free_port_base, mesh
 from common.topics import Topics
+from services.mavlink_bridge import protocol as p
+from services.mavlink_bridge.core import RequestInterval
 from services.mavlink_bridge.link import LinkError, MavLink, open_transport
+from services.mavlink_bridge.node import encode
 from sim.rover_emulator import EmulatorConfig, EmulatorServer, RoverModel
 from zennav.errors import CliError
 
@@ -106,10 +109,13 @@ class Tap:
             now = time.monotonic()
             if now - last >= 1.0:  # stay an active channel, and keep asking for the stream
                 last = now
-                self.link.send(mav.heartbeat_encode(6, 8, 0, 0, 4))
                 self.link.send(
-                    mav.command_long_encode(1, 1, 511, 0, 32, 1e6 / self.rate, 0, 0, 0, 0, 0)
+                    mav.heartbeat_encode(
+                        p.MAV_TYPE_GCS, p.MAV_AUTOPILOT_INVALID, 0, 0, p.MAV_STATE_ACTIVE
+                    )
                 )
+                ask = RequestInterval(p.MSG_LOCAL_POSITION_NED, round(1e6 / self.rate))
+                self.link.send(encode(mav, ask, 1, 1, 0))
             try:
                 msgs = self.link.receive(0.01)
             except LinkError:

@@ -192,27 +192,16 @@ def drive(
     last_stage = ""
     try:
         while True:
-            now = time.monotonic()
             for msg in link.receive(TICK):
-                pose = feed(core, msg, time.monotonic(), cfg.target_system, cfg.target_component)
+                at = time.monotonic()
+                pose = feed(core, msg, at, cfg.target_system, cfg.target_component)
                 if timeline is not None and msg.get_type() == "STATUSTEXT":
-                    at = time.monotonic()
                     timeline.append(
                         Event(round(at - t0, 3), core.stage(at).value, status_text(msg))
                     )
-                if pose is not None and started is not None and core.local is not None:
-                    lp, a = core.local, core.attitude
-                    assert a is not None
+                if pose is not None and started is not None:  # ENU: the default placement
                     samples.append(
-                        Sample(
-                            time.monotonic() - started,
-                            lp.y,
-                            lp.x,
-                            math.pi / 2 - a.yaw,
-                            pose.v,
-                            pose.w,
-                            *cmd,
-                        )
+                        Sample(at - started, pose.x, pose.y, pose.yaw, pose.v, pose.w, *cmd)
                     )
             now = time.monotonic()
             stage = core.stage(now).value

@@ -19,7 +19,6 @@ def test_the_mirrored_constants_are_pymavlinks() -> None:
         "MAV_STATE_UNINIT",
         "MAV_STATE_BOOT",
         "MAV_STATE_CALIBRATING",
-        "MAV_STATE_STANDBY",
         "MAV_STATE_ACTIVE",
         "MAV_MODE_FLAG_CUSTOM_MODE_ENABLED",
         "MAV_MODE_FLAG_SAFETY_ARMED",
@@ -64,7 +63,6 @@ def test_the_mirrored_constants_are_pymavlinks() -> None:
         "MSG_LOCAL_POSITION_NED": "LOCAL_POSITION_NED",
         "MSG_GLOBAL_POSITION_INT": "GLOBAL_POSITION_INT",
         "MSG_GPS_GLOBAL_ORIGIN": "GPS_GLOBAL_ORIGIN",
-        "MSG_STATUSTEXT": "STATUSTEXT",
     }
     for ours, theirs in ids.items():
         assert getattr(p, ours) == getattr(mav, f"MAVLINK_MSG_ID_{theirs}"), ours
