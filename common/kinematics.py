@@ -104,10 +104,6 @@ class Lag:
         self._commands: deque[tuple[float, float, float]] = deque()  # (t [s], v, w)
         self._before = (0.0, 0.0, 0.0)  # in force before the kept ones: at first, rest
 
-    def reset(self) -> None:
-        self._commands.clear()
-        self._before = (0.0, 0.0, 0.0)
-
     def answer(
         self, now: float, v_cmd: float, w_cmd: float, state: RobotState, dt: float
     ) -> tuple[float, float]:

@@ -8,9 +8,10 @@ room for, checked against the clearance:
   the arc's radius, then straight) from its pose to that key point, on the side that is
   shorter and clear;
 * at each interior key point, a fillet: the circular arc tangent to both segments. Its radius
-  is the largest of ``radii`` (from ``preferred`` down to r_min) whose tangent points fit
-  inside the segments (each corner may use half of a shared segment, all of an end one) and
-  whose swept disc keeps ``clearance`` [m] from every obstacle of the field;
+  is the largest tried (from ``preferred_scale`` x r_min down to r_min) whose tangent points
+  fit inside the segments (greedy along the route: a corner takes what the one before left
+  of the leg in, and half of the leg out, all of the last one) and whose swept disc keeps
+  the robot's radius + ``clearance_margin`` [m] from every obstacle of the field;
 * the goal keeps no heading: the car arrives along the last segment.
 
 Why fillets over the key points rather than a Hybrid-A* search: the paper's key points are
@@ -34,6 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+
+from common.kinematics import wrap_angle
 
 FloatArray = npt.NDArray[np.float64]
 Point = tuple[float, float]
@@ -105,10 +108,6 @@ def _heading(a: Point, b: Point) -> float:
     return math.atan2(b[1] - a[1], b[0] - a[0])
 
 
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
-
-
 def _line(a: Point, b: Point, step: float) -> FloatArray:
     n = max(1, math.ceil(math.dist(a, b) / step))
     f = np.linspace(0.0, 1.0, n + 1)[:, None]
@@ -123,7 +122,7 @@ def fillet(
     tangent points lie more than ``room_in`` / ``room_out`` [m] from the corner (or the legs
     are straight on)."""
     h_in, h_out = _heading(prev, corner), _heading(corner, nxt)
-    turn = _wrap(h_out - h_in)
+    turn = wrap_angle(h_out - h_in)
     if abs(turn) < 1e-6 or abs(turn) > math.pi - 1e-6:
         return None
     t = radius * math.tan(abs(turn) / 2.0)
@@ -188,7 +187,8 @@ def car_path(
     pieces: list[Piece] = []
     corners: list[Point] = []
     cursor = pts[0]
-    if len(pts) >= 2 and abs(_wrap(_heading(pts[0], pts[1]) - start_yaw)) > cfg.start_tolerance:
+    turn = wrap_angle(_heading(pts[0], pts[1]) - start_yaw) if len(pts) >= 2 else 0.0
+    if abs(turn) > cfg.start_tolerance:
         start_arc = _start_turn(
             pts[0], start_yaw, pts[1], radii, clearance, need, cfg.clearance_margin, check_step
         )
@@ -209,7 +209,7 @@ def car_path(
                 chosen = arc
                 break
         if chosen is None:
-            if abs(_wrap(_heading(corner, nxt) - _heading(cursor, corner))) > 1e-6:
+            if abs(wrap_angle(_heading(corner, nxt) - _heading(cursor, corner))) > 1e-6:
                 corners.append(corner)
             pieces.append(Leg(cursor, corner))
             cursor = corner

@@ -154,11 +154,12 @@ class GlobalPlannerNode(Node):
                 ),
             )
             return
-        poses = [grid.cell_to_world(float(x), float(y)) for x, y in res.path]
-        poses[0], poses[-1] = start_xy, goal_xy
-        key_points = np.array(kps, dtype=np.float64).reshape(-1, 2)
         if self.robot.is_car:
             key_points, poses = self.car_route(grid, kps, pose.pose.yaw, why)
+        else:
+            poses = [grid.cell_to_world(float(x), float(y)) for x, y in res.path]
+            poses[0], poses[-1] = start_xy, goal_xy
+            key_points = np.array(kps, dtype=np.float64).reshape(-1, 2)
         verdict = ""
         if self.cfg.commit:
             current = self.commitment.route

@@ -413,8 +413,8 @@ def _rollouts(
         sw = math.sin(w * dt)
         straight = abs(w) < 1e-9
         r = v / w if not straight else 0.0
-        vk = v0
-        wk = w0
+        # (vk, wk): what the robot does this step; the command itself unless it lags
+        vk, wk = (v0, w0) if lagging else (v, w)
         travelled = 0.0  # [m] arc length before the current step
         x = x0
         y = y0
@@ -436,20 +436,11 @@ def _rollouts(
                 sw = math.sin(wk * dt)
                 straight = abs(wk) < 1e-9
                 r = vk / wk if not straight else 0.0
-                if straight:
-                    x += vk * dt * c
-                    y += vk * dt * s
-                else:
-                    c1 = c * cw - s * sw
-                    s1 = s * cw + c * sw
-                    x += r * (s1 - s)
-                    y -= r * (c1 - c)
-                    c = c1
-                    s = s1
-            # Exact arc for one step, by rotating the heading vector (no trig in the loop).
-            elif straight:
-                x += v * dt * c
-                y += v * dt * s
+            # Exact arc for one step, by rotating the heading vector (no trig in the loop
+            # unless the yaw rate changes from step to step).
+            if straight:
+                x += vk * dt * c
+                y += vk * dt * s
             else:
                 c1 = c * cw - s * sw
                 s1 = s * cw + c * sw

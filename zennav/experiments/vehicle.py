@@ -204,12 +204,12 @@ def drive(
                         Sample(at - started, pose.x, pose.y, pose.yaw, pose.v, pose.w, *cmd)
                     )
             now = time.monotonic()
-            stage = core.stage(now).value
-            if timeline is not None and stage != last_stage:
-                timeline.append(Event(round(now - t0, 3), stage, ""))
-            last_stage = stage
+            stage = core.stage(now)
+            if timeline is not None and stage.value != last_stage:
+                timeline.append(Event(round(now - t0, 3), stage.value, ""))
+            last_stage = stage.value
             if started is None:
-                if core.stage(now) is c.Stage.DRIVING and core.local is not None:
+                if stage is c.Stage.DRIVING and core.local is not None:
                     started = now
                     _say(f"GUIDED and armed after {now - t0:.1f} s: driving the plan")
                 elif now - t0 > ready_timeout:
