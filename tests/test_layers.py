@@ -4,7 +4,9 @@ imported):
 * ``common`` imports nothing of ``sim``, ``services`` or ``zennav``;
 * ``sim`` imports only ``common`` (and itself) of the repository;
 * a service package ``services/<a>`` imports no ``services/<b>`` (b != a), and never ``zennav``;
-* nothing outside ``zennav`` imports ``zennav`` (the tests aside: they test it).
+* nothing outside ``zennav`` imports ``zennav`` (the tests aside: they test it);
+* the operator floor (``zennav``) never imports the research floor (``zennav.lab``): only the
+  entry point, ``zennav.cli``, names both.
 
 Every import counts: at the top, inside functions, under ``if TYPE_CHECKING``, relative ones,
 and ``importlib.import_module("...")`` / ``__import__("...")`` with a literal name.
@@ -65,7 +67,12 @@ def imports_of(module: str, is_package: bool, source: str) -> Iterator[tuple[int
 def rule_broken(importer: str, imported: str) -> str | None:
     """Why ``importer`` may not import ``imported``, or None when it may."""
     src, dst = importer.split("."), imported.split(".")
-    if dst[0] not in LAYERS or dst[0] == src[0] == "zennav":
+    if dst[0] == src[0] == "zennav":
+        lab = dst[1:2] == ["lab"]
+        if lab and src[1:2] != ["lab"] and importer != "zennav.cli":
+            return "the operator floor (zennav) imports nothing of the lab (zennav.lab)"
+        return None
+    if dst[0] not in LAYERS:
         return None
     if dst[0] == "zennav":
         return "only zennav imports zennav"
@@ -111,13 +118,16 @@ def repository_files() -> list[Path]:
         ("common.grid", "import importlib\nimportlib.import_module('services.world_sim.node')\n"),
         ("common.grid", "__import__('zennav.cli')\n"),
         ("sim.world", "from services.local_planner.dwa import DwaConfig"),
-        ("sim.world", "import zennav.lockstep as z"),
+        ("sim.world", "import zennav.lab.lockstep as z"),
         ("services.global_planner.node", "from services.map_server.config import MapServerConfig"),
         ("services.global_planner.node", "from services import keypoint_manager"),
         ("services.global_planner.node", "from ..map_server import node"),
         ("services.global_planner.node", "from zennav.paths import REPO"),
         ("services.global_planner", "import services.common_node"),
         ("services.common_node", "from services.map_server import node"),
+        ("zennav.up_cmd", "from zennav.lab import lockstep"),
+        ("zennav.up_cmd", "def f():\n    from zennav.lab.draw import draw_plan\n"),
+        ("zennav.status_cmd", "import zennav.lab.bench.bus"),
     ],
 )
 def test_the_checker_finds_a_forbidden_import(module: str, source: str) -> None:
@@ -134,8 +144,10 @@ def test_the_checker_finds_a_forbidden_import(module: str, source: str) -> None:
         ("services.map_server.node", "from services.map_server.config import MapServerConfig"),
         ("services.map_server.node", "from .config import MapServerConfig\nfrom . import node"),
         ("services.map_server.node", "from common.node import Node\nimport services.map_server"),
-        ("zennav.lockstep", "from services.world_sim.node import WorldSimNode\nimport zennav.cli"),
-        ("zennav.lockstep", "from sim.scenario import Scenario\nfrom . import paths"),
+        ("zennav.lab.lockstep", "from services.world_sim.node import WorldSimNode\nimport zennav"),
+        ("zennav.lab.lockstep", "from sim.scenario import Scenario\nfrom . import paths"),
+        ("zennav.lab.plan_cmd", "from zennav.errors import CliError\nfrom zennav import figure"),
+        ("zennav.cli", "from zennav.lab import bench\nfrom zennav import up_cmd"),
     ],
 )
 def test_the_checker_allows_what_the_layers_allow(module: str, source: str) -> None:

@@ -22,22 +22,19 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     from zennav import (
-        bench,
         defaults_cmd,
-        experiments,
         goal_cmd,
         info_cmd,
-        plan_cmd,
         record_cmd,
         recover_cmd,
         replay_cmd,
-        simulate_cmd,
         status_cmd,
         topics_cmd,
         up_cmd,
         vehicle_cmd,
         view_cmd,
     )
+    from zennav.lab import bench, experiments, plan_cmd, simulate_cmd
 
     parser = _Parser(prog="zennav", description="Improved A* + DWA navigation stack.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)

@@ -1,4 +1,4 @@
-"""A PNG of one drive, drawn as the experiments draw theirs (zennav/draw.py's Figure 6 panel):
+"""A PNG of one drive, drawn as the experiments draw theirs (zennav/lab/draw.py's Figure 6 panel):
 the known map, the unknown obstacles, the global paths with their key points, the movers'
 trails and the robot's path, from what a participant of the bus heard (:class:`DriveTrace`).
 `zennav up --out DIR` writes DIR/drive.png with it."""
@@ -17,7 +17,7 @@ from common.messages import Path as PathMsg
 from common.messages import PoseStamped, TrackedObstacles
 from sim.obstacles import rasterize_unknown
 from sim.scenario import Scenario
-from zennav.draw import RunPanel, draw_runs
+from zennav.figure import RunPanel, draw_runs
 
 T = TypeVar("T")
 MAX_POINTS = 200_000  # per trace: hours at 20 Hz; beyond, the oldest half is thinned

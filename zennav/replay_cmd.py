@@ -11,7 +11,7 @@ running stack's mesh as `zennav status` does (or ``--connect``/``--listen``), an
 to ``--wait`` s for a subscriber before the first message, so nothing is sent into the void.
 
 ``zennav replay FILE --through local_planner`` (or ``global_planner``) runs that node again
-on the recorded inputs, in memory as the lockstep runner runs nodes (zennav/lockstep.py: the
+on the recorded inputs, in memory as the lockstep runner runs nodes (zennav/lab/lockstep.py: the
 real node, a MemoryBus, every message through the codec, a sim clock that follows the
 recorded ``clock``), and compares what it publishes with what the recording says it
 published. Inputs go in in log_time order; the node is ticked where the recording holds one

@@ -25,7 +25,7 @@ from sim.rover_emulator import (
     EmulatorServer,
     RoverModel,
 )
-from zennav.experiments.vehicle import PLAN, analyse, drive
+from zennav.lab.experiments.vehicle import PLAN, analyse, drive
 
 RECORDED = json.loads((Path(__file__).parents[1] / "data" / "sitl_response.json").read_text())
 STEPS = PLAN[:4]  # rest, the 1 m/s speed step, the full turn at 1 m/s, straight again

@@ -16,8 +16,8 @@ from common.messages import Message
 from common.topics import REGISTRY, Topics
 from services.recorder.mcap_file import RecordingWriter
 from sim.scenario import load_scenario
-from zennav import lockstep
 from zennav.cli import main
+from zennav.lab import lockstep
 from zennav.replay_cmd import compare, difference
 
 REPO = Path(__file__).resolve().parents[2]

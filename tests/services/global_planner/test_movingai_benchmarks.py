@@ -218,7 +218,7 @@ def test_improved_expands_at_most_30_percent_of_traditional(movingai_dir: Path) 
 
     100 scenarios a map: a median of per-map medians is noisy on small samples (0.34 with 30 a
     map, 0.22-0.26 from 40 to 150, 0.228 over all 19,800 scenarios)."""
-    from zennav.experiments.movingai import Summary, evaluate_map
+    from zennav.lab.experiments.movingai import Summary, evaluate_map
     from zennav.paths import movingai_maps
 
     maps = movingai_maps(movingai_dir)

@@ -194,7 +194,7 @@ def result_json(r: PlanResult) -> dict[str, Any]:
 def draw_first(
     out: Path, planner: GridPlanner, result: PlanResult | None, start: Cell, goal: Cell
 ) -> None:
-    from zennav.draw import draw_plan
+    from zennav.lab.draw import draw_plan
 
     searched = planner.searched_cells() if result is not None else None
     draw_plan(out, planner.grid, result, start, goal, searched)

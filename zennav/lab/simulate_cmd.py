@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from sim.scenario import load_scenario
-from zennav.lockstep import Arm, default_settings, run
+from zennav.lab.lockstep import Arm, default_settings, run
 
 
 def add_parser(sub: Any) -> None:
@@ -49,8 +49,8 @@ def run_cmd(args: argparse.Namespace) -> int:
     arm = Arm(args.planner)
     r = run(sc, arm, default_settings(args.config))
     if args.png is not None:
-        from zennav.draw import draw_runs
-        from zennav.experiments.fusion import panel
+        from zennav.figure import draw_runs
+        from zennav.lab.experiments.fusion import panel
 
         draw_runs(args.png, [panel(sc, arm, r)])
     doc = {

@@ -7,7 +7,7 @@ pose that caused it, and the world_sim's rate is the scenario's, not ours. So:
 - process A (this one, sim-like) publishes a PoseStamped on ``zennav/<robot>/pose`` every
   1/--rate s (absolute schedule), header seq = cycle number, and moves the robot by the
   newest command it got (common.kinematics.step over one period), as the world_sim does;
-- process B (``python -m zennav.bench.bus --worker``, local-planner-like) runs the real
+- process B (``python -m zennav.lab.bench.bus --worker``, local-planner-like) runs the real
   :class:`services.local_planner.controller.LocalPlanner` on the paper scenario's known map
   (improved mode, the key points of an improved A* plan as targets, no scan, no movers) for
   each pose, with the same store-in-callback / work-in-main-thread pattern as the services,
@@ -53,7 +53,7 @@ from common.node import delivery
 from common.topics import Topics
 from zennav.errors import CliError
 
-SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper_fusion.yaml"
+SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "paper_fusion.yaml"
 READY_TIMEOUT = 60.0  # [s] for the worker to load, warm up and subscribe
 DRAIN = 0.5  # [s] after the last pose, for its command
 REACH = 0.5  # [m] the worker moves on to the next key point within this
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     mine, theirs = endpoint(base), endpoint(base + 1)
     loop = Loop()
 
-    worker_argv = [sys.executable, "-m", "zennav.bench.bus", "--worker", "--robot", robot]
+    worker_argv = [sys.executable, "-m", "zennav.lab.bench.bus", "--worker", "--robot", robot]
     worker_argv += ["--listen", theirs, "--connect", mine]
     bus = ZenohBus.open([mine], [theirs], qos=delivery(topics))  # as the services publish
     proc: subprocess.Popen[bytes] | None = None
@@ -357,7 +357,7 @@ def worker(argv: list[str] | None = None) -> int:
     from services.local_planner.dwa import DwaConfig, Evaluation
     from sim.scenario import load_scenario
 
-    p = argparse.ArgumentParser(prog="python -m zennav.bench.bus --worker")
+    p = argparse.ArgumentParser(prog="python -m zennav.lab.bench.bus --worker")
     p.add_argument("--worker", action="store_true")
     p.add_argument("--robot", required=True)
     p.add_argument("--listen", action="append", required=True)

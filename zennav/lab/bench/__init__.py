@@ -6,7 +6,7 @@ from typing import Any
 
 
 def add_parser(sub: Any) -> None:
-    from zennav.bench import astar, bridge, bus, dwa, record
+    from zennav.lab.bench import astar, bridge, bus, dwa, record
 
     p = sub.add_parser("bench", help="measure speed")
     b = p.add_subparsers(dest="bench", required=True, parser_class=type(p))

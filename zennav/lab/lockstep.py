@@ -173,7 +173,7 @@ def run(
     fusion = arm is not Arm.DWA_GOAL
     topics = Topics("lockstep")
     network = MemoryNetwork()
-    log = logging.getLogger("zennav.lockstep")
+    log = logging.getLogger("zennav.lab.lockstep")
     log.setLevel(logging.ERROR)  # a run's collision is a result here, not news
     label = f"<scenario {sc.name}>"
 

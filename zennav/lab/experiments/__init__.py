@@ -6,7 +6,7 @@ from typing import Any
 
 
 def add_parser(sub: Any) -> None:
-    from zennav.experiments import fusion, movingai, table1, vehicle
+    from zennav.lab.experiments import fusion, movingai, table1, vehicle
 
     p = sub.add_parser("experiment", help="run one of the paper's experiments")
     exp = p.add_subparsers(dest="experiment", required=True, parser_class=type(p))

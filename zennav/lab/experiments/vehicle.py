@@ -37,8 +37,8 @@ from services.mavlink_bridge import core as c
 from services.mavlink_bridge.config import MavlinkBridgeConfig
 from services.mavlink_bridge.link import LinkError, MavLink, open_transport
 from services.mavlink_bridge.node import encode, feed, status_text
-from zennav.draw import save
 from zennav.errors import CliError
+from zennav.figure import save
 
 READY_TIMEOUT = 180.0  # [s] for the vehicle to be GUIDED and armed (a SITL takes ~45 s)
 SETTLE = 1.5  # [s] at the end of a step over which the steady state is taken

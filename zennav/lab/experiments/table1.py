@@ -29,7 +29,7 @@ from services.global_planner.planner import (
     PlanResult,
     for_costmap,
 )
-from zennav.draw import ComparisonPanel, draw_comparison
+from zennav.lab.draw import ComparisonPanel, draw_comparison
 from zennav.progress import Progress
 
 

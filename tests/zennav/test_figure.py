@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from zennav.draw import RunPanel, draw_runs
+from zennav.figure import RunPanel, draw_runs
 
 
 def test_a_drive_figures_legend_is_whole_inside_the_image(tmp_path: Path) -> None:

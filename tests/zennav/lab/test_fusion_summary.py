@@ -1,4 +1,4 @@
-"""The fusion experiment's summary of its runs (zennav.experiments.fusion.summarise) and its
+"""The fusion experiment's summary of its runs (zennav.lab.experiments.fusion.summarise) and its
 command line's checks."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from zennav.cli import main
-from zennav.experiments.fusion import Record, summarise
+from zennav.lab.experiments.fusion import Record, summarise
 
 
 def run(outcome: str, time_s: float, movers: float, flips: int = 0) -> Record:

@@ -23,8 +23,8 @@ from services.local_planner.dwa import DwaConfig
 from sim.obstacles import true_grid
 from sim.rover_emulator import SITL_RESPONSE
 from sim.scenario import Scenario, ScenarioFile, from_file_spec, load_scenario, save_scenario
-from zennav.fusion_scenarios import MOVER_SPACING, random_scenario
-from zennav.lockstep import (
+from zennav.lab.fusion_scenarios import MOVER_SPACING, random_scenario
+from zennav.lab.lockstep import (
     Arm,
     Outcome,
     RunResult,
@@ -33,8 +33,8 @@ from zennav.lockstep import (
     run,
 )
 
-REPO = Path(__file__).resolve().parents[2]
-PAPER = Path(__file__).resolve().parents[2] / "zennav" / "scenarios" / "paper_fusion.yaml"
+REPO = Path(__file__).resolve().parents[3]
+PAPER = Path(__file__).resolve().parents[3] / "zennav" / "scenarios" / "paper_fusion.yaml"
 
 ROBOT = RobotParams(
     radius=0.25,

@@ -3,7 +3,7 @@
 1. The paper's scenario (zennav/scenarios/paper_fusion.yaml): a 20 m map with one moving and
    two unknown static obstacles, where a DWA guided by the goal alone is trapped in a local
    optimum and the fusion reaches the goal.
-2. N random scenarios from a seed (zennav.fusion_scenarios), each run with every arm.
+2. N random scenarios from a seed (zennav.lab.fusion_scenarios), each run with every arm.
 
 Rates are shares of the N scenarios; mean_time_s and mean_path_length are over the runs that
 reached the goal; mean_min_clearance over all runs (the robot disc's closest approach to any
@@ -28,10 +28,10 @@ import numpy as np
 from common.config import ConfigError
 from sim.obstacles import rasterize_unknown
 from sim.scenario import Scenario, load_scenario, save_scenario
-from zennav.draw import RunPanel, draw_runs
 from zennav.errors import CliError
-from zennav.fusion_scenarios import MAP_CLASSES, MOVER_SPACING, MapClass, random_scenario
-from zennav.lockstep import Arm, Outcome, RunResult, StackSettings, default_settings, run
+from zennav.figure import RunPanel, draw_runs
+from zennav.lab.fusion_scenarios import MAP_CLASSES, MOVER_SPACING, MapClass, random_scenario
+from zennav.lab.lockstep import Arm, Outcome, RunResult, StackSettings, default_settings, run
 from zennav.progress import Progress
 
 DEFAULT_ARMS = (Arm.FUSION, Arm.DWA_GOAL)

@@ -16,7 +16,7 @@ import pytest
 from common.maps import generate_paper_map, parse_ascii_grid
 from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner
 from zennav.cli import main
-from zennav.experiments import table1
+from zennav.lab.experiments import table1
 
 # The paper's Table 1: nodes saved by the improved A* [%] per map.
 PAPER_SAVING = {"20x20": 42.14, "30x30": 56.68, "45x45": 65.16}

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from zennav.experiments.vehicle import Sample, analyse
+from zennav.lab.experiments.vehicle import Sample, analyse
 
 
 def first_order(

@@ -10,7 +10,7 @@ import pytest
 
 from zennav.cli import main
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 PAPER = REPO / "zennav" / "scenarios" / "paper_fusion.yaml"
 
 
