@@ -28,12 +28,10 @@ Progress goes to stderr; ``--json`` prints {"vehicle", "processes", "duration_s"
 from __future__ import annotations
 
 import argparse
-import contextlib
 import itertools
 import json
 import math
 import os
-import signal
 import statistics
 import struct
 import subprocess
@@ -57,6 +55,7 @@ from services.mavlink_bridge.link import LinkError, MavLink, open_transport
 from services.mavlink_bridge.node import encode
 from sim.rover_emulator import EmulatorConfig, EmulatorServer, RoverModel
 from zennav.errors import CliError
+from zennav.lab.bench.process import stop
 
 READY_TIMEOUT = 60.0  # [s] for the bridge to start and the vehicle to be GUIDED and armed
 TAP_TIMEOUT = 10.0  # [s] for the tap's port to accept
@@ -265,7 +264,7 @@ def run(args: argparse.Namespace) -> int:
         finally:
             bus.close()
             if proc is not None:
-                _stop(proc)
+                stop(proc)
             if server is not None:
                 server.stop = True
                 vehicle.join(timeout=2.0)
@@ -318,14 +317,3 @@ def run(args: argparse.Namespace) -> int:
             f"{commands}"
         )
     return 0
-
-
-def _stop(proc: subprocess.Popen[bytes]) -> None:
-    if proc.poll() is None:
-        with contextlib.suppress(ProcessLookupError):
-            proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(5.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()

@@ -33,7 +33,6 @@ the blocks alone; "with_observers" has the same figures for the observed blocks,
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
 import os
@@ -52,6 +51,7 @@ from common.messages import Header, Pose2D, PoseStamped, Twist
 from common.node import delivery
 from common.topics import Topics
 from zennav.errors import CliError
+from zennav.lab.bench.process import stop
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "paper_fusion.yaml"
 READY_TIMEOUT = 60.0  # [s] for the worker to load, warm up and subscribe
@@ -153,14 +153,14 @@ def run(args: argparse.Namespace) -> int:
                 seen.append((first, per))
                 first += per
                 for p in observers:
-                    _stop(p)
+                    stop(p)
                 observers = []
             phases.append(loop.result(alone, period))
             phases.append(loop.result(seen, period))
     finally:
         bus.close()
         for p in [*observers, *([proc] if proc is not None else [])]:
-            _stop(p)
+            stop(p)
     doc: dict[str, Any] = {
         "processes": 2,
         "rate_hz": rate,
@@ -330,17 +330,6 @@ def wait_observers(bus: ZenohBus, topics: Topics, procs: list[subprocess.Popen[b
             time.sleep(0.05)
     finally:
         sub.undeclare()
-
-
-def _stop(proc: subprocess.Popen[bytes]) -> None:
-    if proc.poll() is None:
-        with contextlib.suppress(ProcessLookupError):
-            proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(5.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 # --- process B ---------------------------------------------------------------------------

@@ -19,7 +19,6 @@ import argparse
 import json
 import math
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -36,6 +35,7 @@ from common.messages import Header, ServiceStatus, Twist
 from common.stack import UP, endpoint, free_port_base, mesh
 from common.topics import Topics
 from zennav.errors import CliError
+from zennav.lab.bench.process import stop
 
 READY_TIMEOUT = 60.0  # [s] for the recorder to start
 DRAIN_TIMEOUT = 60.0  # [s] for it to write what it received
@@ -132,13 +132,7 @@ def _run(rate: float, duration: float, tmp: Path, as_json: bool) -> int:
         cpu = _cpu_s(proc.pid) - cpu0
     finally:
         bus.close()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(30.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop(proc, 30.0)
     if proc.returncode != 0:
         raise CliError(f"the recorder exited with {proc.returncode}")
     seqs: set[int] = set()
