@@ -1,1 +1,1 @@
-"""recorder: the bus to MCAP (issue 10): one channel per key, JSON with JSON Schemas."""
+"""recorder: the bus to MCAP: one channel per key, JSON with JSON Schemas."""

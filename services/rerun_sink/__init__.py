@@ -1,1 +1,1 @@
-"""rerun_sink: the bus to Rerun, for people to watch (issue 10)."""
+"""rerun_sink: the bus to Rerun, for people to watch."""

@@ -84,8 +84,8 @@ def _free_run(
 
 
 def scenario_name(seed: int, map_class: MapClass = "paper") -> str:
-    """``random_0042`` for the paper class (as before there were classes), else
-    ``rooms_0042`` and ``warehouse_0042``."""
+    """``random_0042`` for the paper class, ``rooms_0042`` and ``warehouse_0042`` for the
+    others."""
     return f"{'random' if map_class == 'paper' else map_class}_{seed:04d}"
 
 

@@ -354,8 +354,7 @@ def _crossings(lane: tuple[tuple[float, float], ...], route: np.ndarray) -> list
 
 @pytest.mark.parametrize("map_class", ["paper", "rooms", "warehouse"])
 def test_movers_cross_the_path_at_least_mover_spacing_apart(map_class: str) -> None:
-    """One gap to time at once: two movers' lanes cross the planned path MOVER_SPACING apart
-    (before this was enforced, warehouse_0048 had two movers sharing one lane)."""
+    """One gap to time at once: two movers' lanes cross the planned path MOVER_SPACING apart."""
     robot = RobotParams()
     for seed in range(12):
         sc = random_scenario(seed, map_class)  # type: ignore[arg-type]
@@ -374,8 +373,8 @@ def test_movers_cross_the_path_at_least_mover_spacing_apart(map_class: str) -> N
 
 
 def test_mover_spacing_changes_only_the_movers() -> None:
-    """0 m lets movers cross together (the earlier generator's sets); the map and the unknown
-    obstacles are the same draw. warehouse_0048's two movers share one lane without it."""
+    """0 m lets movers cross together (the grouped sets); the map and the unknown obstacles
+    are the same draw. warehouse_0048's two movers share one lane without the spacing."""
     spaced = random_scenario(48, "warehouse")
     grouped = random_scenario(48, "warehouse", mover_spacing=0.0)
     assert grouped.grid.blocked.tolist() == spaced.grid.blocked.tolist()
