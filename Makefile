@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 LOCK   := requirements.lock
 LATEST := .venv-latest
 
-.PHONY: install demo table1 test test-latest lint lock bench clean
+.PHONY: install demo table1 test test-latest lint lock bench docs clean
 
 install: $(STAMP)
 
@@ -66,6 +66,10 @@ lock: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/zennav bench astar
+
+# docs/configuration.md from the config classes (a test fails when it differs from them).
+docs: $(STAMP)
+	$(BIN)/zennav defaults --markdown > docs/configuration.md
 
 clean:
 	rm -rf $(VENV) $(LATEST) out .pytest_cache .mypy_cache .ruff_cache

@@ -12,19 +12,17 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import enum
 import inspect
-import json
 import re
 import typing
 from typing import Any
 
 from common.stack import StackConfig
 from sim.scenario import ScannerSpec
+from zennav.config_reference import default_text, render
 from zennav.up_cmd import SERVICE_CONFIGS
 
 STACK = "stack"  # the section name of the top-level launch keys
-REQUIRED = "required"
 
 
 def _sections() -> dict[str, type[Any]]:
@@ -73,27 +71,6 @@ def field_comments(cls: type[Any]) -> dict[str, str]:
     return out
 
 
-def _plain(value: Any) -> Any:
-    if isinstance(value, enum.Enum):
-        return value.value
-    if isinstance(value, tuple | list):
-        return [_plain(v) for v in value]
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    return value
-
-
-def default_text(f: dataclasses.Field[Any]) -> str:
-    """The default as it would be written in YAML (JSON flow style); ``required`` if none."""
-    if f.default is not dataclasses.MISSING:
-        value = f.default
-    elif f.default_factory is not dataclasses.MISSING:
-        value = f.default_factory()
-    else:
-        return REQUIRED
-    return json.dumps(_plain(value))
-
-
 SECTIONS: dict[str, type[Any]] = _sections()
 
 
@@ -122,9 +99,22 @@ def add_parser(sub: Any) -> None:
         help="print every stack-config key with its default and unit",
         description="Every key of a stack config (launch keys, robot, each service's section).",
     )
+    p.add_argument(
+        "--markdown",
+        action="store_true",
+        help="the full reference, with types and whole comments (docs/configuration.md)",
+    )
     p.set_defaults(func=run)
 
 
+def reference_sections() -> dict[str, type[Any]]:
+    """What docs/configuration.md documents: the launch keys (robot nested) and each service."""
+    return {"": StackConfig, **SERVICE_CONFIGS}
+
+
 def run(args: argparse.Namespace) -> int:
-    print(markdown())
+    if args.markdown:
+        print(render(reference_sections()), end="")
+    else:
+        print(markdown())
     return 0

@@ -6,8 +6,8 @@ import pytest
 
 from common.kinematics import RobotParams
 from common.stack import StackConfig
+from zennav.config_reference import REQUIRED
 from zennav.defaults_cmd import (
-    REQUIRED,
     SECTIONS,
     STACK,
     default_text,
