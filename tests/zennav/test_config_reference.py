@@ -34,6 +34,8 @@ class Outer:
     name: str  # [-] what it is called
     speed: float = 1.0  # [m/s] forward
     mode: Mode = Mode.FAST  # [-] how
+    wrapped: float = 0.5  # [s] a comment long enough that its line comes near the line length, so
+    # it goes on here.
     # The side it keeps to.
     side: Literal["left", "right"] = "left"  # [-] a side
     span: tuple[float, float] | None = None  # [m] ends (an open
@@ -51,6 +53,8 @@ EXPECTED = HEADER + (
 | `name` | str | required | - | what it is called |
 | `speed` | float | 1.0 | m/s | forward |
 | `mode` | "fast" \\| "slow" | "fast" | - | how |
+| `wrapped` | float | 0.5 | s | a comment long enough that its line comes near the line length, \
+so it goes on here. |
 | `side` | "left" \\| "right" | "left" | - | a side. The side it keeps to. |
 | `span` | [float, float] \\| null | null | m | ends (an open parenthesis goes on) |
 
