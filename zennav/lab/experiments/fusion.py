@@ -178,7 +178,7 @@ def add_parser(sub: Any) -> None:
         default=MOVER_SPACING,
         metavar="M",
         help=f"[m] least distance between movers' crossings of the path (default {MOVER_SPACING}; "
-        "0: movers may cross together, as the generator drew them before 2026-12-15)",
+        "0: movers may cross together, the grouped sets)",
     )
     p.add_argument("--out", type=Path, default=Path("out/fusion"), help="where files go")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
