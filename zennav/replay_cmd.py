@@ -14,14 +14,17 @@ to ``--wait`` s for a subscriber before the first message, so nothing is sent in
 on the recorded inputs, in memory as the lockstep runner runs nodes (zennav/lab/lockstep.py: the
 real node, a MemoryBus, every message through the codec, a sim clock that follows the
 recorded ``clock``), and compares what it publishes with what the recording says it
-published. Inputs go in in log_time order; the node is ticked where the recording holds one
-of its outputs (the times it ran). ``--config`` gives the node's section and the robot,
-``--set section.key=value`` changes one value (``local_planner.dwa.heading_weight=0.3``).
-It reports per output key: the counts (recorded, re-run), the largest difference over
-paired messages (i-th with i-th, header and planning time aside: the largest absolute
-difference of any number, inf where their shapes differ) and the first divergence (the
-recorded stamp of the first pair that differs, or where one side runs out). Exit 0 either
-way; 2 on a bad file or argument.
+published. Inputs go in by their stamps (:func:`by_stamps`), not in the recorder's receipt
+order; the node is ticked where the recording holds one of its cycles' outputs (the times
+it ran). ``--config`` gives the node's section and the robot, ``--set section.key=value``
+changes one value (``local_planner.dwa.heading_weight=0.3``). It reports per output key:
+the counts (recorded, re-run), how many messages have no equal partner, the largest
+difference of any number over paired messages (paired by stamp, in order within a stamp;
+header and planning time aside) and the first divergence (the stamp of the first message
+that differs). A recording without the node's clock, inputs or outputs is refused in one
+line that says what to record instead. A node that ran live races its own inputs, which no
+recording resolves: where such a recording differs, a line says so (:meth:`ThroughResult.why`).
+Exit codes: :data:`EXIT_CODES`.
 """
 
 from __future__ import annotations
@@ -65,17 +68,47 @@ MEASURED = {"PlanResult": frozenset({"plan_ms"})}  # fields that time the run, n
 
 @dataclass(frozen=True)
 class Through:
-    """A node --through can re-run: its class, its config class and the topics it publishes."""
+    """A node --through can re-run: its class, its config class, the topics it publishes,
+    the output that marks one of its cycles, the input a cycle answers, and the inputs it
+    cannot run without (of its config)."""
 
     node: type[Node]
     config: type[Any]
     outputs: tuple[str, ...]  # keys only this node publishes (replan has other publishers)
+    cycle: str | None  # one of these per cycle (None: every output is a cycle)
+    trigger: str | None  # the input a cycle answers (a cycle before it ran on the period)
+    needs: Callable[[Any], tuple[str, ...]]
+
+
+def _local_needs(cfg: LocalPlannerConfig) -> tuple[str, ...]:
+    return ("map", "pose", "keypoint", *(("scan",) if cfg.use_scan else ()))
 
 
 THROUGH: dict[str, Through] = {
-    "local_planner": Through(LocalPlannerNode, LocalPlannerConfig, ("cmd_vel", "candidates")),
-    "global_planner": Through(GlobalPlannerNode, GlobalPlannerConfig, ("path", "plan_result")),
+    "local_planner": Through(
+        LocalPlannerNode,
+        LocalPlannerConfig,
+        ("cmd_vel", "candidates"),
+        "cmd_vel",
+        "pose",
+        _local_needs,
+    ),
+    "global_planner": Through(
+        GlobalPlannerNode,
+        GlobalPlannerConfig,
+        ("path", "plan_result"),
+        None,
+        None,
+        lambda _cfg: ("map", "pose", "goal_status"),
+    ),
 }
+STEP = ("obstacles", "scan", "odom", "pose", "sim_outcome")  # world_sim's step after its clock
+SAME_EXIT, DIFFERENT, CANNOT = 0, 1, 3  # --through's exit codes (2: zennav/cli.py's)
+EXIT_CODES = (
+    "--through exits 0 when the re-run publishes what the recording holds, 1 when anything "
+    "differs, 2 on a bad file or argument, 3 when the recording cannot run the node again (it "
+    "says what it lacks and what to record instead)."
+)
 
 
 def add_parser(sub: Any) -> None:
@@ -83,6 +116,7 @@ def add_parser(sub: Any) -> None:
         "replay",
         help="a recording back onto the bus, or through a planner again (--through)",
         description="Republish a recording with its timing, or re-run a node on its inputs.",
+        epilog=EXIT_CODES,
     )
     p.add_argument("file", type=Path, metavar="FILE.mcap", help="a recording, or a split set")
     p.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1)")
@@ -256,9 +290,13 @@ def _flat(v: Any) -> Any:
     return v
 
 
+class Incomparable(ValueError):
+    """Two messages of a kind that differ in shape or in a value that is not a number."""
+
+
 def difference(a: Message, b: Message) -> float:
-    """The largest absolute difference of any number of ``a`` and ``b`` (header aside); inf
-    where they differ in shape or in a non-number."""
+    """The largest absolute difference of any number of ``a`` and ``b`` (header aside);
+    :class:`Incomparable` where they differ in shape or in a non-number."""
     return _diff(numbers(a), numbers(b))
 
 
@@ -266,47 +304,70 @@ def _diff(a: Any, b: Any) -> float:
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
         if x.shape != y.shape:
-            return math.inf
+            raise Incomparable(f"shape {x.shape} against {y.shape}")
         return float(np.abs(x - y).max()) if x.size else 0.0
     if isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b):
-            return math.inf
+            raise Incomparable(f"{len(a)} values against {len(b)}")
         return max((_diff(x, y) for x, y in zip(a, b, strict=True)), default=0.0)
     if isinstance(a, bool | str | bytes | None) or isinstance(b, bool | str | bytes | None):
-        return 0.0 if a == b else math.inf
+        if a != b:
+            raise Incomparable(f"{a!r} against {b!r}")
+        return 0.0
     return abs(float(a) - float(b))
 
 
 @dataclass
 class KeyDiff:
+    """One output key compared: its messages paired by stamp (see :func:`compare`)."""
+
     recorded: int = 0
     rerun: int = 0
-    max_diff: float = 0.0
-    first_divergence: float | None = None  # [s] recorded stamp
+    differing: int = 0  # messages without an equal partner (a pair that differs counts once)
+    max_diff: float = 0.0  # the largest difference of any number over pairs of one shape
+    first_divergence: float | None = None  # [s] the stamp of the first message that differs
+
+    @property
+    def same(self) -> bool:
+        return self.differing == 0
 
     def as_json(self) -> dict[str, Any]:
         return {
             "recorded": self.recorded,
             "rerun": self.rerun,
-            "max_diff": self.max_diff if math.isfinite(self.max_diff) else "inf",
+            "differing": self.differing,
+            "max_diff": self.max_diff,
             "first_divergence_s": self.first_divergence,
         }
 
 
 def compare(recorded: Sequence[Message], rerun: Sequence[Message]) -> KeyDiff:
+    """Pair the messages of one key by stamp, the i-th of a stamp with the i-th of it on the
+    other side (so a cycle more or less shifts nothing after it), and count what differs."""
     d = KeyDiff(len(recorded), len(rerun))
-    for a, b in zip(recorded, rerun, strict=False):
-        x = difference(a, b)
-        d.max_diff = max(d.max_diff, x)
-        if x > SAME and d.first_divergence is None:
-            d.first_divergence = _stamp(a)
-    if len(recorded) != len(rerun):
-        d.max_diff = math.inf
-        if d.first_divergence is None:
-            n = min(len(recorded), len(rerun))
-            longer = recorded if len(recorded) > n else rerun
-            d.first_divergence = _stamp(longer[n])
+    a, b = _by_stamp(recorded), _by_stamp(rerun)
+    for stamp in sorted(a.keys() | b.keys()):
+        xs, ys = a.get(stamp, []), b.get(stamp, [])
+        differing = abs(len(xs) - len(ys))
+        for x, y in zip(xs, ys, strict=False):
+            try:
+                diff = difference(x, y)
+            except Incomparable:
+                differing += 1
+                continue
+            d.max_diff = max(d.max_diff, diff)
+            differing += diff > SAME
+        if differing and d.first_divergence is None:
+            d.first_divergence = stamp
+        d.differing += differing
     return d
+
+
+def _by_stamp(msgs: Sequence[Message]) -> dict[float, list[Message]]:
+    out: dict[float, list[Message]] = {}
+    for m in msgs:
+        out.setdefault(_stamp(m), []).append(m)
+    return out
 
 
 def _stamp(msg: Message) -> float:
@@ -333,21 +394,99 @@ def config_with(
     return build(cls, section, where=f"{name} (--config/--set)")
 
 
+class CannotReplay(Exception):
+    """The recording cannot re-run the node: one line, what it lacks and what to record."""
+
+
 @dataclass
 class ThroughResult:
     node: str
     keys: dict[str, KeyDiff] = field(default_factory=dict)
+    live: bool = False  # the node ran live when this was recorded (its heartbeats are in it)
 
     @property
     def same(self) -> bool:
-        return all(d.max_diff <= SAME for d in self.keys.values())
+        return all(d.same for d in self.keys.values())
+
+    def why(self) -> str | None:
+        """Why a live recording's differences may not be a change (None when same or not
+        live)."""
+        if self.same or not self.live:
+            return None
+        n = sum(d.differing for d in self.keys.values())
+        return (
+            f"{self.node} ran live when this was recorded: a live node's cycle races its "
+            "inputs, and a recording holds when each message was stamped, not when the node "
+            f"took it in, so these {n} differences may be such races rather than a change; "
+            f"to gate a change, re-run a lockstep recording instead: {RECORD_LOCKSTEP}"
+        )
 
 
 SERVED = ("map", "goal_status")  # what nodes get() at start and on demand
+RECORD_LOCKSTEP = "zennav simulate SCENARIO.yaml --record FILE.mcap"
+RECORD_ALL = "record every key of the robot (zennav record without --keys)"
 
 
 def _newest(served: dict[str, Message], name: str) -> Callable[[], Message | None]:
     return lambda: served.get(name)
+
+
+def by_stamps(records: Iterable[Recorded], spec: Through) -> list[Recorded]:
+    """The records in the order the node met them, by their stamps (the publishers' sim
+    clock), not by when the recorder received them (its receipt order mixes publishers, and a
+    recorder held off the CPU receives a second of them at once). At one stamp: the clock,
+    then world_sim's step (:data:`STEP`, in its order), then the rest as received. A cycle
+    of the node answers its trigger (a new pose): of n cycles at one stamp, the first n-1
+    ran on the control period before the trigger arrived, woken by the step's first
+    message, and the last after it."""
+    recs = [r for r in records if _base(r) != "status"]
+    cycles: dict[int, list[int]] = {}  # stamp -> the indices of its cycles
+    for i, r in enumerate(recs):
+        if _base(r) == spec.cycle:
+            cycles.setdefault(r.publish_time, []).append(i)
+    early: set[int] = set()  # the cycles that ran before their stamp's trigger
+    if spec.trigger is not None:
+        for idx in cycles.values():
+            early.update(sorted(idx, key=lambda i: recs[i].sequence)[:-1])
+
+    def key(item: tuple[int, Recorded]) -> tuple[int, int, int, int]:
+        i, r = item
+        base = _base(r)
+        if base == "clock":
+            return (r.publish_time, 0, 0, i)
+        if base in STEP:
+            return (r.publish_time, 1, 2 * STEP.index(base), i)
+        if i in early:  # woken by the step's first message
+            return (r.publish_time, 1, 1, r.sequence)
+        return (r.publish_time, 3 if base in spec.outputs else 2, 0, i)
+
+    return [r for _, r in sorted(enumerate(recs), key=key)]
+
+
+def _base(r: Recorded) -> str:
+    return r.topic.split("/")[0]
+
+
+def check_inputs(records: Sequence[Recorded], name: str, spec: Through, config: Any) -> None:
+    """CannotReplay unless the recording holds the node's clock, inputs and outputs."""
+    held = {_base(r) for r in records}
+    if "clock" not in held:
+        raise CannotReplay(
+            f"it holds no clock: its stack ran on time_base: wall, where {name} judged its "
+            "inputs' ages by its own clock, which no recording holds; replay --through needs "
+            f"a sim-time recording ({RECORD_LOCKSTEP}, or a time_base: sim stack)"
+        )
+    missing = [k for k in spec.needs(config) if k not in held]
+    if missing:
+        raise CannotReplay(
+            f"it holds no {', '.join(missing)} ({name}'s inputs), so {name} cannot re-run "
+            f"on it; {RECORD_ALL}"
+        )
+    if not held & set(spec.outputs):
+        raise CannotReplay(
+            f"it holds none of {name}'s outputs ({', '.join(spec.outputs)}): nothing to "
+            f"compare with; {RECORD_ALL}"
+        )
 
 
 def through(
@@ -355,18 +494,21 @@ def through(
 ) -> ThroughResult:
     """Re-run node ``name`` on the recorded inputs (see the module doc)."""
     spec = THROUGH[name]
+    records = list(records)
+    check_inputs(records, name, spec, config)
+    live = any(r.topic == f"status/{name}" for r in records)
     recorded: dict[str, list[Message]] = {t: [] for t in spec.outputs}
     rerun: dict[str, list[Message]] = {t: [] for t in spec.outputs}
     network = MemoryNetwork()
     node: Node | None = None
     player: MemoryBus | None = None
     served: dict[str, Message] = {}
-    for r in records:
-        base = r.topic.split("/")[0]
+    for r in by_stamps(records, spec):
+        base = _base(r)
         if node is None:
             topics = Topics(r.key.split("/")[1])
             player = MemoryBus(network)
-            for t in SERVED:  # the newest recorded value stands in for its server
+            for t in SERVED:  # the newest value fed stands in for its server
                 player.serve(topics.key(t), _newest(served, t))
             bus = MemoryBus(network)
             clock, _ = make_clock("sim", bus, topics)
@@ -378,14 +520,16 @@ def through(
         assert player is not None
         if base in spec.outputs:
             recorded[base].append(r.msg)
-            node.tick()
-        elif base != "status":
+            if base == spec.cycle or spec.cycle is None:
+                node.tick()
+        else:
             if base in SERVED:
                 served[base] = r.msg
             player.publish(r.key, r.msg)
     if node is not None:
         node.close()
-    return ThroughResult(name, {t: compare(recorded[t], rerun[t]) for t in spec.outputs})
+    keys = {t: compare(recorded[t], rerun[t]) for t in spec.outputs}
+    return ThroughResult(name, keys, live)
 
 
 def through_cmd(args: argparse.Namespace, keep: Keep | None) -> int:
@@ -405,19 +549,28 @@ def through_cmd(args: argparse.Namespace, keep: Keep | None) -> int:
         result = through(read_recording(args.file, keep), name, config, robot)
     except RecordingError as exc:
         raise CliError(str(exc)) from None
+    except CannotReplay as exc:
+        _say(f"{args.file}: cannot replay through {name}: {exc}")
+        return CANNOT
+    code = SAME_EXIT if result.same else DIFFERENT
+    why = result.why()
     if args.json:
-        doc = {"node": name, "same": result.same}
+        doc: dict[str, Any] = {"node": name, "same": result.same, "live": result.live}
+        doc["why"] = why
         doc["keys"] = {k: d.as_json() for k, d in result.keys.items()}
         sys.stdout.write(json.dumps(doc) + "\n")
-        return 0
-    print(f"{name} re-run on {args.file}: {'no difference' if result.same else 'different'}")
-    for key, d in result.keys.items():
-        first = "-" if d.first_divergence is None else f"{d.first_divergence:.3f} s"
-        print(
-            f"  {key:12s} recorded {d.recorded:6d}  re-run {d.rerun:6d}"
-            f"  largest difference {d.max_diff:.6g}  first divergence {first}"
-        )
-    return 0
+    else:
+        print(f"{name} re-run on {args.file}: {'no difference' if result.same else 'different'}")
+        for key, d in result.keys.items():
+            first = "-" if d.first_divergence is None else f"{d.first_divergence:.3f} s"
+            print(
+                f"  {key:12s} recorded {d.recorded:6d}  re-run {d.rerun:6d}"
+                f"  differing {d.differing:6d}  largest difference {d.max_diff:.6g}"
+                f"  first divergence {first}"
+            )
+    if why is not None:
+        _say(why)
+    return code
 
 
 def run_cmd(args: argparse.Namespace) -> int:

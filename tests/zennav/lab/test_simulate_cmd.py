@@ -39,3 +39,15 @@ def test_a_bad_config_is_one_line_exit_2(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert f"{bad}.robot.kinematics: expected one of" in err[0]
+
+
+def test_a_recorded_run_is_the_same_run_and_replays_through_exactly(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    out = tmp_path / "run.mcap"
+    recorded = simulate(capsys, "--record", str(out))
+    assert recorded == simulate(capsys)  # recording changes nothing of the run
+    assert main(["replay", str(out), "--through", "local_planner", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["same"] is True
+    assert doc["keys"]["cmd_vel"]["recorded"] > 300  # the whole drive, at 10 Hz
