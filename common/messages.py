@@ -10,8 +10,9 @@ time or wall time) and a per-publisher sequence number (``seq``). :class:`Pose2D
 
 Construction validates and normalises every field (the same rules the codec applies to what
 arrives from the wire): numbers must be finite, ints are ints, strings are bounded, enum-like
-strings are in their set, arrays get their documented dtype and shape and are stored as
-private read-only copies. A bad field is a :class:`MessageError` naming the type and the field.
+strings are in their set (an enum field holds the enum's member; its value is what travels),
+arrays get their documented dtype and shape and are stored as private read-only copies. A bad
+field is a :class:`MessageError` naming the type and the field.
 
 Messages holding arrays compare with :func:`messages_equal` (``==`` calls it too); they are not
 hashable.
@@ -25,6 +26,7 @@ import numbers
 import types
 import typing
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any, Literal, NamedTuple, TypeAlias
 
 import numpy as np
@@ -43,13 +45,43 @@ MAX_PATH_POINTS = 1_000_000  # poses in one path (and key points)
 MAX_OBSTACLES = 10_000  # tracked obstacles in one message
 MAX_CANDIDATES = 10_000  # local-planner rollouts in one message
 
-PlanStatus: TypeAlias = Literal[
-    "ok", "start_blocked", "goal_blocked", "no_path", "cancelled", "error"
-]
+
+class PlanStatus(StrEnum):
+    """How a planning request ended; each failure is one PlanningError of the global planner."""
+
+    OK = "ok"
+    START_BLOCKED = "start_blocked"
+    GOAL_BLOCKED = "goal_blocked"
+    NO_PATH = "no_path"
+    CANCELLED = "cancelled"
+    ERROR = "error"
+
+
+class FollowState(StrEnum):
+    """Where the robot is along its path (the key-point manager's verdict)."""
+
+    FOLLOWING = "following"
+    BLOCKED = "blocked"  # a replan is asked for
+    ARRIVED = "arrived"
+
+
+class SimState(StrEnum):
+    """The world sim's run: waiting for a goal, running, or how it ended."""
+
+    PAUSED = "paused"
+    RUNNING = "running"
+    REACHED = "reached"
+    TIMEOUT = "timeout"
+    COLLISION = "collision"
+
+    @property
+    def ended(self) -> bool:
+        """Whether this is a verdict on the run (the world stands still)."""
+        return self not in (SimState.PAUSED, SimState.RUNNING)
+
+
 ServiceState: TypeAlias = Literal["starting", "ready", "stopping", "error"]
-FollowState: TypeAlias = Literal["following", "blocked", "arrived"]
 GoalState: TypeAlias = Literal["accepted", "active", "succeeded", "aborted"]
-SimState: TypeAlias = Literal["paused", "running", "reached", "timeout", "collision"]
 
 
 class MessageError(ValueError):
@@ -80,6 +112,7 @@ class WireField(NamedTuple):
     message: type[Message] | None  # kind "message" / "messages"
     array: ArraySpec | None  # kind "array"
     max_len: int  # kind "bytes" / "messages"
+    enum: type[StrEnum] | None = None  # kind "choice" of an enum: values become its members
 
 
 def _array(dtype: str, shape: tuple[int, ...], max_len: int) -> dict[str, Any]:
@@ -114,6 +147,7 @@ def _classify(cls: type[Message]) -> tuple[WireField, ...]:
         message: type[Message] | None = None
         spec: ArraySpec | None = f.metadata.get("array")
         max_len = int(f.metadata.get("max_len", 0))
+        enum: type[StrEnum] | None = None
         kind: Any
         if spec is not None:
             kind = "array"
@@ -127,6 +161,8 @@ def _classify(cls: type[Message]) -> tuple[WireField, ...]:
             kind = "bytes"
         elif origin is Literal:
             kind, choices = "choice", frozenset(str(a) for a in args)
+        elif isinstance(tp, type) and issubclass(tp, StrEnum):
+            kind, choices, enum = "choice", frozenset(m.value for m in tp), tp
         elif origin is tuple and args == (float, float):
             kind = "pair"
         elif origin is tuple and len(args) == 2 and args[1] is Ellipsis:
@@ -135,7 +171,7 @@ def _classify(cls: type[Message]) -> tuple[WireField, ...]:
             kind, message = "message", tp
         else:
             raise TypeError(f"{cls.__name__}.{f.name}: unsupported field type {tp!r}")
-        out.append(WireField(f.name, kind, optional, choices, message, spec, max_len))
+        out.append(WireField(f.name, kind, optional, choices, message, spec, max_len, enum))
     return tuple(out)
 
 
@@ -190,7 +226,7 @@ def _normalise(type_name: str, wf: WireField, value: Any) -> Any:
             raise fail(f"longer than {MAX_STR} characters ({len(value)})")
         if wf.kind == "choice" and value not in wf.choices:
             raise fail(f"must be one of {'|'.join(sorted(wf.choices))}, got {_short(value)}")
-        return value
+        return value if wf.enum is None else wf.enum(value)
     if wf.kind == "bytes":
         if not isinstance(value, bytes | bytearray | memoryview):
             raise fail(f"expected bytes, got {type(value).__name__}")

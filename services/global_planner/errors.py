@@ -1,12 +1,17 @@
-"""Typed planning failures. A node turns each into a status code on the wire, as Nav2 does."""
+"""Typed planning failures. A node turns each into a status on the wire, as Nav2 does: the
+error's ``status`` is the PlanResult's, one PlanStatus member per failure."""
 
 from __future__ import annotations
 
+from typing import ClassVar
+
+from common.messages import PlanStatus
+
 
 class PlanningError(Exception):
-    """Base of every planning failure; ``code`` is the stable status name."""
+    """Base of every planning failure; ``status`` is what a PlanResult reports for it."""
 
-    code = "error"
+    status: ClassVar[PlanStatus] = PlanStatus.ERROR
 
 
 class Blocked(PlanningError):
@@ -21,22 +26,22 @@ class Blocked(PlanningError):
 class StartBlocked(Blocked):
     """The start cell is blocked or off the map."""
 
-    code = "start_blocked"
+    status = PlanStatus.START_BLOCKED
 
 
 class GoalBlocked(Blocked):
     """The goal cell is blocked or off the map."""
 
-    code = "goal_blocked"
+    status = PlanStatus.GOAL_BLOCKED
 
 
 class NoPath(PlanningError):
     """Start and goal are free but not connected under the chosen diagonal rule."""
 
-    code = "no_path"
+    status = PlanStatus.NO_PATH
 
 
 class Cancelled(PlanningError):
     """The search was cancelled before it finished."""
 
-    code = "cancelled"
+    status = PlanStatus.CANCELLED

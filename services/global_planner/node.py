@@ -14,18 +14,46 @@ joined by arcs it can turn (car_path.py) from its heading, and the Path is that 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 
 from common.clearance import DistanceField, known_map_field
 from common.grid import OccupancyGrid
-from common.messages import GoalStatus, MapMsg, Path, PlanResult, PoseStamped, ReplanRequest
+from common.messages import (
+    GoalStatus,
+    MapMsg,
+    Path,
+    PlanResult,
+    PlanStatus,
+    PoseStamped,
+    ReplanRequest,
+)
 from common.node import Node, NodeContext, run_service
 from services.global_planner.car_path import car_path
 from services.global_planner.config import GlobalPlannerConfig
 from services.global_planner.errors import PlanningError
 from services.global_planner.planner import IMPROVED, TRADITIONAL, GridPlanner, for_costmap
 from services.global_planner.routes import Commitment, rest_of
+
+
+class Due(Enum):
+    """What a plan is due for."""
+
+    GOAL = "goal"  # a new goal: a new route, the old one's commitment forgotten
+    REPLAN = "replan"  # asked again for the same goal
+
+
+@dataclass(frozen=True)
+class Pending:
+    """A plan that is due, and why (the logs say it)."""
+
+    due: Due
+    reason: str = ""  # the ReplanRequest's
+
+    def __str__(self) -> str:
+        return self.due.value if self.due is Due.GOAL else f"{self.due.value}: {self.reason}"
 
 
 class GlobalPlannerNode(Node):
@@ -41,7 +69,7 @@ class GlobalPlannerNode(Node):
         self.options = for_costmap(base, self.cfg.costmap, self.radius, self.cfg.inflation)
         self.map: MapMsg | None = None
         self.goal: GoalStatus | None = None
-        self.pending = ""  # why a plan is due ("" = none)
+        self.pending: Pending | None = None  # the plan that is due, if one is
         self.last_plan = -math.inf  # [s] node clock
         self.plans = 0
         self.commitment = Commitment(self.cfg.commitment)
@@ -62,9 +90,9 @@ class GlobalPlannerNode(Node):
         with self.lock:
             if msg.open and (self.goal is None or msg.id != self.goal.id):
                 self.goal = msg
-                self.pending = "goal"
+                self.pending = Pending(Due.GOAL)
             elif not msg.open and self.goal is not None and msg.id == self.goal.id:
-                self.goal, self.pending = None, ""
+                self.goal, self.pending = None, None
         self.wake.set()
 
     def _on_replan(self, msg: ReplanRequest) -> None:
@@ -74,8 +102,8 @@ class GlobalPlannerNode(Node):
                 return
             if now < self.last_plan:  # the sim restarted
                 self.last_plan = -math.inf
-            if now - self.last_plan >= self.cfg.replan_interval and not self.pending:
-                self.pending = f"replan: {msg.reason}"
+            if now - self.last_plan >= self.cfg.replan_interval and self.pending is None:
+                self.pending = Pending(Due.REPLAN, msg.reason)
         self.wake.set()
 
     def _on_map(self, msg: MapMsg) -> None:
@@ -95,7 +123,7 @@ class GlobalPlannerNode(Node):
 
     def tick(self) -> None:
         with self.lock:
-            if not self.pending or self.goal is None:
+            if self.pending is None or self.goal is None:
                 self.detail = "" if self.goal is not None else "idle: no goal"
                 return
             goal = self.goal
@@ -104,17 +132,18 @@ class GlobalPlannerNode(Node):
             self.detail = f"cannot plan: {self.pose.why_not()}"
             return
         with self.lock:
-            why, self.pending = self.pending, ""
+            why, self.pending = self.pending, None
         self.detail = ""
         self.plan(goal, pose, why)
 
-    def plan(self, goal: GoalStatus, pose: PoseStamped, why: str) -> None:
+    def plan(self, goal: GoalStatus, pose: PoseStamped, why: Pending) -> None:
         msg = self.newest_map()
         if msg is None:
-            self.pending = self.pending or why  # no map yet: the plan stays due
+            if self.pending is None:  # no map yet: the plan stays due
+                self.pending = why
             return
         now = self.clock.now()
-        if why == "goal":
+        if why.due is Due.GOAL:
             self.commitment.reset()
         start_xy = (pose.pose.x, pose.pose.y)
         goal_xy = (goal.x, goal.y)
@@ -139,12 +168,12 @@ class GlobalPlannerNode(Node):
                 planner = GridPlanner(grid)
                 res, kps = planner.plan_from_pose(start_xy, goal_xy, self.options, self.radius)
         except PlanningError as exc:
-            self.log.warning("%s: %s (%s)", why, exc.code, exc)
+            self.log.warning("%s: %s (%s)", why, exc.status, exc)
             self.bus.publish(
                 self.topics.plan_result,
                 PlanResult(
                     self.header(self.topics.plan_result),
-                    exc.code,  # type: ignore[arg-type]
+                    exc.status,
                     str(exc),
                     0.0,
                     0,
@@ -196,7 +225,7 @@ class GlobalPlannerNode(Node):
             self.topics.plan_result,
             PlanResult(
                 self.header(self.topics.plan_result),
-                "ok",
+                PlanStatus.OK,
                 verdict,
                 length,
                 res.expanded,
@@ -207,7 +236,7 @@ class GlobalPlannerNode(Node):
         )
 
     def car_route(
-        self, grid: OccupancyGrid, kps: list[tuple[float, float]], yaw: float, why: str
+        self, grid: OccupancyGrid, kps: list[tuple[float, float]], yaw: float, why: Pending
     ) -> tuple[np.ndarray, list[tuple[float, float]]]:
         """The key points joined by arcs the car can turn, and that route's poses."""
         old = self.fields

@@ -16,21 +16,15 @@ import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from enum import StrEnum
 
 import numpy as np
 import numpy.typing as npt
 
 from common.geometry import segment_distance
+from common.messages import FollowState
 
 Point = tuple[float, float]
 Visible = Callable[[Point, Point], bool]  # can the robot drive straight from a to b?
-
-
-class KeypointState(StrEnum):
-    FOLLOWING = "following"
-    BLOCKED = "blocked"
-    ARRIVED = "arrived"
 
 
 @dataclass(frozen=True)
@@ -61,7 +55,7 @@ class KeypointConfig:
 
 @dataclass(frozen=True)
 class KeypointStatus:
-    state: KeypointState
+    state: FollowState
     index: int  # current key point
     target: Point  # [m] the current key point
     progress: float  # [-] share of the path length covered, 0..1
@@ -147,7 +141,7 @@ class KeypointManager:
         target = self.key_points[self.index]
         last = self.index == len(self.key_points) - 1
         if last and math.dist(pose, target) <= self.config.goal_tolerance:
-            return KeypointStatus(KeypointState.ARRIVED, self.index, target, 1.0, 0.0, "")
+            return KeypointStatus(FollowState.ARRIVED, self.index, target, 1.0, 0.0, "")
 
         if remaining < self._best_remaining - self.config.min_progress:
             self._best_remaining, self._best_time = remaining, t
@@ -164,7 +158,7 @@ class KeypointManager:
                         f"new obstacle {d.min():.2f} m from the path toward {b[0]:.1f},{b[1]:.1f}"
                     )
                     break
-        state = KeypointState.BLOCKED if reason else KeypointState.FOLLOWING
+        state = FollowState.BLOCKED if reason else FollowState.FOLLOWING
         return KeypointStatus(state, self.index, target, progress, remaining, reason)
 
     def replace_path(self, key_points: list[Point], t: float) -> None:

@@ -21,6 +21,7 @@ import numpy as np
 from common.clearance import DistanceField, known_map_field, segment_clear, update_field
 from common.grid import OccupancyGrid
 from common.messages import (
+    FollowState,
     Goal,
     GoalState,
     GoalStatus,
@@ -28,6 +29,7 @@ from common.messages import (
     MapMsg,
     Path,
     PlanResult,
+    PlanStatus,
     ReplanRequest,
     VehicleStatus,
 )
@@ -38,7 +40,7 @@ from common.node import (
 )
 from common.obstacle_layer import unexplained_hits
 from services.keypoint_manager.config import KeypointManagerConfig
-from services.keypoint_manager.manager import KeypointManager, KeypointState
+from services.keypoint_manager.manager import KeypointManager
 
 MAPS_KEPT = 16  # map versions kept to pair a path with the map it was planned on
 
@@ -61,7 +63,7 @@ class KeypointManagerNode(Node):
         self.failed: PlanResult | None = None
         self.poses_used = 0
         self.last_request = -math.inf
-        self.state = ""
+        self.state: FollowState | None = None  # the last one logged
         self.held_since: float | None = None  # [s] since when the vehicle cannot drive
 
     def start(self) -> None:
@@ -111,7 +113,11 @@ class KeypointManagerNode(Node):
 
     def _on_plan_result(self, msg: PlanResult) -> None:
         with self.lock:
-            if msg.status != "ok" and self.goal is not None and msg.goal_id == self.goal.id:
+            if (
+                msg.status is not PlanStatus.OK
+                and self.goal is not None
+                and msg.goal_id == self.goal.id
+            ):
                 self.failed = msg
         self.wake.set()
 
@@ -249,16 +255,16 @@ class KeypointManagerNode(Node):
                 ty,
                 status.progress,
                 status.remaining,
-                status.state.value,
+                status.state,
             ),
         )
         if status.state != self.state:
             self.log.info("%s %s", status.state, status.reason)
             self.state = status.state
-        if status.state is KeypointState.ARRIVED:
+        if status.state is FollowState.ARRIVED:
             self.set_goal_state("succeeded")
             self.publish_status()
-        elif status.state is KeypointState.BLOCKED and (
+        elif status.state is FollowState.BLOCKED and (
             t - self.last_request >= self.cfg.request_period
         ):
             self.last_request = t

@@ -84,12 +84,16 @@ class WorldSimNode(Node):
         self.goal = sc.goal
         self.d0 = max(math.dist(sc.start, sc.goal), 1e-9)
         self.wall = clock
-        self.running = not self.cfg.start_on_goal
-        self.state: SimState = "running" if self.running else "paused"
+        self.state = SimState.PAUSED if self.cfg.start_on_goal else SimState.RUNNING
         self.hit = ""
         self.wall0 = clock()
         self.steps0 = 0
         self.last_pub = -math.inf
+
+    @property
+    def running(self) -> bool:
+        """Whether the world's clock runs (a goal is being driven to, no verdict yet)."""
+        return self.state is SimState.RUNNING
 
     def start(self) -> None:
         self.cmd = self.latest("cmd_vel", self.topics.cmd_vel, Twist, self.cfg.stale_after)
@@ -101,10 +105,9 @@ class WorldSimNode(Node):
             self.goal = (msg.x, msg.y)
             st = self.world.state
             self.d0 = max(math.dist((st.x, st.y), self.goal), 1e-9)
-            if self.state in ("paused", "reached"):
+            if self.state in (SimState.PAUSED, SimState.REACHED):
                 self.log.info("goal %.2f,%.2f: running at %.1fx", msg.x, msg.y, self.speedup)
-                self.state = "running"
-                self.running = True
+                self.state = SimState.RUNNING
                 self.wall0, self.steps0 = self.wall(), self.world.steps
         self.wake.set()
 
@@ -117,15 +120,14 @@ class WorldSimNode(Node):
         v, w = self.command()
         res = self.world.step(v, w)
         if res.collided:
-            self.state, self.hit = "collision", str(res.hit or "")
+            self.state, self.hit = SimState.COLLISION, str(res.hit or "")
             self.log.warning("collision with %s at t=%.2f s", res.hit, res.time)
         elif math.dist((res.state.x, res.state.y), self.goal) <= self.goal_tol:
-            self.state = "reached"
+            self.state = SimState.REACHED
             self.log.info("reached the goal at t=%.2f s", res.time)
         elif res.time >= self.timeout - 1e-9:
-            self.state = "timeout"
+            self.state = SimState.TIMEOUT
             self.log.warning("scenario timeout at t=%.2f s", res.time)
-        self.running = self.state == "running"
         self.publish_frame()
 
     def tick(self) -> None:
@@ -178,13 +180,17 @@ class SensorsOnlyNode(Node):
         self.goal_tol = sc.spec.goal_tolerance
         self.goal = sc.goal
         self.d0 = max(math.dist(sc.start, sc.goal), 1e-9)
-        self.running = not self.cfg.start_on_goal
-        self.state: SimState = "running" if self.running else "paused"
+        self.state = SimState.PAUSED if self.cfg.start_on_goal else SimState.RUNNING
         self.hit = ""
         self.wall0 = self.clock.now()  # [s] wall when the world's time last resumed ...
         self.time0 = 0.0  # [s] ... from this world time
         self.last_sense = -math.inf  # [s] wall
         self.sensed: tuple[float, int] | None = None  # the stamp and seq sensed last
+
+    @property
+    def running(self) -> bool:
+        """Whether the movers' clock runs (a goal is being driven to, no verdict yet)."""
+        return self.state is SimState.RUNNING
 
     def start(self) -> None:
         self.pose = self.latest("pose", self.topics.pose, PoseStamped, self.cfg.pose_max_age)
@@ -202,11 +208,10 @@ class SensorsOnlyNode(Node):
             self.goal = (msg.x, msg.y)
             st = self.world.state
             self.d0 = max(math.dist((st.x, st.y), self.goal), 1e-9)
-            if self.state in ("paused", "reached"):
+            if self.state in (SimState.PAUSED, SimState.REACHED):
                 self.log.info("goal %.2f,%.2f: the world runs on wall time", msg.x, msg.y)
                 self.time0, self.wall0 = self.world.time, self.clock.now()
-                self.state = "running"
-                self.running = True
+                self.state = SimState.RUNNING
         self.wake.set()
 
     def tick(self) -> None:
@@ -232,15 +237,14 @@ class SensorsOnlyNode(Node):
     def judge(self, hit: str | None, t: float) -> None:
         st = self.world.state
         if hit is not None:
-            self.state, self.hit = "collision", hit
+            self.state, self.hit = SimState.COLLISION, hit
             self.log.warning("collision with %s at t=%.2f s", hit, t)
         elif math.dist((st.x, st.y), self.goal) <= self.goal_tol:
-            self.state = "reached"
+            self.state = SimState.REACHED
             self.log.info("reached the goal at t=%.2f s", t)
         elif t >= self.timeout - 1e-9:
-            self.state = "timeout"
+            self.state = SimState.TIMEOUT
             self.log.warning("scenario timeout at t=%.2f s", t)
-        self.running = self.state == "running"
 
     def publish_frame(self, stamp: float) -> None:
         scan, tracked = self.world.sense()

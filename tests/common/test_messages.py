@@ -8,13 +8,14 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import msgpack
 import numpy as np
 import pytest
 
 from common import messages as m
 from common.codec import decode, encode
 from common.grid import OccupancyGrid
-from tests.common.message_samples import of_type
+from tests.common.message_samples import of_type, samples
 
 H = m.Header(stamp=12.5, seq=3)
 
@@ -213,3 +214,47 @@ def test_a_goal_status_is_not_a_sim_outcome_on_the_wire() -> None:
     payload = encode(m.GoalStatus(H, 9, 3.0, 4.0, None, "active", ""))
     with pytest.raises(DecodeError):
         decode(m.SimOutcome, payload)
+
+
+def test_the_enumerated_values_on_the_wire_are_the_recorded_ones() -> None:
+    """Recordings and other releases carry these strings: a renamed value would not decode."""
+    assert [s.value for s in m.PlanStatus] == [
+        "ok",
+        "start_blocked",
+        "goal_blocked",
+        "no_path",
+        "cancelled",
+        "error",
+    ]
+    assert [s.value for s in m.FollowState] == ["following", "blocked", "arrived"]
+    assert [s.value for s in m.SimState] == ["paused", "running", "reached", "timeout", "collision"]
+    assert {s for s in m.SimState if s.ended} == {
+        m.SimState.REACHED,
+        m.SimState.TIMEOUT,
+        m.SimState.COLLISION,
+    }
+
+
+def test_an_enum_field_holds_its_member_and_travels_as_its_value() -> None:
+    seen = set()
+    for msg in samples():
+        cls = type(msg)
+        for wf in m.wire_fields(cls):
+            if wf.enum is None:
+                continue
+            seen.add((cls, wf.name, wf.enum))
+            assert (wf.kind, wf.choices) == ("choice", {s.value for s in wf.enum})
+            value = getattr(msg, wf.name)
+            assert type(value) is wf.enum  # the samples give plain strings
+            assert getattr(decode(cls, encode(msg)), wf.name) is value
+    assert seen == {
+        (m.PlanResult, "status", m.PlanStatus),
+        (m.KeyPoint, "state", m.FollowState),
+        (m.SimOutcome, "state", m.SimState),
+    }
+
+
+def test_a_member_travels_as_its_plain_string() -> None:
+    msg = m.SimOutcome(H, m.SimState.COLLISION, "static", 1.0, 2.0, 0.5, 0.25)
+    assert msgpack.packb({"state": "collision"})[1:] in encode(msg)  # the pair, no map header
+    assert msg == m.SimOutcome(H, "collision", "static", 1.0, 2.0, 0.5, 0.25)

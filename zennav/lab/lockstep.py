@@ -35,12 +35,14 @@ from common.bus import MemoryBus, MemoryNetwork
 from common.config import build
 from common.kinematics import RobotParams
 from common.messages import (
+    FollowState,
     Goal,
     GoalStatus,
     Header,
     KeyPoint,
     ReplanRequest,
     SimOutcome,
+    SimState,
 )
 from common.messages import Path as PathMsg
 from common.node import Node, NodeContext, make_clock
@@ -71,10 +73,12 @@ class Arm(StrEnum):
 
 
 class Outcome(StrEnum):
-    REACHED = "reached"
-    COLLISION = "collision"
-    TIMEOUT = "timeout"
-    STUCK = "stuck"
+    """How a run ended: the sim's verdict (the same value), or stuck when the stack gave up."""
+
+    REACHED = SimState.REACHED.value
+    COLLISION = SimState.COLLISION.value
+    TIMEOUT = SimState.TIMEOUT.value
+    STUCK = "stuck"  # the goal was aborted (or, without the fusion, a replan was asked for)
 
 
 @dataclass(frozen=True)
@@ -222,7 +226,7 @@ def run(
         gx, gy = sc.goal
         d = math.dist((world.world.state.x, world.world.state.y), sc.goal)
         runner.publish(
-            topics.keypoint, KeyPoint(Header(t, goal_seq), 0, gx, gy, 0.0, d, "following")
+            topics.keypoint, KeyPoint(Header(t, goal_seq), 0, gx, gy, 0.0, d, FollowState.FOLLOWING)
         )
 
     runner.publish(topics.goal, Goal(Header(0.0, 1), sc.goal[0], sc.goal[1], None, GOAL_ID))
@@ -256,14 +260,10 @@ def run(
         trail.append((w.state.x, w.state.y, w.time))
         min_static = min(min_static, w.static_clearance(w.state))
         min_movers = min(min_movers, w.mover_clearance(w.state, w.time))
-        state = world.state
-        if state == "reached":
-            outcome = Outcome.REACHED
+        if world.state.ended:
+            outcome = Outcome(world.state.value)
             break
-        if state == "collision":
-            outcome = Outcome.COLLISION
-            break
-        if state == "timeout" or w.time >= max_time:
+        if w.time >= max_time:
             break
     for n in nodes:
         n.close()

@@ -158,7 +158,7 @@ def plan_one(
             "goal": list(goal),
             "found": False,
             "error": str(exc),
-            "status": exc.code,
+            "status": exc.status,
             "raw_length": None,
             "length": None,
             "expanded": None,

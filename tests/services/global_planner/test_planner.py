@@ -12,6 +12,8 @@ import pytest
 
 from common.grid import OccupancyGrid
 from common.maps import generate_paper_map, parse_ascii_grid
+from common.messages import PlanStatus
+from services.global_planner import errors as errors_module
 from services.global_planner import smoothing
 from services.global_planner.errors import (
     Cancelled,
@@ -121,13 +123,29 @@ def test_blocked_and_off_map_ends(
         assert isinstance(info.value, PlanningError)
 
 
-def test_error_codes() -> None:
-    assert (StartBlocked.code, GoalBlocked.code, NoPath.code, Cancelled.code) == (
-        "start_blocked",
-        "goal_blocked",
-        "no_path",
-        "cancelled",
+def test_error_statuses() -> None:
+    assert (StartBlocked.status, GoalBlocked.status, NoPath.status, Cancelled.status) == (
+        PlanStatus.START_BLOCKED,
+        PlanStatus.GOAL_BLOCKED,
+        PlanStatus.NO_PATH,
+        PlanStatus.CANCELLED,
     )
+    assert PlanningError.status is PlanStatus.ERROR
+
+
+def test_every_failure_status_is_one_error_and_every_error_has_its_own() -> None:
+    """Each PlanningError that a planner raises carries its own PlanStatus, and each status
+    but ok is one error's; a base that only groups others (Blocked) keeps its parent's."""
+    errors: list[type[PlanningError]] = [PlanningError]
+    for cls in errors:
+        errors += cls.__subclasses__()
+    leaves = [cls for cls in errors if not cls.__subclasses__()]
+    own = [cls for cls in errors if "status" in vars(cls)]
+    assert set(leaves) <= set(own), "an error without a status of its own"
+    statuses = [cls.status for cls in own]
+    assert len(set(statuses)) == len(statuses), "two errors share a status"
+    assert set(statuses) == set(PlanStatus) - {PlanStatus.OK}
+    assert [cls for cls in errors if cls not in own] == [errors_module.Blocked]
 
 
 def test_no_path_to_a_walled_off_goal() -> None:

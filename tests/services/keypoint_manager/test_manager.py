@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from common.messages import FollowState
 from services.keypoint_manager.manager import (
     KeypointConfig,
     KeypointManager,
-    KeypointState,
     Visible,
 )
 
@@ -42,7 +42,7 @@ def manager(path: list[tuple[float, float]] | None = None, **kw: float) -> Keypo
 def test_starts_at_the_first_key_point_after_the_start() -> None:
     m = manager()
     s = m.update(0.0, (0.0, 0.0))
-    assert (s.state, s.index, s.target) == (KeypointState.FOLLOWING, 1, (4.0, 0.0))
+    assert (s.state, s.index, s.target) == (FollowState.FOLLOWING, 1, (4.0, 0.0))
     assert s.reason == ""
 
 
@@ -85,7 +85,7 @@ def test_never_switches_past_the_goal() -> None:
     s = m.update(0.0, (0.0, 0.0))
     assert s.index == 3
     assert s.target == (6.0, 3.0)
-    assert s.state is KeypointState.FOLLOWING  # switch_radius does not make it ARRIVED
+    assert s.state is FollowState.FOLLOWING  # switch_radius does not make it ARRIVED
 
 
 # ---------------------------------------------------------------- arrival
@@ -96,10 +96,10 @@ def test_arrived_within_goal_tolerance() -> None:
     m.update(0.0, (4.0, 0.0))
     m.update(1.0, (4.0, 3.0))
     s = m.update(2.0, (5.7, 3.0))  # 0.3 m short
-    assert s.state is KeypointState.FOLLOWING
+    assert s.state is FollowState.FOLLOWING
     assert s.index == 3
     s = m.update(3.0, (5.8, 3.1))  # 0.224 m
-    assert s.state is KeypointState.ARRIVED
+    assert s.state is FollowState.ARRIVED
     assert (s.index, s.target, s.progress, s.remaining) == (3, (6.0, 3.0), 1.0, 0.0)
 
 
@@ -108,17 +108,17 @@ def test_arrival_needs_the_goal_to_be_the_current_key_point() -> None:
     path = [(0.0, 0.0), (4.0, 0.0), (4.0, 2.0), (1.0, 0.1)]
     m = manager(path)
     s = m.update(0.0, (1.0, 0.0))
-    assert s.state is KeypointState.FOLLOWING
+    assert s.state is FollowState.FOLLOWING
     assert s.index == 1
 
 
 def test_single_point_path_is_the_goal() -> None:
     m = KeypointManager([(2.0, 1.0)], config())
     s = m.update(0.0, (0.0, 1.0))
-    assert (s.state, s.index, s.target) == (KeypointState.FOLLOWING, 0, (2.0, 1.0))
+    assert (s.state, s.index, s.target) == (FollowState.FOLLOWING, 0, (2.0, 1.0))
     assert s.remaining == 2.0
     assert s.progress == 1.0  # a zero-length path counts as all covered
-    assert m.update(1.0, (1.9, 1.0)).state is KeypointState.ARRIVED
+    assert m.update(1.0, (1.9, 1.0)).state is FollowState.ARRIVED
 
 
 def test_empty_path_is_rejected() -> None:
@@ -169,56 +169,54 @@ def test_blocked_by_a_new_obstacle_near_the_path_ahead() -> None:
     pose = (1.0, 0.0)
     # on the segment robot -> (4, 0): 0.2 m off it
     s = m.update(0.0, pose, np.array([[2.0, 0.2]]))
-    assert s.state is KeypointState.BLOCKED
+    assert s.state is FollowState.BLOCKED
     assert "new obstacle 0.20 m" in s.reason
     assert "4.0,0.0" in s.reason
     # 0.3 m off: clear
     s = m.update(0.1, pose, np.array([[2.0, 0.3], [2.0, -0.3]]))
-    assert s.state is KeypointState.FOLLOWING
+    assert s.state is FollowState.FOLLOWING
     assert s.reason == ""
 
 
 def test_blocked_on_the_second_segment_ahead() -> None:
     m = manager(lookahead=2)
     s = m.update(0.0, (1.0, 0.0), np.array([[4.1, 2.0]]))  # beside (4, 0) -> (4, 3)
-    assert s.state is KeypointState.BLOCKED
+    assert s.state is FollowState.BLOCKED
     assert "toward 4.0,3.0" in s.reason
 
 
 def test_only_lookahead_segments_are_checked() -> None:
     beside_third = np.array([[5.0, 3.1]])  # beside (4, 3) -> (6, 3), the third segment ahead
     assert manager(lookahead=2).update(0.0, (1.0, 0.0), beside_third).state is (
-        KeypointState.FOLLOWING
+        FollowState.FOLLOWING
     )
-    assert manager(lookahead=3).update(0.0, (1.0, 0.0), beside_third).state is (
-        KeypointState.BLOCKED
-    )
+    assert manager(lookahead=3).update(0.0, (1.0, 0.0), beside_third).state is (FollowState.BLOCKED)
     # lookahead 1: only robot -> current key point
     beside_second = np.array([[4.1, 2.0]])
     assert manager(lookahead=1).update(0.0, (1.0, 0.0), beside_second).state is (
-        KeypointState.FOLLOWING
+        FollowState.FOLLOWING
     )
 
 
 def test_segments_behind_the_robot_are_not_checked() -> None:
     m = manager()
     s = m.update(0.0, (2.0, 0.0), np.array([[0.5, 0.1]]))  # beside the path already driven
-    assert s.state is KeypointState.FOLLOWING
+    assert s.state is FollowState.FOLLOWING
 
 
 def test_no_obstacles_given_is_not_blocked() -> None:
     m = manager()
-    assert m.update(0.0, (1.0, 0.0), None).state is KeypointState.FOLLOWING
-    assert m.update(0.1, (1.0, 0.0), np.zeros((0, 2))).state is KeypointState.FOLLOWING
+    assert m.update(0.0, (1.0, 0.0), None).state is FollowState.FOLLOWING
+    assert m.update(0.1, (1.0, 0.0), np.zeros((0, 2))).state is FollowState.FOLLOWING
 
 
 def test_blocked_after_no_progress_time() -> None:
     m = manager(no_progress_time=10.0, min_progress=0.25)
-    assert m.update(0.0, (1.0, 0.0)).state is KeypointState.FOLLOWING
-    assert m.update(5.0, (1.2, 0.0)).state is KeypointState.FOLLOWING  # only 0.2 m closer
-    assert m.update(9.5, (1.2, 0.0)).state is KeypointState.FOLLOWING
+    assert m.update(0.0, (1.0, 0.0)).state is FollowState.FOLLOWING
+    assert m.update(5.0, (1.2, 0.0)).state is FollowState.FOLLOWING  # only 0.2 m closer
+    assert m.update(9.5, (1.2, 0.0)).state is FollowState.FOLLOWING
     s = m.update(10.0, (1.2, 0.0))
-    assert s.state is KeypointState.BLOCKED
+    assert s.state is FollowState.BLOCKED
     assert s.reason == "no progress for 10.0 s"
 
 
@@ -226,8 +224,8 @@ def test_progress_restarts_the_no_progress_clock() -> None:
     m = manager(no_progress_time=10.0, min_progress=0.25)
     m.update(0.0, (1.0, 0.0))
     m.update(8.0, (1.3, 0.0))  # 0.3 m closer: clock restarts at 8
-    assert m.update(17.5, (1.3, 0.0)).state is KeypointState.FOLLOWING
-    assert m.update(18.0, (1.3, 0.0)).state is KeypointState.BLOCKED
+    assert m.update(17.5, (1.3, 0.0)).state is FollowState.FOLLOWING
+    assert m.update(18.0, (1.3, 0.0)).state is FollowState.BLOCKED
 
 
 def test_replace_path_restarts() -> None:
@@ -235,18 +233,18 @@ def test_replace_path_restarts() -> None:
     m.update(0.0, (3.9, 0.0))
     m.update(1.0, (4.0, 2.9))
     assert m.index == 3
-    assert m.update(12.0, (4.0, 2.9)).state is KeypointState.BLOCKED  # no progress since 1.0
+    assert m.update(12.0, (4.0, 2.9)).state is FollowState.BLOCKED  # no progress since 1.0
     new = [(4.0, 2.9), (4.0, 6.0), (8.0, 6.0)]
     m.replace_path(new, 12.0)
     assert m.key_points == new
     assert m.goal == (8.0, 6.0)
     s = m.update(12.0, (4.0, 2.9))
-    assert (s.state, s.index, s.target) == (KeypointState.FOLLOWING, 1, (4.0, 6.0))
+    assert (s.state, s.index, s.target) == (FollowState.FOLLOWING, 1, (4.0, 6.0))
     assert s.remaining == pytest.approx(3.1 + 4.0)
     assert s.progress == pytest.approx(0.0, abs=1e-12)
     # the no-progress clock restarted at 12
-    assert m.update(21.5, (4.0, 2.9)).state is KeypointState.FOLLOWING
-    assert m.update(22.0, (4.0, 2.9)).state is KeypointState.BLOCKED
+    assert m.update(21.5, (4.0, 2.9)).state is FollowState.FOLLOWING
+    assert m.update(22.0, (4.0, 2.9)).state is FollowState.BLOCKED
 
 
 def test_replace_path_with_the_goal_alone() -> None:

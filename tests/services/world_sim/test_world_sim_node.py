@@ -19,6 +19,7 @@ from common.messages import (
     PoseStamped,
     Scan,
     SimOutcome,
+    SimState,
     TrackedObstacles,
     Twist,
 )
@@ -107,13 +108,15 @@ class Rig:
 def test_paused_at_zero_until_a_goal_then_sim_time_at_speedup(tmp_path: Path) -> None:
     rig = Rig(tmp_path)
     assert rig.outcomes()[-1].state == "paused"
+    assert not rig.node.running  # the state says so: there is no flag beside it
     rig.wall += 5.0
     rig.node.tick()
     rig.node.tick()  # paused_period (0.1 s wall) not over: no second frame
     assert rig.node.world.time == 0.0
     assert [p.header.stamp for p in rig.poses()] == [0.0, 0.0]  # start + one paused frame
     rig.goal()
-    assert rig.node.state == "running"
+    assert rig.node.state is SimState.RUNNING
+    assert rig.node.running
     rig.wall += 5 / 64  # 5 steps due: at most max_catch_up (5) in one tick, so all of them
     rig.node.tick()
     assert rig.node.world.steps == 5

@@ -14,6 +14,7 @@ import pytest
 
 from common.geometry import polyline_distance
 from common.kinematics import RobotParams
+from common.messages import SimState
 from services.global_planner.config import GlobalPlannerConfig
 from services.global_planner.planner import IMPROVED, GridPlanner, for_costmap
 from services.keypoint_manager.config import KeypointManagerConfig
@@ -124,6 +125,17 @@ def paper() -> Scenario:
 @pytest.fixture(scope="module")
 def paper_runs(paper: Scenario) -> dict[Arm, RunResult]:
     return {arm: run(paper, arm) for arm in (Arm.FUSION, Arm.DWA_GOAL)}
+
+
+def test_an_outcome_is_the_sims_verdict_or_stuck() -> None:
+    ended = [s for s in SimState if s.ended]
+    assert [Outcome(s.value) for s in ended] == [
+        Outcome.REACHED,
+        Outcome.TIMEOUT,
+        Outcome.COLLISION,
+    ]
+    assert set(Outcome) - {Outcome(s.value) for s in ended} == {Outcome.STUCK}
+    assert Outcome.STUCK.value not in set(SimState)
 
 
 def test_the_default_settings_are_the_shipped_stack_config() -> None:
