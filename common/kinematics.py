@@ -16,6 +16,10 @@ from collections import deque
 from dataclasses import dataclass, fields
 from typing import Literal
 
+# unicycle: differential drive or skid steer (ArduPilot's skid steering), turns on the spot;
+# car: Ackermann steering (ArduPilot's separate steering and throttle), |w| <= |v| / r
+Kinematics = Literal["unicycle", "car"]
+
 
 @dataclass(frozen=True)
 class RobotParams:
@@ -28,8 +32,7 @@ class RobotParams:
     max_accel: float = 1.0  # [m/s^2] |dv/dt| limit, speeding up
     max_brake: float = 1.0  # [m/s^2] |dv/dt| limit, slowing down (the paper's v'_b)
     max_yaw_accel: float = 3.0  # [rad/s^2] |dw/dt| limit
-    # unicycle: differential drive or skid steer, turns on the spot; car: Ackermann steering
-    kinematics: Literal["unicycle", "car"] = "unicycle"  # [-] unicycle, or car (|w| <= |v|/r)
+    kinematics: Kinematics = "unicycle"  # [-] unicycle, or car (|w| <= |v|/r)
     min_turn_radius: float = 1.0  # [m] r: a car's tightest turn (unused by a unicycle)
 
     @property

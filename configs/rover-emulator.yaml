@@ -6,22 +6,23 @@
 #
 #   zennav up --config configs/rover-emulator.yaml --headless --until-goal
 #
-# Skid steer instead: robot.kinematics: unicycle and --kinematics skid below (both at once:
-# the planners must plan for the vehicle that drives). The emulator answers as ArduPilot's
-# Rover SITL car does (its measured turning radius, dead times and time constants), and the
-# planners are set for that car as configs/sitl.yaml is.
+# The kinematics is stated once, in robot: the emulator's --kinematics is that value (the YAML
+# alias *kinematics), so the planners plan for the vehicle that drives. Skid steer instead:
+# robot.kinematics: unicycle, with the SITL skid's --response 0.25,0.5,0.1,0.35. The emulator
+# answers as ArduPilot's Rover SITL car does (its measured turning radius, dead times and time
+# constants), and the planners are set for that car as configs/sitl.yaml is.
 namespace: robot0
 time_base: wall            # a vehicle has no sim clock
 services: [map_server, global_planner, keypoint_manager, local_planner, mavlink_bridge, world_sim]
 timeout: 300.0             # [s] wall, --until-goal gives up after this
 robot:                     # the SITL car's, as configs/sitl.yaml
-  kinematics: car          # ArduPilot's default rover steers like a car; unicycle for skid
+  kinematics: &kinematics car  # ArduPilot's default rover steers like a car; unicycle: skid
   min_turn_radius: 1.0     # [m] the emulator's (the SITL's) 0.92 m, with a margin
   max_accel: 0.8           # [m/s^2]
   max_yaw_accel: 2.0       # [rad/s^2]
 vehicle:
   module: sim.rover_emulator
-  args: [--tcp, "127.0.0.1:5770", --kinematics, car, --min-turn-radius, "0.92",
+  args: [--tcp, "127.0.0.1:5770", --kinematics, *kinematics, --min-turn-radius, "0.92",
          --response, "0.35,0.6,0.15,0.3",  # [s] the SITL car's dead times and time constants
          --arm-delay, "2",              # [s] arming (and the EKF origin) after this
          "--home=-35.363261,149.165230,584,45"]  # heading 45 deg: the start_yaw

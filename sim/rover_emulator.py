@@ -1,9 +1,10 @@
 """A MAVLink vehicle that behaves like ArduPilot Rover for everything the bridge uses.
 
-``python -m sim.rover_emulator [--tcp HOST:PORT] [--udp HOST:PORT] [--kinematics skid|car] ...``
-(``--help`` lists every option). It listens on TCP like SITL's 5760 (any number of clients:
-the bridge, and a test playing the pilot) and on UDP (answering the last sender), speaks
-MAVLink 2 as system 1, component 1, and integrates its motion in real time.
+``python -m sim.rover_emulator [--tcp HOST:PORT] [--udp HOST:PORT] [--kinematics unicycle|car]``
+(``--help`` lists every option; ``--kinematics skid``, ArduPilot's name, is the unicycle). It
+listens on TCP like SITL's 5760 (any number of clients: the bridge, and a test playing the
+pilot) and on UDP (answering the last sender), speaks MAVLink 2 as system 1, component 1, and
+integrates its motion in real time.
 
 What it copies from Rover (ArduPilot's GCS_MAVLink_Rover.cpp, mode_guided.cpp, AP_Arming):
 
@@ -25,8 +26,10 @@ What it copies from Rover (ArduPilot's GCS_MAVLink_Rover.cpp, mode_guided.cpp, A
   when a yaw rate comes with it, the yaw rate clockwise-positive;
 - the GUIDED timeout: no target for 3 s and the rover stops; out of GUIDED, or disarmed, it
   stops;
-- the motion: the robot profile's speed, yaw-rate and acceleration limits, and either a
-  unicycle (skid steering: turns on the spot) or a car (|w| <= |v| / min_turn_radius).
+- the motion: common.kinematics' model of the robot profile (its speed, yaw-rate and
+  acceleration limits, and its kinematics: a unicycle, as Rover's skid steering (the SITL's
+  rover-skid) turns on the spot, or a car, as Rover's separate steering and throttle (the
+  SITL's rover) keeps |w| <= |v| / min_turn_radius).
 
 ``--events FILE`` writes one JSON line per target received (accepted or why dropped), mode
 change and arming attempt, so tests can see what reached the vehicle. SIGUSR1 drops every
@@ -51,22 +54,15 @@ from collections.abc import Callable, Sequence
 from dataclasses import astuple, dataclass, field
 from pathlib import Path
 from types import FrameType
-from typing import IO, Any, Literal
+from typing import IO, Any, get_args
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from common.kinematics import (
-    Lag,
-    Response,
-    RobotParams,
-    RobotState,
-    arc_pose,
-    limit_command,
-    wrap_angle,
-)
+from common.kinematics import Kinematics, Lag, Response, RobotParams, RobotState, step, wrap_angle
 from common.mavlink_signing import read_signing_key
 
-Kinematics = Literal["skid", "car"]
+# What ArduPilot calls the kinematics (its skid steering), accepted for common.kinematics' name.
+KINEMATICS_ALIASES: dict[str, Kinematics] = {"skid": "unicycle"}
 
 # Rover's settable custom modes, from the dialect's ROVER_MODE enum (INITIALISING is a state
 # Rover reports, never a mode it takes; ENUM_END is no mode).
@@ -95,7 +91,7 @@ EARTH_RADIUS = 6378137.0  # [m] WGS-84 equatorial, for the local offsets of lat/
 # yaw-rate steps are not in it.
 SITL_RESPONSE: dict[Kinematics, Response] = {
     "car": Response(speed_delay=0.35, speed_tau=0.6, yaw_delay=0.15, yaw_tau=0.3),
-    "skid": Response(speed_delay=0.25, speed_tau=0.5, yaw_delay=0.1, yaw_tau=0.35),
+    "unicycle": Response(speed_delay=0.25, speed_tau=0.5, yaw_delay=0.1, yaw_tau=0.35),
 }
 SITL_TURN_RADIUS = 0.92  # [m] the SITL car's at full steering, 0.5 and 1 m/s
 
@@ -104,9 +100,7 @@ SITL_TURN_RADIUS = 0.92  # [m] the SITL car's at full steering, 0.5 and 1 m/s
 class EmulatorConfig:
     """The emulated vehicle. These defaults are the only defaults."""
 
-    robot: RobotParams = field(default_factory=RobotParams)  # limits of the motion
-    kinematics: Kinematics = "skid"  # [-] skid: turns on the spot; car: |w| <= |v|/r_min
-    min_turn_radius: float = 1.0  # [m] car only
+    robot: RobotParams = field(default_factory=RobotParams)  # its limits and its kinematics
     arm_delay: float = 5.0  # [s] after start, arming is refused until then (EKF settling)
     gps: bool = True  # [-] the EKF takes home as origin after origin_delay; False: only by message
     origin_delay: float = 1.0  # [s] after start, with GPS: the EKF has its origin (GUIDED possible)
@@ -127,7 +121,7 @@ class EmulatorConfig:
     battery: float = 12.6  # [V] reported in SYS_STATUS
 
     def __post_init__(self) -> None:
-        for name in ("min_turn_radius", "guided_timeout", "step"):
+        for name in ("guided_timeout", "step"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
         for name in (
@@ -307,15 +301,8 @@ class RoverModel:
             self.target = tgt = None  # Rover's GUIDED timeout: stop
         if self.armed and self.mode == GUIDED and tgt is not None:
             v_cmd, w_cmd = tgt.speed, -tgt.turn_rate  # FLU: counter-clockwise
-        robot = self.cfg.robot
         v_cmd, w_cmd = self.lag.answer(now, v_cmd, w_cmd, self.state, dt)
-        v, w = limit_command(self.state, v_cmd, w_cmd, dt, robot)
-        if self.cfg.kinematics == "car":
-            w_max = abs(v) / self.cfg.min_turn_radius
-            w = min(max(w, -w_max), w_max)
-        s = self.state
-        x, y, yaw = arc_pose(s.x, s.y, s.yaw, v, w, dt)
-        self.state = RobotState(x, y, wrap_angle(yaw), v, w)
+        self.state = step(self.state, v_cmd, w_cmd, dt, self.cfg.robot)
 
 
 # --- the MAVLink side ---------------------------------------------------------------------
@@ -729,8 +716,14 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--tcp", type=_host_port, default=None, help="listen HOST:PORT (e.g. 5760)")
     p.add_argument("--udp", type=_host_port, default=None, help="UDP HOST:PORT to bind")
-    p.add_argument("--kinematics", choices=["skid", "car"], default=d.kinematics)
-    p.add_argument("--min-turn-radius", type=float, default=d.min_turn_radius, help="[m] car")
+    p.add_argument(
+        "--kinematics",
+        type=lambda s: KINEMATICS_ALIASES.get(s, s),
+        choices=get_args(Kinematics),
+        default=r.kinematics,
+        help="unicycle (ArduPilot's skid steering; 'skid' says the same) or car",
+    )
+    p.add_argument("--min-turn-radius", type=float, default=r.min_turn_radius, help="[m] car")
     p.add_argument("--arm-delay", type=float, default=d.arm_delay, help="[s] arming refused")
     p.add_argument("--no-gps", action="store_true", help="no GPS: origin only by message")
     p.add_argument(
@@ -779,12 +772,12 @@ def config_of(args: argparse.Namespace) -> EmulatorConfig:
         max_accel=args.max_accel,
         max_brake=args.max_brake,
         max_yaw_accel=args.max_yaw_accel,
+        kinematics=args.kinematics,
+        min_turn_radius=args.min_turn_radius,
     )
     lat, lon, alt, heading = args.home
     return EmulatorConfig(
         robot=robot,
-        kinematics=args.kinematics,
-        min_turn_radius=args.min_turn_radius,
         arm_delay=args.arm_delay,
         gps=not args.no_gps,
         origin_delay=args.origin_delay,
@@ -833,7 +826,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     where = ", ".join(
         f"{k} {a[0]}:{a[1]}" for k, a in (("tcp", args.tcp), ("udp", args.udp)) if a is not None
     )
-    print(f"rover_emulator: {cfg.kinematics} rover on {where}", file=sys.stderr, flush=True)
+    print(f"rover_emulator: {cfg.robot.kinematics} rover on {where}", file=sys.stderr, flush=True)
     try:
         server.run()
     finally:

@@ -42,9 +42,10 @@ def test_the_emulator_answers_steps_as_the_sitl_did(kind: str) -> None:
         max_accel=5.0,
         max_brake=5.0,
         max_yaw_accel=20.0,
+        kinematics=kind,  # type: ignore[arg-type]
+        min_turn_radius=SITL_TURN_RADIUS,
     )  # the answer, not the limits, rules
-    cfg = EmulatorConfig(robot=wide, kinematics=kind, min_turn_radius=SITL_TURN_RADIUS,
-                         arm_delay=0.0, origin_delay=0.0,
+    cfg = EmulatorConfig(robot=wide, arm_delay=0.0, origin_delay=0.0,
                          response=SITL_RESPONSE[kind])  # type: ignore[index]  # fmt: skip
     port = free_port_base(1)
     server = EmulatorServer(RoverModel(cfg), ("127.0.0.1", port), None)

@@ -1,8 +1,8 @@
 """configs/rover-emulator.yaml end to end: `zennav up --headless --until-goal` starts the rover
 emulator (its `vehicle`), the MAVLink bridge, world_sim in sensors_only mode and the planners,
 and the emulated rover reaches the paper scenario's goal over MAVLink, car-like (the config as
-it is: the SITL car's turning and lag) and skid-steer (robot.kinematics unicycle, the
-emulator's --kinematics skid answering as the SITL skid does, the planners as
+it is: the SITL car's turning and lag) and skid-steer (robot.kinematics unicycle, which the
+emulator's --kinematics follows, answering as the SITL skid does, the planners as
 configs/sitl-skid.yaml has them). Each run is a copy of the config with a free TCP port for
 the vehicle and the scenario paths made absolute. Real time: about 60 s a run."""
 
@@ -31,8 +31,8 @@ def variant(tmp_path: Path, kinematics: str) -> Path:
     args = list(doc["vehicle"]["args"])
     args[args.index("--tcp") + 1] = f"127.0.0.1:{port}"
     if kinematics == "skid":  # as configs/sitl-skid.yaml, against the SITL skid's answer
-        args[args.index("--kinematics") + 1] = "skid"
-        args[args.index("--response") + 1] = ",".join(map(str, astuple(SITL_RESPONSE["skid"])))
+        args[args.index("--kinematics") + 1] = "unicycle"
+        args[args.index("--response") + 1] = ",".join(map(str, astuple(SITL_RESPONSE["unicycle"])))
         doc["robot"] = {"kinematics": "unicycle"}
         doc["keypoint_manager"] = {}
         doc["local_planner"] = {}

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from common.kinematics import Response, RobotParams
+from common.kinematics import Response, RobotParams, step
 from sim.rover_emulator import (
     GUIDED,
     HOLD,
@@ -15,6 +15,7 @@ from sim.rover_emulator import (
     MANUAL,
     EmulatorConfig,
     RoverModel,
+    config_of,
     parser,
 )
 
@@ -122,13 +123,30 @@ def test_a_clockwise_yaw_rate_turns_it_clockwise() -> None:
 
 
 def test_a_car_cannot_turn_in_place_and_keeps_to_its_radius() -> None:
-    m = rover(kinematics="car", min_turn_radius=2.0)
+    m = rover(robot=RobotParams(kinematics="car", min_turn_radius=2.0))
     guided(m)
     drive(m, 0.0, 1.0, 1.0, 2.0)
     assert m.yaw_ned() == pytest.approx(0.0, abs=1e-9)
     drive(m, 0.5, 1.0, 3.0, 4.0)
     assert abs(m.state.w) <= abs(m.state.v) / 2.0 + 1e-12
     assert m.yawspeed_ned() == pytest.approx(0.25, abs=1e-6)  # |v| / r_min
+
+
+@pytest.mark.parametrize("kinematics", ["unicycle", "car"])
+def test_its_motion_is_the_stacks_kinematics_step_by_step(kinematics: str) -> None:
+    robot = RobotParams(kinematics=kinematics, min_turn_radius=1.5)  # type: ignore[arg-type]
+    m = rover(robot=robot)
+    guided(m)
+    t = 1.0
+    for i in range(100):
+        m.position_target(BODY, MASK, 0.8, 0.0, 1.2 if i < 60 else -1.2, t)
+        before = m.state
+        t += m.cfg.step
+        m.step(m.cfg.step, t)
+        assert m.state == step(before, 0.8, -1.2 if i < 60 else 1.2, m.cfg.step, robot)
+    assert m.state.v == pytest.approx(0.8)
+    if kinematics == "car":
+        assert abs(m.state.w) == pytest.approx(0.8 / 1.5)
 
 
 def test_the_guided_timeout_stops_the_rover_after_three_seconds() -> None:
@@ -172,6 +190,20 @@ def test_the_command_line_has_help() -> None:
     text = parser().format_help()
     for option in ("--tcp", "--udp", "--kinematics", "--min-turn-radius", "--arm-delay", "--home"):
         assert option in text
+
+
+@pytest.mark.parametrize(
+    ("typed", "kinematics"), [("unicycle", "unicycle"), ("skid", "unicycle"), ("car", "car")]
+)
+def test_the_command_line_names_the_kinematics_as_the_robot_profile_does(
+    typed: str, kinematics: str
+) -> None:
+    args = parser().parse_args(["--kinematics", typed, "--min-turn-radius", "0.92"])
+    robot = config_of(args).robot
+    assert (robot.kinematics, robot.min_turn_radius) == (kinematics, 0.92)
+    assert config_of(parser().parse_args([])).robot == RobotParams()  # its defaults are its
+    with pytest.raises(SystemExit):
+        parser().parse_args(["--kinematics", "tank"])
 
 
 def test_it_boots_as_the_sitl_does_a_mode_asked_for_then_fails_and_it_comes_up_in_manual() -> None:

@@ -10,10 +10,12 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from common.stack import load_stack
 from services.mavlink_bridge.config import MavlinkBridgeConfig
 from services.world_sim.config import WorldSimConfig
+from sim.rover_emulator import config_of, parser
 from zennav.up_cmd import validate
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -45,6 +47,16 @@ def test_a_rover_config_validates(
     assert plan.scenario is not None
     assert plan.scenario.name == "paper_fusion"
     assert plan.goal == plan.scenario.goal
+
+
+def test_the_emulator_drives_the_kinematics_the_planners_plan_for() -> None:
+    """configs/rover-emulator.yaml states the kinematics once, in robot; the emulator's command
+    line takes that value (a YAML alias), so setting the one sets both."""
+    text = (CONFIGS / "rover-emulator.yaml").read_text()
+    for kinematics in ("car", "unicycle"):
+        doc = yaml.safe_load(text.replace("&kinematics car", f"&kinematics {kinematics}"))
+        emulator = config_of(parser().parse_args(doc["vehicle"]["args"]))
+        assert doc["robot"]["kinematics"] == emulator.robot.kinematics == kinematics
 
 
 def test_up_check_validates_and_starts_nothing(tmp_path: Path) -> None:
