@@ -1,4 +1,11 @@
-"""Cheap static clearance for the DWA: a distance field over the known map, plus the scan.
+"""The obstacle-distance rule, and cheap static clearance for the DWA: a distance field over
+the known map, plus the scan.
+
+The rule (:func:`obstacle_distance`): a cell's distance is its centre's distance to the nearest
+blocked cell's centre less half a cell diagonal (the blocked cell's extent), never below 0:
+a lower bound on the distance from the cell's centre to any blocked square. Off the map is
+blocked. The inflation, the map generators and the field all measure with it; the field,
+whose points lie anywhere in their cells, takes a further half diagonal off.
 
 The known map's distance field is computed once (an exact Euclidean distance transform on a
 fine raster). Each control cycle copies the window the rollouts can reach and stamps the
@@ -19,9 +26,38 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
-from common.grid import OccupancyGrid
+from common.grid import BoolGrid, OccupancyGrid
 
 FloatGrid = npt.NDArray[np.float32]
+HALF_DIAGONAL = math.sqrt(2.0) / 2.0  # [cells] from a cell's centre to its corners
+
+
+def _centre_distance(blocked: BoolGrid, ring: int) -> npt.NDArray[np.float64]:
+    """[cells] Each cell centre's distance to the nearest blocked cell's centre, ``blocked``
+    set in ``ring`` cells of blocked ground (the result covers the ring too)."""
+    h, w = blocked.shape
+    raster = np.ones((h + 2 * ring, w + 2 * ring), dtype=np.bool_)
+    raster[ring : ring + h, ring : ring + w] = blocked
+    return np.asarray(ndimage.distance_transform_edt(~raster), dtype=np.float64)
+
+
+def obstacle_distance(blocked: BoolGrid, resolution: float) -> npt.NDArray[np.float64]:
+    """[m] The rule for every cell of a grid of ``resolution`` [m/cell]: its centre's distance
+    to the nearest blocked cell's centre less half a cell diagonal (>= 0; 0 on blocked
+    cells). The map's edge counts as a ring of blocked cells."""
+    centres = _centre_distance(blocked, 1)[1:-1, 1:-1]
+    d: npt.NDArray[np.float64] = np.maximum((centres - HALF_DIAGONAL) * resolution, 0.0)
+    d[blocked] = 0.0
+    return d
+
+
+def _point_distance(raster: BoolGrid, ring: int, fine: float) -> FloatGrid:
+    """[m] The rule for any point of a cell, not only its centre: a further half diagonal less
+    (the point's place in its cell). On ``raster``, cells ``fine`` [m] wide, set in ``ring``
+    cells of blocked ground; in float32, as the field stores it."""
+    dist = _centre_distance(raster, ring).astype(np.float32) * np.float32(fine)
+    values = np.maximum(dist - np.float32(2.0 * HALF_DIAGONAL * fine), np.float32(0.0))
+    return values.astype(np.float32, copy=False)
 
 
 @dataclass(frozen=True)
@@ -38,13 +74,8 @@ class DistanceField:
 
     def at_points(self, points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """[m] the field at each of (n, 2) world points [m], as :meth:`at` gives it."""
-        c = np.floor((points[:, 0] - self.origin[0]) / self.resolution).astype(np.int64)
-        r = np.floor((points[:, 1] - self.origin[1]) / self.resolution).astype(np.int64)
-        rows, cols = self.values.shape
-        inside = (r >= 0) & (c >= 0) & (r < rows) & (c < cols)
-        out = np.zeros(len(points))
-        out[inside] = self.values[r[inside], c[inside]]
-        return out
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        return _lookup_points(self.values, self.origin[0], self.origin[1], self.resolution, pts)
 
 
 def known_map_field(
@@ -53,20 +84,16 @@ def known_map_field(
     """The field of the known map on a raster ``resolution`` [m] fine, with ``margin`` [m] of
     blocked ground around it (off the map is blocked, as for the planners).
 
-    The value at a fine cell is its centre's distance to the nearest blocked fine cell's
-    centre minus sqrt(2) fine cells (half a diagonal for the point's place in its cell, half
-    for the blocked cell's extent): a lower bound on the distance from any point of the cell
-    to the nearest blocked square, so a rollout that looks clear is clear.
+    The value at a fine cell is the rule for any point of it (:func:`_point_distance`: its
+    centre's distance to the nearest blocked fine cell's centre less a fine cell's diagonal):
+    a lower bound on the distance from any point of the cell to the nearest blocked square, so
+    a rollout that looks clear is clear.
     """
     k = max(1, math.ceil(grid.resolution / resolution - 1e-9))
     fine = grid.resolution / k
     pad = math.ceil(margin / fine)
     blocked = np.repeat(np.repeat(grid.blocked[::-1], k, axis=0), k, axis=1)  # south row first
-    raster = np.ones((blocked.shape[0] + 2 * pad, blocked.shape[1] + 2 * pad), dtype=np.bool_)
-    raster[pad:-pad, pad:-pad] = blocked
-    dist = ndimage.distance_transform_edt(~raster).astype(np.float32) * np.float32(fine)
-    values = np.maximum(dist - np.float32(math.sqrt(2.0) * fine), np.float32(0.0))
-    values = values.astype(np.float32)
+    values = _point_distance(blocked, pad, fine)
     origin = (grid.origin[0] - pad * fine, grid.origin[1] - pad * fine)
     return DistanceField(values, origin, fine)
 
@@ -116,8 +143,7 @@ def update_field(
         fine_cols = (np.arange(gc0, gc1) - pad) // k
         south_first = grid.blocked[::-1]
         raster[gr0 - w0 : gr1 - w0, gc0 - v0 : gc1 - v0] = south_first[np.ix_(fine_rows, fine_cols)]
-    dist = ndimage.distance_transform_edt(~raster).astype(np.float32) * np.float32(fine)
-    values = np.maximum(dist - np.float32(math.sqrt(2.0) * fine), np.float32(0.0))
+    values = _point_distance(raster, 0, fine)
     out = field.values.copy()
     i0, i1, j0, j1 = max(0, r0), min(rows, r1), max(0, c0), min(cols, c1)
     out[i0:i1, j0:j1] = np.minimum(
@@ -205,6 +231,16 @@ def lookup(values: FloatGrid, ox: float, oy: float, res: float, x: float, y: flo
     if r < 0 or c < 0 or r >= values.shape[0] or c >= values.shape[1]:
         return 0.0
     return float(values[r, c])
+
+
+@numba.njit(cache=True, nogil=True)
+def _lookup_points(
+    values: FloatGrid, ox: float, oy: float, res: float, points: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
+    out = np.empty(points.shape[0])
+    for i in range(points.shape[0]):
+        out[i] = lookup(values, ox, oy, res, points[i, 0], points[i, 1])
+    return out
 
 
 def segment_clear(

@@ -25,6 +25,7 @@ from typing import Literal
 import numpy as np
 from scipy import ndimage
 
+from common.clearance import obstacle_distance
 from common.grid import BoolGrid, OccupancyGrid
 
 IndoorKind = Literal["rooms", "warehouse"]
@@ -181,18 +182,20 @@ def generate_indoor_map(
     clear: float = 0.6,  # [m] start and goal at least this far from any obstacle
 ) -> IndoorMap:
     """A rooms or warehouse map with a start in its south-west and a goal in its north-east,
-    joined by a 4-connected path of cells a robot of radius DOOR_ROBOT may
-    stand in (the inflation's rule: centre distance less half a cell diagonal)."""
+    joined by a 4-connected path of cells a robot of radius DOOR_ROBOT may stand in (by the
+    stack's obstacle-distance rule, common.clearance.obstacle_distance, as the inflation)."""
     if kind not in ("rooms", "warehouse"):
         raise ValueError(f"kind must be rooms or warehouse, got {kind!r}")
     if not (math.isfinite(resolution) and 0.05 <= resolution <= 1.0):
         raise ValueError(f"resolution must lie in [0.05, 1] m/cell, got {resolution!r}")
     if seed < 0:
         raise ValueError(f"seed must be non-negative, got {seed}")
+    if not (math.isfinite(clear) and clear > 0.0):  # at 0 a blocked cell (distance 0) would do
+        raise ValueError(f"clear must be a distance > 0 m, got {clear!r}")
     for attempt in range(100):
         rng = np.random.default_rng([seed, attempt, round(resolution * 1000)])
         b = _rooms(rng, resolution) if kind == "rooms" else _warehouse(rng, resolution)
-        dist = (ndimage.distance_transform_edt(~b) - math.sqrt(0.5)) * resolution
+        dist = obstacle_distance(b, resolution)
         start = _pick(dist >= clear, (0.0, 0.25), False, rng)
         goal = _pick(dist >= clear, (0.65, 1.0), True, rng)
         if start is None or goal is None:

@@ -11,11 +11,11 @@ a robot of radius r cannot reach. Inflation makes the plan robot-sized:
   ``step * (1 + cost_weight * cost)`` to enter a cell, so a path keeps off walls wherever the
   passage allows and takes a narrow door through its middle (the cheapest cells there).
 
-The distance of a cell is its centre's distance to the nearest blocked cell's centre minus
-half a cell diagonal (common/clearance.py's rule): a lower bound on the distance from the cell
-centre to any blocked square, so a cell that counts as clear of the radius is clear. (Nav2
-measures between cell centres, which is up to half a cell optimistic.) Off the map counts as
-blocked, as for the search.
+The distance of a cell is common.clearance.obstacle_distance, the stack's one rule: its centre's
+distance to the nearest blocked cell's centre minus half a cell diagonal, a lower bound on the
+distance from the cell centre to any blocked square, so a cell that counts as clear of the
+radius is clear. (Nav2 measures between cell centres, which is up to half a cell optimistic.)
+Off the map counts as blocked, as for the search.
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy import ndimage
+
+from common.clearance import obstacle_distance
 
 
 @dataclass(frozen=True)
@@ -57,20 +58,6 @@ class CostMap:
     distance: npt.NDArray[np.float64]  # [m] lower bound to the nearest blocked square; 0 on one
     lethal: npt.NDArray[np.bool_]  # blocked, or the robot's centre would touch an obstacle
     cost: npt.NDArray[np.float64]  # [-] 1 on lethal cells, decaying to 0 at radius + spread
-
-
-def obstacle_distance(blocked: npt.NDArray[np.bool_], resolution: float) -> npt.NDArray[np.float64]:
-    """[m] For every cell, centre-to-nearest-blocked-centre minus half a cell diagonal (>= 0;
-    0 on blocked cells). The map's edge counts as a ring of blocked cells."""
-    h, w = blocked.shape
-    ring = np.ones((h + 2, w + 2), dtype=np.bool_)
-    ring[1:-1, 1:-1] = blocked
-    centres = ndimage.distance_transform_edt(~ring)[1:-1, 1:-1]
-    d: npt.NDArray[np.float64] = np.maximum(
-        (np.asarray(centres, dtype=np.float64) - math.sqrt(2.0) / 2.0) * resolution, 0.0
-    )
-    d[blocked] = 0.0
-    return d
 
 
 def inflate(

@@ -13,10 +13,12 @@ import numpy.typing as npt
 import pytest
 
 from common.clearance import (
+    HALF_DIAGONAL,
     DistanceField,
     known_map_field,
     local_field,
     lookup,
+    obstacle_distance,
     segment_clear,
     update_field,
 )
@@ -42,6 +44,41 @@ def true_distance(grid: OccupancyGrid, x: float, y: float) -> float:
 
 def random_grid(seed: int, shape: tuple[int, int], rate: float) -> npt.NDArray[np.bool_]:
     return np.random.default_rng(seed).random(shape) < rate
+
+
+# ---------------------------------------------------------------- obstacle_distance
+
+
+def pillar_grid() -> npt.NDArray[np.bool_]:
+    """7 x 7 free cells around one blocked centre cell (3, 3)."""
+    b = np.zeros((7, 7), dtype=np.bool_)
+    b[3, 3] = True
+    return b
+
+
+def test_distance_is_the_centre_distance_less_half_a_diagonal() -> None:
+    d = obstacle_distance(pillar_grid(), resolution=1.0)
+    assert d[3, 3] == 0.0
+    assert d[3, 2] == pytest.approx(1.0 - HALF_DIAGONAL, abs=1e-12)  # beside the pillar
+    assert d[2, 2] == pytest.approx(math.sqrt(2.0) - HALF_DIAGONAL, abs=1e-12)  # its corner
+    assert d[3, 1] == pytest.approx(2.0 - HALF_DIAGONAL, abs=1e-12)
+    # The map's edge is blocked: a corner cell is one cell from two edges' ring cells.
+    assert d[0, 0] == pytest.approx(1.0 - HALF_DIAGONAL, abs=1e-12)
+
+
+def test_distance_scales_with_the_resolution() -> None:
+    d = obstacle_distance(pillar_grid(), resolution=0.25)
+    assert d[3, 2] == pytest.approx(0.25 * (1.0 - HALF_DIAGONAL), abs=1e-12)
+
+
+def test_the_distance_is_a_lower_bound_from_each_cell_centre_at_most_half_a_diagonal_low() -> None:
+    grid = OccupancyGrid(random_grid(11, (9, 12), 0.2), 0.5)
+    d = obstacle_distance(grid.blocked, grid.resolution)
+    for row in range(grid.height):
+        for col in range(grid.width):
+            truth = true_distance(grid, *grid.cell_to_world(col, row))
+            assert d[row, col] <= truth + 1e-12
+            assert d[row, col] >= truth - HALF_DIAGONAL * grid.resolution - 1e-12
 
 
 # ---------------------------------------------------------------- known_map_field

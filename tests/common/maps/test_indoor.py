@@ -80,3 +80,5 @@ def test_bad_arguments() -> None:
         generate_indoor_map("rooms", 0, 2.0)
     with pytest.raises(ValueError, match="seed must be non-negative"):
         generate_indoor_map("rooms", -1, 0.25)
+    with pytest.raises(ValueError, match="clear must be a distance > 0 m"):
+        generate_indoor_map("rooms", 0, 0.25, clear=0.0)

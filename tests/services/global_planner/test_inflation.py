@@ -9,10 +9,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from common.clearance import obstacle_distance
 from common.grid import OccupancyGrid
 from services.global_planner import smoothing
 from services.global_planner.errors import GoalBlocked, StartBlocked
-from services.global_planner.inflation import Inflation, inflate, obstacle_distance
+from services.global_planner.inflation import Inflation, inflate
 from services.global_planner.planner import IMPROVED, GridPlanner
 
 HALF_DIAGONAL = math.sqrt(2.0) / 2.0  # [cells]
@@ -26,19 +27,10 @@ def pillar_grid() -> np.ndarray:
     return b
 
 
-def test_distance_is_the_centre_distance_less_half_a_diagonal() -> None:
-    d = obstacle_distance(pillar_grid(), resolution=1.0)
-    assert d[3, 3] == 0.0
-    assert d[3, 2] == pytest.approx(1.0 - HALF_DIAGONAL, abs=1e-12)  # beside the pillar
-    assert d[2, 2] == pytest.approx(math.sqrt(2.0) - HALF_DIAGONAL, abs=1e-12)  # its corner
-    assert d[3, 1] == pytest.approx(2.0 - HALF_DIAGONAL, abs=1e-12)
-    # The map's edge is blocked: a corner cell is one cell from two edges' ring cells.
-    assert d[0, 0] == pytest.approx(1.0 - HALF_DIAGONAL, abs=1e-12)
-
-
-def test_distance_scales_with_the_resolution() -> None:
-    d = obstacle_distance(pillar_grid(), resolution=0.25)
-    assert d[3, 2] == pytest.approx(0.25 * (1.0 - HALF_DIAGONAL), abs=1e-12)
+def test_the_distance_is_the_stacks_obstacle_distance() -> None:
+    blocked = np.random.default_rng(5).random((23, 31)) < 0.2
+    assert np.array_equal(inflate(blocked, 0.1, 0.25, Inflation()).distance,
+                          obstacle_distance(blocked, 0.1))  # fmt: skip
 
 
 def test_cost_values_around_a_pillar_at_one_metre_cells() -> None:

@@ -27,10 +27,10 @@ from typing import Any
 
 import numpy as np
 
+from common.clearance import obstacle_distance
 from common.kinematics import RobotParams
 from common.maps import Scenario, load_movingai_map, load_scenarios
 from services.global_planner import smoothing
-from services.global_planner.inflation import obstacle_distance
 from services.global_planner.planner import (
     IMPROVED,
     TRADITIONAL,
