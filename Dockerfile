@@ -32,6 +32,7 @@ COPY --from=venv /opt/zennav/venv/ /opt/zennav/venv/
 # scenario they name (../zennav/scenarios/, relative to the config file).
 COPY configs/ /opt/zennav/configs/
 COPY zennav/scenarios/ /opt/zennav/zennav/scenarios/
+COPY maps/ /opt/zennav/maps/
 # The default stack config (configs/stack.yaml, which `zennav up` and `zennav simulate` read
 # beside the installed packages, as in a checkout) is the copied one.
 RUN ln -s /opt/zennav/configs \

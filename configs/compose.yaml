@@ -20,7 +20,7 @@ endpoints:
   rerun_sink: tcp/127.0.0.1:7454
 robot: {}
 map_server:
-  scenario: ../zennav/scenarios/paper_fusion.yaml
+  map: ../maps/paper_fusion.yaml   # the paper scenario's known map
 global_planner: {}
 keypoint_manager: {}
 local_planner: {}

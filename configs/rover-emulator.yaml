@@ -26,7 +26,7 @@ vehicle:
          --arm-delay, "2",              # [s] arming (and the EKF origin) after this
          "--home=-35.363261,149.165230,584,45"]  # heading 45 deg: the start_yaw
 map_server:
-  scenario: ../zennav/scenarios/paper_fusion.yaml
+  map: ../maps/paper_fusion.yaml   # the paper scenario's known map
 global_planner: {}
 keypoint_manager:
   skip_ahead: 3.0          # [m] as configs/sitl.yaml: the car's carrot cuts small bends

@@ -15,7 +15,7 @@ ready_timeout: 120.0       # [s] wall: its first LOCAL_POSITION_NED comes once t
 robot:
   kinematics: unicycle     # --model rover-skid turns on the spot
 map_server:
-  scenario: ../zennav/scenarios/paper_fusion.yaml
+  map: ../maps/paper_fusion.yaml   # the paper scenario's known map
 global_planner: {}
 keypoint_manager:
   vehicle_wait: 180.0      # [s] a goal whose vehicle cannot drive this long is aborted, with why

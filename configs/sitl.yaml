@@ -18,7 +18,7 @@ robot:
   max_accel: 0.8           # [m/s^2] measured: 1 m/s step 63% in 1.06 s, 33% overshoot
   max_yaw_accel: 2.0       # [rad/s^2] measured: full-steer yaw rate 63% in 0.5 s
 map_server:
-  scenario: ../zennav/scenarios/paper_fusion.yaml
+  map: ../maps/paper_fusion.yaml   # the paper scenario's known map
 global_planner: {}
 keypoint_manager:
   vehicle_wait: 180.0      # [s] a goal whose vehicle cannot drive this long is aborted, with why

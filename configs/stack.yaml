@@ -6,7 +6,7 @@ time_base: sim
 services: [map_server, global_planner, keypoint_manager, local_planner, world_sim, recorder, rerun_sink]
 robot: {}               # the robot profile: radius, speed, yaw-rate and acceleration limits
 map_server:
-  scenario: ../zennav/scenarios/paper_fusion.yaml   # its known map (a real robot: map: FILE)
+  map: ../maps/paper_fusion.yaml   # the paper scenario's known map (a real robot: its own map)
 global_planner: {}
 keypoint_manager: {}
 local_planner: {}

@@ -14,7 +14,7 @@
 #  5. `docker-compose up -d`: one container per service, host network, the explicit loopback
 #     endpoints of configs/compose.yaml; a one-off container from the same image joins the
 #     mesh as the supervisor ("up", port 7447), waits for every service to be ready, sends the
-#     scenario's goal (a random id) and follows its GoalStatus and world_sim's SimOutcome:
+#     scenario's goal (zennav/goal_client.py), follows its GoalStatus and world_sim's SimOutcome:
 #     exit 0 when the goal succeeded (or the sim says reached), 1 otherwise.
 #  6. `docker-compose down`, always; the services' logs are kept in build/compose-test/. After a
 #     run that reached the goal, the recorder's file (build/recordings/, the recorder
@@ -245,81 +245,48 @@ bounded $((READY_TIMEOUT + RUN_TIMEOUT + 30)) docker run --rm -i --network host 
 """Wait until every service is ready, send the goal, follow its GoalStatus and the sim."""
 import math
 import sys
-import threading
 import time
 
 from common.bus import ZenohBus
-from common.messages import Goal, GoalStatus, Header, ServiceStatus, SimOutcome
 from common.stack import UP, load_stack, mesh
 from common.topics import Topics
-from zennav.up_cmd import GOAL_HOLDER, new_goal_id, stack_goal
+from zennav.goal_client import GOAL_HOLDER, GoalClient, Heard, Resent, listen
+from zennav.up_cmd import stack_goal
 
 config, ready_timeout, run_timeout = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
 loaded = load_stack(config)
 cfg = loaded.config
 goal = stack_goal(loaded)
 assert goal is not None, "the compose config has no goal and no world_sim scenario"
-services = set(cfg.stack_services)
+services = tuple(cfg.stack_services)
 topics = Topics(cfg.namespace)
-listen, connect = mesh(cfg.endpoints, UP)
-lock = threading.Lock()
-alive: set[str] = set()
-status: dict[str, ServiceStatus] = {}
-goals: dict[int, GoalStatus] = {}
-seen: dict[str, SimOutcome | None] = {"outcome": None}
+heard = Heard()
 
 
 def say(text: str) -> None:
     print(f"compose-test: supervisor: {text}", file=sys.stderr, flush=True)
 
 
-def on_alive(key: str, up: bool) -> None:
-    try:
-        name = topics.service_of(key)
-    except ValueError:
-        return
-    with lock:
-        (alive.add if up else alive.discard)(name)
-
-
-def on_status(msg: ServiceStatus) -> None:
-    with lock:
-        status[msg.name] = msg
-
-
-def on_outcome(msg: SimOutcome) -> None:
-    with lock:
-        seen["outcome"] = msg
-
-
-def on_goal_status(msg: GoalStatus) -> None:
-    with lock:
-        goals[msg.id] = msg
-
-
-bus = ZenohBus.open(listen, connect)
-bus.watch_alive(topics.alive_prefix, on_alive)
-bus.subscribe(topics.status_all, ServiceStatus, on_status)
-bus.subscribe(topics.sim_outcome, SimOutcome, on_outcome)
-bus.subscribe(topics.goal_status, GoalStatus, on_goal_status)
+bus = ZenohBus.open(*mesh(cfg.endpoints, UP))
+listen(bus, topics, heard)
 
 
 def ready() -> set[str]:
-    with lock:
-        return {n for n in services if n in alive and n in status and status[n].state == "ready"}
+    return heard.ready(services, {})
 
 
 def waiting() -> str:
-    missing = sorted(services - ready())
-    with lock:
-        return ", ".join(
-            f"{n} ({status[n].detail or status[n].state})" if n in status else n for n in missing
-        )
+    missing = sorted(set(services) - ready())
+    with heard.lock:
+        status = dict(heard.status)
+    return ", ".join(
+        f"{n} ({status[n].detail or status[n].state})" if n in status else n for n in missing
+    )
 
 
 t0 = time.monotonic()
 last = -math.inf
-while ready() != services:
+while ready() != set(services):
     now = time.monotonic()
     if now - t0 > ready_timeout:
         say(f"not ready after {ready_timeout:.0f} s: {waiting()}")
@@ -330,41 +297,19 @@ while ready() != services:
     time.sleep(0.1)
 say(f"all {len(services)} services ready in {time.monotonic() - t0:.1f} s; goal {goal}")
 
-seq = 0
-goal_id = 0
-sent_at = -math.inf
-holder: tuple[str, int] | None = None
-
-
-def send_goal(why: str = "") -> None:
-    global seq, goal_id, sent_at, holder
-    seq += 1
-    goal_id = new_goal_id()
-    with lock:
-        st = status.get(GOAL_HOLDER)
-    holder = (st.host, st.pid) if st is not None else None
-    bus.publish(topics.goal, Goal(Header(0.0, seq), goal[0], goal[1], None, goal_id))
-    sent_at = time.monotonic()
-    say(f"goal {goal_id} sent{why}")
-
-
-send_goal()
+client = GoalClient(bus, topics, heard, 3.0, lambda: 0.0)
+say(f"goal {client.send(goal[0], goal[1])} sent")
 t1 = time.monotonic()
 last = -math.inf
 while True:
     now = time.monotonic()
-    with lock:
-        o = seen["outcome"]
-        gs = goals.get(goal_id)
-        st = status.get(GOAL_HOLDER)
-    # the holder restarted (or never confirmed our goal) and does not hold it: again
-    instance = (st.host, st.pid) if st is not None else None
-    restarted = instance != holder and GOAL_HOLDER in ready()
-    if restarted or (gs is None and now - sent_at > 3.0):
-        served = bus.get(topics.goal_status, GoalStatus, timeout=0.5)
-        holder = instance
-        if served is None or served.id != goal_id:
-            send_goal(f" again ({GOAL_HOLDER} {'restarted' if restarted else 'silent'})")
+    if GOAL_HOLDER in ready():  # it restarted, or never confirmed our goal: again
+        again = client.confirm()
+        if isinstance(again, Resent):
+            say(f"goal {client.goal_id} sent again ({GOAL_HOLDER} {again.why})")
+    gs = client.status()
+    with heard.lock:
+        o = heard.outcome
     state = gs.state if gs is not None else "sent"
     sim = o.state if o is not None else "?"
     if now - last >= 5:
@@ -380,7 +325,7 @@ while True:
         bus.close()
         sys.exit(0)
     if state == "aborted":
-        say(f"goal {goal_id} aborted: {gs.reason if gs is not None else ''}")
+        say(f"goal {client.goal_id} aborted: {gs.reason if gs is not None else ''}")
         sys.exit(1)
     if sim in ("collision", "timeout"):
         say(f"the run ended without the goal: {sim} {o.hit if o is not None else ''}")

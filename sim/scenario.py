@@ -45,7 +45,7 @@ import yaml
 from common.config import ConfigError, build, load_yaml
 from common.grid import OccupancyGrid
 from common.kinematics import Response, RobotParams, RobotState
-from common.maps import load_map, parse_ascii_grid, to_ascii
+from common.maps import load_map, parse_ascii_grid, save_ros_map, to_ascii
 from common.maps.errors import MapFormatError
 from sim.obstacles import (
     ConstantVelocityMotion,
@@ -243,6 +243,12 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
             )
     spec = build(ScenarioFile, data, where=str(p))
     return from_file_spec(spec, p.parent, str(p))
+
+
+def save_known_map(sc: Scenario, yaml_path: str | os.PathLike[str]) -> Path:
+    """The scenario's known map as a map file for map_server (which serves map files only):
+    a ROS map_server YAML with its PGM beside it; returns the image's path."""
+    return save_ros_map(sc.grid, yaml_path)
 
 
 def _plain(value: Any) -> Any:

@@ -4,6 +4,8 @@ imported):
 * ``common`` imports nothing of ``sim``, ``services`` or ``zennav``;
 * ``sim`` imports only ``common`` (and itself) of the repository;
 * a service package ``services/<a>`` imports no ``services/<b>`` (b != a), and never ``zennav``;
+* of the services only ``world_sim`` (the simulator's service) imports ``sim``: the others
+  read their inputs from the bus and their files (a map file, not a scenario);
 * nothing outside ``zennav`` imports ``zennav`` (the tests aside: they test it);
 * the operator floor (``zennav``) never imports the research floor (``zennav.lab``): only the
   entry point, ``zennav.cli``, names both.
@@ -22,6 +24,7 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 LAYERS = ("common", "sim", "services", "zennav")
+SIM_SERVICES = ("world_sim",)  # the services that may import sim
 
 
 def module_of(path: Path, root: Path = REPO_ROOT) -> tuple[str, bool]:
@@ -80,6 +83,10 @@ def rule_broken(importer: str, imported: str) -> str | None:
         return "common imports nothing of sim, services or zennav"
     if src[0] == "sim" and dst[0] not in ("common", "sim"):
         return "sim imports only common"
+    if src[0] == "services" and dst[0] == "sim":
+        own = src[1] if len(src) > 1 else ""
+        if own not in SIM_SERVICES:
+            return f"services.{own} imports nothing of sim (only {', '.join(SIM_SERVICES)} does)"
     if src[0] == "services" and dst[0] == "services" and len(dst) > 1:
         own = src[1] if len(src) > 1 else ""
         if dst[1] != own:
@@ -128,6 +135,11 @@ def repository_files() -> list[Path]:
         ("zennav.up_cmd", "from zennav.lab import lockstep"),
         ("zennav.up_cmd", "def f():\n    from zennav.lab.draw import draw_plan\n"),
         ("zennav.status_cmd", "import zennav.lab.bench.bus"),
+        ("services.map_server.node", "from sim.scenario import load_scenario"),
+        ("services.global_planner.node", "import sim.world"),
+        ("services.local_planner.node", "def f():\n    from sim import sensors\n"),
+        ("services.recorder", "import importlib\nimportlib.import_module('sim.scenario')\n"),
+        ("services", "import sim"),
     ],
 )
 def test_the_checker_finds_a_forbidden_import(module: str, source: str) -> None:
@@ -140,7 +152,9 @@ def test_the_checker_finds_a_forbidden_import(module: str, source: str) -> None:
         ("common.node", "from common.bus import MemoryBus\nimport numpy as np\nimport zenoh"),
         ("common.node", "from . import bus\nfrom .clock import SimClock"),
         ("sim.world", "from common.grid import OccupancyGrid\nfrom sim.sensors import Scan"),
-        ("services.map_server.node", "from sim.scenario import load_scenario"),
+        ("services.world_sim.node", "from sim.scenario import load_scenario\nimport sim.world"),
+        ("services.world_sim", "from sim import sensors"),
+        ("services.map_server.node", "from common.maps import load_map"),
         ("services.map_server.node", "from services.map_server.config import MapServerConfig"),
         ("services.map_server.node", "from .config import MapServerConfig\nfrom . import node"),
         ("services.map_server.node", "from common.node import Node\nimport services.map_server"),
@@ -183,19 +197,34 @@ def test_the_repository_keeps_its_layers() -> None:
 
 def test_the_repository_scan_sees_real_cross_layer_imports() -> None:
     """A canary: imports the layers allow are seen, so an empty violation list means something."""
-    p = REPO_ROOT / "services" / "map_server" / "node.py"
+    p = REPO_ROOT / "services" / "world_sim" / "node.py"
     module, is_package = module_of(p)
-    assert module == "services.map_server.node"
+    assert module == "services.world_sim.node"
     names = {n for _, n in imports_of(module, is_package, p.read_text())}
-    assert "sim.scenario" in names
+    assert any(n.startswith("sim.") for n in names)  # the simulator's service may
     assert "common.node" in names
     # the same file with one more import breaks the rule
-    bad = p.read_text() + "\nfrom services.world_sim.node import WorldSimNode\n"
+    bad = p.read_text() + "\nfrom services.map_server.node import MapServerNode\n"
     line = bad.count("\n")
-    why = "services.map_server imports no other service (services.world_sim)"
+    why = "services.world_sim imports no other service (services.map_server)"
     assert violations(module, bad) == sorted(
         [
-            f"{module}:{line}: imports services.world_sim.node: {why}",
-            f"{module}:{line}: imports services.world_sim.node.WorldSimNode: {why}",
+            f"{module}:{line}: imports services.map_server.node: {why}",
+            f"{module}:{line}: imports services.map_server.node.MapServerNode: {why}",
+        ]
+    )
+    # map_server with the simulator's import it had: the rule for services breaks
+    p = REPO_ROOT / "services" / "map_server" / "node.py"
+    module, _ = module_of(p)
+    names = {n for _, n in imports_of(module, False, p.read_text())}
+    assert "common.node" in names
+    assert not any(n.split(".")[0] == "sim" for n in names)
+    bad = p.read_text() + "\nfrom sim.scenario import load_scenario\n"
+    line = bad.count("\n")
+    why = "services.map_server imports nothing of sim (only world_sim does)"
+    assert violations(module, bad) == sorted(
+        [
+            f"{module}:{line}: imports sim.scenario: {why}",
+            f"{module}:{line}: imports sim.scenario.load_scenario: {why}",
         ]
     )

@@ -4,7 +4,8 @@ It joins the stack's bus as `zennav status` does (the runtime file `zennav up` w
 ``--connect``), waits until the keypoint_manager (which holds the goal) is on the bus and the
 goal key has a subscriber, and publishes a Goal with a fresh random id. The goal's GoalStatus
 messages carry that id back; while none has come, it asks for the served goal status and sends
-the goal again if the holder does not have it.
+the goal again if the holder does not have it (zennav/goal_client.py: under the same id, or a
+new one to a holder that restarted).
 
 Without --wait it reports the planner's answer: the first status past ``accepted`` (with the
 global planner's PlanResult for the goal when one was heard) on stdout, exit 0 (``aborted``:
@@ -19,28 +20,15 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import threading
 import time
-from dataclasses import dataclass, field
 from typing import Any
 
-from common.bus import ZenohBus
-from common.messages import Goal, GoalStatus, Header, KeyPoint, PlanResult, SimOutcome
-from common.topics import Topics
+from common.messages import PlanResult
 from zennav.errors import CliError
-from zennav.status_cmd import (
-    NO_STACK,
-    Seen,
-    add_common,
-    listen,
-    open_client,
-    stack_endpoints,
-    topics_of,
-)
-from zennav.up_cmd import GOAL_HOLDER, new_goal_id
+from zennav.goal_client import GOAL_HOLDER, GoalClient, Heard, Resent, listen
+from zennav.status_cmd import NO_STACK, add_common, open_client, stack_endpoints, topics_of
 
 RESEND = 1.0  # [s] no status of the goal this long: is it at the holder? else again
-SERVED_TIMEOUT = 0.5  # [s] for the holder's served goal status
 PROGRESS = 1.0  # [s] between progress lines (--wait)
 PLAN_GRACE = 0.5  # [s] after "active", for the planner's PlanResult (it follows the Path)
 TIMEOUT = 10.0  # [s] default --timeout: the stack and the planner's answer
@@ -68,45 +56,6 @@ def add_parser(sub: Any) -> None:
         help=f"[s] in all (default {TIMEOUT:g}; with --wait {WAIT_TIMEOUT:g})",
     )
     p.set_defaults(func=run_cmd)
-
-
-@dataclass
-class Heard:
-    """The goal's statuses and what shows the robot's progress (guarded by lock)."""
-
-    goal_id: int
-    lock: threading.Lock = field(default_factory=threading.Lock)
-    status: GoalStatus | None = None  # the newest of our goal
-    newest: GoalStatus | None = None  # the newest of any goal
-    plan: PlanResult | None = None  # the planner's newest for our goal
-    keypoint: KeyPoint | None = None
-    outcome: SimOutcome | None = None
-
-
-def _listen_goal(bus: ZenohBus, topics: Topics, heard: Heard) -> None:
-    def on_status(msg: GoalStatus) -> None:
-        with heard.lock:
-            heard.newest = msg
-            if msg.id == heard.goal_id:
-                heard.status = msg
-
-    def on_plan(msg: PlanResult) -> None:
-        if msg.goal_id == heard.goal_id:
-            with heard.lock:
-                heard.plan = msg
-
-    def on_keypoint(msg: KeyPoint) -> None:
-        with heard.lock:
-            heard.keypoint = msg
-
-    def on_outcome(msg: SimOutcome) -> None:
-        with heard.lock:
-            heard.outcome = msg
-
-    bus.subscribe(topics.goal_status, GoalStatus, on_status)
-    bus.subscribe(topics.plan_result, PlanResult, on_plan)
-    bus.subscribe(topics.keypoint, KeyPoint, on_keypoint)
-    bus.subscribe(topics.sim_outcome, SimOutcome, on_outcome)
 
 
 def _plan_text(plan: PlanResult | None) -> str:
@@ -138,69 +87,48 @@ def run_cmd(args: argparse.Namespace) -> int:
     if not endpoints:
         print(NO_STACK, file=sys.stderr)
         return 1
-    seen = Seen()
-    heard = Heard(new_goal_id())
+    heard = Heard()
     bus = open_client(endpoints)
     try:
-        listen(bus, topics, seen)
-        _listen_goal(bus, topics, heard)
+        listen(bus, topics, heard)
         end = time.monotonic() + timeout
         while True:
-            with seen.lock:
-                holder = GOAL_HOLDER in seen.alive
+            with heard.lock:
+                holder = GOAL_HOLDER in heard.alive
+                alive = bool(heard.alive)
             if holder and bus.has_subscribers(topics.goal):
                 break
             if time.monotonic() > end:
-                print(
-                    NO_STACK if not seen.alive else f"no {GOAL_HOLDER} on the bus", file=sys.stderr
-                )
+                print(NO_STACK if not alive else f"no {GOAL_HOLDER} on the bus", file=sys.stderr)
                 return 1
             time.sleep(0.05)
-        return _follow(args, bus, topics, heard, end, timeout)
+        # stamp 0: the services' clocks may be sim time, which this process does not keep
+        client = GoalClient(bus, topics, heard, RESEND, lambda: 0.0)
+        return _follow(args, client, end, timeout)
     finally:
         bus.close()
 
 
-def _follow(
-    args: argparse.Namespace,
-    bus: ZenohBus,
-    topics: Topics,
-    heard: Heard,
-    end: float,
-    timeout: float,
-) -> int:
-    gid = heard.goal_id
-    seq = 0
-
-    def send() -> None:
-        nonlocal seq
-        seq += 1
-        # stamp 0: the services' clocks may be sim time, which this process does not keep
-        bus.publish(topics.goal, Goal(Header(0.0, seq), args.x, args.y, args.yaw, gid))
-
-    send()
+def _follow(args: argparse.Namespace, client: GoalClient, end: float, timeout: float) -> int:
+    heard = client.heard
+    gid = client.send(args.x, args.y, args.yaw)
     yaw = "" if args.yaw is None else f", yaw {args.yaw:g}"
-    _say(f"goal {gid} ({args.x:g}, {args.y:g}{yaw}) sent to {topics.root}")
-    sent_at = time.monotonic()
+    _say(f"goal {gid} ({args.x:g}, {args.y:g}{yaw}) sent to {client.topics.root}")
     last_state = ""
     last_progress = time.monotonic()
     active_at = math.inf
     while True:
         time.sleep(0.05)
-        now = time.monotonic()
-        with heard.lock:
-            st, newest, plan = heard.status, heard.newest, heard.plan
-            kp, outcome = heard.keypoint, heard.outcome
-        if st is None and now - sent_at >= RESEND:
-            served = bus.get(topics.goal_status, GoalStatus, timeout=SERVED_TIMEOUT)
-            if served is not None and served.id == gid:
-                with heard.lock:
-                    heard.status = heard.status or served
-                    heard.newest = heard.status
-                continue
-            send()  # the holder does not have it (yet): the same goal again
-            sent_at = now
+        confirmed = client.confirm()
+        if isinstance(confirmed, Resent):
             continue
+        now = time.monotonic()
+        assert client.goal_id is not None  # sent
+        gid = client.goal_id  # a holder that restarted has it under a new one
+        st = client.status()
+        with heard.lock:
+            plan = heard.plans.get(gid)
+            kp, outcome = heard.keypoint, heard.outcome
         if st is not None and st.state != last_state:
             last_state = st.state
             active_at = now if st.state == "active" else math.inf
@@ -216,7 +144,8 @@ def _follow(
         if not args.wait and active and (plan is not None or now - active_at >= PLAN_GRACE):
             print(f"goal {gid} active{_plan_text(plan)}")
             return 0
-        if st is not None and newest is not None and newest.id != gid:
+        newest = confirmed if confirmed is not None else client.replaced_by()
+        if newest is not None:
             print(f"goal {gid} was replaced by goal {newest.id} ({newest.x:g}, {newest.y:g})")
             return 1
         if args.wait and now - last_progress >= PROGRESS:

@@ -4,7 +4,9 @@ It joins the stack as one more peer of its mesh (the endpoints of the running `z
 ``--connect``; zennav/status_cmd.py), runs the recorder's node (services/recorder/node.py: the
 same queue, writer thread, flushes, views and accounting as the service) until --duration
 seconds have passed or Ctrl-C / SIGTERM, finishes the file and prints where it is and what it
-holds. ``--keys`` is a Zenoh key expression (default: every key of the robot).
+holds. ``--keys`` is a Zenoh key expression (default: every key of the robot). The node gets
+the robot profile of the stack's config: ``--config``, else the file the running `zennav up`
+runs (its runtime file), else RobotParams' defaults.
 """
 
 from __future__ import annotations
@@ -24,10 +26,11 @@ from common.config import ConfigError, build
 from common.cpu import apply_cpu_policy
 from common.kinematics import RobotParams
 from common.node import NodeContext
+from common.stack import load_stack
 from services.recorder.config import RecorderConfig
 from services.recorder.node import RecorderNode, out_path
 from zennav.errors import CliError
-from zennav.status_cmd import add_common, open_client, stack_endpoints, topics_of
+from zennav.status_cmd import add_common, open_client, stack_config, stack_endpoints, topics_of
 
 
 def add_parser(sub: Any) -> None:
@@ -40,12 +43,25 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--keys", default=None, metavar="EXPR", help="Zenoh key expression")
     p.add_argument("--out", type=Path, default=None, help="FILE.mcap (default: the section's)")
     p.add_argument("--duration", type=float, default=None, help="[s] wall; default: until Ctrl-C")
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="the stack's config, for its robot profile (default: the running zennav up's)",
+    )
     p.set_defaults(func=run_cmd)
 
 
 def _say(text: str) -> None:
     sys.stderr.write(f"zennav record: {text}\n")
     sys.stderr.flush()
+
+
+def stack_robot(robot: str, config: Path | None) -> RobotParams:
+    """The robot profile of the stack config in use: ``config``, else the running `zennav up`
+    of ``robot``'s, else the defaults (a bad file: ConfigError, one line)."""
+    path = config if config is not None else stack_config(robot)
+    return load_stack(path).config.robot if path is not None else RobotParams()
 
 
 def run_cmd(args: argparse.Namespace) -> int:
@@ -65,6 +81,7 @@ def run_cmd(args: argparse.Namespace) -> int:
     endpoints = stack_endpoints(topics.robot, args.connect)
     if not endpoints:
         raise CliError(f"no running zennav up for robot {topics.robot!r} (give --connect)")
+    robot = stack_robot(topics.robot, args.config)
     log = logging.getLogger("zennav.record")
     # as the recorder service does: before the session, so that its threads inherit it
     log.info("cpu: %s", apply_cpu_policy(config.cpu()))
@@ -75,7 +92,7 @@ def run_cmd(args: argparse.Namespace) -> int:
         stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    ctx = NodeContext("record", bus, topics, WallClock(), config, RobotParams(), "wall", log=log)
+    ctx = NodeContext("record", bus, topics, WallClock(), config, robot, "wall", log=log)
     try:
         node = RecorderNode(ctx, out=out_path(config.out))
         try:

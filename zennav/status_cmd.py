@@ -23,16 +23,14 @@ import contextlib
 import json
 import os
 import sys
-import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from common.bus import BusError, ZenohBus
-from common.messages import ServiceStatus
 from common.topics import TopicError, Topics, check_name
 from zennav.errors import CliError
+from zennav.goal_client import Heard, listen
 
 NO_STACK = "no zennav services seen on the bus"
 SETTLE = 0.3  # [s] no new token for this long (and every token has a status): done
@@ -47,10 +45,17 @@ def runtime_path(robot: str) -> Path:
     return Path("/tmp") / f"zennav-{robot}.json"
 
 
-def write_runtime(robot: str, endpoints: list[str]) -> Path | None:
-    """Record this process's stack endpoints (best effort: None if it cannot be written)."""
+def write_runtime(robot: str, endpoints: list[str], config: Path | None = None) -> Path | None:
+    """Record this process's stack endpoints and its stack config file (best effort: None if
+    it cannot be written)."""
     path = runtime_path(robot)
-    doc = {"robot": robot, "pid": os.getpid(), "endpoints": endpoints, "started": time.time()}
+    doc = {
+        "robot": robot,
+        "pid": os.getpid(),
+        "endpoints": endpoints,
+        "config": str(config.resolve()) if config is not None else None,
+        "started": time.time(),
+    }
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}")
@@ -80,17 +85,32 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _running(robot: str) -> dict[str, Any] | None:
+    """The runtime file of the running `zennav up` of ``robot``, or None."""
+    try:
+        doc = json.loads(runtime_path(robot).read_text())
+        pid = int(doc["pid"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return doc if isinstance(doc, dict) and _pid_alive(pid) else None
+
+
 def stack_endpoints(robot: str, connect: list[str] | None) -> list[str]:
     """The endpoints to connect to: ``connect`` if given, else the running stack's (or [])."""
     if connect:
         return list(connect)
+    doc = _running(robot)
     try:
-        doc = json.loads(runtime_path(robot).read_text())
-        pid = int(doc["pid"])
-        endpoints = [str(e) for e in doc["endpoints"]]
-    except (OSError, ValueError, KeyError, TypeError):
+        return [str(e) for e in doc["endpoints"]] if doc is not None else []
+    except (KeyError, TypeError):
         return []
-    return endpoints if _pid_alive(pid) else []
+
+
+def stack_config(robot: str) -> Path | None:
+    """The stack config file the running `zennav up` of ``robot`` runs, or None."""
+    doc = _running(robot)
+    config = doc.get("config") if doc is not None else None
+    return Path(config) if isinstance(config, str) else None
 
 
 def open_client(endpoints: list[str]) -> ZenohBus:
@@ -140,55 +160,30 @@ def add_parser(sub: Any) -> None:
     p.set_defaults(func=run_cmd)
 
 
-@dataclass
-class Seen:
-    """Tokens and heartbeats heard (callbacks on zenoh threads; guarded by lock)."""
-
-    lock: threading.Lock = field(default_factory=threading.Lock)
-    alive: set[str] = field(default_factory=set)
-    last_change: float = field(default_factory=time.monotonic)
-    status: dict[str, tuple[ServiceStatus, float]] = field(default_factory=dict)
-
-
-def listen(bus: ZenohBus, topics: Topics, seen: Seen) -> None:
-    def on_alive(key: str, alive: bool) -> None:
-        with contextlib.suppress(ValueError):
-            name = topics.service_of(key)
-            with seen.lock:
-                (seen.alive.add if alive else seen.alive.discard)(name)
-                seen.last_change = time.monotonic()
-
-    def on_status(msg: ServiceStatus) -> None:
-        with seen.lock:
-            seen.status[msg.name] = (msg, time.monotonic())
-
-    bus.subscribe(topics.status_all, ServiceStatus, on_status)
-    bus.watch_alive(topics.alive_prefix, on_alive)
-
-
 def collect(topics: Topics, endpoints: list[str], timeout: float) -> list[dict[str, Any]]:
     """The live services, sorted by name (a service without a heartbeat yet: pid None)."""
-    seen = Seen()
+    heard = Heard()
     bus = open_client(endpoints)
     try:
-        listen(bus, topics, seen)
+        listen(bus, topics, heard)
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             time.sleep(0.05)
-            with seen.lock:
-                settled = time.monotonic() - seen.last_change >= SETTLE
-                complete = bool(seen.alive) and seen.alive <= seen.status.keys()
+            with heard.lock:
+                settled = time.monotonic() - heard.last_change >= SETTLE
+                complete = bool(heard.alive) and heard.alive <= heard.status.keys()
             if settled and complete:
                 break
         now = time.monotonic()
-        with seen.lock:
-            alive = sorted(seen.alive)
-            status = dict(seen.status)
+        with heard.lock:
+            alive = sorted(heard.alive)
+            status = dict(heard.status)
+            status_at = dict(heard.status_at)
     finally:
         bus.close()
     rows = []
     for name in alive:
-        st, at = status.get(name, (None, now))
+        st, at = status.get(name), status_at.get(name, now)
         rows.append(
             {
                 "name": name,

@@ -20,10 +20,11 @@ It starts every service of ``services`` as ``python -m services.<name> --config 
 until every service of the stack (``stack_services``: these and the remote ones of
 ``endpoints``) holds its liveliness token and reports ``ready``, then sends the goal with a
 random 31-bit id and follows that goal's GoalStatus (keypoint_manager holds the goal). A
-service that dies is restarted with a doubling backoff. The goal is sent again (with a new id)
-only when the service holding goals no longer has it: a keypoint_manager that restarted (or
-never heard the goal) and whose served ``goal_status`` is not ours. Progress goes to stderr
-once a second; Ctrl-C (or SIGTERM) stops every child.
+service that dies is restarted with a doubling backoff. The goal is sent again only when the
+service holding goals does not have it: a keypoint_manager that restarted (the goal then gets a
+new id) or never heard the goal, and whose served ``goal_status`` is not ours
+(zennav/goal_client.py). Progress goes to stderr once a second; Ctrl-C (or SIGTERM) stops
+every child.
 
 With --until-goal it ends: exit 0 when the goal status is ``succeeded`` (or world_sim reports
 ``reached``), 1 when it is ``aborted`` (the reason is printed), on a sim collision or timeout,
@@ -48,7 +49,6 @@ import importlib.util
 import json
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -64,12 +64,9 @@ from common.config import ConfigError
 from common.maps import load_map
 from common.maps.errors import MapFormatError
 from common.messages import (
-    Goal,
     GoalStatus,
-    Header,
     KeyPoint,
     PoseStamped,
-    ServiceStatus,
     SimOutcome,
     TrackedObstacles,
     VehicleStatus,
@@ -91,6 +88,7 @@ from services.world_sim.config import WorldSimConfig
 from sim.scenario import Scenario, load_scenario
 from zennav.drive_figure import DriveTrace, draw_drive
 from zennav.errors import CliError
+from zennav.goal_client import GOAL_HOLDER, GoalClient, Heard, Resent, listen
 from zennav.status_cmd import remove_runtime, write_runtime
 
 T = TypeVar("T")
@@ -109,19 +107,16 @@ SERVICE_CONFIGS: dict[str, type[Any]] = {
 }
 """Every service zennav knows: its name (``python -m services.<name>``) and config class."""
 
-GOAL_HOLDER = "keypoint_manager"  # takes Goal requests, publishes and serves goal_status
 SIM = "world_sim"
 RECORDER = "recorder"  # given --out: where `up` says the recording is
 RERUN = "rerun_sink"
 RRD_NAME = "rerun.rrd"  # in --out
-STALE_POSE = 1.0  # [s] wall: no pose this long and the speed is not known
 
 BACKOFF_FIRST = 0.5  # [s] before the first restart of a service
 BACKOFF_MAX = 10.0  # [s]
 STABLE_AFTER = 30.0  # [s] up this long: the backoff starts over
 STOP_GRACE = 5.0  # [s] for the children to exit on SIGTERM before they are killed
 GOAL_ACK = 3.0  # [s] wall, no status of our goal this long: ask the holder whether it has it
-SERVED_TIMEOUT = 0.5  # [s] wall, for the holder's served goal status
 PROGRESS = 1.0  # [s] wall, between progress lines
 
 
@@ -202,10 +197,8 @@ def validate(loaded: LoadedStack) -> Plan:
             raise ConfigError(f"{where}: vehicle.module: no module {cfg.vehicle.module!r}")
     scenario = None
     for name, section in sections.items():  # the files the sections name load
-        if isinstance(section, MapServerConfig) and section.map is not None:
+        if isinstance(section, MapServerConfig):
             _load(loaded, f"{name}.map", section.map, load_map)
-        elif isinstance(section, MapServerConfig) and section.scenario is not None:
-            _load(loaded, f"{name}.scenario", section.scenario, load_scenario)
         elif isinstance(section, WorldSimConfig):
             section.check_time_base(cfg.time_base, f"{where}: {name}")
             scenario = _load(loaded, f"{name}.scenario", section.scenario, load_scenario)
@@ -259,11 +252,6 @@ def stack_goal(loaded: LoadedStack) -> tuple[float, float] | None:
     if sim is not None and isinstance(sim.get("scenario"), str):
         return load_scenario(loaded.resolve(sim["scenario"])).goal
     return None
-
-
-def new_goal_id() -> int:
-    """A fresh goal id: random, 31 bits, never 0."""
-    return random.SystemRandom().randrange(1, 2**31)
 
 
 def has_display() -> bool:
@@ -404,98 +392,32 @@ class StartUp:
         }
 
 
-@dataclass
-class Watch:
-    """What up hears on the bus (callbacks on zenoh threads; guarded by lock)."""
-
-    lock: threading.Lock = field(default_factory=threading.Lock)
-    alive: set[str] = field(default_factory=set)
-    status: dict[str, ServiceStatus] = field(default_factory=dict)
-    outcome: SimOutcome | None = None
-    keypoint: KeyPoint | None = None
-    goals: dict[int, GoalStatus] = field(default_factory=dict)  # newest status of each goal id
-    newest_goal: GoalStatus | None = None  # the newest status heard, of any goal
-    poses: list[tuple[float, float, float]] = field(default_factory=list)  # (stamp, x, y)
-    pose_at: float = -math.inf  # [s] monotonic, when the newest pose arrived
-    drive: DriveTrace = field(default_factory=DriveTrace)  # for the figure of the run
-    start_up: StartUp = field(default_factory=lambda: StartUp(time.monotonic()))  # up's run
-
-    def ready(self, services: tuple[str, ...], pids: Mapping[str, int | None]) -> set[str]:
-        """The services alive and ready (a local one: its current process's heartbeat)."""
-        with self.lock:
-            out = set()
-            for name in services:
-                st = self.status.get(name)
-                if name not in self.alive or st is None or st.state != "ready":
-                    continue
-                if name in pids and st.pid != pids[name]:
-                    continue
-                out.add(name)
-            return out
-
-    def speed(self) -> float | None:
-        """[m/s] over the poses of the last ~second of their own stamps; None when no pose
-        came for a second (a sim that stopped after the goal, a vehicle gone): not known."""
-        with self.lock:
-            poses = list(self.poses)
-            fresh = time.monotonic() - self.pose_at <= STALE_POSE
-        if not fresh:
-            return None
-        if len(poses) < 2 or poses[-1][0] - poses[0][0] <= 0:
-            return 0.0
-        (t0, x0, y0), (t1, x1, y1) = poses[0], poses[-1]
-        return math.dist((x0, y0), (x1, y1)) / (t1 - t0)
-
-
-def listen_stack(bus: ZenohBus, topics: Topics, watch: Watch) -> None:
-    def on_alive(key: str, alive: bool) -> None:
-        with contextlib.suppress(ValueError):
-            name = topics.service_of(key)
-            with watch.lock:
-                (watch.alive.add if alive else watch.alive.discard)(name)
-
-    def on_status(msg: ServiceStatus) -> None:
-        with watch.lock:
-            watch.status[msg.name] = msg
-
-    def on_outcome(msg: SimOutcome) -> None:
-        with watch.lock:
-            watch.outcome = msg
-
-    def on_keypoint(msg: KeyPoint) -> None:
-        with watch.lock:
-            watch.keypoint = msg
-
-    def on_goal_status(msg: GoalStatus) -> None:
-        with watch.lock:
-            watch.goals[msg.id] = msg
-            watch.newest_goal = msg
+def listen_stack(bus: ZenohBus, topics: Topics, heard: Heard, trace: RunTrace) -> None:
+    """What up hears: the stack's services and goals (``heard``), and the run's trace."""
+    listen(bus, topics, heard)
 
     def on_pose(msg: PoseStamped) -> None:
-        with watch.lock:
-            ps = watch.poses
-            if ps and msg.header.stamp < ps[-1][0]:
-                ps.clear()  # the sender restarted
-            ps.append((msg.header.stamp, msg.pose.x, msg.pose.y))
-            watch.pose_at = time.monotonic()
-            watch.start_up.on_pose(msg.pose.x, msg.pose.y, watch.pose_at)
-            while len(ps) > 2 and ps[-1][0] - ps[0][0] > 1.0:
-                ps.pop(0)
+        with heard.lock:
+            trace.start_up.on_pose(msg.pose.x, msg.pose.y, time.monotonic())
 
     def on_vehicle(msg: VehicleStatus) -> None:
-        with watch.lock:
-            watch.start_up.on_vehicle(msg, time.monotonic())
+        with heard.lock:
+            trace.start_up.on_vehicle(msg, time.monotonic())
 
-    bus.watch_alive(topics.alive_prefix, on_alive)
     bus.subscribe(topics.vehicle, VehicleStatus, on_vehicle)
-    bus.subscribe(topics.status_all, ServiceStatus, on_status)
-    bus.subscribe(topics.sim_outcome, SimOutcome, on_outcome)
-    bus.subscribe(topics.keypoint, KeyPoint, on_keypoint)
-    bus.subscribe(topics.goal_status, GoalStatus, on_goal_status)
     bus.subscribe(topics.pose, PoseStamped, on_pose)
-    bus.subscribe(topics.pose, PoseStamped, watch.drive.on_pose)
-    bus.subscribe(topics.path, PathMsg, watch.drive.on_path)
-    bus.subscribe(topics.obstacles, TrackedObstacles, watch.drive.on_obstacles)
+    bus.subscribe(topics.pose, PoseStamped, trace.drive.on_pose)
+    bus.subscribe(topics.path, PathMsg, trace.drive.on_path)
+    bus.subscribe(topics.obstacles, TrackedObstacles, trace.drive.on_obstacles)
+
+
+@dataclass
+class RunTrace:
+    """The run for its summary and figure: the vehicle's start-up (guarded by the Heard's
+    lock) and the drive (its own)."""
+
+    start_up: StartUp
+    drive: DriveTrace = field(default_factory=DriveTrace)
 
 
 # --- up --------------------------------------------------------------------------------------
@@ -554,8 +476,9 @@ def run_cmd(args: argparse.Namespace) -> int:
         stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    watch = Watch(start_up=StartUp(started))
-    sup = Supervisor(args, plan, topics, watch, children, timeout, stop)
+    heard = Heard()
+    trace = RunTrace(StartUp(started))
+    sup = Supervisor(args, plan, topics, heard, trace, children, timeout, stop)
     sup.recording = recording.first if recording is not None else None
     if recording is not None:
         _say(f"recording to {recording.first}")
@@ -569,8 +492,8 @@ def run_cmd(args: argparse.Namespace) -> int:
         except BusError as exc:
             raise CliError(str(exc)) from None
         # where `zennav status` / `zennav goal` find this stack's mesh (ports may be picked now)
-        runtime = write_runtime(cfg.namespace, list(endpoints.values()))
-        listen_stack(bus, topics, watch)
+        runtime = write_runtime(cfg.namespace, list(endpoints.values()), loaded.path)
+        listen_stack(bus, topics, heard, trace)
         for c in children.values():
             c.start()
         code = sup.run(bus)
@@ -595,12 +518,12 @@ def run_cmd(args: argparse.Namespace) -> int:
     if out is not None:
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         figure = out / "drive.png"
-        if plan.scenario is not None and watch.drive.poses:
+        if plan.scenario is not None and trace.drive.poses:
             state = "reached" if summary["reached"] else "not reached"
             title = f"{plan.scenario.name}: {state} at {summary['time_s']:.1f} s"
             if sup.plan_goal != plan.goal:  # a goal sent by hand: that one, not the scenario's
                 title = f"{plan.scenario.name}, goal {sup.plan_goal}: {state}"
-            draw_drive(figure, plan.scenario, watch.drive, title, sup.plan_goal)
+            draw_drive(figure, plan.scenario, trace.drive, title, sup.plan_goal)
         _say(f"the run is in {out}:")
         _say(f"  recording  {summary['recording'] or '- (no recorder in this stack)'}")
         rrd = summary["rerun"]
@@ -620,7 +543,8 @@ class Supervisor:
         args: argparse.Namespace,
         plan: Plan,
         topics: Topics,
-        watch: Watch,
+        heard: Heard,
+        trace: RunTrace,
         children: dict[str, Child],
         timeout: float,
         stop: threading.Event,
@@ -630,15 +554,12 @@ class Supervisor:
         self.cfg = plan.loaded.config
         self.services = self.cfg.stack_services
         self.topics = topics
-        self.watch = watch
+        self.heard = heard
+        self.trace = trace
         self.children = children
         self.timeout = timeout
         self.stop = stop
-        self.goal_id: int | None = None
-        self.goal_sent_at = -math.inf  # [s] wall
-        self.goal_acked = False  # a status of our goal heard (or served)
-        self.goal_seq = 0
-        self.holder: tuple[str, int] | None = None  # (host, pid) of the holder at our goal
+        self.goals: GoalClient | None = None  # once the bus is open
         self.t_goal_sim = 0.0  # [s] sim, when the goal went out
         self.t_goal_wall = math.nan  # [s] wall
         self.t_end_wall = math.nan
@@ -650,73 +571,56 @@ class Supervisor:
 
     # -- the goal ----------------------------------------------------------------------------
 
-    def send_goal(self, bus: ZenohBus, why: str) -> None:
+    @property
+    def goal_id(self) -> int | None:
+        return self.goals.goal_id if self.goals is not None else None
+
+    def stamp(self) -> float:
+        """[s] a Goal's stamp: the sim's time when a world_sim is heard, else 0."""
+        with self.heard.lock:
+            o = self.heard.outcome
+        return o.header.stamp if o is not None else 0.0
+
+    def send_goal(self, bus: ZenohBus) -> None:
         assert self.plan.goal is not None
         x, y = self.plan.goal
-        gid = new_goal_id()
-        with self.watch.lock:
-            o = self.watch.outcome
-            holder = self.watch.status.get(GOAL_HOLDER)
-        stamp = o.header.stamp if o is not None else 0.0
-        self.goal_seq += 1
-        bus.publish(self.topics.goal, Goal(Header(stamp, self.goal_seq), x, y, None, gid))
-        if self.goal_id is None:
-            self.t_goal_sim, self.t_goal_wall = stamp, time.monotonic()
-        self.goal_id, self.goal_acked = gid, False
-        self.goal_sent_at = time.monotonic()
-        self.holder = (holder.host, holder.pid) if holder is not None else None
-        _say(f"goal {gid} ({x:g}, {y:g}) sent{why}")
+        self.goals = GoalClient(bus, self.topics, self.heard, GOAL_ACK, self.stamp)
+        gid = self.goals.send(x, y)
+        self.t_goal_sim, self.t_goal_wall = self.goals.sent_stamp, time.monotonic()
+        _say(f"goal {gid} ({x:g}, {y:g}) sent")
 
     def goal_status(self) -> GoalStatus | None:
-        if self.goal_id is None:
-            return None
-        with self.watch.lock:
-            return self.watch.goals.get(self.goal_id)
+        return self.goals.status() if self.goals is not None else None
 
-    def check_holder(self, bus: ZenohBus, ready: set[str]) -> None:
-        """Follow a newer goal another client sent; send ours again (with a new id) when the
-        holder restarted, or never confirmed it, and its served goal status is not ours."""
-        if self.goal_id is None or GOAL_HOLDER not in ready:
+    def check_holder(self, ready: set[str]) -> None:
+        """Follow a newer goal another client sent; send ours again when the holder
+        restarted, or never confirmed it, and its served goal status is not ours."""
+        if self.goals is None or GOAL_HOLDER not in ready:
             return
-        with self.watch.lock:
-            st = self.watch.status.get(GOAL_HOLDER)
-            newest = self.watch.newest_goal
-        if self.goal_status() is not None:
-            self.goal_acked = True
-        if self.goal_acked and newest is not None and newest.id != self.goal_id:
+        newest = self.goals.replaced_by()
+        if newest is not None:
             self.follow(newest)
-        now = time.monotonic()
-        instance = (st.host, st.pid) if st is not None else None
-        restarted = self.holder is not None and instance != self.holder
-        unheard = not self.goal_acked and now - self.goal_sent_at >= GOAL_ACK
-        if not (restarted or unheard):
-            return
-        self.holder = instance
-        served = bus.get(self.topics.goal_status, GoalStatus, timeout=SERVED_TIMEOUT)
-        if served is not None:
-            with self.watch.lock:
-                self.watch.goals.setdefault(served.id, served)
-        if served is not None and served.id == self.goal_id:
-            self.goal_acked = True
-            with self.watch.lock:  # what was heard before it is older
-                self.watch.newest_goal = served
-            return
-        if served is not None and served.open and self.goal_acked:
-            self.follow(served)
-            return
-        what = "restarted" if restarted else "has not confirmed it"
-        self.send_goal(bus, f" again: {GOAL_HOLDER} {what} and does not hold goal {self.goal_id}")
+        confirmed = self.goals.confirm()
+        if isinstance(confirmed, GoalStatus):
+            self.follow(confirmed)
+        elif isinstance(confirmed, Resent):
+            x, y, _ = self.goals.target
+            _say(
+                f"goal {self.goals.goal_id} ({x:g}, {y:g}) sent again: {GOAL_HOLDER} "
+                f"{confirmed.why} and does not hold goal {confirmed.old_id}"
+            )
 
     def follow(self, other: GoalStatus) -> None:
         """Another client's goal came to the holder: the run is that goal's now (ours was
         replaced while open, or it had ended and this is the next one)."""
+        assert self.goals is not None
         ours = self.goal_status()
         where = f"goal {other.id} ({other.x:g}, {other.y:g})"
         if ours is not None and not ours.open:
             _say(f"a new {where} after goal {self.goal_id} {ours.state}")
         else:
             _say(f"goal {self.goal_id} was replaced by {where}")
-        self.goal_id, self.goal_acked = other.id, True
+        self.goals.adopt(other)
         self.plan_goal = (other.x, other.y)
 
     # -- the loop ----------------------------------------------------------------------------
@@ -725,9 +629,9 @@ class Supervisor:
         return {n: c.pid for n, c in self.children.items()}
 
     def not_ready_text(self, ready: set[str]) -> str:
-        with self.watch.lock:
-            status = dict(self.watch.status)
-            alive = set(self.watch.alive)
+        with self.heard.lock:
+            status = dict(self.heard.status)
+            alive = set(self.heard.alive)
         parts = []
         for name in self.services:
             if name in ready:
@@ -750,13 +654,13 @@ class Supervisor:
         while not self.stop.wait(0.05):
             now = time.monotonic()
             supervise_children(self.children, now)
-            ready = self.watch.ready(self.services, self.pids())
+            ready = self.heard.ready(self.services, self.pids())
             if not all_ready_once:
                 if len(ready) == n:
                     all_ready_once = True
                     _say(f"all {n} services ready in {now - t0:.1f} s")
                     if self.plan.goal is not None:
-                        self.send_goal(bus, "")
+                        self.send_goal(bus)
                     else:
                         _say("no goal in the config: send one with `zennav goal X Y`")
                 elif now > ready_deadline:
@@ -770,11 +674,11 @@ class Supervisor:
                     last_progress = now
                     _say(f"services {len(ready)}/{n} ready; {self.not_ready_text(ready)}")
                 continue
-            self.check_holder(bus, ready)
+            self.check_holder(ready)
             gs = self.goal_status()
-            with self.watch.lock:
-                outcome = self.watch.outcome
-                kp = self.watch.keypoint
+            with self.heard.lock:
+                outcome = self.heard.outcome
+                kp = self.heard.keypoint
             if gs is not None and gs.state != self.last_state:
                 self.last_state = gs.state
                 _say(f"goal {gs.id} {gs.state}{f': {gs.reason}' if gs.reason else ''}")
@@ -793,8 +697,8 @@ class Supervisor:
                 return 1 if args.until_goal else 0
         self.t_end_wall = time.monotonic()
         gs = self.goal_status()
-        with self.watch.lock:
-            outcome = self.watch.outcome
+        with self.heard.lock:
+            outcome = self.heard.outcome
         self.reached = (gs is not None and gs.state == "succeeded") or (
             outcome is not None and outcome.state == "reached"
         )
@@ -836,7 +740,7 @@ class Supervisor:
             t = now - self.t_goal_wall if self.goal_id is not None else 0.0
             dist = kp.remaining if kp is not None else math.nan
         restarts = sum(c.restarts for c in self.children.values())
-        v = self.watch.speed()
+        v = self.heard.speed()
         speed = f"{v:4.2f} m/s" if v is not None else "   - m/s"
         goal = f"goal {gs.state}" if gs is not None else "goal -"
         sim = f"  sim {outcome.state}" if outcome is not None else ""
@@ -848,10 +752,10 @@ class Supervisor:
         _say(line + (f"; {missing}" if missing else ""))
 
     def summary(self) -> dict[str, Any]:
-        with self.watch.lock:
-            outcome = self.watch.outcome
-            status = dict(self.watch.status)
-            start_up = self.watch.start_up.summary()
+        with self.heard.lock:
+            outcome = self.heard.outcome
+            status = dict(self.heard.status)
+            start_up = self.trace.start_up.summary()
         if self.goal_id is None:
             time_s = 0.0
         elif outcome is not None:
@@ -878,7 +782,7 @@ class Supervisor:
                 "reason": gs.reason if gs is not None else "",
             },
             "services": services,
-            "cross_track": self.watch.drive.cross_track(),
+            "cross_track": self.trace.drive.cross_track(),
             "vehicle": start_up if "mavlink_bridge" in self.services else None,
             "recording": str(self.recording) if self.recording is not None else None,
             "rerun": None,

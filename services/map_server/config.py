@@ -9,10 +9,11 @@ from common.config import require_positive
 
 @dataclass(frozen=True)
 class MapServerConfig:
-    """These defaults are the only defaults. Exactly one of ``map`` and ``scenario``."""
+    """These defaults are the only defaults; ``map`` is required."""
 
-    map: str | None = None  # [-] a map file `zennav plan` reads (ROS .yaml, .map, .txt), relative
-    scenario: str | None = None  # [-] or a scenario file: its known map (simulations), relative
+    # A scenario's known map is written as a map file by sim.scenario.save_known_map
+    # (maps/paper_fusion.yaml is the demo's).
+    map: str  # [-] the map file it serves (.yaml ROS, .map, .txt: as `zennav plan`), relative
     publish_period: float = 1.0  # [s] at most this often an updated grid
     mark_range: float = 5.0  # [m] only hits this near the robot mark cells
     republish_period: float = 5.0  # [s] the grid again even when unchanged
@@ -21,8 +22,6 @@ class MapServerConfig:
     obstacles_max_age: float = 0.5  # [s] tracked movers older than this are not used
 
     def __post_init__(self) -> None:
-        if (self.map is None) == (self.scenario is None):
-            raise ValueError("give exactly one of map (a map file) and scenario")
         require_positive(
             self,
             "publish_period",

@@ -1,12 +1,13 @@
 """map_server: the known map plus an obstacle layer marked from the scans.
 
-It loads its map file (or, in simulation, a scenario's known map), publishes it on ``map`` and
-serves it to late joiners (``get``). For every new scan, paired with the pose nearest its
-stamp, it first clears the sensed cells each beam passed through (never the known map), then
-marks the cells of the static hit points (not on a tracked mover, when a tracker runs) that no
-blocked cell explains yet, within ``mark_range`` of the robot. Each change bumps the map's
-version; the updated grid goes out at most every ``publish_period`` s, and again every
-``republish_period`` s of wall time unchanged. ``get`` always answers with the newest layer.
+It loads its map file (a simulation's is the scenario's known map, written as a map file by
+sim.scenario.save_known_map), publishes it on ``map`` and serves it to late joiners (``get``).
+For every new scan, paired with the pose nearest its stamp, it first clears the sensed cells
+each beam passed through (never the known map), then marks the cells of the static hit points
+(not on a tracked mover, when a tracker runs) that no blocked cell explains yet, within
+``mark_range`` of the robot. Each change bumps the map's version; the updated grid goes out at
+most every ``publish_period`` s, and again every ``republish_period`` s of wall time
+unchanged. ``get`` always answers with the newest layer.
 """
 
 from __future__ import annotations
@@ -28,17 +29,13 @@ from common.node import (
 )
 from common.obstacle_layer import clear_along_beams, unexplained_hits
 from services.map_server.config import MapServerConfig
-from sim.scenario import load_scenario
 
 
 def load_known_map(ctx: NodeContext) -> OccupancyGrid:
     """The map the section names; a bad file is a one-line ConfigError naming it."""
     cfg: MapServerConfig = ctx.config
     try:
-        if cfg.map is not None:
-            return load_map(ctx.resolve(cfg.map))
-        assert cfg.scenario is not None
-        return load_scenario(ctx.resolve(cfg.scenario)).grid
+        return load_map(ctx.resolve(cfg.map))
     except MapFormatError as exc:
         raise ConfigError(f"map_server: {exc}") from None
 

@@ -116,6 +116,10 @@ def test_the_compose_config_is_the_stack_config_with_explicit_endpoints() -> Non
     # the scenario the config names is where the image puts it, relative to the config
     in_image = Path(CONFIG_IN_IMAGE).parent / scenario
     assert os.path.normpath(in_image).startswith("/opt/zennav/zennav/scenarios/")
+    # and so is the map file map_server serves (the scenario's known map)
+    served = boxed.sections["map_server"]["map"]
+    assert boxed.resolve(served).is_file()
+    assert os.path.normpath(Path(CONFIG_IN_IMAGE).parent / served).startswith("/opt/zennav/maps/")
 
 
 def test_the_compose_config_validates_as_zennav_up_does() -> None:
@@ -142,6 +146,7 @@ def test_the_dockerfile_takes_its_base_image_as_an_argument_and_installs_offline
     # the compose command's config and the scenario it names are in the image
     assert "COPY configs/ /opt/zennav/configs/" in text
     assert "COPY zennav/scenarios/ /opt/zennav/zennav/scenarios/" in text
+    assert "COPY maps/ /opt/zennav/maps/" in text  # the map files the configs' map_server serves
     # the default stack config where the installed package looks for it (as in a checkout)
     assert re.search(r"RUN ln -s /opt/zennav/configs \\\n.*zennav\.__file__.*/configs\"", text)
 
@@ -192,7 +197,7 @@ def test_the_supervisor_script_drives_the_compose_services_to_a_goal(tmp_path: P
     doc["namespace"] = "compose-itest"
     doc["endpoints"] = {name: endpoint(base + i) for i, name in enumerate(PORTS)}
     scenario = str((COMPOSE_CONFIG.parent / doc["world_sim"]["scenario"]).resolve())
-    doc["map_server"] = {"scenario": scenario}
+    doc["map_server"] = {"map": str((COMPOSE_CONFIG.parent / doc["map_server"]["map"]).resolve())}
     doc["world_sim"] = {"scenario": scenario, "speedup": 3.0}
     doc["rerun_sink"] = {"rrd": str(tmp_path / "rerun_sink.rrd")}  # not the checkout's out/
     doc["goal"] = [4.5, 1.5]  # 3 m east of the start, in the open

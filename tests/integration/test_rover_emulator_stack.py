@@ -38,8 +38,8 @@ def variant(tmp_path: Path, kinematics: str) -> Path:
         doc["local_planner"] = {}
     doc["vehicle"]["args"] = args
     doc["mavlink_bridge"]["connection"] = f"tcp:127.0.0.1:{port}"
-    for name in ("map_server", "world_sim"):
-        doc[name]["scenario"] = str((CONFIG.parent / doc[name]["scenario"]).resolve())
+    for name, key in (("map_server", "map"), ("world_sim", "scenario")):
+        doc[name][key] = str((CONFIG.parent / doc[name][key]).resolve())
     path = tmp_path / f"rover-emulator-{kinematics}.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path

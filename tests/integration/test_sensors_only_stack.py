@@ -25,6 +25,7 @@ from sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
+PAPER_MAP = ROOT / "maps" / "paper_fusion.yaml"  # its known map
 SERVICES = ["map_server", "global_planner", "keypoint_manager", "local_planner", "world_sim"]
 TOPICS = Topics("vehicle")
 ROBOT = {"kinematics": "car", "min_turn_radius": 0.9}
@@ -92,7 +93,7 @@ def test_up_with_a_sensors_only_world_sim_around_a_vehicle_reaches_the_goal(
         "goal": list(goal),
         "timeout": 120.0,
         "robot": ROBOT,
-        "map_server": {"scenario": str(SCENARIO)},
+        "map_server": {"map": str(PAPER_MAP)},
         "global_planner": {},
         "keypoint_manager": {},
         "local_planner": {},

@@ -69,8 +69,8 @@ class SitlRun:
         self.sitl: subprocess.Popen[bytes] | None = None
         self.boots = 0
         doc = yaml.safe_load((ROOT / "configs" / config).read_text())
-        scenario = str(ROOT / "zennav" / "scenarios" / "paper_fusion.yaml")
-        doc["map_server"]["scenario"] = doc["world_sim"]["scenario"] = scenario
+        doc["world_sim"]["scenario"] = str(ROOT / "zennav" / "scenarios" / "paper_fusion.yaml")
+        doc["map_server"]["map"] = str(ROOT / "maps" / "paper_fusion.yaml")
         doc["services"] = [*doc["services"], "recorder"]
         doc["recorder"] = {"cpu_policy": "normal"}
         doc["mavlink_bridge"] |= bridge

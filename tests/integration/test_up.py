@@ -22,6 +22,7 @@ from sim.scenario import load_scenario
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = REPO_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
+PAPER_MAP = REPO_ROOT / "maps" / "paper_fusion.yaml"  # its known map
 SERVICES = [
     "map_server",
     "global_planner",
@@ -40,7 +41,7 @@ def write_stack(path: Path, **overrides: Any) -> Path:
         "time_base": "sim",
         "services": list(SERVICES),
         "robot": {},
-        "map_server": {"scenario": str(SCENARIO)},
+        "map_server": {"map": str(PAPER_MAP)},
         "global_planner": {},
         "keypoint_manager": {},
         "local_planner": {},
@@ -245,7 +246,12 @@ BAD_CONFIGS: dict[str, tuple[dict[str, Any], tuple[str, ...]]] = {
         ("global_planner.algorithm",),
     ),
     "a required section key": ({"world_sim": {"speedup": 2.0}}, ("world_sim", "'scenario'")),
-    "map_server with neither map nor scenario": ({"map_server": {}}, ("map_server",)),
+    "map_server without a map": ({"map_server": {}}, ("map_server", "'map'")),
+    "map_server given a scenario": (
+        {"map_server": {"scenario": str(SCENARIO)}},
+        ("map_server", "unknown key 'scenario'"),
+    ),
+    "a missing map file": ({"map_server": {"map": "nope.yaml"}}, ("map_server.map", "nope.yaml")),
     "a blocked goal": ({"goal": [2.5, 17.5]}, ("goal",)),
     "a missing scenario file": (
         {"world_sim": {"scenario": "nope.yaml"}},

@@ -28,6 +28,7 @@ from common.topics import REGISTRY, Topics
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = REPO_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
+PAPER_MAP = REPO_ROOT / "maps" / "paper_fusion.yaml"  # its known map
 SERVICES = (
     "map_server",
     "global_planner",
@@ -49,7 +50,9 @@ GARBAGE = b"\x93not a zennav message"
 
 
 def section(service: str, tmp_path: Path) -> dict[str, Any]:
-    if service in ("map_server", "world_sim"):
+    if service == "map_server":
+        return {"map": str(PAPER_MAP)}
+    if service == "world_sim":
         return {"scenario": str(SCENARIO)}
     if service == "recorder":  # never into the checkout
         return {"out": str(tmp_path / "recording.mcap")}
@@ -230,11 +233,11 @@ def test_a_bad_launch_key_exits_2_with_one_line(
     assert f"bad config: {cfg}.time_base: expected one of ['sim', 'wall']" in lines[0]
 
 
-@pytest.mark.parametrize("service", ["map_server", "world_sim"])
-def test_a_missing_scenario_file_exits_2_naming_it(
-    service: str, tmp_path: Path, children: list[subprocess.Popen[bytes]]
+@pytest.mark.parametrize(("service", "key"), [("map_server", "map"), ("world_sim", "scenario")])
+def test_a_missing_map_or_scenario_file_exits_2_naming_it(
+    service: str, key: str, tmp_path: Path, children: list[subprocess.Popen[bytes]]
 ) -> None:
-    cfg, _ = write_config(tmp_path, service, "smoke-bad", **{service: {"scenario": "no/such.yaml"}})
+    cfg, _ = write_config(tmp_path, service, "smoke-bad", **{service: {key: "no/such.yaml"}})
     proc = start(service, cfg)
     children.append(proc)
     _, err = proc.communicate(timeout=TIMEOUT)

@@ -9,15 +9,19 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from mcap.reader import make_reader
 from mcap.records import Channel
 from mcap.records import Message as McapMessage
 from mcap.stream_reader import StreamReader
 
 from common.bus import ZenohBus
+from common.kinematics import RobotParams
 from common.messages import Header, Pose2D, PoseStamped, Twist
 from common.stack import endpoint, free_port_base
 from common.topics import Topics
+from zennav.record_cmd import stack_robot
+from zennav.status_cmd import write_runtime
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 ZENNAV_RECORD = [sys.executable, "-m", "zennav", "record"]
@@ -117,3 +121,16 @@ def test_record_refuses_bad_arguments(tmp_path: Path) -> None:
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1, lines
         assert words in lines[0], lines[0]
+
+
+def test_the_recorders_node_gets_the_robot_of_the_stack_in_use(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "run"))
+    cfg = tmp_path / "wide.yaml"
+    cfg.write_text("services: [recorder]\ntime_base: wall\nrobot: {radius: 0.45}\nrecorder: {}\n")
+    assert stack_robot("rec-robot", None) == RobotParams()  # no stack running: the defaults
+    assert stack_robot("rec-robot", cfg).radius == 0.45  # --config
+    runtime = write_runtime("rec-robot", ["tcp/127.0.0.1:9"], cfg)  # a running zennav up's
+    assert runtime is not None
+    assert stack_robot("rec-robot", None).radius == 0.45

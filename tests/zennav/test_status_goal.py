@@ -21,6 +21,7 @@ from zennav.status_cmd import NO_STACK, runtime_path
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = REPO_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
+PAPER_MAP = REPO_ROOT / "maps" / "paper_fusion.yaml"  # its known map
 SERVICES = {"map_server", "global_planner", "keypoint_manager", "local_planner", "world_sim"}
 ROBOT = "stest"
 
@@ -69,7 +70,7 @@ def stack(tmp_path: Path, runtime_env: dict[str, str]) -> Iterator[Stack]:
         "time_base: sim\n"
         f"services: {sorted(SERVICES)}\n"
         "robot: {}\n"
-        f"map_server: {{scenario: {SCENARIO}}}\n"
+        f"map_server: {{map: {PAPER_MAP}}}\n"
         "global_planner: {}\n"
         "keypoint_manager: {}\n"
         "local_planner: {}\n"

@@ -21,9 +21,9 @@ def test_a_copied_config_names_the_missing_file_and_the_rule(tmp_path: Path) -> 
         check=False,
     )
     assert r.returncode == 2
-    missing = tmp_path / ".." / "zennav" / "scenarios" / "paper_fusion.yaml"
+    missing = tmp_path / ".." / "maps" / "paper_fusion.yaml"
     assert r.stderr == (
-        f"zennav: error: {copy}: map_server.scenario: '../zennav/scenarios/paper_fusion.yaml' "
+        f"zennav: error: {copy}: map_server.map: '../maps/paper_fusion.yaml' "
         f"is {missing}, which does not exist (paths in a config are relative to the config "
         f"file's folder, {tmp_path})\n"
     )

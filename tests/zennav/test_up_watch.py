@@ -1,15 +1,16 @@
-"""What `zennav up` makes of what it hears: the speed on the progress line."""
+"""What `zennav up` makes of what it hears: the speed on the progress line, the start-up."""
 
 from __future__ import annotations
 
 import time
 
 from common.messages import Header, VehicleStatus
-from zennav.up_cmd import STALE_POSE, StartUp, Watch
+from zennav.goal_client import STALE_POSE, Heard
+from zennav.up_cmd import StartUp
 
 
 def test_the_speed_is_over_the_last_second_and_unknown_once_the_poses_stop() -> None:
-    watch = Watch()
+    watch = Heard()
     assert watch.speed() is None  # no pose yet
     for i in range(11):  # 1 m/s east over 1 s of stamps
         watch.poses.append((0.1 * i, 0.1 * i, 0.0))

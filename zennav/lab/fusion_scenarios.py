@@ -12,9 +12,10 @@ rest beside it (1-2 cells on paper maps; boxes and pallets of 0.5-1.2 m on indoo
 moving obstacles going back and forth across that path through free ground, over lanes at
 least 2.5 m long, crossing it at least 4 m apart (``mover_spacing``; 0 lets them cross
 together, as people in a group). Every scenario stays solvable with the unknown obstacles in
-place (for a point on paper maps, as the paper plans; for the default robot's disc on indoor
-ones), and nothing starts within 3 m of the robot or stands within 2.5 m of the goal. A
-scenario is a pure function of (seed, class, mover_spacing).
+place (for a point on paper maps, as the paper plans; for the robot's disc on indoor ones:
+the stack config's robot profile, RobotParams' defaults without one), and nothing starts
+within 3 m of the robot or stands within 2.5 m of the goal. A scenario is a pure function of
+(seed, class, mover_spacing, and on indoor maps the robot's radius).
 """
 
 from __future__ import annotations
@@ -90,11 +91,15 @@ def scenario_name(seed: int, map_class: MapClass = "paper") -> str:
 
 
 def random_scenario(
-    seed: int, map_class: MapClass = "paper", mover_spacing: float = MOVER_SPACING
+    seed: int,
+    map_class: MapClass = "paper",
+    mover_spacing: float = MOVER_SPACING,
+    robot: RobotParams | None = None,
 ) -> Scenario:
     """``mover_spacing`` [m]: the least distance between two movers' crossings of the path.
     It changes only which draws are kept, so 0 gives the scenarios the generator drew before
-    it applied the spacing (a bug, fixed on 2026-12-15)."""
+    it applied the spacing (a bug, fixed on 2026-12-15). ``robot``: the robot that will drive
+    it (None: RobotParams()), whose disc must fit the indoor routes."""
     if map_class not in MAP_CLASSES:
         raise ValueError(f"map class must be one of {', '.join(MAP_CLASSES)}, got {map_class!r}")
     if not mover_spacing >= 0.0:
@@ -112,7 +117,8 @@ def random_scenario(
         res = float(rng.choice(INDOOR_RESOLUTIONS))
         im = generate_indoor_map(map_class, int(rng.integers(0, 2**31 - 1)), res)
         grid, cell_start, cell_goal = im.grid, im.start, im.goal
-        options = for_costmap(IMPROVED, "inflated", RobotParams().radius)
+        radius = (robot if robot is not None else RobotParams()).radius
+        options = for_costmap(IMPROVED, "inflated", radius)
         sizes = (max(1, round(0.5 / res)), round(1.2 / res) + 1)
     start = grid.cell_to_world(*cell_start)
     goal = grid.cell_to_world(*cell_goal)

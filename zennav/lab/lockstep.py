@@ -94,9 +94,7 @@ class StackSettings:
             return build(kind, loaded.sections.get(name, {}), where=loaded.where(name))
 
         ws = {k: v for k, v in loaded.sections.get("world_sim", {}).items() if k != "scenario"}
-        ms = dict(loaded.sections.get("map_server", {}))
-        for key in ("map", "scenario"):
-            ms.pop(key, None)
+        ms = {k: v for k, v in loaded.sections.get("map_server", {}).items() if k != "map"}
         return cls(
             loaded.config.robot,
             ms,
@@ -191,7 +189,7 @@ def run(
     # the sim's own robot, whatever the config's world_sim drives (sensors_only: a vehicle)
     ws = {**s.world_sim, "scenario": label, "start_on_goal": True, "sensors_only": False}
     ws_cfg = build(WorldSimConfig, ws)
-    ms_cfg = build(MapServerConfig, {**s.map_server, "scenario": label})
+    ms_cfg = build(MapServerConfig, {**s.map_server, "map": label})  # the grid in memory
 
     world = WorldSimNode(ctx("world_sim", ws_cfg), scenario=sc)
     map_server = MapServerNode(ctx("map_server", ms_cfg), grid=sc.grid)

@@ -36,10 +36,10 @@ GRID = ["." * 10] * 8 + [".......@..", "." * 10]
 FREE = 6.0  # [m] range_max: no return
 
 
-def scenario_file(tmp_path: Path) -> Path:
-    p = tmp_path / "open.yaml"
-    body = "".join(f"  {row}\n" for row in GRID)
-    p.write_text(f"grid: |\n{body}start: [1.5, 1.5]\ngoal: [8.5, 8.5]\n")
+def map_file(tmp_path: Path) -> Path:
+    """GRID as an ASCII map file (1 m cells, origin at 0, 0)."""
+    p = tmp_path / "open.txt"
+    p.write_text("".join(f"{row}\n" for row in GRID))
     return p
 
 
@@ -47,12 +47,12 @@ class Rig:
     """A map server, a sensor bus (pose and scan senders) and a viewer on one network."""
 
     def __init__(self, tmp_path: Path, **cfg: object) -> None:
-        scenario_file(tmp_path)
+        map_file(tmp_path)
         self.net = MemoryNetwork()
         self.clock = SimClock()
         config = build(
             MapServerConfig,
-            {"scenario": "open.yaml", "publish_period": 1.0, "republish_period": 1e6, **cfg},
+            {"map": "open.txt", "publish_period": 1.0, "republish_period": 1e6, **cfg},
         )
         ctx = NodeContext(
             "map_server",
@@ -125,7 +125,7 @@ def test_a_served_map_uses_no_sequence_number(rig: Rig) -> None:
     assert rig.served().header.seq == 2
 
 
-def test_a_map_file_instead_of_a_scenario(tmp_path: Path) -> None:
+def test_a_moving_ai_map_file(tmp_path: Path) -> None:
     (tmp_path / "tiny.map").write_text("type octile\nheight 2\nwidth 3\nmap\n.@.\n...\n")
     cfg = MapServerConfig(map="tiny.map")
     ctx = NodeContext("map_server", MemoryBus(), T, SimClock(), cfg, RobotParams(), "sim", tmp_path)
@@ -155,11 +155,11 @@ def test_a_bad_map_file_is_a_config_error_naming_the_service(tmp_path: Path) -> 
     assert "\n" not in str(info.value)
 
 
-def test_exactly_one_of_map_and_scenario() -> None:
-    with pytest.raises(ValueError, match="exactly one of map"):
-        MapServerConfig()
-    with pytest.raises(ValueError, match="exactly one of map"):
-        MapServerConfig(map="a.yaml", scenario="b.yaml")
+def test_a_map_file_is_required_and_a_scenario_is_no_map() -> None:
+    with pytest.raises(ConfigError, match="map"):
+        build(MapServerConfig, {}, where="map_server")
+    with pytest.raises(ConfigError, match="unknown key 'scenario'"):
+        build(MapServerConfig, {"map": "a.yaml", "scenario": "b.yaml"}, where="map_server")
 
 
 def test_a_new_obstacle_is_marked_at_the_pose_of_the_scan_stamp(rig: Rig) -> None:

@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from common.config import ConfigError
+from common.kinematics import RobotParams
 from sim.obstacles import rasterize_unknown
 from sim.scenario import Scenario, load_scenario, save_scenario
 from zennav.errors import CliError
@@ -98,7 +99,7 @@ class Job(NamedTuple):
 def _run_seed(job: Job) -> list[Record]:
     """One random scenario under every arm; drawn into ``draw`` (a directory) if given, so that
     the figures need no second run."""
-    sc = random_scenario(job.seed, job.map_class, job.mover_spacing)
+    sc = random_scenario(job.seed, job.map_class, job.mover_spacing, _robot(job.settings))
     runs = {Arm(a): run(sc, Arm(a), job.settings) for a in job.arms}
     if job.draw is not None:
         draw_runs(job.draw / f"{sc.name}.png", [panel(sc, a, r) for a, r in runs.items()])
@@ -233,14 +234,14 @@ def run_cmd(args: argparse.Namespace) -> int:
 
     paper = paper_scenario()
     seeds = [args.seed + i for i in range(args.scenarios)]
+    settings = _settings(args.config)
     if args.save_scenarios is not None:
         for c in classes:
             for s in seeds:
-                sc = random_scenario(s, c, spacing)
+                sc = random_scenario(s, c, spacing, _robot(settings))
                 save_scenario(sc, args.save_scenarios / f"{sc.name}.yaml")
         save_scenario(paper, args.save_scenarios / "paper_fusion.yaml")
     drawn = set(seeds[: args.figures])
-    settings = _settings(args.config)
     names = tuple(a.value for a in arms)
     jobs: list[Job] = [
         Job(s, c, spacing, names, out if s in drawn else None, settings)
@@ -327,6 +328,11 @@ def _settings(path: Path | None) -> StackSettings | None:
         raise CliError(f"--config {path}: {exc}") from None
 
 
+def _robot(settings: StackSettings | None) -> RobotParams:
+    """The robot the runs drive: the --config's, else the defaults (as lockstep.run's)."""
+    return (settings if settings is not None else default_settings()).robot
+
+
 def _draw_failures(
     out: Path,
     drawn: set[int],
@@ -338,7 +344,7 @@ def _draw_failures(
     """The first arm's failures (up to 8) not drawn already: run again, with trajectories."""
     failed = [r for r in first if r.outcome != Outcome.REACHED]
     for r in [r for r in failed[:8] if r.seed not in drawn or r.map_class != "paper"]:
-        sc = random_scenario(r.seed, r.map_class, spacing)  # type: ignore[arg-type]
+        sc = random_scenario(r.seed, r.map_class, spacing, _robot(settings))  # type: ignore[arg-type]
         draw_runs(out / f"{sc.name}.png", [panel(sc, a, run(sc, a, settings)) for a in arms])
 
 
