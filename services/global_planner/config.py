@@ -7,7 +7,7 @@ from typing import Literal
 
 from services.global_planner.car_path import CarPathConfig
 from services.global_planner.inflation import Inflation
-from services.global_planner.planner import Costmap
+from services.global_planner.planner import CostmapKind
 from services.global_planner.routes import CommitmentConfig
 
 
@@ -16,7 +16,7 @@ class GlobalPlannerConfig:
     """These defaults are the only defaults."""
 
     algorithm: Literal["improved", "astar"] = "improved"  # [-] the paper's improved or plain A*
-    costmap: Costmap = "inflated"  # [-] inflated: robot-sized; paper: a point robot (D_st)
+    costmap: CostmapKind = "inflated"  # [-] inflated: robot-sized; paper: a point robot (D_st)
     inflation: Inflation = field(default_factory=Inflation)  # used by costmap: inflated
     commit: bool = True  # [-] keep the current route unless blocked or clearly beaten (routes.py)
     commitment: CommitmentConfig = field(default_factory=CommitmentConfig)

@@ -90,8 +90,12 @@ def paper_weight(obstacle_rate: float) -> float:
 
 
 @dataclass(frozen=True)
-class PlanResult:
-    """A found path and what it cost. Lengths are in metres (cells x resolution)."""
+class GridPlan:
+    """A found path and what it cost, in cells. Lengths are in metres (cells x resolution).
+
+    What the search returns; a failed search raises instead. The bus's
+    :class:`common.messages.PlanResult` is another thing: the node's report of one request's
+    outcome (its status, success or failure, and a summary in metres)."""
 
     start: Cell
     goal: Cell
@@ -201,7 +205,7 @@ class GridPlanner:
         goal: Cell,
         options: PlannerOptions = IMPROVED,
         cancel: CancelToken | None = None,
-    ) -> PlanResult:
+    ) -> GridPlan:
         """Plan from ``start`` to ``goal`` (cells). Raises a :class:`PlanningError` subclass."""
         start = (int(start[0]), int(start[1]))
         goal = (int(goal[0]), int(goal[1]))
@@ -279,7 +283,7 @@ class GridPlanner:
         plan_ms = (time.perf_counter() - t0) * 1e3
 
         res = self.grid.resolution
-        return PlanResult(
+        return GridPlan(
             start=start,
             goal=goal,
             path=path,
@@ -301,7 +305,7 @@ class GridPlanner:
         options: PlannerOptions = IMPROVED,
         robot_radius: float = 0.0,
         cancel: CancelToken | None = None,
-    ) -> tuple[PlanResult, list[Point]]:
+    ) -> tuple[GridPlan, list[Point]]:
         """Plan from where a robot stands to a world goal [m]; the result and its key points
         in world metres, the robot's own position first and the goal itself last.
 
@@ -411,11 +415,13 @@ def free_cell_near(blocked: npt.NDArray[np.bool_], cell: Cell) -> Cell:
     return int(c), int(r)
 
 
-Costmap = Literal["paper", "inflated"]
+CostmapKind = Literal["paper", "inflated"]
+"""Which cost the search sees (the ``costmap`` key): the paper's point robot, or the robot-sized
+:class:`~services.global_planner.inflation.CostMap` (the per-cell arrays themselves)."""
 
 
 def for_costmap(
-    base: PlannerOptions, costmap: Costmap, radius: float, inflation: Inflation | None = None
+    base: PlannerOptions, costmap: CostmapKind, radius: float, inflation: Inflation | None = None
 ) -> PlannerOptions:
     """``base`` planning for a point (``paper``: the paper's D_st alone) or for a robot of
     ``radius`` [m] (``inflated``, with ``inflation``'s parameters or their defaults)."""

@@ -31,7 +31,10 @@ class LinkError(OSError):
     """The link cannot be opened, or it failed (closed by the peer, an I/O error)."""
 
 
-class Transport(Protocol):
+class MavlinkTransport(Protocol):
+    """The byte stream under a MAVLink link (a TCP or UDP socket, a serial port). Not the bus's
+    :class:`common.bus.Transport`, which moves keyed payloads between buses."""
+
     def read(self, timeout: float) -> bytes:
         """Bytes that arrived within ``timeout`` [s] (b"" if none); LinkError on EOF/error."""
         ...
@@ -188,7 +191,7 @@ def check_connection(connection: str) -> str:
     )
 
 
-def open_transport(connection: str, baud: int) -> Transport:
+def open_transport(connection: str, baud: int) -> MavlinkTransport:
     """The transport of a connection string; LinkError when it cannot be opened."""
     kind, sep, rest = connection.partition(":")
     if sep and kind == "tcp":
@@ -204,7 +207,7 @@ class MavLink:
 
     def __init__(
         self,
-        transport: Transport,
+        transport: MavlinkTransport,
         source_system: int,
         source_component: int,
         key: bytes | None = None,

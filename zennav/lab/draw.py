@@ -14,7 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from common.grid import OccupancyGrid
-from services.global_planner.planner import Cell, PlanResult
+from services.global_planner.planner import Cell, GridPlan
 from zennav.figure import pyplot, save
 
 
@@ -73,7 +73,7 @@ def draw_grid(
 def draw_plan(
     out: Path,
     grid: OccupancyGrid,
-    result: PlanResult | None,
+    result: GridPlan | None,
     start: Cell,
     goal: Cell,
     searched: npt.NDArray[np.bool_] | None,
@@ -113,8 +113,8 @@ class ComparisonPanel:
     blocked: npt.NDArray[np.bool_]
     start: Cell
     goal: Cell
-    traditional: PlanResult
-    improved: PlanResult
+    traditional: GridPlan
+    improved: GridPlan
     searched_traditional: npt.NDArray[np.bool_]
     searched_improved: npt.NDArray[np.bool_]
 

@@ -14,10 +14,10 @@ from services.global_planner.planner import (
     ALGORITHMS,
     Cell,
     Diagonal,
+    GridPlan,
     GridPlanner,
     Heuristic,
     PlannerOptions,
-    PlanResult,
     with_overrides,
 )
 from zennav.errors import CliError
@@ -144,9 +144,9 @@ def run(args: argparse.Namespace) -> int:
 
 def plan_one(
     planner: GridPlanner, start: Cell, goal: Cell, options: PlannerOptions, repeat: int
-) -> tuple[dict[str, Any], PlanResult | None]:
+) -> tuple[dict[str, Any], GridPlan | None]:
     try:
-        best: PlanResult | None = None
+        best: GridPlan | None = None
         for _ in range(repeat):
             r = planner.plan(start, goal, options)
             if best is None or r.plan_ms < best.plan_ms:
@@ -173,7 +173,7 @@ def plan_one(
     return result_json(best), best
 
 
-def result_json(r: PlanResult) -> dict[str, Any]:
+def result_json(r: GridPlan) -> dict[str, Any]:
     return {
         "start": list(r.start),
         "goal": list(r.goal),
@@ -192,7 +192,7 @@ def result_json(r: PlanResult) -> dict[str, Any]:
 
 
 def draw_first(
-    out: Path, planner: GridPlanner, result: PlanResult | None, start: Cell, goal: Cell
+    out: Path, planner: GridPlanner, result: GridPlan | None, start: Cell, goal: Cell
 ) -> None:
     from zennav.lab.draw import draw_plan
 

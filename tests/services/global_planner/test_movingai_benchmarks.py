@@ -38,10 +38,10 @@ from services.global_planner import smoothing
 from services.global_planner.planner import (
     IMPROVED,
     Diagonal,
+    GridPlan,
     GridPlanner,
     Heuristic,
     PlannerOptions,
-    PlanResult,
 )
 
 # The ten maps of ../shared/benchmarks/movingai/PROVENANCE.md.
@@ -170,7 +170,7 @@ def test_traditional_a_star_reproduces_the_optimal_lengths(movingai_dir: Path, r
         assert r.raw_length == pytest.approx(len(steps) - n_diag + n_diag * math.sqrt(2.0))
 
 
-_improved: dict[str, list[tuple[Scenario, PlanResult]]] = {}
+_improved: dict[str, list[tuple[Scenario, GridPlan]]] = {}
 
 
 @pytest.mark.parametrize("rel", MAPS)

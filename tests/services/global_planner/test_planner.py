@@ -27,10 +27,10 @@ from services.global_planner.planner import (
     TRADITIONAL,
     CancelToken,
     Diagonal,
+    GridPlan,
     GridPlanner,
     Heuristic,
     PlannerOptions,
-    PlanResult,
     paper_weight,
     with_overrides,
 )
@@ -68,7 +68,7 @@ def has_collinear_triple(points: npt.NDArray[np.int64]) -> bool:
     return False
 
 
-def check_cell_path(blocked: Blocked, r: PlanResult, corner_cutting: bool) -> None:
+def check_cell_path(blocked: Blocked, r: GridPlan, corner_cutting: bool) -> None:
     """Every cell free, every step one of the 8 moves, diagonals per the rule; cost adds up."""
     h, w = blocked.shape
     p = r.path

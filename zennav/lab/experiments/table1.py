@@ -23,10 +23,10 @@ from common.maps import generate_paper_map, to_ascii
 from services.global_planner.planner import (
     IMPROVED,
     TRADITIONAL,
-    Costmap,
+    CostmapKind,
+    GridPlan,
     GridPlanner,
     PlannerOptions,
-    PlanResult,
     for_costmap,
 )
 from zennav.lab.draw import ComparisonPanel, draw_comparison
@@ -62,7 +62,7 @@ class Row:
         return 100.0 * (1.0 - i / t)
 
 
-def improved(costmap: Costmap) -> PlannerOptions:
+def improved(costmap: CostmapKind) -> PlannerOptions:
     """The improved A* for a point (the paper's) or for the default robot profile's disc."""
     return for_costmap(IMPROVED, costmap, RobotParams().radius)
 
@@ -189,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _algo(r: PlanResult) -> tuple[str, str, str]:
+def _algo(r: GridPlan) -> tuple[str, str, str]:
     return f"{r.length:.2f}", str(r.expanded), str(r.turns)
 
 
