@@ -323,7 +323,10 @@ class Pose2D(Message):
 
 @dataclass(frozen=True)
 class TrackedObstacle(Message):
-    """One moving obstacle as the tracker sees it: a disc with a velocity."""
+    """One moving obstacle as the tracker sees it: a disc with a velocity.
+
+    The one type of a tracked mover: the sim's tracker makes them and the planners' cores take
+    them as plain data (this module imports no bus, codec or zenoh)."""
 
     id: int  # tracker's id, stable while the obstacle is tracked, >= 0
     x: float  # [m] ENU centre

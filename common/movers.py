@@ -1,30 +1,21 @@
-"""Moving obstacles as the planners see them, and telling their scan hits from static ones.
+"""Telling the scan hits on tracked moving obstacles from the static ones.
 
-Shared by the map server (hits on a mover never mark the map), the key-point manager (nor block
-the path) and the local planner (which avoids movers by their predicted motion instead).
+A tracked mover is :class:`common.messages.TrackedObstacle` everywhere (the sim's tracker, the
+bus, the planners): a disc now and its velocity, which the planners assume constant. Shared by
+the map server (hits on a mover never mark the map), the key-point manager (nor block the path)
+and the local planner (which avoids movers by their predicted motion instead).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import numpy.typing as npt
 
-
-@dataclass(frozen=True)
-class MovingObstacleEstimate:
-    """A tracked moving obstacle: its disc now and its velocity, assumed constant."""
-
-    x: float  # [m] ENU
-    y: float  # [m]
-    vx: float  # [m/s]
-    vy: float  # [m/s]
-    radius: float  # [m]
+from common.messages import TrackedObstacle
 
 
 def static_points(
-    points: npt.NDArray[np.float64], moving: list[MovingObstacleEstimate], margin: float = 0.15
+    points: npt.NDArray[np.float64], moving: list[TrackedObstacle], margin: float = 0.15
 ) -> npt.NDArray[np.float64]:
     """The scan points not on any tracked moving obstacle's disc (+ ``margin`` [m])."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)

@@ -55,9 +55,10 @@ from common.messages import (
     Scan,
     ServiceState,
     ServiceStatus,
+    TrackedObstacle,
     TrackedObstacles,
 )
-from common.movers import MovingObstacleEstimate, static_points
+from common.movers import static_points
 from common.scan import F64, beam_ends
 from common.stack import LoadedStack, load_stack, mesh
 from common.topics import Topics
@@ -270,10 +271,9 @@ class SensorInputs:
         return ends, hit, static_points(ends[hit], movers_of(self.obstacles.fresh()))
 
 
-def movers_of(msg: TrackedObstacles | None) -> list[MovingObstacleEstimate]:
-    """The tracker's message as the planners' moving-obstacle estimates (none without one)."""
-    obs = msg.obstacles if msg is not None else ()
-    return [MovingObstacleEstimate(o.x, o.y, o.vx, o.vy, o.radius) for o in obs]
+def movers_of(msg: TrackedObstacles | None) -> list[TrackedObstacle]:
+    """The tracker's movers, as the planners take them (none without a message)."""
+    return list(msg.obstacles) if msg is not None else []
 
 
 def scan_ends_at(pose: PoseStamped, scan: Scan) -> tuple[F64, npt.NDArray[np.bool_]]:

@@ -11,7 +11,7 @@ from sim.obstacles import (
     rasterize_unknown,
     true_grid,
 )
-from sim.sensors import RangeScanner, Scan, TrackedObstacle, Tracker
+from sim.sensors import RangeScanner, Tracker
 from sim.world import RunOver, StepResult, World, WorldError
 
 __all__ = [
@@ -20,9 +20,7 @@ __all__ = [
     "MovingObstacle",
     "RangeScanner",
     "RunOver",
-    "Scan",
     "StepResult",
-    "TrackedObstacle",
     "Tracker",
     "UnknownObstacle",
     "WaypointMotion",

@@ -1,5 +1,10 @@
 """The robot's senses: a planar range scanner and a ground-truth tracker of moving obstacles.
 
+The scanner measures ranges; the scan as the stack sees it is :class:`common.messages.Scan`,
+which world_sim builds from those ranges and the scanner's beam layout (``angle_min``,
+``angle_increment``, ``max_range``). The tracker reports :class:`common.messages.TrackedObstacle`,
+the one type of a tracked mover that the sim, the bus and the planners share.
+
 The scanner sits at the robot's centre. Each beam is cast exactly: against the grid's squares
 by a grid traversal (Amanatides & Woo, 1987) that visits every cell the ray crosses, and
 analytically against each moving disc; the beam's range is the nearer of the two. Squares are
@@ -10,13 +15,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numba
 import numpy as np
-import numpy.typing as npt
 
 from common.grid import BoolGrid, OccupancyGrid
+from common.messages import TrackedObstacle
 from sim.obstacles import FloatArray, MovingObstacle
 
 _TWO_PI = 2.0 * math.pi
@@ -135,30 +139,6 @@ def _scan(
         out[i] = r
 
 
-@dataclass(frozen=True, eq=False)  # eq on arrays is ambiguous
-class Scan:
-    """One sweep of the scanner, like a ROS LaserScan with explicit angles."""
-
-    angles: FloatArray  # (beams,) [rad] body-frame (FLU) beam angles, CCW from forward
-    ranges: FloatArray  # (beams,) [m] distance to the first hit; max_range when none
-    max_range: float  # [m] the scanner's reach
-    x: float  # [m] ENU position of the scanner (the robot's centre) at the sweep
-    y: float  # [m]
-    yaw: float  # [rad] robot heading at the sweep
-
-    @property
-    def hits(self) -> npt.NDArray[np.bool_]:
-        """(beams,) True where the beam hit something within range."""
-        return self.ranges < self.max_range
-
-    def points_world(self) -> FloatArray:
-        """(k, 2) ENU hit points [m] of the beams that hit, in beam order."""
-        hit = self.hits
-        a = self.yaw + self.angles[hit]
-        r = self.ranges[hit]
-        return np.column_stack((self.x + r * np.cos(a), self.y + r * np.sin(a)))
-
-
 def beam_angles(beams: int, fov: float) -> FloatArray:
     """Body-frame beam angles [rad], ascending.
 
@@ -198,8 +178,11 @@ class RangeScanner:
         self.fov = float(fov)  # [rad]
         self.noise_std = float(noise_std)  # [m]
         angles = beam_angles(self.beams, self.fov)
-        angles.setflags(write=False)  # every Scan shares this array
-        self.angles: FloatArray = angles  # [rad] body frame
+        angles.setflags(write=False)
+        self.angles: FloatArray = angles  # [rad] body frame, ascending, evenly spaced
+        self.angle_min = float(angles[0])  # [rad] first beam, CCW from forward
+        # [rad] between beams (0 with one beam)
+        self.angle_increment = float(angles[1] - angles[0]) if self.beams > 1 else 0.0
         self._rng = np.random.default_rng(seed)
         self._no_discs = np.empty((0, 3), dtype=np.float64)
 
@@ -209,9 +192,10 @@ class RangeScanner:
         robot_xy: tuple[float, float],
         robot_yaw: float,
         moving_discs: FloatArray | Sequence[tuple[float, float, float]] = (),
-    ) -> Scan:
-        """Sweep from ``robot_xy`` [m] heading ``robot_yaw`` [rad] against the grid's squares
-        and the discs, given as rows of (x [m], y [m], radius [m])."""
+    ) -> FloatArray:
+        """The (beams,) ranges [m] of a sweep from ``robot_xy`` [m] heading ``robot_yaw`` [rad]
+        against the grid's squares and the discs, given as rows of (x [m], y [m], radius [m]).
+        Beam i points at ``angles[i]``; a beam with no hit reads ``max_range``."""
         discs = (
             np.ascontiguousarray(moving_discs, dtype=np.float64).reshape(-1, 3)
             if len(moving_discs)
@@ -241,19 +225,7 @@ class RangeScanner:
             noisy = ranges[hit] + self._rng.normal(0.0, self.noise_std, int(hit.sum()))
             # Keep a hit a hit: never at or past max_range, never negative.
             ranges[hit] = np.clip(noisy, 0.0, np.nextafter(self.max_range, 0.0))
-        return Scan(self.angles, ranges, self.max_range, px, py, yaw)
-
-
-@dataclass(frozen=True)
-class TrackedObstacle:
-    """A moving obstacle as a perfect tracker reports it (its true state)."""
-
-    id: int
-    x: float  # [m] ENU centre
-    y: float  # [m]
-    vx: float  # [m/s] ENU velocity
-    vy: float  # [m/s]
-    radius: float  # [m]
+        return ranges
 
 
 class Tracker:

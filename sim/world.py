@@ -24,6 +24,7 @@ import numpy.typing as npt
 
 from common.grid import OccupancyGrid
 from common.kinematics import Lag, Response, RobotParams, RobotState, step
+from common.messages import TrackedObstacle
 from sim.obstacles import (
     KNOWN,
     UNKNOWN,
@@ -33,7 +34,7 @@ from sim.obstacles import (
     label_grid,
     true_grid,
 )
-from sim.sensors import RangeScanner, Scan, TrackedObstacle, Tracker
+from sim.sensors import RangeScanner, Tracker
 
 Labels = npt.NDArray[np.int8]
 FloatArray = npt.NDArray[np.float64]
@@ -285,9 +286,10 @@ class World:
             d = min(d, math.hypot(x - state.x, y - state.y) - radius)
         return d - self.robot.radius
 
-    def sense(self) -> tuple[Scan, list[TrackedObstacle]]:
-        """A scan and the tracked obstacles at the current time and pose."""
+    def sense(self) -> tuple[FloatArray, list[TrackedObstacle]]:
+        """The scan's ranges [m] (beams laid out as ``scanner`` says) and the tracked obstacles,
+        at the current time and pose."""
         t = self.time
         s = self._state
-        scan = self.scanner.scan(self.true_grid, (s.x, s.y), s.yaw, self._discs_at(t))
-        return scan, self.tracker.track((s.x, s.y), self.moving, t, self._states)
+        ranges = self.scanner.scan(self.true_grid, (s.x, s.y), s.yaw, self._discs_at(t))
+        return ranges, self.tracker.track((s.x, s.y), self.moving, t, self._states)

@@ -139,7 +139,7 @@ def test_the_checker_finds_a_forbidden_import(module: str, source: str) -> None:
     [
         ("common.node", "from common.bus import MemoryBus\nimport numpy as np\nimport zenoh"),
         ("common.node", "from . import bus\nfrom .clock import SimClock"),
-        ("sim.world", "from common.grid import OccupancyGrid\nfrom sim.sensors import Scan"),
+        ("sim.world", "from common.grid import OccupancyGrid\nfrom sim.sensors import Tracker"),
         ("services.map_server.node", "from sim.scenario import load_scenario"),
         ("services.map_server.node", "from services.map_server.config import MapServerConfig"),
         ("services.map_server.node", "from .config import MapServerConfig\nfrom . import node"),

@@ -29,7 +29,7 @@ import numpy.typing as npt
 
 from common.clearance import DistanceField, local_field
 from common.kinematics import RobotParams, RobotState, wrap_angle
-from common.movers import MovingObstacleEstimate
+from common.messages import TrackedObstacle
 from services.local_planner.carrot import Aim
 from services.local_planner.dwa import (
     DwaConfig,
@@ -147,7 +147,7 @@ class LocalPlanner:
             return None
         return v, 0.0
 
-    def _threatened(self, state: RobotState, moving: list[MovingObstacleEstimate]) -> bool:
+    def _threatened(self, state: RobotState, moving: list[TrackedObstacle]) -> bool:
         """A mover predicted to come within a metre of the robot's disc in the next 2 s: no time
         to turn on the spot blind."""
         for o in moving:
@@ -164,7 +164,7 @@ class LocalPlanner:
         state: RobotState,
         target: tuple[float, float],
         scan_points: npt.NDArray[np.float64],
-        moving: list[MovingObstacleEstimate],
+        moving: list[TrackedObstacle],
         steer: Aim | None = None,
     ) -> LocalCommand:
         """The command for time ``t`` [s] toward ``target`` [m]. ``scan_points`` are the world
@@ -211,7 +211,7 @@ class LocalPlanner:
         state: RobotState,
         target: tuple[float, float],
         steer: Aim | None,
-        moving: list[MovingObstacleEstimate],
+        moving: list[TrackedObstacle],
         local: Callable[[], DistanceField],
     ) -> LocalCommand:
         aim = (steer.x, steer.y) if steer is not None else target

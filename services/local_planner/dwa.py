@@ -47,7 +47,7 @@ import numpy.typing as npt
 
 from common.clearance import DistanceField, FloatGrid, lookup
 from common.kinematics import RobotParams, RobotState, speed_range
-from common.movers import MovingObstacleEstimate
+from common.messages import TrackedObstacle
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -357,7 +357,7 @@ def _soft_radius(
     return radius, min(f0 - radius, 0.0)
 
 
-def _movers_array(moving: list[MovingObstacleEstimate]) -> FloatArray:
+def _movers_array(moving: list[TrackedObstacle]) -> FloatArray:
     """(m, 5) rows of x, y, vx, vy, radius, as the kernels take them."""
     out = np.array([[o.x, o.y, o.vx, o.vy, o.radius] for o in moving], dtype=np.float64)
     return out.reshape(-1, 5)
@@ -596,7 +596,7 @@ def evaluate(
     robot: RobotParams,
     cfg: DwaConfig,
     field: DistanceField,
-    moving: list[MovingObstacleEstimate],
+    moving: list[TrackedObstacle],
     mode: Evaluation,
     commanded: tuple[float, float] | None = None,
     since: float | None = None,
@@ -915,7 +915,7 @@ def evade(
     robot: RobotParams,
     cfg: DwaConfig,
     field: DistanceField,
-    moving: list[MovingObstacleEstimate],
+    moving: list[TrackedObstacle],
     keep: tuple[int, float, float] | None = None,
 ) -> Evasion | None:
     """The ramp that keeps farthest out of the movers' predicted way without touching a static

@@ -50,9 +50,8 @@ from common.messages import (
 from common.node import Node, NodeContext, run_service
 from services.world_sim.config import WorldSimConfig
 from sim.scenario import Scenario, build_world, load_scenario
-from sim.sensors import Scan as SensedScan
-from sim.sensors import TrackedObstacle as SensedObstacle
-from sim.world import World
+from sim.sensors import RangeScanner
+from sim.world import FloatArray, World
 
 
 def load(ctx: NodeContext) -> Scenario:
@@ -149,12 +148,12 @@ class WorldSimNode(Node):
     def publish_frame(self) -> None:
         t = self.world.time
         st = self.world.state
-        scan, tracked = self.world.sense()
+        ranges, tracked = self.world.sense()
         b = self.bus
         tp = self.topics
         # The clock first: what follows arrives at this step's time on every node's clock.
         b.publish(tp.clock, self.header(tp.clock, t))
-        publish_senses(self, t, scan, tracked)
+        publish_senses(self, t, self.world.scanner, ranges, tracked)
         b.publish(tp.odom, Twist(self.header(tp.odom, t), st.v, st.w))
         b.publish(tp.pose, PoseStamped(self.header(tp.pose, t), Pose2D(st.x, st.y, st.yaw)))
         publish_outcome(self, t, self.world, self.state, self.hit, self.goal, self.d0)
@@ -243,32 +242,29 @@ class SensorsOnlyNode(Node):
         self.running = self.state == "running"
 
     def publish_frame(self, stamp: float) -> None:
-        scan, tracked = self.world.sense()
-        publish_senses(self, stamp, scan, tracked)
+        ranges, tracked = self.world.sense()
+        publish_senses(self, stamp, self.world.scanner, ranges, tracked)
         publish_outcome(self, stamp, self.world, self.state, self.hit, self.goal, self.d0)
 
 
 def publish_senses(
-    node: Node, stamp: float, scan: SensedScan, tracked: list[SensedObstacle]
+    node: Node,
+    stamp: float,
+    scanner: RangeScanner,
+    ranges: FloatArray,
+    tracked: list[TrackedObstacle],
 ) -> None:
-    """The tracked movers and the scan, stamped ``stamp`` [s]."""
+    """The tracked movers and the scan of ``ranges`` [m] by ``scanner``, stamped ``stamp`` [s]."""
     b, tp = node.bus, node.topics
-    b.publish(
-        tp.obstacles,
-        TrackedObstacles(
-            node.header(tp.obstacles, stamp),
-            tuple(TrackedObstacle(o.id, o.x, o.y, o.vx, o.vy, o.radius) for o in tracked),
-        ),
-    )
-    inc = float(scan.angles[1] - scan.angles[0]) if len(scan.angles) > 1 else 0.0
+    b.publish(tp.obstacles, TrackedObstacles(node.header(tp.obstacles, stamp), tuple(tracked)))
     b.publish(
         tp.scan,
         Scan(
             node.header(tp.scan, stamp),
-            float(scan.angles[0]),
-            inc,
-            scan.max_range,
-            scan.ranges.astype(np.float32),
+            scanner.angle_min,
+            scanner.angle_increment,
+            scanner.max_range,
+            ranges.astype(np.float32),
         ),
     )
 

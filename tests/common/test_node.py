@@ -24,7 +24,6 @@ from common.messages import (
     TrackedObstacles,
     Twist,
 )
-from common.movers import MovingObstacleEstimate
 from common.node import (
     Heartbeat,
     Latest,
@@ -228,7 +227,7 @@ def test_a_base_node_waits_for_nothing_and_holds_nothing() -> None:
 def test_movers_of_a_tracker_message() -> None:
     assert movers_of(None) == []
     msg = TrackedObstacles(Header(0.0, 1), (TrackedObstacle(3, 1.0, 2.0, 0.5, -0.5, 0.3),))
-    assert movers_of(msg) == [MovingObstacleEstimate(1.0, 2.0, 0.5, -0.5, 0.3)]
+    assert movers_of(msg) == [TrackedObstacle(3, 1.0, 2.0, 0.5, -0.5, 0.3)]
 
 
 def test_scan_ends_at_a_pose() -> None:

@@ -353,9 +353,9 @@ def test_build_world_puts_the_given_robot_at_the_start(tmp_path: Path) -> None:
     assert [m.id for m in w.moving] == [3, 4]
     assert w.true_grid.blocked[0, 5:7].all()  # the unknown obstacle is in the truth
     assert not sc.grid.blocked[0, 5:7].any()  # but not in the known map
-    scan, _ = w.sense()
-    assert scan.ranges.shape == (90,)
-    assert scan.max_range == 4.0
+    ranges, _ = w.sense()
+    assert ranges.shape == (90,)
+    assert ranges.max() <= 4.0
     # another robot, the same scenario
     other = build_world(sc, RobotParams())
     assert other.robot == RobotParams()

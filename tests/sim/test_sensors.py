@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from common.grid import OccupancyGrid
+from common.scan import beam_ends
 from sim.obstacles import ConstantVelocityMotion, MovingObstacle, WaypointMotion
 from sim.sensors import RangeScanner, Tracker, _cast_grid, beam_angles
 
@@ -58,11 +59,11 @@ def test_partial_fov_spans_both_ends() -> None:
 def test_wall_ahead_reads_its_near_face(res: float, origin: tuple[float, float]) -> None:
     grid = wall_grid(res, origin)
     robot = grid.cell_to_world(1, 2)  # middle row, column 1: the wall's centre is 4 cells ahead
-    scan = RangeScanner(beams=4, max_range=100.0).scan(grid, robot, 0.0)
-    assert scan.ranges[FORWARD] == 4 * res - 0.5 * res  # the wall's near face
-    assert scan.ranges[BACK] == 1.5 * res  # the map's west edge (off-map is blocked)
-    assert scan.ranges[LEFT] == 2.5 * res  # the north edge: rows 0 and 1 are above
-    assert scan.ranges[RIGHT] == 2.5 * res
+    ranges = RangeScanner(beams=4, max_range=100.0).scan(grid, robot, 0.0)
+    assert ranges[FORWARD] == 4 * res - 0.5 * res  # the wall's near face
+    assert ranges[BACK] == 1.5 * res  # the map's west edge (off-map is blocked)
+    assert ranges[LEFT] == 2.5 * res  # the north edge: rows 0 and 1 are above
+    assert ranges[RIGHT] == 2.5 * res
 
 
 def test_wall_2m_ahead() -> None:
@@ -73,40 +74,39 @@ def test_wall_2m_ahead() -> None:
         wall_col = robot_col + round(2.0 / res)
         cells[:, wall_col] = True
         grid = OccupancyGrid(cells, res, (0.0, 0.0))
-        scan = RangeScanner(beams=4, max_range=6.0).scan(grid, grid.cell_to_world(robot_col, 1), 0)
-        assert scan.ranges[FORWARD] == 2.0 - 0.5 * res
+        robot = grid.cell_to_world(robot_col, 1)
+        ranges = RangeScanner(beams=4, max_range=6.0).scan(grid, robot, 0)
+        assert ranges[FORWARD] == 2.0 - 0.5 * res
 
 
 def test_yaw_rotates_the_beams() -> None:
     grid = wall_grid(1.0, (0.0, 0.0))
     robot = grid.cell_to_world(1, 2)
     # Facing west (yaw = pi): the forward beam reads the west edge, the back beam the wall.
-    scan = RangeScanner(beams=4, max_range=100.0).scan(grid, robot, math.pi)
-    assert scan.ranges[FORWARD] == 1.5
-    assert scan.ranges[BACK] == pytest.approx(3.5, abs=1e-12)
+    ranges = RangeScanner(beams=4, max_range=100.0).scan(grid, robot, math.pi)
+    assert ranges[FORWARD] == 1.5
+    assert ranges[BACK] == pytest.approx(3.5, abs=1e-12)
 
 
 def test_diagonal_beam_exact_distance() -> None:
     grid = free_grid(10, 10)
     # From (0.5, 0.5) at 45 degrees: no wall until the map's north-east corner at (10, 10).
-    scan = RangeScanner(beams=1, max_range=100.0).scan(grid, (0.5, 0.5), math.pi / 4)
-    assert scan.ranges[0] == pytest.approx(9.5 * math.sqrt(2), abs=1e-12)
+    ranges = RangeScanner(beams=1, max_range=100.0).scan(grid, (0.5, 0.5), math.pi / 4)
+    assert ranges[0] == pytest.approx(9.5 * math.sqrt(2), abs=1e-12)
 
 
 def test_max_range_when_nothing_is_hit() -> None:
     grid = free_grid(40, 40)
-    scan = RangeScanner(beams=180, max_range=6.0).scan(grid, (20.3, 19.9), 0.7)
-    assert np.all(scan.ranges == 6.0)
-    assert not scan.hits.any()
-    assert scan.points_world().shape == (0, 2)
+    ranges = RangeScanner(beams=180, max_range=6.0).scan(grid, (20.3, 19.9), 0.7)
+    assert np.all(ranges == 6.0)
 
 
 def test_off_map_or_inside_a_wall_reads_zero() -> None:
     grid = wall_grid(1.0, (0.0, 0.0))
     scanner = RangeScanner(beams=8)
-    assert np.all(scanner.scan(grid, (-0.5, 2.5), 0.0).ranges == 0.0)  # west of the map
-    assert np.all(scanner.scan(grid, (3.0, 5.5), 0.0).ranges == 0.0)  # north of the map
-    assert np.all(scanner.scan(grid, (5.5, 2.5), 0.0).ranges == 0.0)  # inside the wall
+    assert np.all(scanner.scan(grid, (-0.5, 2.5), 0.0) == 0.0)  # west of the map
+    assert np.all(scanner.scan(grid, (3.0, 5.5), 0.0) == 0.0)  # north of the map
+    assert np.all(scanner.scan(grid, (5.5, 2.5), 0.0) == 0.0)  # inside the wall
 
 
 def test_corner_touch_is_a_hit() -> None:
@@ -126,8 +126,9 @@ def test_diagonal_gap_does_not_leak() -> None:
     cells = np.zeros((3, 3), dtype=np.bool_)
     cells[2, 1] = True  # [1, 2] x [0, 1]
     cells[1, 0] = True  # [0, 1] x [1, 2]
-    scan = RangeScanner(beams=1, max_range=10.0).scan(OccupancyGrid(cells), (0.5, 0.5), math.pi / 4)
-    assert scan.ranges[0] == pytest.approx(math.sqrt(0.5), abs=1e-12)
+    scanner = RangeScanner(beams=1, max_range=10.0)
+    ranges = scanner.scan(OccupancyGrid(cells), (0.5, 0.5), math.pi / 4)
+    assert ranges[0] == pytest.approx(math.sqrt(0.5), abs=1e-12)
 
 
 def _reference_range(grid: OccupancyGrid, p: tuple[float, float], a: float, rmax: float) -> float:
@@ -172,8 +173,8 @@ def test_grid_cast_matches_slab_reference_on_random_maps() -> None:
         cx, cy = grid.cell_to_world(int(col), int(row))
         p = (cx + rng.uniform(-0.49, 0.49) * res, cy + rng.uniform(-0.49, 0.49) * res)
         yaw = float(rng.uniform(-math.pi, math.pi))
-        scan = scanner.scan(grid, p, yaw)
-        for a, r in zip(scan.angles, scan.ranges, strict=True):
+        ranges = scanner.scan(grid, p, yaw)
+        for a, r in zip(scanner.angles, ranges, strict=True):
             assert r == pytest.approx(_reference_range(grid, p, yaw + a, 6.0), abs=1e-9)
 
 
@@ -184,17 +185,17 @@ def test_disc_hit_distance_is_exact() -> None:
     grid = free_grid(5, 20)
     robot = (1.5, 2.5)
     scanner = RangeScanner(beams=4, max_range=10.0)
-    scan = scanner.scan(grid, robot, 0.0, [(4.5, 2.5, 0.5)])
-    assert scan.ranges[FORWARD] == 2.5  # centre 3 m ahead, minus the radius
-    assert scan.ranges[BACK] == 1.5  # the disc does not shadow other beams
+    ranges = scanner.scan(grid, robot, 0.0, [(4.5, 2.5, 0.5)])
+    assert ranges[FORWARD] == 2.5  # centre 3 m ahead, minus the radius
+    assert ranges[BACK] == 1.5  # the disc does not shadow other beams
     # 0.3 m off the beam's line: the chord's near end is sqrt(0.5^2 - 0.3^2) = 0.4 before
     # the centre's foot.
-    scan = scanner.scan(grid, robot, 0.0, np.array([[4.5, 2.8, 0.5]]))
-    assert scan.ranges[FORWARD] == pytest.approx(3.0 - 0.4, abs=1e-12)
+    ranges = scanner.scan(grid, robot, 0.0, np.array([[4.5, 2.8, 0.5]]))
+    assert ranges[FORWARD] == pytest.approx(3.0 - 0.4, abs=1e-12)
     # Tangent: the beam touches the disc at its foot (closed disc). A hair further: a miss,
     # and the map's east edge at x = 20 is beyond max_range.
-    assert scanner.scan(grid, robot, 0.0, [(4.5, 3.0, 0.5)]).ranges[FORWARD] == 3.0
-    assert scanner.scan(grid, robot, 0.0, [(4.5, 3.01, 0.5)]).ranges[FORWARD] == 10.0
+    assert scanner.scan(grid, robot, 0.0, [(4.5, 3.0, 0.5)])[FORWARD] == 3.0
+    assert scanner.scan(grid, robot, 0.0, [(4.5, 3.01, 0.5)])[FORWARD] == 10.0
 
 
 def test_disc_is_min_with_the_grid() -> None:
@@ -203,50 +204,58 @@ def test_disc_is_min_with_the_grid() -> None:
     grid = OccupancyGrid(cells)
     scanner = RangeScanner(beams=4, max_range=10.0)
     robot = (1.5, 2.5)
-    assert scanner.scan(grid, robot, 0.0, [(3.0, 2.5, 0.25)]).ranges[FORWARD] == 1.25
-    assert scanner.scan(grid, robot, 0.0, [(6.5, 2.5, 0.25)]).ranges[FORWARD] == 2.5  # hidden
+    assert scanner.scan(grid, robot, 0.0, [(3.0, 2.5, 0.25)])[FORWARD] == 1.25
+    assert scanner.scan(grid, robot, 0.0, [(6.5, 2.5, 0.25)])[FORWARD] == 2.5  # hidden
 
 
 def test_disc_behind_or_around_the_robot() -> None:
     grid = free_grid(5, 20)
     scanner = RangeScanner(beams=4, max_range=10.0)
-    scan = scanner.scan(grid, (5.5, 2.5), 0.0, [(3.5, 2.5, 0.5)])
-    assert scan.ranges[FORWARD] == 10.0  # the disc behind does not block the front
-    assert scan.ranges[BACK] == 1.5
+    ranges = scanner.scan(grid, (5.5, 2.5), 0.0, [(3.5, 2.5, 0.5)])
+    assert ranges[FORWARD] == 10.0  # the disc behind does not block the front
+    assert ranges[BACK] == 1.5
     inside = scanner.scan(grid, (5.5, 2.5), 0.0, [(5.6, 2.5, 0.5)])
-    assert np.all(inside.ranges == 0.0)
+    assert np.all(inside == 0.0)
 
 
 def test_multiple_discs_nearest_wins() -> None:
     grid = free_grid(5, 20)
     scanner = RangeScanner(beams=4, max_range=10.0)
     discs = [(8.5, 2.5, 0.5), (4.5, 2.5, 0.25), (1.5, 4.0, 0.5)]
-    scan = scanner.scan(grid, (1.5, 2.5), 0.0, discs)
-    assert scan.ranges[FORWARD] == 2.75
-    assert scan.ranges[LEFT] == 1.0  # the third disc's lower edge at y = 3.5
+    ranges = scanner.scan(grid, (1.5, 2.5), 0.0, discs)
+    assert ranges[FORWARD] == 2.75
+    assert ranges[LEFT] == 1.0  # the third disc's lower edge at y = 3.5
 
 
 # --- scan helpers and noise --------------------------------------------------------------
 
 
-def test_points_world() -> None:
+def test_the_beam_layout_places_the_hits() -> None:
     grid = wall_grid(1.0, (0.0, 0.0))
-    scan = RangeScanner(beams=4, max_range=2.0).scan(grid, (3.5, 2.5), 0.0)
+    scanner = RangeScanner(beams=4, max_range=2.0)
+    assert (scanner.angle_min, scanner.angle_increment) == (-math.pi / 2, math.pi / 2)
+    assert scanner.angles.tolist() == [-math.pi / 2, 0.0, math.pi / 2, math.pi]
+    ranges = scanner.scan(grid, (3.5, 2.5), 0.0)
     # Forward: wall face x = 5 at 1.5 m; back: 3.5 m to the west edge is beyond 2 m.
-    assert scan.hits.tolist() == [False, True, False, False]
-    assert scan.points_world().tolist() == [[5.0, 2.5]]
-    scan = RangeScanner(beams=4, max_range=3.0).scan(grid, (3.5, 2.5), math.pi / 2)
-    pts = scan.points_world()  # beams right (east: the wall), forward (north edge), left
-    assert np.allclose(pts, [[5.0, 2.5], [3.5, 5.0], [3.5, 0.0]], rtol=0, atol=1e-12)
+    ends, hit = beam_ends(3.5, 2.5, 0.0, scanner.angle_min, scanner.angle_increment, ranges, 2.0)
+    assert hit.tolist() == [False, True, False, False]
+    assert ends[hit].tolist() == [[5.0, 2.5]]
+    scanner = RangeScanner(beams=4, max_range=3.0)
+    ranges = scanner.scan(grid, (3.5, 2.5), math.pi / 2)
+    a0, inc = scanner.angle_min, scanner.angle_increment
+    ends, hit = beam_ends(3.5, 2.5, math.pi / 2, a0, inc, ranges, 3.0)
+    # beams right (east: the wall), forward (north edge), left
+    assert np.allclose(ends[hit], [[5.0, 2.5], [3.5, 5.0], [3.5, 0.0]], rtol=0, atol=1e-12)
+    assert RangeScanner(beams=1).angle_increment == 0.0
 
 
 def test_noise_is_seeded_and_off_by_default() -> None:
     grid = wall_grid(1.0, (0.0, 0.0))
-    exact = RangeScanner(beams=16, max_range=3.0).scan(grid, (3.5, 2.5), 0.1).ranges
+    exact = RangeScanner(beams=16, max_range=3.0).scan(grid, (3.5, 2.5), 0.1)
     a = RangeScanner(beams=16, max_range=3.0, noise_std=0.05, seed=3)
     b = RangeScanner(beams=16, max_range=3.0, noise_std=0.05, seed=3)
-    ra = a.scan(grid, (3.5, 2.5), 0.1).ranges
-    assert np.array_equal(ra, b.scan(grid, (3.5, 2.5), 0.1).ranges)
+    ra = a.scan(grid, (3.5, 2.5), 0.1)
+    assert np.array_equal(ra, b.scan(grid, (3.5, 2.5), 0.1))
     hit = exact < 3.0
     assert not np.array_equal(ra[hit], exact[hit])
     assert np.all(ra[hit] < 3.0)

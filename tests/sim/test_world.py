@@ -334,21 +334,21 @@ def test_sense_uses_the_true_world_now() -> None:
         scanner=RangeScanner(beams=4, max_range=8.0),
         tracker=Tracker(max_range=6.0),
     )
-    scan, tracked = world.sense()
-    assert scan.ranges.tolist() == [5.5, 3.5, 4.5, 1.5]  # right, forward (unknown wall), ...
+    ranges, tracked = world.sense()
+    assert ranges.tolist() == [5.5, 3.5, 4.5, 1.5]  # right, forward (unknown wall), ...
     assert tracked == []  # 7 m away
     for _ in range(10):
         world.step(1.0, 0.0)  # the robot to x = 2.5, the mover to x = 7.5 at t = 1
-    scan, tracked = world.sense()
-    assert scan.x == pytest.approx(2.5, abs=1e-12)
-    assert (scan.y, scan.yaw) == (5.5, 0.0)
-    assert scan.ranges[1] == pytest.approx(2.5, abs=1e-12)
+    ranges, tracked = world.sense()
+    assert ranges[1] == pytest.approx(2.5, abs=1e-12)
     assert [(o.id, o.vx) for o in tracked] == [(3, -1.0)]
     assert tracked[0].x == pytest.approx(7.5, abs=1e-12)
+    assert world.state.x == pytest.approx(2.5, abs=1e-12)
+    assert (world.state.y, world.state.yaw) == (5.5, 0.0)
     direct = world.scanner.scan(
         world.true_grid, (world.state.x, world.state.y), 0.0, discs_at([mover], world.time)
     )
-    assert np.array_equal(scan.ranges, direct.ranges)
+    assert np.array_equal(ranges, direct)  # taken at the robot's pose now
 
 
 def test_runs_are_deterministic() -> None:
@@ -361,8 +361,8 @@ def test_runs_are_deterministic() -> None:
         out = []
         for k in range(150):
             s = world.step(0.6, 0.4 * math.sin(0.1 * k)).state
-            scan, _ = world.sense()
-            out.append((s.x, s.y, s.yaw, s.v, s.w, *scan.ranges.tolist()))
+            ranges, _ = world.sense()
+            out.append((s.x, s.y, s.yaw, s.v, s.w, *ranges.tolist()))
             if world.collided:
                 break
         return out

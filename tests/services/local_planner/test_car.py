@@ -14,7 +14,7 @@ import pytest
 from common.clearance import DistanceField, known_map_field, local_field
 from common.grid import OccupancyGrid
 from common.kinematics import RobotParams, RobotState, step
-from common.movers import MovingObstacleEstimate
+from common.messages import TrackedObstacle
 from services.local_planner.controller import ControllerConfig, LocalPlanner, LocalStatus
 from services.local_planner.dwa import (
     RAMP,
@@ -98,7 +98,7 @@ def test_every_car_candidate_and_choice_is_inside_the_band() -> None:
 
 def test_a_cars_evasion_ramps_within_its_band_and_never_turns_on_the_spot() -> None:
     state = RobotState()
-    mover = MovingObstacleEstimate(2.5, 0.0, -0.75, 0.0, 0.3)
+    mover = TrackedObstacle(1, 2.5, 0.0, -0.75, 0.0, 0.3)
     ev = evade(state, (5.0, 0.0), CAR, DWA, open_field(), [mover])
     assert ev is not None
     assert ev.goal[0] == RAMP

@@ -14,7 +14,8 @@ import pytest
 from common.clearance import DistanceField, known_map_field
 from common.grid import OccupancyGrid
 from common.kinematics import RobotParams, RobotState
-from common.movers import MovingObstacleEstimate, static_points
+from common.messages import TrackedObstacle
+from common.movers import static_points
 from services.local_planner.controller import (
     ControllerConfig,
     LocalPlanner,
@@ -140,12 +141,12 @@ def test_turning_slows_into_the_heading_and_hands_over_nearly_at_rest() -> None:
 def test_no_blind_rotation_with_a_mover_close() -> None:
     lp = planner()
     # a mover heading at the robot, 1.5 m off, coming at 0.5 m/s
-    mover = MovingObstacleEstimate(11.5, 10.0, -0.5, 0.0, 0.25)
+    mover = TrackedObstacle(1, 11.5, 10.0, -0.5, 0.0, 0.25)
     cmd = lp.step(0.0, AT, (5.0, 10.0), NO_POINTS, [mover])
     assert cmd.status is not LocalStatus.ROTATING
     assert cmd.dwa is not None
     # far away and moving off: rotation as usual
-    far = MovingObstacleEstimate(16.0, 10.0, 0.5, 0.0, 0.25)
+    far = TrackedObstacle(2, 16.0, 10.0, 0.5, 0.0, 0.25)
     assert planner().step(0.0, AT, (5.0, 10.0), NO_POINTS, [far]).status is LocalStatus.ROTATING
 
 
@@ -280,7 +281,7 @@ def test_dwa_command_is_passed_through() -> None:
 
 def test_traditional_mode_is_passed_to_the_dwa() -> None:
     lp = LocalPlanner(ROBOT, known(), Evaluation.TRADITIONAL, DWA, control())
-    mover = MovingObstacleEstimate(12.0, 10.0, 0.0, 0.0, 0.25)  # parked ahead
+    mover = TrackedObstacle(3, 12.0, 10.0, 0.0, 0.0, 0.25)  # parked ahead
     cmd = lp.step(0.0, AT, AHEAD, NO_POINTS, [mover])
     assert cmd.dwa is not None
     assert (cmd.dwa.terms[:, 3] == DWA.reach).all()  # dist_m not evaluated
@@ -291,7 +292,7 @@ def test_traditional_mode_is_passed_to_the_dwa() -> None:
 
 def test_static_points_drops_points_on_tracked_discs() -> None:
     pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.3, 0.0], [1.5, 0.0], [3.0, 3.0], [1.0, 0.39]])
-    mover = MovingObstacleEstimate(1.0, 0.0, 0.5, 0.0, 0.25)
+    mover = TrackedObstacle(4, 1.0, 0.0, 0.5, 0.0, 0.25)
     kept = static_points(pts, [mover], margin=0.125)
     # within 0.375 of (1, 0) goes: (1, 0) and (1.3, 0); (1, 0.39) stays
     np.testing.assert_array_equal(kept, [[0.0, 0.0], [1.5, 0.0], [3.0, 3.0], [1.0, 0.39]])
@@ -299,8 +300,8 @@ def test_static_points_drops_points_on_tracked_discs() -> None:
 
 def test_static_points_several_movers_and_edge_cases() -> None:
     pts = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]])
-    a = MovingObstacleEstimate(0.0, 0.0, 0.0, 0.0, 0.25)
-    b = MovingObstacleEstimate(4.0, 0.25, 0.0, 0.0, 0.25)
+    a = TrackedObstacle(5, 0.0, 0.0, 0.0, 0.0, 0.25)
+    b = TrackedObstacle(6, 4.0, 0.25, 0.0, 0.0, 0.25)
     np.testing.assert_array_equal(static_points(pts, [a, b], margin=0.0), [[2.0, 0.0]])
     # a point exactly on the disc + margin boundary goes too; just beyond it stays
     edge = np.array([[0.5, 0.0], [0.5, 0.125]])
@@ -316,7 +317,7 @@ def test_threat_interrupts_a_recovery_rotation() -> None:
     lp = planner()
     lp.step(0.0, AT, AHEAD, NO_POINTS, [])
     assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).status is LocalStatus.RECOVERING
-    mover = MovingObstacleEstimate(11.25, 10.0, -0.5, 0.0, 0.25)
+    mover = TrackedObstacle(7, 11.25, 10.0, -0.5, 0.0, 0.25)
     cmd = lp.step(1.25, AT, AHEAD, NO_POINTS, [mover])
     assert cmd.dwa is not None
     assert cmd.status in (LocalStatus.OK, LocalStatus.NO_COMMAND, LocalStatus.EVADING)
@@ -339,7 +340,7 @@ def test_a_mover_no_window_rollout_escapes_makes_the_robot_evade() -> None:
     stay in its way, so the planner follows dwa.evade's manoeuvre instead of braking."""
     lp = planner()
     at = RobotState(10.0, 10.0, 0.0)
-    mover = MovingObstacleEstimate(12.0, 10.0, -0.75, 0.0, 0.3)
+    mover = TrackedObstacle(8, 12.0, 10.0, -0.75, 0.0, 0.3)
     cmd = lp.step(0.0, at, (14.0, 10.0), NO_POINTS, [mover])
     assert cmd.status is LocalStatus.EVADING
     assert cmd.dwa is not None
@@ -354,10 +355,10 @@ def test_an_evasion_goes_on_for_evade_hold_after_the_threat() -> None:
     (each undoing the other) while the mover came on: evasion is held for evade_hold."""
     lp = planner(stuck_time=100.0)  # evade_hold: the default 1 s; no recovery meanwhile
     at = RobotState(10.0, 10.0, 0.0)
-    coming = MovingObstacleEstimate(12.0, 10.0, -0.75, 0.0, 0.3)
+    coming = TrackedObstacle(9, 12.0, 10.0, -0.75, 0.0, 0.3)
     assert lp.step(0.0, at, (14.0, 10.0), NO_POINTS, [coming]).status is LocalStatus.EVADING
     # The same mover, now standing aside: no rollout meets it, yet the evasion goes on ...
-    aside = MovingObstacleEstimate(12.0, 12.5, 0.0, 0.0, 0.3)
+    aside = TrackedObstacle(10, 12.0, 12.5, 0.0, 0.0, 0.3)
     cmd = lp.step(0.5, at, (14.0, 10.0), NO_POINTS, [aside])
     assert cmd.dwa is not None
     assert not cmd.dwa.threatened
@@ -374,9 +375,9 @@ def test_without_evade_hold_the_dwa_takes_over_at_once() -> None:
         ROBOT, known(), Evaluation.IMPROVED, DWA, control(evade_hold=0.0, stuck_time=100.0)
     )
     at = RobotState(10.0, 10.0, 0.0)
-    coming = MovingObstacleEstimate(12.0, 10.0, -0.75, 0.0, 0.3)
+    coming = TrackedObstacle(11, 12.0, 10.0, -0.75, 0.0, 0.3)
     assert lp.step(0.0, at, (14.0, 10.0), NO_POINTS, [coming]).status is LocalStatus.EVADING
-    aside = MovingObstacleEstimate(12.0, 12.5, 0.0, 0.0, 0.3)
+    aside = TrackedObstacle(12, 12.0, 12.5, 0.0, 0.0, 0.3)
     assert lp.step(0.5, at, (14.0, 10.0), NO_POINTS, [aside]).status is LocalStatus.OK
 
 
@@ -452,7 +453,7 @@ def test_a_threat_ends_a_recovery_for_good() -> None:
     lp = planner(rotate_time=2.0)
     lp.step(0.0, AT, AHEAD, NO_POINTS, [])
     assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).status is LocalStatus.RECOVERING
-    mover = MovingObstacleEstimate(11.25, 10.0, -0.5, 0.0, 0.25)
+    mover = TrackedObstacle(13, 11.25, 10.0, -0.5, 0.0, 0.25)
     assert lp.step(1.25, AT, AHEAD, NO_POINTS, [mover]).status is not LocalStatus.RECOVERING
     cmd = lp.step(1.5, AT, AHEAD, NO_POINTS, [])  # within the 2 s, the mover gone
     assert cmd.status is LocalStatus.OK

@@ -13,7 +13,7 @@ import pytest
 
 from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState, arc_pose, wrap_angle
-from common.movers import MovingObstacleEstimate
+from common.messages import TrackedObstacle
 from services.local_planner.dwa import (
     DwaConfig,
     DwaResult,
@@ -260,12 +260,12 @@ def test_dist_m_is_time_synchronised_a_mover_crossing_behind_the_robot() -> None
     state, c, rb = straight_run()
     # crosses the rollout's line at x = 1 at t = 2 s, a second after the robot passed there;
     # the closest approach is at t = 1.5 s: robot (1.5, 0), mover (1, -0.5)
-    mover = MovingObstacleEstimate(1.0, -2.0, 0.0, 1.0, 0.1)
+    mover = TrackedObstacle(1, 1.0, -2.0, 0.0, 1.0, 0.1)
     r = evaluate(state, (5.0, 0.0), rb, c, open_field(), [mover], Evaluation.IMPROVED)
     assert r.terms[0, 3] == pytest.approx(math.sqrt(0.5) - 0.1 - R_EFF, abs=1e-12)
     assert r.admissible.all()
     # a second later still: clear by more than reach
-    late = MovingObstacleEstimate(1.0, -3.0, 0.0, 1.0, 0.1)
+    late = TrackedObstacle(2, 1.0, -3.0, 0.0, 1.0, 0.1)
     r = evaluate(state, (5.0, 0.0), rb, c, open_field(), [late], Evaluation.IMPROVED)
     assert r.terms[0, 3] == 0.6
 
@@ -273,15 +273,15 @@ def test_dist_m_is_time_synchronised_a_mover_crossing_behind_the_robot() -> None
 def test_dist_m_is_zero_for_a_mover_moving_into_the_rollout() -> None:
     state, c, rb = straight_run()
     # at t = 2 s both are at (2, 0)
-    mover = MovingObstacleEstimate(2.0, -2.0, 0.0, 1.0, 0.1)
+    mover = TrackedObstacle(3, 2.0, -2.0, 0.0, 1.0, 0.1)
     r = evaluate(state, (5.0, 0.0), rb, c, open_field(), [mover], Evaluation.IMPROVED)
     assert r.terms[0, 3] == 0.0
 
 
 def test_dist_m_takes_the_nearest_of_several_movers() -> None:
     state, c, rb = straight_run()
-    a = MovingObstacleEstimate(1.0, -2.0, 0.0, 1.0, 0.1)  # sqrt(0.5) - 0.325
-    b = MovingObstacleEstimate(0.0, 0.75, 0.0, 0.0, 0.25)  # parked; 0.75 - 0.475 at t = 0.125
+    a = TrackedObstacle(4, 1.0, -2.0, 0.0, 1.0, 0.1)  # sqrt(0.5) - 0.325
+    b = TrackedObstacle(5, 0.0, 0.75, 0.0, 0.0, 0.25)  # parked; 0.75 - 0.475 at t = 0.125
     r = evaluate(state, (5.0, 0.0), rb, c, open_field(), [a, b], Evaluation.IMPROVED)
     d_b = math.hypot(0.125, 0.75) - 0.25 - R_EFF
     assert d_b < math.sqrt(0.5) - 0.1 - R_EFF
@@ -291,14 +291,14 @@ def test_dist_m_takes_the_nearest_of_several_movers() -> None:
 def test_dist_m_keeps_comfort_distance_more_room() -> None:
     state, _, rb = straight_run()
     c = cfg(v_samples=1, w_samples=1, reach=0.6, comfort_distance=0.125)
-    mover = MovingObstacleEstimate(1.0, -2.0, 0.0, 1.0, 0.1)
+    mover = TrackedObstacle(6, 1.0, -2.0, 0.0, 1.0, 0.1)
     r = evaluate(state, (5.0, 0.0), rb, c, open_field(), [mover], Evaluation.IMPROVED)
     assert r.terms[0, 3] == pytest.approx(math.sqrt(0.5) - 0.1 - R_EFF - 0.125, abs=1e-12)
 
 
 def test_traditional_ignores_moving_obstacles() -> None:
     state, c, rb = straight_run()
-    mover = MovingObstacleEstimate(2.0, -2.0, 0.0, 1.0, 0.1)
+    mover = TrackedObstacle(7, 2.0, -2.0, 0.0, 1.0, 0.1)
     r = evaluate(state, (5.0, 0.0), rb, c, open_field(), [mover], Evaluation.TRADITIONAL)
     assert r.terms[0, 3] == 0.6  # no mover seen: the cap
     assert r.admissible.all()  # not excluded for meeting it
@@ -321,7 +321,7 @@ def recomputed_scores(r: DwaResult, weights: list[float], scale: float = 0.0) ->
     return out
 
 
-Case = tuple[RobotState, DwaConfig, RobotParams, DistanceField, list[MovingObstacleEstimate]]
+Case = tuple[RobotState, DwaConfig, RobotParams, DistanceField, list[TrackedObstacle]]
 
 
 def busy_case() -> Case:
@@ -331,7 +331,7 @@ def busy_case() -> Case:
     rb = robot(max_brake=0.5)
     state = RobotState(x=0.0, y=0.0, yaw=0.3, v=0.5)
     field = north_wall_field(1.25)
-    mover = MovingObstacleEstimate(2.5, -1.5, -0.25, 0.5, 0.25)
+    mover = TrackedObstacle(8, 2.5, -1.5, -0.25, 0.5, 0.25)
     return state, c, rb, field, [mover]
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState, arc_pose, limit_command
-from common.movers import MovingObstacleEstimate
+from common.messages import TrackedObstacle
 from services.local_planner.dwa import (
     DwaConfig,
     Evaluation,
@@ -311,7 +311,7 @@ def test_rollout_meeting_a_mover_is_excluded() -> None:
     # a parked "mover" 1.5 m ahead: the straight rollout (0.5 m/s for 3 s) meets it, the
     # +-1 rad/s arcs (radius 0.5 m) never leave 1 m of the start
     c = cfg(v_samples=1, w_samples=3, control_period=2.0, horizon=3.0, dt=0.125)
-    mover = MovingObstacleEstimate(1.5, 0.0, 0.0, 0.0, 0.25)
+    mover = TrackedObstacle(1, 1.5, 0.0, 0.0, 0.0, 0.25)
     state = RobotState(v=0.5)
     r = evaluate(state, (5.0, 0.0), MOVER_ROBOT, c, open_field(), [mover], Evaluation.IMPROVED)
     np.testing.assert_array_equal(r.candidates[:, 1], [-1.0, 0.0, 1.0])
@@ -322,7 +322,7 @@ def test_rollout_meeting_a_mover_is_excluded() -> None:
     assert r.admissible.all()
 
 
-def _hit_time(v: float, w: float, c: DwaConfig, mover: MovingObstacleEstimate) -> float:
+def _hit_time(v: float, w: float, c: DwaConfig, mover: TrackedObstacle) -> float:
     for k in range(c.steps):
         t = (k + 1) * c.dt
         x, y, _ = arc_pose(0.0, 0.0, 0.0, v, w, t)
@@ -332,7 +332,7 @@ def _hit_time(v: float, w: float, c: DwaConfig, mover: MovingObstacleEstimate) -
     return math.inf
 
 
-def _min_clearance(v: float, w: float, c: DwaConfig, mover: MovingObstacleEstimate) -> float:
+def _min_clearance(v: float, w: float, c: DwaConfig, mover: TrackedObstacle) -> float:
     """The rollout's closest approach to the mover's predicted disc over the horizon."""
     out = math.inf
     for k in range(c.steps):
@@ -349,7 +349,7 @@ def test_when_every_rollout_meets_a_mover_the_least_bad_ones_are_kept() -> None:
     close'): here the full-speed, full-turn arcs, which swing out of its way, although they
     meet it sooner than standing still does."""
     c = cfg(v_samples=2, w_samples=3, control_period=2.0, horizon=3.0, dt=0.125)
-    mover = MovingObstacleEstimate(4.0, 0.0, -1.0, 0.0, 1.5)
+    mover = TrackedObstacle(2, 4.0, 0.0, -1.0, 0.0, 1.5)
     state = RobotState(v=0.5)
     r = evaluate(state, (5.0, 0.0), MOVER_ROBOT, c, open_field(), [mover], Evaluation.IMPROVED)
     hits = np.array([_hit_time(v, w, c, mover) for v, w in r.candidates])
@@ -368,7 +368,7 @@ def test_mover_rule_applies_after_braking_rule() -> None:
     robot = RobotParams(
         radius=0.125, max_speed=1.0, max_accel=0.5, max_brake=0.5, max_yaw_accel=2.0
     )
-    mover = MovingObstacleEstimate(-2.0, 0.0, 3.0, 0.0, 0.25)
+    mover = TrackedObstacle(3, -2.0, 0.0, 3.0, 0.0, 0.25)
     field = wall_field(1.0)
     r = evaluate(RobotState(v=0.75), (5.0, 0.0), robot, c, field, [mover], Evaluation.IMPROVED)
     np.testing.assert_array_equal(r.candidates, [[0.25, 0.0], [1.0, 0.0]])
@@ -390,7 +390,7 @@ def _parked_robot_cfg(lookahead: float) -> DwaConfig:
 def test_a_mover_that_runs_over_the_held_end_pose_excludes_the_rollout() -> None:
     """A mover 3 m off, crossing the robot's spot at t = 3 s, after the 2 s horizon: the
     rollouts alone never meet it, but a robot that stops where they end is run over."""
-    mover = MovingObstacleEstimate(0.125, -3.0, 0.0, 1.0, 0.25)
+    mover = TrackedObstacle(4, 0.125, -3.0, 0.0, 1.0, 0.25)
     field = open_field()
     blind = evaluate(
         RobotState(), (5.0, 0.0), MOVER_ROBOT, _parked_robot_cfg(0.0), field, [mover],
@@ -410,7 +410,7 @@ def test_a_mover_that_runs_over_the_held_end_pose_excludes_the_rollout() -> None
 def test_the_held_end_pose_counts_in_dist_m() -> None:
     """A mover crossing 1 m ahead at the end of the lookahead: dist_m is the held end pose's closest
     approach to it, 1 - x_end - (0.25 + 0.125 + 0.1) m, no longer the capped reach."""
-    mover = MovingObstacleEstimate(1.0, -4.0, 0.0, 1.0, 0.25)
+    mover = TrackedObstacle(5, 1.0, -4.0, 0.0, 1.0, 0.25)
     field = open_field()
     blind = evaluate(
         RobotState(), (5.0, 0.0), MOVER_ROBOT, _parked_robot_cfg(0.0), field, [mover],
@@ -465,7 +465,7 @@ def test_a_mover_behind_a_wall_does_not_run_over_the_held_end_pose() -> None:
     lo = -4.0 + np.arange(n) * res  # each row's south edge
     col = np.where(lo + res <= -2.0, -2.0 - (lo + res), np.where(lo >= -1.5, lo + 1.5, 0.0))
     field = DistanceField(np.tile(col.astype(np.float32)[:, None], (1, n)), (-4.0, -4.0), res)
-    mover = MovingObstacleEstimate(0.125, -3.0, 0.0, 1.0, 0.25)
+    mover = TrackedObstacle(6, 0.125, -3.0, 0.0, 1.0, 0.25)
     held = evaluate(
         RobotState(), (5.0, 0.0), MOVER_ROBOT, _parked_robot_cfg(2.0), field, [mover],
         Evaluation.IMPROVED,

@@ -10,7 +10,7 @@ import pytest
 
 from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState, step, wrap_angle
-from common.movers import MovingObstacleEstimate
+from common.messages import TrackedObstacle
 from services.local_planner.dwa import (
     RAMP,
     TURN_THEN_DRIVE,
@@ -87,7 +87,7 @@ def replay(state: RobotState, ev: Evasion, c: DwaConfig, robot: RobotParams) -> 
     return np.array(out)
 
 
-def clearance_to(traj: np.ndarray, mover: MovingObstacleEstimate, c: DwaConfig) -> float:
+def clearance_to(traj: np.ndarray, mover: TrackedObstacle, c: DwaConfig) -> float:
     t = c.dt * np.arange(1, len(traj) + 1)
     d = np.hypot(traj[:, 0] - (mover.x + mover.vx * t), traj[:, 1] - (mover.y + mover.vy * t))
     return float((d - mover.radius - ROBOT.radius).min())
@@ -100,7 +100,7 @@ def test_a_robot_at_rest_drives_out_of_a_head_on_movers_way() -> None:
     and it is what the robot's own kinematics would drive."""
     c = cfg()
     state = RobotState()
-    mover = MovingObstacleEstimate(2.5, 0.0, -0.75, 0.0, 0.3)
+    mover = TrackedObstacle(1, 2.5, 0.0, -0.75, 0.0, 0.3)
     field = open_field()
     r = evaluate(state, (5.0, 0.0), ROBOT, c, field, [mover], Evaluation.IMPROVED)
     assert r.threatened
@@ -120,7 +120,7 @@ def test_a_ramp_is_the_robots_kinematics_at_constant_command() -> None:
     sim's step() under a constant command, step for step."""
     c = cfg()
     state = RobotState(x=0.0, y=0.0, yaw=0.0, v=0.5, w=0.25)
-    mover = MovingObstacleEstimate(-1.5, 0.0, 1.5, 0.0, 0.3)
+    mover = TrackedObstacle(2, -1.5, 0.0, 1.5, 0.0, 0.3)
     ev = evade(state, (5.0, 0.0), ROBOT, c, open_field(), [mover])
     assert ev is not None
     np.testing.assert_allclose(ev.trajectory, replay(state, ev, c, ROBOT), atol=1e-9)
@@ -132,7 +132,7 @@ def test_a_robot_facing_a_wall_turns_on_the_spot_then_drives_off() -> None:
     so the way out is to face south (away from the mover) and drive."""
     c = cfg()
     state = RobotState()
-    mover = MovingObstacleEstimate(0.0, 1.8, 0.0, -0.5, 0.3)
+    mover = TrackedObstacle(3, 0.0, 1.8, 0.0, -0.5, 0.3)
     field = wall_ahead(0.35)
     ev = evade(state, (5.0, 0.0), ROBOT, c, field, [mover])
     assert ev is not None
@@ -148,7 +148,7 @@ def test_no_evasion_when_every_manoeuvre_meets_a_wall() -> None:
     """At 1 m/s with a wall 0.45 m ahead the robot cannot stop in time whatever it does."""
     c = cfg()
     state = RobotState(v=1.0)
-    mover = MovingObstacleEstimate(-1.0, 0.0, 0.5, 0.0, 0.3)
+    mover = TrackedObstacle(4, -1.0, 0.0, 0.5, 0.0, 0.3)
     assert evade(state, (5.0, 0.0), ROBOT, c, wall_ahead(0.45), [mover]) is None
 
 
@@ -159,7 +159,7 @@ def test_the_first_step_of_an_evasion_passes_the_controllers_last_check() -> Non
     the mover's way. The evasion takes the best ramp whose first step passes instead."""
     c = cfg()
     state = RobotState(yaw=0.4, v=0.75)
-    mover = MovingObstacleEstimate(-1.0, -1.5, 0.5, 0.5, 0.3)
+    mover = TrackedObstacle(5, -1.0, -1.5, 0.5, 0.5, 0.3)
     field = wall_ahead(0.65)
     ev = evade(state, (5.0, 0.0), ROBOT, c, field, [mover])
     assert ev is not None
@@ -175,7 +175,7 @@ def test_an_evasion_does_not_stop_where_the_mover_is_still_coming() -> None:
     off. With the end pose held for moving_lookahead, as dist_m holds it, the robot leaves
     the lane instead."""
     state = RobotState(yaw=math.pi / 2)
-    mover = MovingObstacleEstimate(-3.0, 0.0, 0.5, 0.0, 0.3)
+    mover = TrackedObstacle(6, -3.0, 0.0, 0.5, 0.0, 0.3)
     field = wall_ahead(0.6)
     lane = mover.radius + ROBOT.radius
     blind = evade(state, (-5.0, 0.0), ROBOT, cfg(), field, [mover])
@@ -195,7 +195,7 @@ def test_an_evasion_keeps_its_manoeuvre_while_it_is_as_good() -> None:
     a turn takes on turning back). A manoeuvre that is no longer among the best is dropped."""
     c = cfg()
     state = RobotState()
-    mover = MovingObstacleEstimate(2.5, 0.0, -0.75, 0.0, 0.3)
+    mover = TrackedObstacle(7, 2.5, 0.0, -0.75, 0.0, 0.3)
     field = open_field()
     first = evade(state, (5.0, 0.0), ROBOT, c, field, [mover])
     assert first is not None
@@ -233,7 +233,7 @@ def test_an_evasion_takes_the_widest_berth_round_a_mover_that_turned_back() -> N
     rack = np.maximum(south_edges - (-0.6), 0.0).astype(np.float32)  # y <= -0.6 blocked
     field = DistanceField(np.tile(rack[:, None], (1, n)), (-8.0, -8.0), res)
     state = RobotState(x=0.0, y=0.0, yaw=-0.437, v=0.45, w=0.48)
-    mover = MovingObstacleEstimate(1.708, -0.094, -0.328, 0.0, 0.394)
+    mover = TrackedObstacle(8, 1.708, -0.094, -0.328, 0.0, 0.394)
     ev = evade(state, (14.8, 0.43), robot, c, field, [mover])
     assert ev is not None
     assert ev.goal == (TURN_THEN_DRIVE, math.pi / 2, 1.0)

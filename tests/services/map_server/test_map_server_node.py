@@ -311,13 +311,13 @@ def test_an_untracked_movers_ghost_is_cleared_within_a_second_of_it_leaving(rig:
         t = round(t + step, 6)
         y = -1.0 + 1.0 * t  # [m] the mover's centre, 1 m/s north along x = 4.5 m
         disc = [(4.5, y, 0.3)] if y < 12.0 else []
-        s = scanner.scan(world, robot, 0.0, disc)
+        ranges = scanner.scan(world, robot, 0.0, disc)
         rig.at(t)
         rig.pose(t, *robot)
         rig.seq += 1
         rig.sensors.publish(
             T.scan,
-            Scan(Header(t, rig.seq), float(s.angles[0]), 2 * math.pi / 360, FREE, s.ranges),
+            Scan(Header(t, rig.seq), scanner.angle_min, 2 * math.pi / 360, FREE, ranges),
         )
         rig.node.tick()
         if disc and math.dist(robot, disc[0][:2]) - 0.3 < FREE:

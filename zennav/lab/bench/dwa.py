@@ -21,13 +21,14 @@ import numpy as np
 from common.clearance import known_map_field
 from common.grid import OccupancyGrid
 from common.kinematics import RobotParams, RobotState
-from common.movers import MovingObstacleEstimate
+from common.messages import TrackedObstacle
+from common.scan import beam_ends
 from services.local_planner.controller import LocalPlanner
 from services.local_planner.dwa import DwaConfig, Evaluation
 from sim.sensors import RangeScanner
 
 
-def scene(seed: int = 0) -> tuple[OccupancyGrid, list[MovingObstacleEstimate]]:
+def scene(seed: int = 0) -> tuple[OccupancyGrid, list[TrackedObstacle]]:
     rng = np.random.default_rng(seed)
     n = 140  # cells of 0.1 m
     blocked = np.zeros((n, n), dtype=np.bool_)
@@ -41,7 +42,8 @@ def scene(seed: int = 0) -> tuple[OccupancyGrid, list[MovingObstacleEstimate]]:
     for k in range(6):
         a = 2 * math.pi * k / 6
         movers.append(
-            MovingObstacleEstimate(
+            TrackedObstacle(
+                k,
                 7 + 2.5 * math.cos(a),
                 7 + 2.5 * math.sin(a),
                 -0.3 * math.cos(a),
@@ -78,8 +80,17 @@ def run(args: argparse.Namespace) -> int:
         state = RobotState(
             cx + 0.3 * math.cos(a), cy + 0.3 * math.sin(a), a + math.pi / 2, 0.5, 0.2
         )
-        scan = scanner.scan(grid, (state.x, state.y), state.yaw)
-        pts = scan.points_world()
+        ranges = scanner.scan(grid, (state.x, state.y), state.yaw)
+        ends, hit = beam_ends(
+            state.x,
+            state.y,
+            state.yaw,
+            scanner.angle_min,
+            scanner.angle_increment,
+            ranges,
+            scanner.max_range,
+        )
+        pts = ends[hit]
         target = (state.x + 3 * math.cos(state.yaw), state.y + 3 * math.sin(state.yaw))
         t0 = time.perf_counter()
         cmd = planner.step(0.1 * i, state, target, pts, movers)
