@@ -151,7 +151,7 @@ def test_the_checker_finds_a_forbidden_import(module: str, source: str) -> None:
     [
         ("common.node", "from common.bus import MemoryBus\nimport numpy as np\nimport zenoh"),
         ("common.node", "from . import bus\nfrom .clock import SimClock"),
-        ("sim.world", "from common.grid import OccupancyGrid\nfrom sim.sensors import Scan"),
+        ("sim.world", "from common.grid import OccupancyGrid\nfrom sim.sensors import Tracker"),
         ("services.world_sim.node", "from sim.scenario import load_scenario\nimport sim.world"),
         ("services.world_sim", "from sim import sensors"),
         ("services.map_server.node", "from common.maps import load_map"),
