@@ -80,11 +80,15 @@ class MapServerNode(Node):
         self._subs.append(self.bus.serve(self.topics.map, self.served_map))
         self.publish()
 
-    def publish(self) -> None:
+    def publish(self, change: bool = True) -> None:
+        """The grid on ``map``; ``change``: a new version, which starts the node-clock wait
+        for the next (a repeat only restarts the wall-time one)."""
         msg = self.map_msg()
         self.bus.publish(self.topics.map, msg)
         self.published_version = msg.version
-        self.last_pub, self.last_pub_wall = self.clock.now(), time.monotonic()
+        if change:
+            self.last_pub = self.clock.now()
+        self.last_pub_wall = time.monotonic()
 
     def update_layer(self) -> None:
         """Clear and mark from the newest scan placed at the pose of its stamp, once."""
@@ -124,10 +128,14 @@ class MapServerNode(Node):
             self.last_pub = -math.inf
         changed = self.version != self.published_version
         due = changed and now - self.last_pub >= self.cfg.publish_period
-        if due or time.monotonic() - self.last_pub_wall >= self.cfg.republish_period:
-            if changed:
-                self.log.info("obstacle layer v%d: %d sensed cells", self.version, self.marked)
-            self.publish()
+        # The wall-time republish repeats the published grid for whoever missed it; a change
+        # waits for its time on the node's clock, so what is published when depends on the
+        # node's clock alone (a lockstep run is the same on a loaded machine as on an idle one).
+        again = not changed and time.monotonic() - self.last_pub_wall >= self.cfg.republish_period
+        if due:
+            self.log.info("obstacle layer v%d: %d sensed cells", self.version, self.marked)
+        if due or again:
+            self.publish(change=due)
 
 
 def main() -> int:
