@@ -16,6 +16,8 @@ from collections import deque
 from dataclasses import dataclass, fields
 from typing import Literal
 
+import numba
+
 
 @dataclass(frozen=True)
 class RobotParams:
@@ -138,6 +140,12 @@ def wrap_angle(a: float) -> float:
     return a - math.pi
 
 
+# The motion model, compiled once and used both here and inside the DWA's compiled rollouts
+# (services/local_planner): one model, whichever side steps it. Only +, -, *, /, abs, min,
+# max and libm's sin and cos, so the compiled steps give the same floats as Python would.
+
+
+@numba.njit(cache=True, nogil=True)
 def arc_pose(
     x: float, y: float, yaw: float, v: float, w: float, t: float
 ) -> tuple[float, float, float]:
@@ -149,23 +157,54 @@ def arc_pose(
     return x + r * (math.sin(yaw1) - math.sin(yaw)), y - r * (math.cos(yaw1) - math.cos(yaw)), yaw1
 
 
+@numba.njit(cache=True, nogil=True)
+def toward(v: float, sign: float, dt: float, accel: float, brake: float) -> float:
+    """The speed [m/s] reached from ``v`` after ``dt`` [s] pushing in direction ``sign`` (+1
+    faster forward, -1 back): rising |v| at ``accel``, falling |v| at ``brake`` [m/s^2], and a
+    change through zero brakes to rest first."""
+    if v * sign >= 0:  # speeding up in that direction
+        return v + sign * accel * dt
+    t_stop = abs(v) / brake
+    if t_stop >= dt:
+        return v + sign * brake * dt
+    return sign * accel * (dt - t_stop)
+
+
+@numba.njit(cache=True, nogil=True)
+def speed_bounds(
+    v: float, dt: float, v_min: float, v_max: float, accel: float, brake: float
+) -> tuple[float, float]:
+    """:func:`speed_range` on plain numbers (limits in [m/s] and [m/s^2])."""
+    lo = max(v_min, toward(v, -1.0, dt, accel, brake))
+    hi = min(v_max, toward(v, 1.0, dt, accel, brake))
+    if lo > hi:  # outside the limits already (e.g. they were lowered): slow as fast as allowed
+        lo = hi = min(max(v, v_min), v_max)
+    return lo, hi
+
+
+@numba.njit(cache=True, nogil=True)
+def speed_toward(
+    v: float, goal: float, dt: float, v_min: float, v_max: float, accel: float, brake: float
+) -> float:
+    """The speed [m/s] reached from ``v`` after ``dt`` [s] toward ``goal`` under the limits."""
+    lo, hi = speed_bounds(v, dt, v_min, v_max, accel, brake)
+    return min(max(goal, lo), hi)
+
+
+@numba.njit(cache=True, nogil=True)
+def yaw_rate_toward(w: float, goal: float, dt: float, w_max: float, w_accel: float) -> float:
+    """The yaw rate [rad/s] reached from ``w`` after ``dt`` [s] toward ``goal`` within
+    |w| <= ``w_max`` [rad/s] at ``w_accel`` [rad/s^2] (a car's curvature bound comes after)."""
+    target = min(max(goal, -w_max), w_max)
+    dw_max = w_accel * dt
+    return w + min(max(target - w, -dw_max), dw_max)
+
+
 def speed_range(v: float, dt: float, params: RobotParams) -> tuple[float, float]:
     """The forward speeds [m/s] reachable from v within dt: falling |v| is braking (max_brake),
     rising |v| is accelerating (max_accel), and a change through zero brakes to rest first."""
-
-    def toward(sign: float) -> float:
-        # The speed reached after dt pushing in direction `sign` (+1 faster forward, -1 back).
-        if v * sign >= 0:  # speeding up in that direction
-            return v + sign * params.max_accel * dt
-        t_stop = abs(v) / params.max_brake
-        if t_stop >= dt:
-            return v + sign * params.max_brake * dt
-        return sign * params.max_accel * (dt - t_stop)
-
-    lo = max(params.min_speed, toward(-1.0))
-    hi = min(params.max_speed, toward(1.0))
-    if lo > hi:  # outside the limits already (e.g. they were lowered): slow as fast as allowed
-        lo = hi = min(max(v, params.min_speed), params.max_speed)
+    p = params
+    lo, hi = speed_bounds(float(v), float(dt), p.min_speed, p.max_speed, p.max_accel, p.max_brake)
     return lo, hi
 
 
@@ -173,13 +212,13 @@ def limit_command(
     state: RobotState, v_cmd: float, w_cmd: float, dt: float, params: RobotParams
 ) -> tuple[float, float]:
     """The velocity the robot reaches in dt toward (v_cmd, w_cmd) under its limits."""
-    lo, hi = speed_range(state.v, dt, params)
-    v = min(max(v_cmd, lo), hi)
-    w_target = min(max(w_cmd, -params.max_yaw_rate), params.max_yaw_rate)
-    dw_max = params.max_yaw_accel * dt
-    w = state.w + min(max(w_target - state.w, -dw_max), dw_max)
-    if params.is_car:
-        bound = params.max_yaw_rate_at(v)
+    p = params
+    v = speed_toward(
+        float(state.v), float(v_cmd), float(dt), p.min_speed, p.max_speed, p.max_accel, p.max_brake
+    )
+    w = yaw_rate_toward(float(state.w), float(w_cmd), float(dt), p.max_yaw_rate, p.max_yaw_accel)
+    if p.is_car:
+        bound = p.max_yaw_rate_at(v)
         w = min(max(w, -bound), bound)
     return v, w
 

@@ -31,16 +31,10 @@ from common.clearance import DistanceField, local_field
 from common.kinematics import RobotParams, RobotState, wrap_angle
 from common.movers import MovingObstacleEstimate
 from services.local_planner.carrot import Aim
-from services.local_planner.dwa import (
-    DwaConfig,
-    DwaResult,
-    Evaluation,
-    Evasion,
-    arc_is_clear,
-    command_is_clear,
-    evade,
-    evaluate,
-)
+from services.local_planner.config import ControllerConfig, DwaConfig, Evaluation
+from services.local_planner.dwa import DwaResult, evaluate
+from services.local_planner.evasion import Evasion, evade
+from services.local_planner.rollouts import arc_is_clear, command_is_clear
 
 AT_REST = 0.05  # [m/s] slower than this, a robot counts as stopped (it stops within a few mm)
 
@@ -52,29 +46,6 @@ class LocalStatus(StrEnum):
     EVADING = "evading"  # getting out of a mover's way (dwa.evade)
     RECOVERING = "recovering"
     STUCK = "stuck"
-
-
-@dataclass(frozen=True)
-class ControllerConfig:
-    """Turning on the spot, stuck detection and recovery. These defaults are the only defaults."""
-
-    rotate_above: float = 1.2  # [rad] bearing error to the target above which the robot first
-    # turns on the spot (as Nav2's rotation shim does) instead of looping round at speed ...
-    rotate_below: float = 0.3  # [rad] ... until the error is this small (hysteresis)
-
-    stuck_time: float = 4.0  # [s] window over which progress is judged
-    min_progress: float = 0.3  # [m] the target must come this much closer per window
-    rotate_time: float = 1.5  # [s] one in-place rotation
-    rotate_rate: float = 1.0  # [rad/s] its yaw rate
-    max_recoveries: int = 3  # [-] in a row without progress, then STUCK
-    reverse_speed: float = 0.2  # [m/s] a car's recovery: backing along its tightest arc
-    evade_hold: float = 1.0  # [s] an evasion goes on this long after the last threatened cycle
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.reverse_speed) and self.reverse_speed > 0):
-            raise ValueError(f"reverse_speed must be > 0 m/s, got {self.reverse_speed!r}")
-        if not (math.isfinite(self.evade_hold) and self.evade_hold >= 0):
-            raise ValueError(f"evade_hold must be >= 0 s, got {self.evade_hold!r}")
 
 
 @dataclass(frozen=True)

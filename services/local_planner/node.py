@@ -38,9 +38,8 @@ from common.node import (
     scan_ends_at,
 )
 from services.local_planner.carrot import Carrot
-from services.local_planner.config import LocalPlannerConfig
+from services.local_planner.config import Evaluation, LocalPlannerConfig
 from services.local_planner.controller import LocalCommand, LocalPlanner, LocalStatus
-from services.local_planner.dwa import Evaluation
 
 
 class LocalPlannerNode(Node):

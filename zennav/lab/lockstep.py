@@ -51,9 +51,8 @@ from services.global_planner.node import GlobalPlannerNode
 from services.global_planner.routes import count_flips
 from services.keypoint_manager.config import KeypointManagerConfig
 from services.keypoint_manager.node import KeypointManagerNode
-from services.local_planner.config import LocalPlannerConfig
+from services.local_planner.config import Evaluation, LocalPlannerConfig
 from services.local_planner.controller import LocalStatus
-from services.local_planner.dwa import Evaluation
 from services.local_planner.node import LocalPlannerNode
 from services.map_server.config import MapServerConfig
 from services.map_server.node import MapServerNode

@@ -15,16 +15,12 @@ from common.clearance import DistanceField, known_map_field, local_field
 from common.grid import OccupancyGrid
 from common.kinematics import RobotParams, RobotState, step
 from common.movers import MovingObstacleEstimate
-from services.local_planner.controller import ControllerConfig, LocalPlanner, LocalStatus
-from services.local_planner.dwa import (
-    RAMP,
-    DwaConfig,
-    Evaluation,
-    arc_is_clear,
-    evade,
-    evaluate,
-    sample_window,
-)
+from services.local_planner.config import ControllerConfig, DwaConfig, Evaluation
+from services.local_planner.controller import LocalPlanner, LocalStatus
+from services.local_planner.dwa import evaluate
+from services.local_planner.evasion import RAMP, evade
+from services.local_planner.rollouts import arc_is_clear
+from services.local_planner.window import sample_window
 
 CAR = RobotParams(
     radius=0.125, max_speed=1.0, min_speed=-0.5, max_yaw_rate=1.0, max_accel=0.5, max_brake=1.0,

@@ -15,12 +15,8 @@ from common.clearance import DistanceField, known_map_field
 from common.grid import OccupancyGrid
 from common.kinematics import RobotParams, RobotState
 from common.movers import MovingObstacleEstimate, static_points
-from services.local_planner.controller import (
-    ControllerConfig,
-    LocalPlanner,
-    LocalStatus,
-)
-from services.local_planner.dwa import DwaConfig, Evaluation
+from services.local_planner.config import ControllerConfig, DwaConfig, Evaluation
+from services.local_planner.controller import LocalPlanner, LocalStatus
 
 ROBOT = RobotParams(
     radius=0.25,

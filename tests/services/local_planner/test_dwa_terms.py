@@ -14,12 +14,8 @@ import pytest
 from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState, arc_pose, wrap_angle
 from common.movers import MovingObstacleEstimate
-from services.local_planner.dwa import (
-    DwaConfig,
-    DwaResult,
-    Evaluation,
-    evaluate,
-)
+from services.local_planner.config import DwaConfig, Evaluation
+from services.local_planner.dwa import DwaResult, evaluate
 
 R_EFF = 0.225  # robot radius 0.125 + safety margin 0.1
 

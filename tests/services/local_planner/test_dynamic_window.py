@@ -13,14 +13,10 @@ import numpy as np
 from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState, arc_pose, limit_command
 from common.movers import MovingObstacleEstimate
-from services.local_planner.dwa import (
-    DwaConfig,
-    Evaluation,
-    dynamic_window,
-    evaluate,
-    predict_movers,
-    sample_window,
-)
+from services.local_planner.config import DwaConfig, Evaluation
+from services.local_planner.dwa import evaluate
+from services.local_planner.rollouts import predict_movers
+from services.local_planner.window import dynamic_window, sample_window
 
 
 def cfg(**kw: float) -> DwaConfig:

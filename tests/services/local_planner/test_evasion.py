@@ -11,17 +11,11 @@ import pytest
 from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState, step, wrap_angle
 from common.movers import MovingObstacleEstimate
-from services.local_planner.dwa import (
-    RAMP,
-    TURN_THEN_DRIVE,
-    DwaConfig,
-    Evaluation,
-    Evasion,
-    command_is_clear,
-    dynamic_window,
-    evade,
-    evaluate,
-)
+from services.local_planner.config import DwaConfig, Evaluation
+from services.local_planner.dwa import evaluate
+from services.local_planner.evasion import RAMP, TURN_THEN_DRIVE, Evasion, evade
+from services.local_planner.rollouts import command_is_clear
+from services.local_planner.window import dynamic_window
 
 ROBOT = RobotParams(
     radius=0.125, max_speed=1.0, min_speed=0.0, max_yaw_rate=2.0, max_accel=0.5, max_brake=1.0,

@@ -9,8 +9,10 @@ import pytest
 from common.clearance import DistanceField, local_field
 from common.kinematics import RobotState
 from services.local_planner import controller
+from services.local_planner.config import Evaluation
 from services.local_planner.controller import LocalPlanner, LocalStatus
-from services.local_planner.dwa import DwaResult, Evaluation, command_is_clear
+from services.local_planner.dwa import DwaResult
+from services.local_planner.rollouts import command_is_clear
 from tests.services.local_planner.test_controller import (
     DWA,
     NO_POINTS,

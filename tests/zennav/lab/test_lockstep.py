@@ -17,9 +17,7 @@ from common.kinematics import RobotParams
 from services.global_planner.config import GlobalPlannerConfig
 from services.global_planner.planner import IMPROVED, GridPlanner, for_costmap
 from services.keypoint_manager.config import KeypointManagerConfig
-from services.local_planner.config import LocalPlannerConfig
-from services.local_planner.controller import ControllerConfig
-from services.local_planner.dwa import DwaConfig
+from services.local_planner.config import ControllerConfig, DwaConfig, LocalPlannerConfig
 from sim.obstacles import true_grid
 from sim.rover_emulator import SITL_RESPONSE
 from sim.scenario import Scenario, ScenarioFile, from_file_spec, load_scenario, save_scenario

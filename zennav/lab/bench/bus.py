@@ -353,8 +353,8 @@ def worker(argv: list[str] | None = None) -> int:
     from common.clearance import known_map_field
     from common.grid import OccupancyGrid
     from services.global_planner.planner import IMPROVED, GridPlanner
-    from services.local_planner.controller import ControllerConfig, LocalPlanner
-    from services.local_planner.dwa import DwaConfig, Evaluation
+    from services.local_planner.config import ControllerConfig, DwaConfig, Evaluation
+    from services.local_planner.controller import LocalPlanner
     from sim.scenario import load_scenario
 
     p = argparse.ArgumentParser(prog="python -m zennav.lab.bench.bus --worker")

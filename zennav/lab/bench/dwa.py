@@ -22,8 +22,8 @@ from common.clearance import known_map_field
 from common.grid import OccupancyGrid
 from common.kinematics import RobotParams, RobotState
 from common.movers import MovingObstacleEstimate
+from services.local_planner.config import DwaConfig, Evaluation
 from services.local_planner.controller import LocalPlanner
-from services.local_planner.dwa import DwaConfig, Evaluation
 from sim.sensors import RangeScanner
 
 
