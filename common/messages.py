@@ -50,6 +50,7 @@ ServiceState: TypeAlias = Literal["starting", "ready", "stopping", "error"]
 FollowState: TypeAlias = Literal["following", "blocked", "arrived"]
 GoalState: TypeAlias = Literal["accepted", "active", "succeeded", "aborted"]
 SimState: TypeAlias = Literal["paused", "running", "reached", "timeout", "collision"]
+LocalState: TypeAlias = Literal["driving", "rotating", "evading", "braking", "recovering", "stuck"]
 
 
 class MessageError(ValueError):
@@ -570,6 +571,24 @@ class Candidates(Message):
 
 
 @dataclass(frozen=True)
+class LocalPlannerStatus(Message):
+    """The local planner's state machine after a cycle that changed it (the state, the row of
+    its transition table that led there, or a count)."""
+
+    header: Header
+    state: LocalState  # what the robot does: driving (the DWA's command), rotating (to face
+    # the key point), evading (a mover), braking, recovering, or stuck (a replan is asked for)
+    transition: str  # the name of the row that led there (e.g. "starts_recovery")
+    recoveries: int  # recoveries in a row without progress toward the key point, >= 0
+    refused: int  # commands the final clearance check replaced by braking so far, >= 0
+
+    def _validate(self) -> None:
+        for name in ("recoveries", "refused"):
+            value = getattr(self, name)
+            _check(value >= 0, self, name, f"must be >= 0, got {value}")
+
+
+@dataclass(frozen=True)
 class ServiceStatus(Message):
     """A service's heartbeat: who it is, where it runs and how it is doing."""
 
@@ -640,6 +659,7 @@ MESSAGE_TYPES: tuple[type[Message], ...] = (
     ReplanRequest,
     PlanResult,
     Candidates,
+    LocalPlannerStatus,
     ServiceStatus,
     VehicleStatus,
 )

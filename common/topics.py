@@ -70,6 +70,14 @@ REGISTRY: tuple[TopicSpec, ...] = (
     TopicSpec(
         "sim_outcome", "sim_outcome", m.SimOutcome, "reliable", False, "the world sim's verdict"
     ),
+    TopicSpec(
+        "local_status",
+        "local_status",
+        m.LocalPlannerStatus,
+        "reliable",
+        True,
+        "the local planner's state machine",
+    ),
     TopicSpec("status", "status/*", m.ServiceStatus, "reliable", False, "service heartbeats"),
     TopicSpec("vehicle", "vehicle", m.VehicleStatus, "reliable", True, "the bridge's vehicle"),
 )
@@ -132,6 +140,7 @@ class Topics:
     goal_status = _Key()
     clock = _Key()
     vehicle = _Key()
+    local_status = _Key()
 
     def status(self, service: str) -> str:
         """``zennav/<robot>/status/<service>``: that service's ServiceStatus."""

@@ -107,8 +107,27 @@ class ControllerConfig:
     max_recoveries: int = 3  # [-] in a row without progress, then STUCK
     reverse_speed: float = 0.2  # [m/s] a car's recovery: backing along its tightest arc
     evade_hold: float = 1.0  # [s] an evasion goes on this long after the last threatened cycle
+    at_rest: float = 0.05  # [m/s] slower than this, a robot counts as stopped (it stops within
+    # a few mm): a turn on the spot, or a recovery, starts only then
+    # A mover predicted, at constant velocity, to come within threat_distance of the robot's
+    # disc within threat_horizon (looked at every threat_step) leaves no time to turn on the
+    # spot blind: no turning to face the target, and a recovery under way ends.
+    threat_horizon: float = 2.0  # [s]
+    threat_step: float = 0.1  # [s]
+    threat_distance: float = 1.0  # [m]
+
+    @property
+    def threat_steps(self) -> int:
+        """[-] the steps of threat_step over threat_horizon (the horizon's end included)."""
+        return round(self.threat_horizon / self.threat_step)
 
     def __post_init__(self) -> None:
+        for name in ("at_rest", "threat_horizon", "threat_distance"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"controller.{name} must be >= 0, got {value!r}")
+        if not (math.isfinite(self.threat_step) and self.threat_step > 0):
+            raise ValueError(f"threat_step must be > 0 s, got {self.threat_step!r}")
         if not (math.isfinite(self.reverse_speed) and self.reverse_speed > 0):
             raise ValueError(f"reverse_speed must be > 0 m/s, got {self.reverse_speed!r}")
         if not (math.isfinite(self.evade_hold) and self.evade_hold >= 0):

@@ -1,4 +1,5 @@
-"""The local planner a robot runs each control cycle: DWA plus the stuck handling users expect.
+"""The local planner a robot runs each control cycle: DWA plus the stuck handling users expect,
+as a state machine whose transitions are one table, :data:`TRANSITIONS`.
 
 Progress is judged against the current target: if the robot has not come ``min_progress``
 closer within ``stuck_time``, or no command is admissible, it recovers by rotating in place
@@ -15,6 +16,12 @@ and its recovery backs along its tightest arc at ``reverse_speed`` (forward if t
 cannot reverse), the first leg of a three-point turn, toward the same alternating sides. That
 arc sweeps ground, so it is checked against the clearance before it starts (the other side is
 tried if that one is blocked) and at every cycle while it runs; a blocked arc ends it.
+
+The machine's state is :class:`LocalState`; beside it, it keeps the progress window (toward
+which target, since when, the best distance, the recoveries in a row), the recovery under way
+and the evasion held. Each cycle takes the first row of :data:`TRANSITIONS` whose source
+states include the current one and whose condition holds. The rows before the first that
+needs the DWA's evaluation run without it (a manoeuvre under way, turning to face the target).
 """
 
 from __future__ import annotations
@@ -36,60 +43,125 @@ from services.local_planner.dwa import DwaResult, evaluate
 from services.local_planner.evasion import Evasion, evade
 from services.local_planner.rollouts import arc_is_clear, command_is_clear
 
-AT_REST = 0.05  # [m/s] slower than this, a robot counts as stopped (it stops within a few mm)
 
+class LocalState(StrEnum):
+    """The local planner's states; each value is also its word on the wire (LocalPlannerStatus)."""
 
-class LocalStatus(StrEnum):
-    OK = "ok"
-    NO_COMMAND = "no_command"  # nothing admissible: braking
+    DRIVING = "driving"  # the DWA's command
     ROTATING = "rotating"  # turning on the spot toward a target behind the robot
-    EVADING = "evading"  # getting out of a mover's way (dwa.evade)
-    RECOVERING = "recovering"
-    STUCK = "stuck"
+    EVADING = "evading"  # getting out of a mover's way (evasion.py)
+    BRAKING = "braking"  # nothing admissible, or no progress while moving: stopping straight
+    RECOVERING = "recovering"  # a recovery manoeuvre: a turn on the spot, backing off, an arc
+    STUCK = "stuck"  # recoveries used up (or none possible): a replan is asked for
+
+
+ALL_STATES = frozenset(LocalState)
 
 
 @dataclass(frozen=True)
 class LocalCommand:
     v: float  # [m/s]
     w: float  # [rad/s]
-    status: LocalStatus
-    dwa: DwaResult | None  # None while rotating in recovery
+    state: LocalState  # what the robot does with it (BRAKING when the final check refused it)
+    dwa: DwaResult | None  # None when the DWA did not run this cycle (a manoeuvre under way)
     evasion: Evasion | None = None  # the ramp followed while EVADING
 
 
 @dataclass
+class _Progress:
+    """Whether the robot gets closer to its target: the window over which that is judged."""
+
+    target: tuple[float, float] | None = None  # [m] the target judged against
+    start: float = 0.0  # [s] the window's start
+    best: float = math.inf  # [m] the nearest the target has been since
+    recoveries: int = 0  # [-] recoveries in a row without progress
+    turned_at: float | None = None  # [s] the last cycle, if it was spent turning to face
+    # the target: turning pauses the window's clock
+
+    def restart(self, t: float, dist: float) -> None:
+        self.start, self.best = t, dist
+
+
+@dataclass(frozen=True)
+class _Recovery:
+    """The recovery manoeuvre under way."""
+
+    until: float  # [s]
+    v: float  # [m/s]
+    w: float  # [rad/s]
+
+
+@dataclass
+class _Cycle:
+    """One cycle's inputs, and what it finds out about them (each at most once)."""
+
+    t: float  # [s]
+    state: RobotState
+    aim: tuple[float, float]  # [m] the point the DWA heads for (the target or the carrot)
+    dist: float  # [m] how far the target is (the route left, with a carrot)
+    moving: list[MovingObstacleEstimate]
+    local: Callable[[], DistanceField]
+    bearing: float  # [rad] of ``aim``, from the robot's heading
+    threat: bool | None = None  # a mover near in the next seconds (LocalPlanner._threatened)
+    result: DwaResult | None = None  # the DWA's evaluation, once run
+    progressed: bool = False  # the target came min_progress closer (judged with the DWA)
+    recovery_sides: list[float] | None = None  # a car's recovery sides whose arc is clear
+
+    def dwa(self) -> DwaResult:
+        assert self.result is not None, "a row that needs the DWA ran before it"
+        return self.result
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One row of the machine: from any of ``sources``, when ``fire`` gives a command (None:
+    the condition does not hold), the machine goes to ``target``."""
+
+    name: str  # the row's name (on the wire in LocalPlannerStatus.transition)
+    when: str  # its condition, in words
+    sources: frozenset[LocalState]
+    target: LocalState
+    fire: Callable[[LocalPlanner, _Cycle], LocalCommand | None]
+    needs_dwa: bool  # the condition reads the DWA's evaluation (and the progress judged by it)
+
+
+@dataclass
 class LocalPlanner:
-    """Stateful wrapper of :func:`evaluate`; one per robot."""
+    """The state machine round :func:`evaluate`; one per robot."""
 
     robot: RobotParams
     known: DistanceField  # the known map's field (clearance.known_map_field)
     mode: Evaluation = Evaluation.IMPROVED
     dwa: DwaConfig = field(default_factory=DwaConfig)
     control: ControllerConfig = field(default_factory=ControllerConfig)
-    _target: tuple[float, float] | None = field(default=None, init=False)
-    _window_start: float = field(default=0.0, init=False)
-    _window_best: float = field(default=math.inf, init=False)
-    _recoveries: int = field(default=0, init=False)
-    _rotate_until: float = field(default=-math.inf, init=False)
-    _evade_until: float = field(default=-math.inf, init=False)  # [s] evasion held until
-    _evading: tuple[int, float, float] | None = field(default=None, init=False)  # its goal
-    _recovery_cmd: tuple[float, float] = field(default=(0.0, 0.0), init=False)  # [m/s, rad/s]
-    _turning: bool = field(default=False, init=False)
-    _last_t: float | None = field(default=None, init=False)  # [s] last cycle spent turning
+    state: LocalState = field(default=LocalState.DRIVING, init=False)  # after the last cycle
+    transition: str = field(default="", init=False)  # the name of the row it took
     refused: int = field(default=0, init=False)  # [-] commands the final check replaced
+    _progress: _Progress = field(default_factory=_Progress, init=False)
+    _recovery: _Recovery | None = field(default=None, init=False)
+    _evade_until: float = field(default=-math.inf, init=False)  # [s] evasion held until
+    _evading: tuple[int, float, float] | None = field(default=None, init=False)  # its goal,
+    # kept for the next evasion until a cycle's DWA finds no need to evade
     _commanded: tuple[float, float] | None = field(default=None, init=False)  # last sent
     _commanded_at: float = field(default=-math.inf, init=False)  # [s] when
 
+    @property
+    def recoveries(self) -> int:
+        """[-] recoveries in a row without progress toward the current target."""
+        return self._progress.recoveries
+
     def reset(self) -> None:
-        self._target = None
+        """Forget the target, the manoeuvres under way and the last command (a new path).
+        The progress window's turning pause stays: the clock it pauses restarts anyway."""
+        self.state = LocalState.DRIVING
+        self._progress.target = None
+        self._progress.recoveries = 0
         self._commanded = None
-        self._turning = False
-        self._recoveries = 0
-        self._rotate_until = -math.inf
+        self._recovery = None
         self._evade_until = -math.inf
         self._evading = None
 
-    def _recovery(self, sign: float) -> tuple[float, float]:
+    def _recovery_command(self, sign: float) -> tuple[float, float]:
         """The recovery's command turning toward ``sign`` (+1 counter-clockwise): a unicycle
         rotates in place; a car backs (or, unable to reverse, drives) along its tightest arc."""
         if not self.robot.is_car:
@@ -119,13 +191,14 @@ class LocalPlanner:
         return v, 0.0
 
     def _threatened(self, state: RobotState, moving: list[MovingObstacleEstimate]) -> bool:
-        """A mover predicted to come within a metre of the robot's disc in the next 2 s: no time
-        to turn on the spot blind."""
+        """A mover predicted to come within ``threat_distance`` of the robot's disc in the next
+        ``threat_horizon``: no time to turn on the spot blind."""
+        c = self.control
         for o in moving:
-            for k in range(0, 21):
-                t = 0.1 * k
+            for k in range(0, c.threat_steps + 1):
+                t = c.threat_step * k
                 d = math.hypot(o.x + o.vx * t - state.x, o.y + o.vy * t - state.y)
-                if d < o.radius + self.robot.radius + 1.0:
+                if d < o.radius + self.robot.radius + c.threat_distance:
                     return True
         return False
 
@@ -162,17 +235,17 @@ class LocalPlanner:
             return fields[0]
 
         cmd = self._command(t, state, target, steer, moving, local)
-        if cmd.v == 0.0 and cmd.w != 0.0 and abs(state.v) > AT_REST:
+        if cmd.v == 0.0 and cmd.w != 0.0 and abs(state.v) > self.control.at_rest:
             # A turn on the spot starts from rest: commanded while still moving, it brakes
             # along a curve nothing has checked (warehouse_1085: a recovery resumed at 0.9 m/s
             # swept into a rack). Brake straight first, along the arc V_a admitted.
-            cmd = LocalCommand(0.0, 0.0, cmd.status, cmd.dwa, cmd.evasion)
+            cmd = LocalCommand(0.0, 0.0, cmd.state, cmd.dwa, cmd.evasion)
         # A turn on the spot sweeps nothing a disc could touch: no field needed for it.
         if cmd.v != 0.0 and not command_is_clear(
             state, cmd.v, cmd.w, self.robot, self.dwa, local()
         ):
             self.refused += 1
-            cmd = LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, cmd.dwa)
+            cmd = LocalCommand(0.0, 0.0, LocalState.BRAKING, cmd.dwa)
         self._commanded, self._commanded_at = (cmd.v, cmd.w), t
         return cmd
 
@@ -185,96 +258,275 @@ class LocalPlanner:
         moving: list[MovingObstacleEstimate],
         local: Callable[[], DistanceField],
     ) -> LocalCommand:
+        """One step of the machine: the first row of TRANSITIONS that fires."""
         aim = (steer.x, steer.y) if steer is not None else target
         dist = steer.remaining if steer is not None else math.dist(target, (state.x, state.y))
-        if self._target != target:
-            self._target = target
-            self._window_start, self._window_best = t, dist
-            self._recoveries = 0
-        if t < self._rotate_until and self._threatened(state, moving):
-            self._rotate_until = -math.inf  # a threat ends the recovery; it is not resumed
-        if t < self._rotate_until:
-            v, w = self._recovery_cmd
-            if v == 0.0 or arc_is_clear(
-                state, v, w, self._rotate_until - t, self.robot, self.dwa, local()
-            ):
-                return LocalCommand(v, w, LocalStatus.RECOVERING, None)
-            self._rotate_until = -math.inf  # the arc is blocked now: stop backing
-
+        p = self._progress
+        if p.target != target:
+            p.target = target
+            p.restart(t, dist)
+            p.recoveries = 0
         bearing = wrap_angle(math.atan2(aim[1] - state.y, aim[0] - state.x) - state.yaw)
-        if self.robot.is_car:
-            keep = False  # no turning on the spot: the DWA's arcs take a car round
-        elif self._turning:
-            # Turn until facing the target and nearly at rest: the DWA's window reaches only
-            # max_yaw_accel x control_period from the current yaw rate, so a hand-over at the
-            # full turn rate leaves it nothing but sharp turns, which overshoot the heading.
-            settling = abs(state.w) > self.robot.max_yaw_accel * self.dwa.control_period
-            keep = abs(bearing) > self.control.rotate_below or settling
-        else:
-            keep = abs(bearing) > self.control.rotate_above
-        self._turning = keep and not self._threatened(state, moving)
-        if self._turning:
-            # Time spent turning to face the target does not count toward being stuck (the
-            # progress clock pauses), but time driving without progress still adds up across
-            # turns, so a robot that keeps turning back and forth is still caught.
-            if self._last_t is not None:
-                self._window_start += t - self._last_t
-            self._last_t = t
-            # The fastest rate that still stops on the heading at the yaw acceleration limit.
-            stop = math.sqrt(2.0 * self.robot.max_yaw_accel * abs(bearing))
-            rate = math.copysign(min(self.control.rotate_rate, stop), bearing)
-            return LocalCommand(0.0, rate, LocalStatus.ROTATING, None)
+        cycle = _Cycle(t, state, aim, dist, moving, local, bearing)
+        for row in TRANSITIONS:
+            if self.state not in row.sources:
+                continue
+            if row.needs_dwa and cycle.result is None:
+                self._evaluate(cycle)
+            cmd = row.fire(self, cycle)
+            if cmd is not None:
+                assert cmd.state is row.target, (row.name, cmd.state)
+                break
+        else:  # the last row always fires
+            raise AssertionError("no transition fired")
+        if row.target is not LocalState.RECOVERING:
+            self._recovery = None
+        if cycle.result is not None and row.target is not LocalState.EVADING:
+            self._evading = None
+        p.turned_at = t if row.target is LocalState.ROTATING else None
+        self.state, self.transition = row.target, row.name
+        return cmd
 
-        self._last_t = None
-        fld = local()
-        since = t - self._commanded_at
-        result = evaluate(
-            state, aim, self.robot, self.dwa, fld, moving, self.mode, self._commanded, since
+    # --- what a cycle finds out ------------------------------------------------------------
+
+    def _threat(self, c: _Cycle) -> bool:
+        if c.threat is None:
+            c.threat = self._threatened(c.state, c.moving)
+        return c.threat
+
+    def _evaluate(self, c: _Cycle) -> None:
+        """Run the DWA, and judge the progress by it (a window restarts on progress)."""
+        since = c.t - self._commanded_at
+        c.result = evaluate(
+            c.state,
+            c.aim,
+            self.robot,
+            self.dwa,
+            c.local(),
+            c.moving,
+            self.mode,
+            self._commanded,
+            since,
         )
+        p = self._progress
+        c.progressed = c.dist < p.best - self.control.min_progress
+        if c.progressed:
+            p.restart(c.t, c.dist)
+            p.recoveries = 0
 
-        progressed = dist < self._window_best - self.control.min_progress
-        if progressed:
-            self._window_start, self._window_best = t, dist
-            self._recoveries = 0
-        if result.threatened or (t < self._evade_until and moving):
-            # Braking or turning on the spot would wait for the mover to arrive. Once begun,
-            # an evasion goes on for evade_hold: handing back to the DWA the moment one cycle
-            # looks clear made the two alternate, each undoing the other, while the mover came.
-            ev = evade(state, aim, self.robot, self.dwa, fld, moving, self._evading)
-            if ev is not None:
-                self._evading = ev.goal
-                if result.threatened:
-                    self._evade_until = t + self.control.evade_hold
-                return LocalCommand(ev.v, ev.w, LocalStatus.EVADING, result, ev)
-        self._evading = None
-        stuck = not result.found or t - self._window_start >= self.control.stuck_time
-        if not progressed and stuck and abs(state.v) > AT_REST:
-            # Nothing admissible, or no progress, while moving: brake first (straight, as
-            # little sweep as possible); a recovery waits until the robot has stopped.
-            return LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, result)
-        if not progressed and stuck:
-            if self._recoveries >= self.control.max_recoveries:
-                return LocalCommand(0.0, 0.0, LocalStatus.STUCK, result)
-            self._recoveries += 1
-            # First toward the target's side, then alternate.
-            side = 1.0 if bearing >= 0 else -1.0
-            sign = side if self._recoveries % 2 == 1 else -side
-            if self.robot.is_car:
-                # A car's arc sweeps ground: the first side whose arc is clear, else none.
-                duration = self.control.rotate_time
-                clear = [
-                    s
-                    for s in (sign, -sign)
-                    if arc_is_clear(state, *self._recovery(s), duration, self.robot, self.dwa, fld)
-                ]
-                if not clear:
-                    return LocalCommand(0.0, 0.0, LocalStatus.STUCK, result)
-                sign = clear[0]
-            self._rotate_until = t + self.control.rotate_time
-            self._window_start, self._window_best = t + self.control.rotate_time, dist
-            self._recovery_cmd = self._back_off(state, fld) or self._recovery(sign)
-            v, w = self._recovery_cmd
-            return LocalCommand(v, w, LocalStatus.RECOVERING, result)
-        if not result.found:
-            return LocalCommand(0.0, 0.0, LocalStatus.NO_COMMAND, result)
-        return LocalCommand(result.v, result.w, LocalStatus.OK, result)
+    def _stalled(self, c: _Cycle) -> bool:
+        """No progress, and nothing admissible or a whole window without progress."""
+        stuck = not c.dwa().found or c.t - self._progress.start >= self.control.stuck_time
+        return not c.progressed and stuck
+
+    def _next_sign(self, c: _Cycle) -> float:
+        """The next recovery's side: first toward the target's side, then alternating."""
+        side = 1.0 if c.bearing >= 0 else -1.0
+        return side if (self._progress.recoveries + 1) % 2 == 1 else -side
+
+    def _clear_sides(self, c: _Cycle) -> list[float]:
+        """A car's arc sweeps ground: the sides, the next one first, whose arc is clear."""
+        if c.recovery_sides is None:
+            sign = self._next_sign(c)
+            c.recovery_sides = [
+                s
+                for s in (sign, -sign)
+                if arc_is_clear(
+                    c.state,
+                    *self._recovery_command(s),
+                    self.control.rotate_time,
+                    self.robot,
+                    self.dwa,
+                    c.local(),
+                )
+            ]
+        return c.recovery_sides
+
+    # --- the rows' conditions and commands ------------------------------------------------
+
+    def _recovery_goes_on(self, c: _Cycle) -> LocalCommand | None:
+        r = self._recovery
+        if r is None or c.t >= r.until or self._threat(c):
+            return None  # a threat ends the recovery; it is not resumed
+        if r.v == 0.0 or arc_is_clear(
+            c.state, r.v, r.w, r.until - c.t, self.robot, self.dwa, c.local()
+        ):
+            return LocalCommand(r.v, r.w, LocalState.RECOVERING, None)
+        return None  # the arc is blocked now: stop backing
+
+    def _turn(self, c: _Cycle) -> LocalCommand:
+        # Time spent turning to face the target does not count toward being stuck (the
+        # progress clock pauses), but time driving without progress still adds up across
+        # turns, so a robot that keeps turning back and forth is still caught.
+        p = self._progress
+        if p.turned_at is not None:
+            p.start += c.t - p.turned_at
+        # The fastest rate that still stops on the heading at the yaw acceleration limit.
+        stop = math.sqrt(2.0 * self.robot.max_yaw_accel * abs(c.bearing))
+        rate = math.copysign(min(self.control.rotate_rate, stop), c.bearing)
+        return LocalCommand(0.0, rate, LocalState.ROTATING, None)
+
+    def _keeps_turning(self, c: _Cycle) -> LocalCommand | None:
+        # Turn until facing the target and nearly at rest: the DWA's window reaches only
+        # max_yaw_accel x control_period from the current yaw rate, so a hand-over at the
+        # full turn rate leaves it nothing but sharp turns, which overshoot the heading.
+        if self.robot.is_car:
+            return None  # no turning on the spot: the DWA's arcs take a car round
+        settling = abs(c.state.w) > self.robot.max_yaw_accel * self.dwa.control_period
+        if not (abs(c.bearing) > self.control.rotate_below or settling) or self._threat(c):
+            return None
+        return self._turn(c)
+
+    def _faces_away(self, c: _Cycle) -> LocalCommand | None:
+        facing_away = abs(c.bearing) > self.control.rotate_above
+        if self.robot.is_car or not facing_away or self._threat(c):
+            return None
+        return self._turn(c)
+
+    def _evades(self, c: _Cycle) -> LocalCommand | None:
+        # Braking or turning on the spot would wait for the mover to arrive. Once begun,
+        # an evasion goes on for evade_hold: handing back to the DWA the moment one cycle
+        # looks clear made the two alternate, each undoing the other, while the mover came.
+        result = c.dwa()
+        if not (result.threatened or (c.t < self._evade_until and c.moving)):
+            return None
+        ev = evade(c.state, c.aim, self.robot, self.dwa, c.local(), c.moving, self._evading)
+        if ev is None:
+            return None
+        self._evading = ev.goal
+        if result.threatened:
+            self._evade_until = c.t + self.control.evade_hold
+        return LocalCommand(ev.v, ev.w, LocalState.EVADING, result, ev)
+
+    def _stalled_while_moving(self, c: _Cycle) -> LocalCommand | None:
+        # Nothing admissible, or no progress, while moving: brake first (straight, as little
+        # sweep as possible); a recovery waits until the robot has stopped.
+        if self._stalled(c) and abs(c.state.v) > self.control.at_rest:
+            return LocalCommand(0.0, 0.0, LocalState.BRAKING, c.dwa())
+        return None
+
+    def _recoveries_used_up(self, c: _Cycle) -> LocalCommand | None:
+        if self._stalled(c) and self._progress.recoveries >= self.control.max_recoveries:
+            return LocalCommand(0.0, 0.0, LocalState.STUCK, c.dwa())
+        return None
+
+    def _no_recovery_arc(self, c: _Cycle) -> LocalCommand | None:
+        if self._stalled(c) and self.robot.is_car and not self._clear_sides(c):
+            self._progress.recoveries += 1  # counted as tried: the next one alternates
+            return LocalCommand(0.0, 0.0, LocalState.STUCK, c.dwa())
+        return None
+
+    def _starts_recovery(self, c: _Cycle) -> LocalCommand | None:
+        if not self._stalled(c):
+            return None
+        sign = self._clear_sides(c)[0] if self.robot.is_car else self._next_sign(c)
+        p = self._progress
+        p.recoveries += 1
+        rotate_time = self.control.rotate_time
+        p.restart(c.t + rotate_time, c.dist)
+        v, w = self._back_off(c.state, c.local()) or self._recovery_command(sign)
+        self._recovery = _Recovery(c.t + rotate_time, v, w)
+        return LocalCommand(v, w, LocalState.RECOVERING, c.dwa())
+
+    def _nothing_admissible(self, c: _Cycle) -> LocalCommand | None:
+        if c.dwa().found:
+            return None
+        return LocalCommand(0.0, 0.0, LocalState.BRAKING, c.dwa())
+
+    def _drives(self, c: _Cycle) -> LocalCommand:
+        result = c.dwa()
+        return LocalCommand(result.v, result.w, LocalState.DRIVING, result)
+
+
+S = LocalState
+_ANY = ALL_STATES
+TRANSITIONS: tuple[Transition, ...] = (
+    # a manoeuvre under way, and turning to face the target: before the DWA
+    Transition(
+        "recovery_goes_on",
+        "a recovery under way goes on until rotate_time is up, a mover threatens (it is "
+        "not resumed) or its arc is blocked",
+        frozenset({S.RECOVERING}),
+        S.RECOVERING,
+        LocalPlanner._recovery_goes_on,
+        needs_dwa=False,
+    ),
+    Transition(
+        "keeps_turning",
+        "a unicycle turning to face the target turns on until within rotate_below of it "
+        "with its yaw rate settled, unless a mover threatens",
+        frozenset({S.ROTATING}),
+        S.ROTATING,
+        LocalPlanner._keeps_turning,
+        needs_dwa=False,
+    ),
+    Transition(
+        "faces_away",
+        "a unicycle facing more than rotate_above away from the target turns to face it, "
+        "unless a mover threatens",
+        _ANY - {S.ROTATING},
+        S.ROTATING,
+        LocalPlanner._faces_away,
+        needs_dwa=False,
+    ),
+    # the DWA's evaluation, and the progress judged by it
+    Transition(
+        "evades",
+        "every rollout clear of static obstacles meets a mover, or an evasion is held "
+        "(evade_hold): evade, when evasion finds a way",
+        _ANY,
+        S.EVADING,
+        LocalPlanner._evades,
+        needs_dwa=True,
+    ),
+    Transition(
+        "stalled_while_moving",
+        "stalled (nothing admissible, or stuck_time without min_progress) faster than "
+        "at_rest: brake straight first",
+        _ANY,
+        S.BRAKING,
+        LocalPlanner._stalled_while_moving,
+        needs_dwa=True,
+    ),
+    Transition(
+        "recoveries_used_up",
+        "stalled at rest after max_recoveries in a row",
+        _ANY,
+        S.STUCK,
+        LocalPlanner._recoveries_used_up,
+        needs_dwa=True,
+    ),
+    Transition(
+        "no_recovery_arc",
+        "stalled at rest, a car whose recovery arc is blocked on both sides",
+        _ANY,
+        S.STUCK,
+        LocalPlanner._no_recovery_arc,
+        needs_dwa=True,
+    ),
+    Transition(
+        "starts_recovery",
+        "stalled at rest: recover for rotate_time (back off, turn on the spot, or a car's arc)",
+        _ANY,
+        S.RECOVERING,
+        LocalPlanner._starts_recovery,
+        needs_dwa=True,
+    ),
+    Transition(
+        "nothing_admissible",
+        "no candidate admissible (yet progress made): brake",
+        _ANY,
+        S.BRAKING,
+        LocalPlanner._nothing_admissible,
+        needs_dwa=True,
+    ),
+    Transition(
+        "drives",
+        "otherwise: the DWA's command",
+        _ANY,
+        S.DRIVING,
+        LocalPlanner._drives,
+        needs_dwa=True,
+    ),
+)
+"""The machine, in order: each cycle takes the first row that fires."""

@@ -23,12 +23,14 @@ from common.messages import (
     Candidates,
     GoalStatus,
     KeyPoint,
+    LocalPlannerStatus,
     MapMsg,
     Path,
     PoseStamped,
     ReplanRequest,
     Twist,
 )
+from common.messages import LocalState as WireState
 from common.movers import static_points
 from common.node import (
     Node,
@@ -39,7 +41,7 @@ from common.node import (
 )
 from services.local_planner.carrot import Carrot
 from services.local_planner.config import Evaluation, LocalPlannerConfig
-from services.local_planner.controller import LocalCommand, LocalPlanner, LocalStatus
+from services.local_planner.controller import LocalCommand, LocalPlanner, LocalState
 
 
 class LocalPlannerNode(Node):
@@ -64,7 +66,7 @@ class LocalPlannerNode(Node):
         self.last_request = -math.inf
         self.last_candidates = -math.inf
         self.last_cmd = (0.0, 0.0)
-        self.status = ""
+        self.last_status: LocalPlannerStatus | None = None  # what is served to late joiners
 
     def start(self) -> None:
         t = self.topics
@@ -77,6 +79,7 @@ class LocalPlannerNode(Node):
         self.subscribe(t.path, Path, self._on_path)
         self.subscribe(t.goal_status, GoalStatus, self._on_goal_status)
         self.follow(t.map, MapMsg, self._on_map, timeout=0.5)
+        self._subs.append(self.bus.serve(t.local_status, lambda: self.last_status))
 
     def waiting_for(self) -> list[str]:
         with self.lock:
@@ -214,11 +217,8 @@ class LocalPlannerNode(Node):
         self.last_cmd = (cmd.v, cmd.w)
         self.bus.publish(self.topics.cmd_vel, Twist(self.header(self.topics.cmd_vel), cmd.v, cmd.w))
         self.publish_candidates(t, cmd)
-        if cmd.status != self.status:
-            if cmd.status in (LocalStatus.STUCK, LocalStatus.RECOVERING):
-                self.log.info("%s at t=%.1f s", cmd.status, t)
-            self.status = cmd.status
-        if cmd.status is LocalStatus.STUCK:
+        self.publish_status(t, cmd)
+        if cmd.state is LocalState.STUCK:
             self.detail = "stuck"
             if t - self.last_request >= self.cfg.request_period:
                 self.last_request = t
@@ -226,6 +226,24 @@ class LocalPlannerNode(Node):
                     self.topics.replan,
                     ReplanRequest(self.header(self.topics.replan), "local planner stuck"),
                 )
+
+    def publish_status(self, t: float, cmd: LocalCommand) -> None:
+        """The state machine on ``local_status`` when the cycle changed it: the state of the
+        command sent, the row taken, the recoveries in a row or the refused count."""
+        assert self.local is not None
+        lp, was = self.local, self.last_status
+        state: WireState = cmd.state.value  # the same words
+        now = (state, lp.transition, lp.recoveries, lp.refused)
+        if was is not None and (was.state, was.transition, was.recoveries, was.refused) == now:
+            return
+        if (was is None or was.state != cmd.state) and cmd.state in (
+            LocalState.STUCK,
+            LocalState.RECOVERING,
+        ):
+            self.log.info("%s at t=%.1f s", cmd.state, t)
+        key = self.topics.local_status
+        self.last_status = LocalPlannerStatus(self.header(key), *now)
+        self.bus.publish(key, self.last_status)
 
     def publish_candidates(self, t: float, cmd: LocalCommand) -> None:
         if cmd.dwa is None or t - self.last_candidates < self.cfg.candidates_period:

@@ -49,6 +49,8 @@ def samples() -> list[m.Message]:
         m.Candidates(
             H, np.zeros((0, 0, 2), np.float32), np.zeros(0, np.float32), np.zeros(0, np.uint8), -1
         ),
+        m.LocalPlannerStatus(H, "driving", "drives", 0, 0),
+        m.LocalPlannerStatus(H, "recovering", "starts_recovery", 2, 5),
         m.ServiceStatus(H, "global_planner", 4242, "host-1", "ready", 3.5, 2),
         m.ServiceStatus(H, "local_planner", 1, "h", "ready", 0.5, 0, "stopped: pose stale"),
         m.ServiceStatus(H, "map_server", 7, "host", "starting", 1.0, 3, "waiting for: map"),

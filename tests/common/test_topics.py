@@ -27,6 +27,7 @@ KEYS = (
     "goal_status",
     "sim_outcome",
     "vehicle",
+    "local_status",
 )
 
 
@@ -133,9 +134,10 @@ def test_the_registry_types_and_deliveries() -> None:
         "sim_outcome": m.SimOutcome,
         "status": m.ServiceStatus,
         "vehicle": m.VehicleStatus,
+        "local_status": m.LocalPlannerStatus,
     }
     served = {s.name for s in REGISTRY if s.served}
-    assert served == {"map", "goal_status", "vehicle"}  # late joiners ask
+    assert served == {"map", "goal_status", "vehicle", "local_status"}  # late joiners ask
     droppable = {s.name for s in REGISTRY if s.delivery == "droppable"}
     assert droppable == {
         "pose",

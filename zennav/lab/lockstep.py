@@ -39,6 +39,7 @@ from common.messages import (
     GoalStatus,
     Header,
     KeyPoint,
+    LocalPlannerStatus,
     ReplanRequest,
     SimOutcome,
 )
@@ -52,7 +53,6 @@ from services.global_planner.routes import count_flips
 from services.keypoint_manager.config import KeypointManagerConfig
 from services.keypoint_manager.node import KeypointManagerNode
 from services.local_planner.config import Evaluation, LocalPlannerConfig
-from services.local_planner.controller import LocalStatus
 from services.local_planner.node import LocalPlannerNode
 from services.map_server.config import MapServerConfig
 from services.map_server.node import MapServerNode
@@ -143,10 +143,12 @@ class Recorder:
         self.outcome: SimOutcome | None = None
         self.goal: GoalStatus | None = None
         self.replan_asked = False
+        self.local: LocalPlannerStatus | None = None  # the local planner's newest status
         bus.subscribe(topics.path, PathMsg, lambda m: self.paths.append(np.array(m.key_points)))
         bus.subscribe(topics.sim_outcome, SimOutcome, self._outcome)
         bus.subscribe(topics.goal_status, GoalStatus, self._goal)
         bus.subscribe(topics.replan, ReplanRequest, self._replan)
+        bus.subscribe(topics.local_status, LocalPlannerStatus, self._local)
 
     def _outcome(self, m: SimOutcome) -> None:
         self.outcome = m
@@ -156,6 +158,9 @@ class Recorder:
 
     def _replan(self, _m: ReplanRequest) -> None:
         self.replan_asked = True
+
+    def _local(self, m: LocalPlannerStatus) -> None:
+        self.local = m
 
 
 def run(
@@ -241,7 +246,7 @@ def run(
             guide()
         for n in order:
             n.tick()
-        recoveries += local.status == LocalStatus.RECOVERING
+        recoveries += rec.local is not None and rec.local.state == "recovering"
         if rec.goal is not None and rec.goal.state == "aborted":
             outcome = Outcome.STUCK
             break
@@ -267,7 +272,7 @@ def run(
     for n in nodes:
         n.close()
     flips = count_flips(rec.paths, gp_cfg.commitment.same_route)
-    refused = local.local.refused if local.local is not None else 0
+    refused = rec.local.refused if rec.local is not None else 0
     return _result(
         world, outcome, trail, rec, (recoveries, refused), (min_static, min_movers), flips
     )

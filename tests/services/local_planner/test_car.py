@@ -16,7 +16,7 @@ from common.grid import OccupancyGrid
 from common.kinematics import RobotParams, RobotState, step
 from common.movers import MovingObstacleEstimate
 from services.local_planner.config import ControllerConfig, DwaConfig, Evaluation
-from services.local_planner.controller import LocalPlanner, LocalStatus
+from services.local_planner.controller import LocalPlanner, LocalState
 from services.local_planner.dwa import evaluate
 from services.local_planner.evasion import RAMP, evade
 from services.local_planner.rollouts import arc_is_clear
@@ -139,34 +139,34 @@ def test_a_car_does_not_turn_on_the_spot_toward_a_target_behind(
     target: tuple[float, float],
 ) -> None:
     cmd = planner().step(0.0, AT, target, NO_POINTS, [])
-    assert cmd.status is LocalStatus.OK
+    assert cmd.state is LocalState.DRIVING
     assert cmd.dwa is not None
     assert abs(cmd.w) <= 2.0 * abs(cmd.v)
     # the unicycle does
-    assert planner(UNICYCLE).step(0.0, AT, target, NO_POINTS, []).status is LocalStatus.ROTATING
+    assert planner(UNICYCLE).step(0.0, AT, target, NO_POINTS, []).state is LocalState.ROTATING
 
 
 def test_a_car_recovers_backing_along_its_tightest_arc_alternating_sides() -> None:
     lp = planner()
     for t in (0.0, 0.5):
-        assert lp.step(t, AT, AHEAD, NO_POINTS, []).status is LocalStatus.OK
+        assert lp.step(t, AT, AHEAD, NO_POINTS, []).state is LocalState.DRIVING
     # a second without progress: back at 0.25 m/s turning toward the target's side (bearing
     # 0 counts as left), at |w| = 0.25 / 0.5
     cmd = lp.step(1.0, AT, AHEAD, NO_POINTS, [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, -0.25, 0.5)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.RECOVERING, -0.25, 0.5)
     cmd = lp.step(3.0, AT, AHEAD, NO_POINTS, [])
-    assert (cmd.status, cmd.v, cmd.w, cmd.dwa) == (LocalStatus.RECOVERING, -0.25, 0.5, None)
+    assert (cmd.state, cmd.v, cmd.w, cmd.dwa) == (LocalState.RECOVERING, -0.25, 0.5, None)
     # after rotate_time (4 s) and another second without progress: the other side
-    assert lp.step(5.0, AT, AHEAD, NO_POINTS, []).status is LocalStatus.OK
+    assert lp.step(5.0, AT, AHEAD, NO_POINTS, []).state is LocalState.DRIVING
     cmd = lp.step(6.0, AT, AHEAD, NO_POINTS, [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, -0.25, -0.5)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.RECOVERING, -0.25, -0.5)
 
 
 def test_a_car_that_cannot_reverse_recovers_forward() -> None:
     lp = planner(dataclasses.replace(CAR, min_speed=0.0))
     lp.step(0.0, AT, AHEAD, NO_POINTS, [])
     cmd = lp.step(1.0, AT, AHEAD, NO_POINTS, [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, 0.25, 0.5)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.RECOVERING, 0.25, 0.5)
 
 
 def test_a_cars_recovery_takes_the_side_whose_arc_is_clear() -> None:
@@ -178,11 +178,11 @@ def test_a_cars_recovery_takes_the_side_whose_arc_is_clear() -> None:
     lp = planner()
     lp.step(0.0, AT, AHEAD, south, [])
     cmd = lp.step(1.0, AT, AHEAD, south, [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, -0.25, -0.5)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.RECOVERING, -0.25, -0.5)
     # a wall appears north as well: the arc under way is blocked now, so it stops backing
     both = np.concatenate([south, wall(10.7)])
     cmd = lp.step(1.25, AT, AHEAD, both, [])
-    assert cmd.status is not LocalStatus.RECOVERING
+    assert cmd.state is not LocalState.RECOVERING
     assert cmd.dwa is not None
 
 
@@ -191,7 +191,7 @@ def test_a_boxed_in_car_with_no_clear_arc_is_stuck() -> None:
     lp = planner()
     lp.step(0.0, AT, AHEAD, both, [])
     cmd = lp.step(1.0, AT, AHEAD, both, [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.STUCK, 0.0, 0.0)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.STUCK, 0.0, 0.0)
 
 
 def open_field_with(points: np.ndarray) -> DistanceField:

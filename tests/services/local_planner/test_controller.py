@@ -16,7 +16,7 @@ from common.grid import OccupancyGrid
 from common.kinematics import RobotParams, RobotState
 from common.movers import MovingObstacleEstimate, static_points
 from services.local_planner.config import ControllerConfig, DwaConfig, Evaluation
-from services.local_planner.controller import LocalPlanner, LocalStatus
+from services.local_planner.controller import LocalPlanner, LocalState
 
 ROBOT = RobotParams(
     radius=0.25,
@@ -95,7 +95,7 @@ def at_yaw(yaw: float) -> RobotState:
 def test_target_behind_rotates_in_place_toward_it(target: tuple[float, float], sign: float) -> None:
     lp = planner()
     cmd = lp.step(0.0, AT, target, NO_POINTS, [])
-    assert cmd.status is LocalStatus.ROTATING
+    assert cmd.state is LocalState.ROTATING
     assert (cmd.v, cmd.w) == (0.0, sign * 0.75)
     assert cmd.dwa is None
 
@@ -103,34 +103,34 @@ def test_target_behind_rotates_in_place_toward_it(target: tuple[float, float], s
 def test_rotation_hysteresis() -> None:
     lp = planner(stuck_time=100.0)
     # target due east; the robot's bearing error to it is -yaw
-    assert lp.step(0.0, at_yaw(-1.0), AHEAD, NO_POINTS, []).status is LocalStatus.OK  # < 1.25
+    assert lp.step(0.0, at_yaw(-1.0), AHEAD, NO_POINTS, []).state is LocalState.DRIVING  # < 1.25
     cmd = lp.step(0.125, at_yaw(-1.5), AHEAD, NO_POINTS, [])  # > rotate_above
-    assert cmd.status is LocalStatus.ROTATING
+    assert cmd.state is LocalState.ROTATING
     assert cmd.w == 0.75  # target to the left
     for t, yaw in [(0.25, -1.0), (0.375, -0.5), (0.5, -0.3)]:  # between the thresholds
-        assert lp.step(t, at_yaw(yaw), AHEAD, NO_POINTS, []).status is LocalStatus.ROTATING
+        assert lp.step(t, at_yaw(yaw), AHEAD, NO_POINTS, []).state is LocalState.ROTATING
     cmd = lp.step(0.625, at_yaw(-0.2), AHEAD, NO_POINTS, [])  # < rotate_below: drive
-    assert cmd.status is LocalStatus.OK
+    assert cmd.state is LocalState.DRIVING
     assert cmd.dwa is not None
     # and back above rotate_below but below rotate_above: keeps driving
-    assert lp.step(0.75, at_yaw(-1.0), AHEAD, NO_POINTS, []).status is LocalStatus.OK
+    assert lp.step(0.75, at_yaw(-1.0), AHEAD, NO_POINTS, []).state is LocalState.DRIVING
 
 
 def test_turning_slows_into_the_heading_and_hands_over_nearly_at_rest() -> None:
     lp = planner(stuck_time=100.0)
     # target due east; the robot's bearing error to it is -yaw
     cmd = lp.step(0.0, at_yaw(-1.5), AHEAD, NO_POINTS, [])
-    assert (cmd.status, cmd.w) == (LocalStatus.ROTATING, 0.75)  # could stop in 1.5 rad: full rate
+    assert (cmd.state, cmd.w) == (LocalState.ROTATING, 0.75)  # could stop in 1.5 rad: full rate
     # within rotate_below but still turning faster than the DWA's window can stop
     # (max_yaw_accel x control_period = 0.375 rad/s): keeps turning, at the rate that still
     # stops on the heading, sqrt(2 x 3 x 0.0625)
     turning = RobotState(x=10.0, y=10.0, yaw=-0.0625, w=0.5)
     cmd = lp.step(0.125, turning, AHEAD, NO_POINTS, [])
-    assert cmd.status is LocalStatus.ROTATING
+    assert cmd.state is LocalState.ROTATING
     assert cmd.w == math.sqrt(0.375)
     # slow enough: the DWA takes over
     settled = RobotState(x=10.0, y=10.0, yaw=-0.0625, w=0.375)
-    assert lp.step(0.25, settled, AHEAD, NO_POINTS, []).status is LocalStatus.OK
+    assert lp.step(0.25, settled, AHEAD, NO_POINTS, []).state is LocalState.DRIVING
 
 
 def test_no_blind_rotation_with_a_mover_close() -> None:
@@ -138,11 +138,11 @@ def test_no_blind_rotation_with_a_mover_close() -> None:
     # a mover heading at the robot, 1.5 m off, coming at 0.5 m/s
     mover = MovingObstacleEstimate(11.5, 10.0, -0.5, 0.0, 0.25)
     cmd = lp.step(0.0, AT, (5.0, 10.0), NO_POINTS, [mover])
-    assert cmd.status is not LocalStatus.ROTATING
+    assert cmd.state is not LocalState.ROTATING
     assert cmd.dwa is not None
     # far away and moving off: rotation as usual
     far = MovingObstacleEstimate(16.0, 10.0, 0.5, 0.0, 0.25)
-    assert planner().step(0.0, AT, (5.0, 10.0), NO_POINTS, [far]).status is LocalStatus.ROTATING
+    assert planner().step(0.0, AT, (5.0, 10.0), NO_POINTS, [far]).state is LocalState.ROTATING
 
 
 # ---------------------------------------------------------------- stuck handling
@@ -150,41 +150,41 @@ def test_no_blind_rotation_with_a_mover_close() -> None:
 
 def test_no_progress_recovers_alternating_then_stuck() -> None:
     lp = planner()  # stuck_time 1, rotate_time 0.5, max_recoveries 2
-    statuses: dict[float, tuple[LocalStatus, float]] = {}
+    statuses: dict[float, tuple[LocalState, float]] = {}
     for k in range(0, 21):
         t = k * 0.25
         cmd = lp.step(t, AT, AHEAD, NO_POINTS, [])
-        statuses[t] = (cmd.status, cmd.w)
+        statuses[t] = (cmd.state, cmd.w)
     # 0 .. 0.75: driving (the robot just does not move)
     for t in (0.0, 0.25, 0.5, 0.75):
-        assert statuses[t][0] is LocalStatus.OK
+        assert statuses[t][0] is LocalState.DRIVING
     # 1.0: a second without progress -> first recovery, toward the target's side (bearing 0
     # counts as left), for 0.5 s
-    assert statuses[1.0] == (LocalStatus.RECOVERING, 0.75)
-    assert statuses[1.25] == (LocalStatus.RECOVERING, 0.75)
+    assert statuses[1.0] == (LocalState.RECOVERING, 0.75)
+    assert statuses[1.25] == (LocalState.RECOVERING, 0.75)
     # the window restarts when the rotation ends (1.5)
     for t in (1.5, 1.75, 2.0, 2.25):
-        assert statuses[t][0] is LocalStatus.OK, t
+        assert statuses[t][0] is LocalState.DRIVING, t
     # 2.5: second recovery, the other side
-    assert statuses[2.5] == (LocalStatus.RECOVERING, -0.75)
-    assert statuses[2.75] == (LocalStatus.RECOVERING, -0.75)
+    assert statuses[2.5] == (LocalState.RECOVERING, -0.75)
+    assert statuses[2.75] == (LocalState.RECOVERING, -0.75)
     for t in (3.0, 3.25, 3.5, 3.75):
-        assert statuses[t][0] is LocalStatus.OK, t
+        assert statuses[t][0] is LocalState.DRIVING, t
     # 4.0: max_recoveries used up -> STUCK, and it stays so
     for t in (4.0, 4.25, 5.0):
-        assert statuses[t] == (LocalStatus.STUCK, 0.0), t
+        assert statuses[t] == (LocalState.STUCK, 0.0), t
 
 
 def test_first_recovery_turns_toward_a_target_on_the_right() -> None:
     lp = planner()
     target = (15.0, 9.5)  # slightly right: bearing < 0
     for t in (0.0, 0.5):
-        assert lp.step(t, AT, target, NO_POINTS, []).status is LocalStatus.OK
+        assert lp.step(t, AT, target, NO_POINTS, []).state is LocalState.DRIVING
     cmd = lp.step(1.0, AT, target, NO_POINTS, [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, 0.0, -0.75)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.RECOVERING, 0.0, -0.75)
     lp.step(1.5, AT, target, NO_POINTS, [])
     cmd = lp.step(2.5, AT, target, NO_POINTS, [])
-    assert (cmd.status, cmd.w) == (LocalStatus.RECOVERING, 0.75)
+    assert (cmd.state, cmd.w) == (LocalState.RECOVERING, 0.75)
 
 
 def test_recovery_rotation_commands_have_no_dwa_result() -> None:
@@ -192,7 +192,7 @@ def test_recovery_rotation_commands_have_no_dwa_result() -> None:
     lp.step(0.0, AT, AHEAD, NO_POINTS, [])
     lp.step(1.0, AT, AHEAD, NO_POINTS, [])  # starts the recovery
     cmd = lp.step(1.25, AT, AHEAD, NO_POINTS, [])
-    assert cmd.status is LocalStatus.RECOVERING
+    assert cmd.state is LocalState.RECOVERING
     assert cmd.dwa is None
 
 
@@ -201,11 +201,11 @@ def test_progress_restarts_the_window() -> None:
     xs = {0.0: 10.0, 0.5: 10.125, 0.75: 10.3, 1.5: 10.4, 1.75: 10.6}
     for t, x in xs.items():
         cmd = lp.step(t, RobotState(x=x, y=10.0), AHEAD, NO_POINTS, [])
-        assert cmd.status is LocalStatus.OK, t
+        assert cmd.state is LocalState.DRIVING, t
     # 0.75 (0.3 m closer than at 0) and 1.75 (0.3 m closer than at 0.75) restarted the window;
     # without the second, 1.75 itself would have been a second without progress
     cmd = lp.step(2.75, RobotState(x=10.6, y=10.0), AHEAD, NO_POINTS, [])
-    assert cmd.status is LocalStatus.RECOVERING
+    assert cmd.state is LocalState.RECOVERING
 
 
 def test_small_steps_add_up_to_progress() -> None:
@@ -214,7 +214,7 @@ def test_small_steps_add_up_to_progress() -> None:
         t = k * 0.25
         x = 10.0 + 0.125 * k  # 0.5 m/s: 0.125 m per call, 0.5 m per second
         cmd = lp.step(t, RobotState(x=x, y=10.0), AHEAD, NO_POINTS, [])
-        assert cmd.status is LocalStatus.OK, t
+        assert cmd.state is LocalState.DRIVING, t
 
 
 def test_new_target_resets_the_recovery_count() -> None:
@@ -224,30 +224,30 @@ def test_new_target_resets_the_recovery_count() -> None:
     lp.step(1.5, AT, AHEAD, NO_POINTS, [])
     # a new target (also dead ahead) at 1.75: the count and the window start over
     other = (16.0, 10.0)
-    assert lp.step(1.75, AT, other, NO_POINTS, []).status is LocalStatus.OK
-    assert lp.step(2.5, AT, other, NO_POINTS, []).status is LocalStatus.OK  # window from 1.75
+    assert lp.step(1.75, AT, other, NO_POINTS, []).state is LocalState.DRIVING
+    assert lp.step(2.5, AT, other, NO_POINTS, []).state is LocalState.DRIVING  # window from 1.75
     cmd = lp.step(2.75, AT, other, NO_POINTS, [])
-    assert (cmd.status, cmd.w) == (LocalStatus.RECOVERING, 0.75)  # the first again, not -0.75
+    assert (cmd.state, cmd.w) == (LocalState.RECOVERING, 0.75)  # the first again, not -0.75
     lp.step(3.25, AT, other, NO_POINTS, [])
     assert lp.step(4.25, AT, other, NO_POINTS, []).w == -0.75  # second
-    assert lp.step(5.75, AT, other, NO_POINTS, []).status is LocalStatus.STUCK
+    assert lp.step(5.75, AT, other, NO_POINTS, []).state is LocalState.STUCK
 
 
 def test_reset_clears_stuck() -> None:
     lp = planner(max_recoveries=0)
     lp.step(0.0, AT, AHEAD, NO_POINTS, [])
-    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).status is LocalStatus.STUCK
+    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).state is LocalState.STUCK
     lp.reset()
-    assert lp.step(1.125, AT, AHEAD, NO_POINTS, []).status is LocalStatus.OK
-    assert lp.step(2.125, AT, AHEAD, NO_POINTS, []).status is LocalStatus.STUCK
+    assert lp.step(1.125, AT, AHEAD, NO_POINTS, []).state is LocalState.DRIVING
+    assert lp.step(2.125, AT, AHEAD, NO_POINTS, []).state is LocalState.STUCK
 
 
 def test_reset_cancels_a_recovery_rotation() -> None:
     lp = planner()
     lp.step(0.0, AT, AHEAD, NO_POINTS, [])
-    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).status is LocalStatus.RECOVERING
+    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).state is LocalState.RECOVERING
     lp.reset()
-    assert lp.step(1.125, AT, AHEAD, NO_POINTS, []).status is LocalStatus.OK
+    assert lp.step(1.125, AT, AHEAD, NO_POINTS, []).state is LocalState.DRIVING
 
 
 def test_nothing_admissible_while_moving_brakes() -> None:
@@ -262,13 +262,13 @@ def test_nothing_admissible_while_moving_brakes() -> None:
     assert cmd.dwa is not None
     assert not cmd.dwa.found
     # brakes straight first; turning on the spot waits until the robot has stopped
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.NO_COMMAND, 0.0, 0.0)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.BRAKING, 0.0, 0.0)
 
 
 def test_dwa_command_is_passed_through() -> None:
     lp = planner()
     cmd = lp.step(0.0, AT, AHEAD, NO_POINTS, [])
-    assert cmd.status is LocalStatus.OK
+    assert cmd.state is LocalState.DRIVING
     assert cmd.dwa is not None
     assert cmd.dwa.found
     assert (cmd.v, cmd.w) == (cmd.dwa.v, cmd.dwa.w)
@@ -311,11 +311,11 @@ def test_threat_interrupts_a_recovery_rotation() -> None:
     evasion, when the window has no way out of its path)."""
     lp = planner()
     lp.step(0.0, AT, AHEAD, NO_POINTS, [])
-    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).status is LocalStatus.RECOVERING
+    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).state is LocalState.RECOVERING
     mover = MovingObstacleEstimate(11.25, 10.0, -0.5, 0.0, 0.25)
     cmd = lp.step(1.25, AT, AHEAD, NO_POINTS, [mover])
     assert cmd.dwa is not None
-    assert cmd.status in (LocalStatus.OK, LocalStatus.NO_COMMAND, LocalStatus.EVADING)
+    assert cmd.state in (LocalState.DRIVING, LocalState.BRAKING, LocalState.EVADING)
     assert math.isfinite(cmd.v)
 
 
@@ -325,9 +325,9 @@ def test_turning_on_the_spot_does_not_count_as_being_stuck() -> None:
     for k in range(0, 8):
         t = k * 0.25
         yaw = math.pi - 0.375 * k  # not yet below rotate_below
-        assert lp.step(t, at_yaw(yaw), AHEAD, NO_POINTS, []).status is LocalStatus.ROTATING
+        assert lp.step(t, at_yaw(yaw), AHEAD, NO_POINTS, []).state is LocalState.ROTATING
     cmd = lp.step(2.0, at_yaw(0.0), AHEAD, NO_POINTS, [])  # aligned: the DWA's turn
-    assert cmd.status is LocalStatus.OK
+    assert cmd.state is LocalState.DRIVING
 
 
 def test_a_mover_no_window_rollout_escapes_makes_the_robot_evade() -> None:
@@ -337,7 +337,7 @@ def test_a_mover_no_window_rollout_escapes_makes_the_robot_evade() -> None:
     at = RobotState(10.0, 10.0, 0.0)
     mover = MovingObstacleEstimate(12.0, 10.0, -0.75, 0.0, 0.3)
     cmd = lp.step(0.0, at, (14.0, 10.0), NO_POINTS, [mover])
-    assert cmd.status is LocalStatus.EVADING
+    assert cmd.state is LocalState.EVADING
     assert cmd.dwa is not None
     assert cmd.dwa.threatened
     assert cmd.evasion is not None
@@ -351,18 +351,18 @@ def test_an_evasion_goes_on_for_evade_hold_after_the_threat() -> None:
     lp = planner(stuck_time=100.0)  # evade_hold: the default 1 s; no recovery meanwhile
     at = RobotState(10.0, 10.0, 0.0)
     coming = MovingObstacleEstimate(12.0, 10.0, -0.75, 0.0, 0.3)
-    assert lp.step(0.0, at, (14.0, 10.0), NO_POINTS, [coming]).status is LocalStatus.EVADING
+    assert lp.step(0.0, at, (14.0, 10.0), NO_POINTS, [coming]).state is LocalState.EVADING
     # The same mover, now standing aside: no rollout meets it, yet the evasion goes on ...
     aside = MovingObstacleEstimate(12.0, 12.5, 0.0, 0.0, 0.3)
     cmd = lp.step(0.5, at, (14.0, 10.0), NO_POINTS, [aside])
     assert cmd.dwa is not None
     assert not cmd.dwa.threatened
-    assert cmd.status is LocalStatus.EVADING
+    assert cmd.state is LocalState.EVADING
     # ... until evade_hold has passed since the last threatened cycle, and not without movers.
-    assert lp.step(1.125, at, (14.0, 10.0), NO_POINTS, [aside]).status is LocalStatus.OK
+    assert lp.step(1.125, at, (14.0, 10.0), NO_POINTS, [aside]).state is LocalState.DRIVING
     held = planner(stuck_time=100.0)
     held.step(0.0, at, (14.0, 10.0), NO_POINTS, [coming])
-    assert held.step(0.25, at, (14.0, 10.0), NO_POINTS, []).status is LocalStatus.OK
+    assert held.step(0.25, at, (14.0, 10.0), NO_POINTS, []).state is LocalState.DRIVING
 
 
 def test_without_evade_hold_the_dwa_takes_over_at_once() -> None:
@@ -371,9 +371,9 @@ def test_without_evade_hold_the_dwa_takes_over_at_once() -> None:
     )
     at = RobotState(10.0, 10.0, 0.0)
     coming = MovingObstacleEstimate(12.0, 10.0, -0.75, 0.0, 0.3)
-    assert lp.step(0.0, at, (14.0, 10.0), NO_POINTS, [coming]).status is LocalStatus.EVADING
+    assert lp.step(0.0, at, (14.0, 10.0), NO_POINTS, [coming]).state is LocalState.EVADING
     aside = MovingObstacleEstimate(12.0, 12.5, 0.0, 0.0, 0.3)
-    assert lp.step(0.5, at, (14.0, 10.0), NO_POINTS, [aside]).status is LocalStatus.OK
+    assert lp.step(0.5, at, (14.0, 10.0), NO_POINTS, [aside]).state is LocalState.DRIVING
 
 
 # ---------------------------------------------------------------- backing off
@@ -393,11 +393,11 @@ def test_a_robot_crowded_by_a_wall_ahead_backs_off_instead_of_turning() -> None:
     lp = LocalPlanner(robot, known(), Evaluation.IMPROVED, DWA, control())
     wall = wall_points(10.29)
     for t in (0.0, 0.5):
-        assert lp.step(t, AT, AHEAD, wall, []).status is not LocalStatus.RECOVERING
+        assert lp.step(t, AT, AHEAD, wall, []).state is not LocalState.RECOVERING
     cmd = lp.step(1.0, AT, AHEAD, wall, [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, -0.2, 0.0)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.RECOVERING, -0.2, 0.0)
     cmd = lp.step(1.25, AT, AHEAD, wall, [])  # the recovery goes on
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, -0.2, 0.0)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.RECOVERING, -0.2, 0.0)
     assert lp.refused == 0
 
 
@@ -413,7 +413,7 @@ def test_a_robot_that_cannot_back_off_turns_as_before() -> None:
         lp.step(0.0, AT, AHEAD, points, [])
         lp.step(0.5, AT, AHEAD, points, [])
         cmd = lp.step(1.0, AT, AHEAD, points, [])
-        assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, 0.0, 0.75)
+        assert (cmd.state, cmd.v, cmd.w) == (LocalState.RECOVERING, 0.0, 0.75)
 
 
 # ---------------------------------------------------------------- turning starts from rest
@@ -425,10 +425,10 @@ def test_a_turn_on_the_spot_waits_until_the_robot_has_stopped() -> None:
     lp = planner()
     moving = RobotState(x=10.0, y=10.0, yaw=0.0, v=0.5)
     cmd = lp.step(0.0, moving, (5.0, 10.0), NO_POINTS, [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.ROTATING, 0.0, 0.0)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.ROTATING, 0.0, 0.0)
     slow = RobotState(x=10.0, y=10.0, yaw=0.0, v=0.05)
     cmd = lp.step(0.125, slow, (5.0, 10.0), NO_POINTS, [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.ROTATING, 0.0, 0.75)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.ROTATING, 0.0, 0.75)
 
 
 def test_no_recovery_starts_while_the_robot_moves() -> None:
@@ -437,9 +437,9 @@ def test_no_recovery_starts_while_the_robot_moves() -> None:
     moving = RobotState(x=10.0, y=10.0, yaw=0.0, v=0.5)
     lp.step(0.0, moving, AHEAD, NO_POINTS, [])
     cmd = lp.step(1.0, moving, AHEAD, NO_POINTS, [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.NO_COMMAND, 0.0, 0.0)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.BRAKING, 0.0, 0.0)
     cmd = lp.step(1.125, AT, AHEAD, NO_POINTS, [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.RECOVERING, 0.0, 0.75)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.RECOVERING, 0.0, 0.75)
 
 
 def test_a_threat_ends_a_recovery_for_good() -> None:
@@ -447,8 +447,8 @@ def test_a_threat_ends_a_recovery_for_good() -> None:
     resumed (warehouse_1085 resumed one after the DWA had driven off at speed)."""
     lp = planner(rotate_time=2.0)
     lp.step(0.0, AT, AHEAD, NO_POINTS, [])
-    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).status is LocalStatus.RECOVERING
+    assert lp.step(1.0, AT, AHEAD, NO_POINTS, []).state is LocalState.RECOVERING
     mover = MovingObstacleEstimate(11.25, 10.0, -0.5, 0.0, 0.25)
-    assert lp.step(1.25, AT, AHEAD, NO_POINTS, [mover]).status is not LocalStatus.RECOVERING
+    assert lp.step(1.25, AT, AHEAD, NO_POINTS, [mover]).state is not LocalState.RECOVERING
     cmd = lp.step(1.5, AT, AHEAD, NO_POINTS, [])  # within the 2 s, the mover gone
-    assert cmd.status is LocalStatus.OK
+    assert cmd.state is LocalState.DRIVING

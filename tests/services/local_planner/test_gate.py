@@ -10,7 +10,7 @@ from common.clearance import DistanceField, local_field
 from common.kinematics import RobotState
 from services.local_planner import controller
 from services.local_planner.config import Evaluation
-from services.local_planner.controller import LocalPlanner, LocalStatus
+from services.local_planner.controller import LocalPlanner, LocalState
 from services.local_planner.dwa import DwaResult
 from services.local_planner.rollouts import command_is_clear
 from tests.services.local_planner.test_controller import (
@@ -75,9 +75,9 @@ def test_a_command_that_would_touch_a_wall_is_refused_and_counted(
     lp = LocalPlanner(ROBOT, known(), Evaluation.IMPROVED, DWA, control())
     moving = RobotState(x=10.0, y=10.0, yaw=0.0, v=0.8, w=0.0)
     cmd = lp.step(0.0, moving, (15.0, 10.0), wall_east(10.6), [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.NO_COMMAND, 0.0, 0.0)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.BRAKING, 0.0, 0.0)
     assert lp.refused == 1
     # in the open the same command goes out
     cmd = lp.step(0.125, moving, (15.0, 10.0), NO_POINTS, [])
-    assert (cmd.status, cmd.v, cmd.w) == (LocalStatus.OK, 0.8, 0.0)
+    assert (cmd.state, cmd.v, cmd.w) == (LocalState.DRIVING, 0.8, 0.0)
     assert lp.refused == 1

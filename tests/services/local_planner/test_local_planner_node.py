@@ -6,8 +6,10 @@ goes stale."""
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,6 +26,8 @@ from common.messages import (
     GoalStatus,
     Header,
     KeyPoint,
+    LocalPlannerStatus,
+    LocalState,
     MapMsg,
     Pose2D,
     PoseStamped,
@@ -35,6 +39,7 @@ from common.messages import Path as PathMsg
 from common.node import NodeContext
 from common.topics import Topics
 from services.local_planner.config import LocalPlannerConfig
+from services.local_planner.controller import LocalState as MachineState
 from services.local_planner.node import LocalPlannerNode
 
 T = Topics()
@@ -338,3 +343,24 @@ def test_with_a_lookahead_it_steers_along_a_path_heard_before_the_first_key_poin
     plain.run(0.3, keypoint=False)
     plain.run(2.0)
     assert abs(plain.y - 2.5) < 0.05  # the key point dead ahead: straight on
+
+
+def test_the_state_machine_is_published_when_it_changes_and_served() -> None:
+    """A key point behind the robot: it turns on the spot to face it, then drives; each status
+    differs from the one before (sent on change), and a late joiner is served the newest."""
+    v = Vehicle()
+    statuses: list[LocalPlannerStatus] = []
+    v.manager.subscribe(T.local_status, LocalPlannerStatus, statuses.append)
+    v.yaw = math.pi  # facing west, the key point east
+    v.run(6.0)
+    seen = [(s.state, s.transition) for s in statuses]
+    assert seen[:2] == [("rotating", "faces_away"), ("rotating", "keeps_turning")]
+    assert seen[-1] == ("driving", "drives")
+    assert all(a != b for a, b in itertools.pairwise(seen))
+    assert all((s.recoveries, s.refused) == (0, 0) for s in statuses)
+    assert [s.header.seq for s in statuses] == list(range(1, len(statuses) + 1))
+    assert v.manager.get(T.local_status, LocalPlannerStatus, timeout=1.0) == statuses[-1]
+
+
+def test_the_wire_states_and_transitions_are_the_machines() -> None:
+    assert set(typing.get_args(LocalState)) == {s.value for s in MachineState}
