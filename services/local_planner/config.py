@@ -43,6 +43,14 @@ class DwaConfig:
     evade_v_samples: int = 9  # [-] target speeds over the whole speed range, for evasion
     evade_w_samples: int = 13  # [-] target yaw rates over the whole yaw-rate range
     evade_headings: int = 16  # [-] headings to turn to on the spot and drive off along
+    evade_facing: float = 0.1  # [rad] turned to within this of its heading, an evasion drives
+    # Evasions are ranked by their predicted overlap with the movers, then their smallest gap
+    # to one (ties within evade_berth_tolerance), then their time inside the margin (ties
+    # within evade_violation_tolerance); the manoeuvre under way goes on while it is within
+    # evade_keep_tolerance of the least time inside the margin.
+    evade_berth_tolerance: float = 0.05  # [m]
+    evade_violation_tolerance: float = 0.01  # [m s]
+    evade_keep_tolerance: float = 0.05  # [m s]
     # The vehicle's answer to a command, as rollouts model it: speed and yaw rate close on
     # the command with these time constants from the measured velocity (0: at once, the
     # paper's exact arcs). `zennav experiment vehicle` measures them; its dead time is
@@ -67,6 +75,15 @@ class DwaConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"dwa.{name} must be >= 0 s, got {value!r}")
+        for name in (
+            "evade_facing",
+            "evade_berth_tolerance",
+            "evade_violation_tolerance",
+            "evade_keep_tolerance",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"dwa.{name} must be >= 0, got {value!r}")
         if not self.moving_lookahead >= 0:
             raise ValueError(f"dwa.moving_lookahead must be >= 0, got {self.moving_lookahead!r}")
         if not (math.isfinite(self.clearance_scale) and self.clearance_scale >= 0):

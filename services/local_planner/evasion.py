@@ -23,9 +23,9 @@ from services.local_planner.rollouts import (
 
 FloatArray = npt.NDArray[np.float64]
 
-EVADE_BERTH_TOLERANCE = 0.05  # [m] evasions' smallest gaps to movers this near the widest tie
 RAMP = 0  # an evasion goal (v, w) reached at the acceleration limits
 TURN_THEN_DRIVE = 1  # an evasion goal: face a heading on the spot, then drive at a speed
+CRUISE_SHARES = (0.3, 0.6, 1.0)  # [-] of max_speed: the speeds it drives off at
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,7 @@ def _ramps(
     heading: FloatArray,
     gap: FloatArray,
 ) -> None:
-    v_min, v_max, w_max, acc, brake, w_acc, curvature = (
+    v_min, v_max, w_max, acc, brake, w_acc, curvature, facing = (
         limits[0],
         limits[1],
         limits[2],
@@ -119,6 +119,7 @@ def _ramps(
         limits[4],
         limits[5],
         limits[6],  # a car's 1 / min_turn_radius [1/m]; 0: a unicycle, no bound
+        limits[7],  # [rad] DwaConfig.evade_facing
     )
     radius, floor = soft_radius(field, fox, foy, fres, x0, y0, radius, hard_radius)
     for i in range(goals.shape[0]):
@@ -137,11 +138,13 @@ def _ramps(
                 # follows the fastest profile that can still stop on the heading.
                 err = math.atan2(math.sin(goals[i, 1] - yaw), math.cos(goals[i, 1] - yaw))
                 wg = math.copysign(min(w_max, math.sqrt(2.0 * w_acc * abs(err))), err)
-                driving = driving or (abs(err) < 0.1 and abs(w) <= w_acc * dt)
+                driving = driving or (abs(err) < facing and abs(w) <= w_acc * dt)
                 vg = goals[i, 2] if driving else 0.0
             v = speed_toward(v, vg, dt, v_min, v_max, acc, brake)
             w = yaw_rate_toward(w, wg, dt, w_max, w_acc)
-            if curvature > 0.0:  # common.kinematics.limit_command's car bound
+            # limit_command's car bound, as |v| x 1 / r where it divides |v| by r (the same
+            # floats only for r a power of two, so each keeps its own)
+            if curvature > 0.0:
                 b = min(abs(v) * curvature, w_max)
                 w = min(max(w, -b), b)
             if k == 0:
@@ -182,13 +185,13 @@ def evade(
 ) -> Evasion | None:
     """The ramp that keeps farthest out of the movers' predicted way without touching a static
     obstacle over the horizon: least predicted overlap first, then the widest smallest gap to
-    a mover (within ``EVADE_BERTH_TOLERANCE``; gaps beyond the comfort distance count alike),
-    then least time inside the margin, then the best heading toward ``target``. ``keep``, the
-    manoeuvre followed the cycle before, goes on while it is still among the least overlapping
-    and widest, and within 0.05 m s of the least time inside the margin: re-deciding every
-    cycle between near-equal ways out (turn west, turn south) spent the time a turn takes on
-    turning back. None when every ramp meets a static obstacle (then braking is all that is
-    left)."""
+    a mover (within ``evade_berth_tolerance``; gaps beyond the comfort distance count alike),
+    then least time inside the margin (within ``evade_violation_tolerance``), then the best
+    heading toward ``target``. ``keep``, the manoeuvre followed the cycle before, goes on while
+    it is still among the least overlapping and widest, and within ``evade_keep_tolerance`` of
+    the least time inside the margin: re-deciding every cycle between near-equal ways out (turn
+    west, turn south) spent the time a turn takes on turning back. None when every ramp meets
+    a static obstacle (then braking is all that is left)."""
     vs = np.linspace(robot.min_speed, robot.max_speed, cfg.evade_v_samples)
     ws = np.linspace(-robot.max_yaw_rate, robot.max_yaw_rate, cfg.evade_w_samples)
     ramps = np.stack(np.meshgrid(vs, ws, indexing="ij"), axis=-1).reshape(-1, 2)
@@ -196,7 +199,7 @@ def evade(
     # the robot may also turn to face a heading first and then drive off along it; a car
     # cannot turn on the spot, so it has the arcs alone.
     headings = np.linspace(-math.pi, math.pi, cfg.evade_headings, endpoint=False)
-    cruise = robot.max_speed * np.array([0.3, 0.6, 1.0])
+    cruise = robot.max_speed * np.array(CRUISE_SHARES)
     turns = np.stack(np.meshgrid(headings, cruise, indexing="ij"), axis=-1).reshape(-1, 2)
     if robot.is_car:
         turns = turns[:0]
@@ -227,6 +230,7 @@ def evade(
             robot.max_brake,
             robot.max_yaw_accel,
             1.0 / robot.min_turn_radius if robot.is_car else 0.0,
+            cfg.evade_facing,
         ]
     )
     _ramps(
@@ -275,16 +279,16 @@ def evade(
     # round a mover that had just turned back, with 3 mm predicted to spare, over a turn away
     # with 0.27 m (warehouse_7149, a collision).
     berth = np.minimum(gap[idx], comfort)
-    idx = idx[berth >= berth.max() - EVADE_BERTH_TOLERANCE]
+    idx = idx[berth >= berth.max() - cfg.evade_berth_tolerance]
     least = violation[idx].min()
     kept = [
         k
         for k in idx
         if keep is not None
-        and violation[k] <= least + 0.05
+        and violation[k] <= least + cfg.evade_keep_tolerance
         and (int(goals[k, 0]), float(goals[k, 1]), float(goals[k, 2])) == keep
     ]
-    idx = idx[violation[idx] <= least + 0.01]
+    idx = idx[violation[idx] <= least + cfg.evade_violation_tolerance]
     i = int(kept[0]) if kept else int(idx[np.argmax(heading[idx])])
     return Evasion(
         float(first[i, 0]),

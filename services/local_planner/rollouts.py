@@ -192,8 +192,9 @@ def roll_out(
                 sw = math.sin(wk * dt)
                 straight = abs(wk) < 1e-9
                 r = vk / wk if not straight else 0.0
-            # Exact arc for one step, by rotating the heading vector (no trig in the loop
-            # unless the yaw rate changes from step to step).
+            # common.kinematics.arc_pose's arc, stepped by rotating the heading vector (no trig
+            # in the loop unless the yaw rate changes from step to step; other floats than
+            # arc_pose's, so the two stay apart).
             if straight:
                 x += vk * dt * c
                 y += vk * dt * s
