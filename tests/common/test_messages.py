@@ -228,6 +228,14 @@ def test_the_enumerated_values_on_the_wire_are_the_recorded_ones() -> None:
     ]
     assert [s.value for s in m.FollowState] == ["following", "blocked", "arrived"]
     assert [s.value for s in m.SimState] == ["paused", "running", "reached", "timeout", "collision"]
+    assert [s.value for s in m.LocalState] == [
+        "driving",
+        "rotating",
+        "evading",
+        "braking",
+        "recovering",
+        "stuck",
+    ]
     assert {s for s in m.SimState if s.ended} == {
         m.SimState.REACHED,
         m.SimState.TIMEOUT,
@@ -251,6 +259,7 @@ def test_an_enum_field_holds_its_member_and_travels_as_its_value() -> None:
         (m.PlanResult, "status", m.PlanStatus),
         (m.KeyPoint, "state", m.FollowState),
         (m.SimOutcome, "state", m.SimState),
+        (m.LocalPlannerStatus, "state", m.LocalState),
     }
 
 

@@ -14,12 +14,8 @@ import pytest
 from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState, arc_pose, wrap_angle
 from common.messages import TrackedObstacle
-from services.local_planner.dwa import (
-    DwaConfig,
-    DwaResult,
-    Evaluation,
-    evaluate,
-)
+from services.local_planner.config import DwaConfig, Evaluation
+from services.local_planner.dwa import DwaResult, evaluate
 
 R_EFF = 0.225  # robot radius 0.125 + safety margin 0.1
 
@@ -260,7 +256,7 @@ def test_dist_m_is_time_synchronised_a_mover_crossing_behind_the_robot() -> None
     state, c, rb = straight_run()
     # crosses the rollout's line at x = 1 at t = 2 s, a second after the robot passed there;
     # the closest approach is at t = 1.5 s: robot (1.5, 0), mover (1, -0.5)
-    mover = TrackedObstacle(1, 1.0, -2.0, 0.0, 1.0, 0.1)
+    mover = TrackedObstacle(6, 1.0, -2.0, 0.0, 1.0, 0.1)
     r = evaluate(state, (5.0, 0.0), rb, c, open_field(), [mover], Evaluation.IMPROVED)
     assert r.terms[0, 3] == pytest.approx(math.sqrt(0.5) - 0.1 - R_EFF, abs=1e-12)
     assert r.admissible.all()
@@ -273,7 +269,7 @@ def test_dist_m_is_time_synchronised_a_mover_crossing_behind_the_robot() -> None
 def test_dist_m_is_zero_for_a_mover_moving_into_the_rollout() -> None:
     state, c, rb = straight_run()
     # at t = 2 s both are at (2, 0)
-    mover = TrackedObstacle(3, 2.0, -2.0, 0.0, 1.0, 0.1)
+    mover = TrackedObstacle(7, 2.0, -2.0, 0.0, 1.0, 0.1)
     r = evaluate(state, (5.0, 0.0), rb, c, open_field(), [mover], Evaluation.IMPROVED)
     assert r.terms[0, 3] == 0.0
 

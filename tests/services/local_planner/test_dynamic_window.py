@@ -13,14 +13,10 @@ import numpy as np
 from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState, arc_pose, limit_command
 from common.messages import TrackedObstacle
-from services.local_planner.dwa import (
-    DwaConfig,
-    Evaluation,
-    dynamic_window,
-    evaluate,
-    predict_movers,
-    sample_window,
-)
+from services.local_planner.config import DwaConfig, Evaluation
+from services.local_planner.dwa import evaluate
+from services.local_planner.rollouts import predict_movers
+from services.local_planner.window import dynamic_window, sample_window
 
 
 def cfg(**kw: float) -> DwaConfig:
@@ -390,7 +386,7 @@ def _parked_robot_cfg(lookahead: float) -> DwaConfig:
 def test_a_mover_that_runs_over_the_held_end_pose_excludes_the_rollout() -> None:
     """A mover 3 m off, crossing the robot's spot at t = 3 s, after the 2 s horizon: the
     rollouts alone never meet it, but a robot that stops where they end is run over."""
-    mover = TrackedObstacle(4, 0.125, -3.0, 0.0, 1.0, 0.25)
+    mover = TrackedObstacle(6, 0.125, -3.0, 0.0, 1.0, 0.25)
     field = open_field()
     blind = evaluate(
         RobotState(), (5.0, 0.0), MOVER_ROBOT, _parked_robot_cfg(0.0), field, [mover],

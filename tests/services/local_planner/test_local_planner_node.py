@@ -6,6 +6,7 @@ goes stale."""
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from dataclasses import dataclass, field
@@ -24,6 +25,7 @@ from common.messages import (
     GoalStatus,
     Header,
     KeyPoint,
+    LocalPlannerStatus,
     MapMsg,
     Pose2D,
     PoseStamped,
@@ -338,3 +340,20 @@ def test_with_a_lookahead_it_steers_along_a_path_heard_before_the_first_key_poin
     plain.run(0.3, keypoint=False)
     plain.run(2.0)
     assert abs(plain.y - 2.5) < 0.05  # the key point dead ahead: straight on
+
+
+def test_the_state_machine_is_published_when_it_changes_and_served() -> None:
+    """A key point behind the robot: it turns on the spot to face it, then drives; each status
+    differs from the one before (sent on change), and a late joiner is served the newest."""
+    v = Vehicle()
+    statuses: list[LocalPlannerStatus] = []
+    v.manager.subscribe(T.local_status, LocalPlannerStatus, statuses.append)
+    v.yaw = math.pi  # facing west, the key point east
+    v.run(6.0)
+    seen = [(s.state, s.transition) for s in statuses]
+    assert seen[:2] == [("rotating", "faces_away"), ("rotating", "keeps_turning")]
+    assert seen[-1] == ("driving", "drives")
+    assert all(a != b for a, b in itertools.pairwise(seen))
+    assert all((s.recoveries, s.refused) == (0, 0) for s in statuses)
+    assert [s.header.seq for s in statuses] == list(range(1, len(statuses) + 1))
+    assert v.manager.get(T.local_status, LocalPlannerStatus, timeout=1.0) == statuses[-1]

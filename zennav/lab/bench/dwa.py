@@ -23,8 +23,8 @@ from common.grid import OccupancyGrid
 from common.kinematics import RobotParams, RobotState
 from common.messages import TrackedObstacle
 from common.scan import beam_ends
+from services.local_planner.config import DwaConfig, Evaluation
 from services.local_planner.controller import LocalPlanner
-from services.local_planner.dwa import DwaConfig, Evaluation
 from sim.sensors import RangeScanner
 
 
