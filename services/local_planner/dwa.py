@@ -49,7 +49,7 @@ from common.clearance import DistanceField
 from common.kinematics import RobotParams, RobotState
 from common.messages import TrackedObstacle
 from services.local_planner.config import DwaConfig, Evaluation
-from services.local_planner.rollouts import movers_array, predict_movers, roll_out
+from services.local_planner.rollouts import movers_array, predict_movers, roll
 from services.local_planner.window import admit, sample_window
 
 FloatArray = npt.NDArray[np.float64]
@@ -105,43 +105,22 @@ def evaluate(
     cand = sample_window(window, robot, cfg, period)
     n = cand.shape[0]
     steps = cfg.steps
-    traj = np.empty((n, steps, 2))
-    terms = np.empty((n, 4))
-    coll = np.empty(n)
-    hit = np.empty(n)
-    raw_moving = np.empty(n)
     movers = movers_array(moving if mode is Evaluation.IMPROVED else [])
     held = cfg.held_steps
-    roll_out(
-        state.x,
-        state.y,
-        state.yaw,
+    traj, terms, coll, hit, raw_moving = roll(
+        state,
         cand,
         steps,
-        cfg.dt,
-        robot.radius + cfg.safety_margin,
-        field.values,
-        field.origin[0],
-        field.origin[1],
-        field.resolution,
+        robot,
+        cfg,
+        field,
         movers,
         # past the horizon too: dist_m holds the end pose for moving_lookahead
         predict_movers(movers, steps + held, cfg.dt, field),
-        float(target[0]),
-        float(target[1]),
-        cfg.target_radius,
-        cfg.reach,
-        traj,
-        terms,
-        coll,
-        hit,
-        cfg.comfort_distance,
-        raw_moving,
-        robot.radius,
+        target,
         held,
-        state.v,
-        state.w,
-        *cfg.decays(),
+        (state.v, state.w),
+        cfg.decays(),
         1.0 / robot.min_turn_radius if robot.is_car else np.inf,
     )
     admissible, threatened = admit(

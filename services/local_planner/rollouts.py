@@ -5,6 +5,7 @@ check for a single manoeuvre (:func:`arc_is_clear`, :func:`command_is_clear`).""
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -292,6 +293,72 @@ def command_is_clear(
     return arc_is_clear(state, v, w, duration, robot, cfg, field)
 
 
+class Rolled(NamedTuple):
+    """What :func:`roll` gives for n candidates of a horizon of ``steps``."""
+
+    traj: FloatArray  # (n, steps, 2) [m] the poses
+    terms: FloatArray  # (n, 4) heading [rad], velocity [m/s], static and mover clearance [m]
+    coll: FloatArray  # (n,) [m] arc length before the first pose in collision (inf: none)
+    hit: FloatArray  # (n,) [s] when a mover's disc is first hit (inf: never)
+    raw_moving: FloatArray  # (n,) [m s / dt] how deep and long it stays too near a mover
+
+
+def roll(
+    state: RobotState,
+    cand: FloatArray,
+    steps: int,
+    robot: RobotParams,
+    cfg: DwaConfig,
+    field: DistanceField,
+    movers: FloatArray,
+    predicted: FloatArray,
+    target: tuple[float, float],
+    held: int,
+    start: tuple[float, float],
+    decays: tuple[float, float],
+    curvature: float,
+) -> Rolled:
+    """Every candidate (v, w) of ``cand`` rolled out from ``state`` (the kernel's arguments
+    taken apart from the dataclasses, its outputs allocated): ``start`` (v, w) the velocity
+    each rollout starts from, ``decays`` its per-step closing on the candidate, ``curvature``
+    [1/m] a car's bound (inf: none)."""
+    n = cand.shape[0]
+    out = Rolled(np.empty((n, steps, 2)), np.empty((n, 4)), np.empty(n), np.empty(n), np.empty(n))
+    roll_out(
+        state.x,
+        state.y,
+        state.yaw,
+        cand,
+        steps,
+        cfg.dt,
+        robot.radius + cfg.safety_margin,
+        field.values,
+        field.origin[0],
+        field.origin[1],
+        field.resolution,
+        movers,
+        predicted,
+        float(target[0]),
+        float(target[1]),
+        cfg.target_radius,
+        cfg.reach,
+        out.traj,
+        out.terms,
+        out.coll,
+        out.hit,
+        cfg.comfort_distance,
+        out.raw_moving,
+        robot.radius,
+        held,
+        start[0],
+        start[1],
+        decays[0],
+        decays[1],
+        curvature,
+    )
+    return out
+
+
 def arc_is_clear(
     state: RobotState,
     v: float,
@@ -306,42 +373,20 @@ def arc_is_clear(
     of ``field``: the check of a manoeuvre outside the window, such as a car's recovery."""
     steps = max(1, math.ceil(duration / cfg.dt - 1e-9))
     cand = np.array([[v, w]], dtype=np.float64)
-    traj = np.empty((1, steps, 2))
-    terms = np.empty((1, 4))
-    coll = np.empty(1)
-    hit = np.empty(1)
-    raw_moving = np.empty(1)
-    movers = movers_array([])
-    roll_out(
-        state.x,
-        state.y,
-        state.yaw,
+    # the manoeuvre's own arc (no decays): what it sweeps however the vehicle lags
+    rolled = roll(
+        state,
         cand,
         steps,
-        cfg.dt,
-        robot.radius + cfg.safety_margin,
-        field.values,
-        field.origin[0],
-        field.origin[1],
-        field.resolution,
-        movers,
+        robot,
+        cfg,
+        field,
+        movers_array([]),
         np.empty((0, steps, 2)),
-        state.x,
-        state.y,
-        cfg.target_radius,
-        cfg.reach,
-        traj,
-        terms,
-        coll,
-        hit,
-        cfg.comfort_distance,
-        raw_moving,
-        robot.radius,
+        (state.x, state.y),
         0,
-        v,
-        w,
-        0.0,  # the manoeuvre's own arc: what it sweeps however the vehicle lags
-        0.0,
+        (v, w),
+        (0.0, 0.0),
         np.inf,
     )
-    return not math.isfinite(coll[0])
+    return not math.isfinite(rolled.coll[0])
