@@ -44,9 +44,9 @@ import zenoh
 
 from common.codec import WIRE_VERSION, DecodeError, ReleaseMismatch, decode, encode
 from common.messages import Message
+from common.topics import Key
 
 M = TypeVar("M", bound=Message)
-Provider = Callable[[], Message | None]
 
 LOG_PERIOD = 5.0  # [s] at most one log line per key and kind of trouble in this period
 TX_QUEUE_DATA = 16  # [batches] a link's transmit queue at priority DATA
@@ -281,8 +281,10 @@ class Bus:
                 qos = self._qos.setdefault(key, qos)
         return qos
 
-    def publish(self, key: str, msg: Message) -> None:
-        """Send ``msg`` to every subscriber of ``key``."""
+    def publish(self, key: Key[M], msg: M) -> None:
+        """Send ``msg`` to every subscriber of ``key`` (TopicTypeError for a message that is
+        not the type ``key`` carries)."""
+        _typed(key, type(msg))
         self.publish_raw(key, encode(msg))
 
     def publish_raw(self, key: str, payload: bytes) -> None:
@@ -290,9 +292,11 @@ class Bus:
         self._check_open()
         self._transport.put(key, bytes(payload), self._qos_for(key))
 
-    def subscribe(self, key: str, cls: type[M], callback: Callable[[M], None]) -> Subscription:
+    def subscribe(self, key: Key[M], cls: type[M], callback: Callable[[M], None]) -> Subscription:
         """Call ``callback`` with every valid ``cls`` message published on ``key`` (may be a
-        key expression with wildcards)."""
+        key expression with wildcards); TopicTypeError, at once, when ``cls`` is not the type
+        ``key`` carries."""
+        _typed(key, cls)
         self._check_open()
 
         def on_payload(sample_key: str, payload: bytes) -> None:
@@ -306,11 +310,14 @@ class Bus:
 
         return self._transport.declare_subscriber(key, on_payload)
 
-    def serve(self, key: str, provider: Provider) -> Subscription:
-        """Answer get(key) with ``provider()`` (no answer while it returns None)."""
+    def serve(self, key: Key[M], provider: Callable[[], M | None]) -> Subscription:
+        """Answer get(key) with ``provider()`` (no answer while it returns None; an answer not
+        of the type ``key`` carries is a TopicTypeError, logged as the provider's error)."""
 
         def answer() -> bytes | None:
             msg = provider()
+            if msg is not None:
+                _typed(key, type(msg))
             return None if msg is None else encode(msg)
 
         return self._serve(key, answer, provider)
@@ -332,8 +339,9 @@ class Bus:
 
         return self._transport.declare_queryable(key, guarded)
 
-    def get(self, key: str, cls: type[M], timeout: float = 1.0) -> M | None:
+    def get(self, key: Key[M], cls: type[M], timeout: float = 1.0) -> M | None:
         """The first valid ``cls`` answer of a server of ``key``, or None within ``timeout`` [s]."""
+        _typed(key, cls)
         self._check_open()
         for reply_key, payload in self._transport.get(key, _check_timeout(timeout)):
             msg = self._decode(reply_key, payload, cls)
@@ -440,6 +448,12 @@ class Bus:
         suppressed = self._may_log(kind, key)
         if suppressed is not None:
             self._log.error("%s on %s raised%s", what, key, self._more(suppressed), exc_info=True)
+
+
+def _typed(key: str, cls: type[Message]) -> None:
+    """A typed key (common.topics.Key) takes only its type; a plain key any (tests, tools)."""
+    if isinstance(key, Key):
+        key.check(cls)
 
 
 def _name(fn: object) -> str:

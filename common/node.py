@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import bisect
 import contextlib
+import dataclasses
 import logging
 import math
 import os
@@ -32,12 +33,13 @@ import socket
 import sys
 import threading
 import time
+import typing
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, Literal, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -60,7 +62,7 @@ from common.messages import (
 from common.movers import MovingObstacleEstimate, static_points
 from common.scan import F64, beam_ends
 from common.stack import LoadedStack, load_stack, mesh
-from common.topics import Topics
+from common.topics import Key, TopicError, Topics, check_name, topic
 
 STATUS_PERIOD = 1.0  # [s] wall, between heartbeats
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s"
@@ -76,14 +78,14 @@ def setup_logging(name: str) -> logging.Logger:
 
 
 @dataclass
-class NodeContext:
+class NodeContext(Generic[C]):
     """What a node is built from: its own config section, the robot profile, and the bus."""
 
     name: str
     bus: Bus
     topics: Topics
     clock: Clock
-    config: Any  # the service's own config dataclass
+    config: C  # the service's own config dataclass
     robot: RobotParams
     time_base: TimeBase = "sim"
     base_dir: Path = field(default_factory=Path.cwd)  # relative paths in the config
@@ -289,7 +291,7 @@ class Node:
 
     tick_period = 0.01  # [s] wall, longest wait between ticks (``wake`` cuts it short)
 
-    def __init__(self, ctx: NodeContext) -> None:
+    def __init__(self, ctx: NodeContext[Any]) -> None:
         self.ctx = ctx
         self.bus = ctx.bus
         self.topics = ctx.topics
@@ -308,13 +310,13 @@ class Node:
         t = self.clock.now() if stamp is None else stamp
         return Header(max(0.0, t), seq)
 
-    def subscribe(self, key: str, cls: type[M], callback: Callable[[M], None]) -> None:
+    def subscribe(self, key: Key[M], cls: type[M], callback: Callable[[M], None]) -> None:
         self._subs.append(self.bus.subscribe(key, cls, callback))
 
     def latest(
         self,
         name: str,
-        key: str,
+        key: Key[M],
         cls: type[M],
         max_age: float,
         also: Callable[[M], None] | None = None,
@@ -349,7 +351,9 @@ class Node:
         obstacles = self.latest("obstacles", t.obstacles, TrackedObstacles, obstacles_max_age)
         return SensorInputs(pose, poses, scans, scan, obstacles)
 
-    def follow(self, key: str, cls: type[M], callback: Callable[[M], None], timeout: float) -> None:
+    def follow(
+        self, key: Key[M], cls: type[M], callback: Callable[[M], None], timeout: float
+    ) -> None:
         """Subscribe ``key``, and ask its server for the current value at once (a late joiner
         does not wait for the next update)."""
         self.subscribe(key, cls, callback)
@@ -395,7 +399,7 @@ class Heartbeat:
     """ServiceStatus on status/<name>: ready once the node has what it needs and every other
     service of the stack holds its liveliness token."""
 
-    def __init__(self, ctx: NodeContext, node: Node, peers: Sequence[str]) -> None:
+    def __init__(self, ctx: NodeContext[Any], node: Node, peers: Sequence[str]) -> None:
         self.ctx = ctx
         self.node = node
         self.t0 = time.monotonic()
@@ -458,19 +462,103 @@ def service_config(loaded: LoadedStack, name: str, cls: type[C]) -> C:
     return build(cls, section, where=loaded.where(name))
 
 
-def run_service(
-    name: str,
-    config_cls: type[Any],
-    make_node: Callable[[NodeContext], Node],
-    argv: Sequence[str] | None = None,
-    cpu: Callable[[Any], CpuShare] | None = None,
-) -> int:
+Role = Literal["robot", "observer"]
+"""robot: part of the robot's loop (it publishes what others consume); observer: consumes
+only (a recorder, a viewer), so the robot runs the same with or without it."""
+
+FileKind = Literal["map", "scenario"]
+
+
+class SpecError(ValueError):
+    """A service spec that contradicts itself or the topic registry."""
+
+
+@dataclass(frozen=True)
+class FileKey:
+    """A file a service's section names, loaded by `zennav up --check` before anything starts."""
+
+    key: str  # [-] the section's field with the path (relative to the config); None: no file
+    kind: FileKind  # [-] how it loads: a map file, or a scenario
+    goal: bool = False  # [-] the stack's goal defaults to this scenario's
+
+
+@dataclass(frozen=True)
+class Override:
+    """A flag of ``python -m services.<name>`` that replaces one key of its section."""
+
+    flag: str  # [-] e.g. "--sink"
+    key: str  # [-] the section's field it replaces (with the flag's text)
+
+
+@dataclass(frozen=True)
+class ServiceSpec(Generic[C]):
+    """One service as data: what ``python -m services.<name>`` runs, what it reads and
+    writes on the bus (topic names of common/topics.py), the files its section names and the
+    flags that override its section. Each service package holds its own (``spec.py``)."""
+
+    name: str  # [-] the package services.<name>, its section and its status/alive key
+    config: type[C]  # [-] its section's frozen dataclass
+    make_node: Callable[[NodeContext[C]], Node]  # [-] the node, from its context
+    role: Role  # [-] robot | observer
+    inputs: tuple[str, ...]  # [-] topics it subscribes (status and clock aside: every node's)
+    outputs: tuple[str, ...]  # [-] topics it publishes or serves (status aside)
+    files: tuple[FileKey, ...] = ()  # [-] the files its section names
+    overrides: tuple[Override, ...] = ()  # [-] its command-line flags over the section
+    cpu: Callable[[C], CpuShare] | None = None  # [-] its process's CPU share (common/cpu.py)
+    check: Callable[[C, TimeBase, str], None] | None = None  # [-] the section against the
+    # stack's time base; raises ConfigError (the str is where, for the message)
+
+    def __post_init__(self) -> None:
+        try:
+            check_name("service", self.name)
+        except TopicError as exc:
+            raise SpecError(str(exc)) from None
+        for t in (*self.inputs, *self.outputs):
+            try:
+                topic(t)
+            except KeyError:
+                raise SpecError(f"{self.name}: {t!r} is no topic of common/topics.py") from None
+        if self.role == "observer" and self.outputs:
+            raise SpecError(f"{self.name}: an observer publishes nothing, got {self.outputs}")
+        fields = {f.name for f in dataclasses.fields(self.config)}  # type: ignore[arg-type]
+        for k in (*(f.key for f in self.files), *(o.key for o in self.overrides)):
+            if k not in fields:
+                raise SpecError(f"{self.name}: {self.config.__name__} has no key {k!r}")
+
+    def choices(self, key: str) -> tuple[str, ...] | None:
+        """The values a key of the section takes, when its type is a Literal (else None)."""
+        hint = typing.get_type_hints(self.config)[key]
+        return typing.get_args(hint) if typing.get_origin(hint) is Literal else None
+
+    def argv(self, values: Mapping[str, str]) -> list[str]:
+        """The flags that set these section keys (``{key: text}``), for `zennav up`."""
+        flags = {o.key: o.flag for o in self.overrides}
+        unknown = sorted(set(values) - set(flags))
+        if unknown:
+            raise SpecError(f"{self.name}: no flag overrides {unknown[0]!r}")
+        return [a for key, text in values.items() for a in (flags[key], text)]
+
+    def overridden(self, config: C, args: argparse.Namespace) -> C:
+        """``config`` with the keys its flags were given; ConfigError for a bad value."""
+        values = {o.key: getattr(args, o.key) for o in self.overrides}
+        values = {k: v for k, v in values.items() if v is not None}
+        if not values:
+            return config
+        try:
+            return dataclasses.replace(config, **values)  # type: ignore[type-var]
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{self.name}: the command line: {exc}") from None
+
+
+def run_service(spec: ServiceSpec[Any], argv: Sequence[str] | None = None) -> int:
     """``python -m services.<name> --config FILE``: run the node until SIGINT/SIGTERM; 0 on a
     clean stop, 2 on a bad config, 1 on a failure. The endpoints come from the config (or
-    --listen/--connect, which `zennav up` passes when it picked the ports itself).
+    --listen/--connect, which `zennav up` passes when it picked the ports itself); the
+    spec's overrides (``--sink``, ``--out``, ...) replace keys of the section.
 
-    ``cpu(section)`` is the process's CPU share (:mod:`common.cpu`), applied before the Zenoh
-    session opens so that every thread of its runtime inherits it (None: as any process)."""
+    The spec's ``cpu(section)`` is the process's CPU share (:mod:`common.cpu`), applied before
+    the Zenoh session opens so that every thread of its runtime inherits it."""
+    name = spec.name
     parser = argparse.ArgumentParser(prog=f"python -m services.{name}")
     parser.add_argument("--config", required=True, help="stack config YAML")
     parser.add_argument("--listen", action="append", default=None, metavar="ENDPOINT")
@@ -478,6 +566,10 @@ def run_service(
     parser.add_argument(
         "--peer", action="append", default=None, metavar="SERVICE", help="(zennav up) a peer"
     )
+    for o in spec.overrides:
+        parser.add_argument(
+            o.flag, dest=o.key, choices=spec.choices(o.key), default=None, help=f"{name}.{o.key}"
+        )
     args = parser.parse_args(argv)
     log = setup_logging(name)
     stop = threading.Event()
@@ -493,10 +585,11 @@ def run_service(
     signal.signal(signal.SIGTERM, on_signal)
     try:
         loaded = load_stack(args.config)
-        config = service_config(loaded, name, config_cls)
+        config = spec.overridden(service_config(loaded, name, spec.config), args)
     except (ConfigError, OSError) as exc:
         log.error("bad config: %s", exc)
         return 2
+    cpu = spec.cpu
     if cpu is not None:
         log.info("cpu: %s", apply_cpu_policy(cpu(config)))
     cfg = loaded.config
@@ -529,7 +622,7 @@ def run_service(
         ctx = NodeContext(
             name, bus, topics, clock, config, cfg.robot, cfg.time_base, loaded.path.parent, log
         )
-        node = make_node(ctx)
+        node = spec.make_node(ctx)
         peers = args.peer if args.peer is not None else cfg.stack_services
         heartbeat = Heartbeat(ctx, node, peers)
         node.start()

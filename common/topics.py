@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from typing import Literal, TypeAlias
+from typing import Any, Generic, Literal, TypeAlias, TypeVar
 
 from common import messages as m
 
 Delivery: TypeAlias = Literal["reliable", "droppable"]
+M = TypeVar("M", bound=m.Message)
 
 NAMESPACE = "zennav"
 NAME_PATTERN = r"[A-Za-z0-9_-]+"  # one key-expression chunk with no wildcard or special character
@@ -27,6 +28,30 @@ NAME_PATTERN = r"[A-Za-z0-9_-]+"  # one key-expression chunk with no wildcard or
 
 class TopicError(ValueError):
     """A robot or service name cannot be part of a key expression."""
+
+
+class TopicTypeError(TypeError):
+    """A message type that is not the one its topic carries."""
+
+
+class Key(str, Generic[M]):
+    """A topic's key expression that carries the topic's message type: the bus refuses to
+    subscribe, get or publish another type on it (and mypy sees the type: ``Key[Scan]``)."""
+
+    msg_type: type[M]
+
+    def __new__(cls, key: str, msg_type: type[M]) -> Key[M]:
+        return super().__new__(cls, key)
+
+    def __init__(self, key: str, msg_type: type[M]) -> None:
+        self.msg_type = msg_type
+
+    def check(self, cls: type[Any]) -> None:
+        """TopicTypeError unless ``cls`` is this topic's message type."""
+        if cls is not self.msg_type:
+            raise TopicTypeError(
+                f"{self} carries {self.msg_type.__name__}, not {getattr(cls, '__name__', cls)}"
+            )
 
 
 def check_name(kind: str, name: str) -> str:
@@ -83,17 +108,23 @@ def topic(name: str) -> TopicSpec:
     return _BY_NAME[name]
 
 
-class _Key:
-    """``Topics.<name>``: the key of the registry's topic ``name`` (the attribute's name)."""
+class _Key(Generic[M]):
+    """``Topics.<name>``: the key of the registry's topic ``name`` (the attribute's name), with
+    its message type (stated here too, for mypy; it must be the registry's)."""
+
+    def __init__(self, msg_type: type[M]) -> None:
+        self.msg_type = msg_type
 
     def __set_name__(self, owner: type, name: str) -> None:
-        topic(name)  # a name the registry lacks fails at import, not at first use
+        spec = topic(name)  # a name the registry lacks fails at import, not at first use
+        if spec.type is not self.msg_type:
+            raise TopicTypeError(f"Topics.{name}: the registry says {spec.type.__name__}")
         self.name = name
 
-    def __get__(self, obj: Topics | None, owner: type | None = None) -> str:
+    def __get__(self, obj: Topics | None, owner: type | None = None) -> Key[M]:
         if obj is None:
             raise AttributeError(f"Topics.{self.name} is a key of a Topics instance")
-        return obj.key(self.name)
+        return Key(f"{obj.root}/{topic(self.name).suffix}", self.msg_type)
 
 
 @dataclass(frozen=True)
@@ -116,31 +147,31 @@ class Topics:
         return f"{self.root}/**"
 
     # Each topic's key, from the registry (one place for the suffixes).
-    map = _Key()
-    pose = _Key()
-    cmd_vel = _Key()
-    scan = _Key()
-    obstacles = _Key()
-    goal = _Key()
-    replan = _Key()
-    path = _Key()
-    keypoint = _Key()
-    plan_result = _Key()
-    candidates = _Key()
-    odom = _Key()
-    sim_outcome = _Key()
-    goal_status = _Key()
-    clock = _Key()
-    vehicle = _Key()
+    map = _Key(m.MapMsg)
+    pose = _Key(m.PoseStamped)
+    cmd_vel = _Key(m.Twist)
+    scan = _Key(m.Scan)
+    obstacles = _Key(m.TrackedObstacles)
+    goal = _Key(m.Goal)
+    replan = _Key(m.ReplanRequest)
+    path = _Key(m.Path)
+    keypoint = _Key(m.KeyPoint)
+    plan_result = _Key(m.PlanResult)
+    candidates = _Key(m.Candidates)
+    odom = _Key(m.Twist)
+    sim_outcome = _Key(m.SimOutcome)
+    goal_status = _Key(m.GoalStatus)
+    clock = _Key(m.Header)
+    vehicle = _Key(m.VehicleStatus)
 
-    def status(self, service: str) -> str:
+    def status(self, service: str) -> Key[m.ServiceStatus]:
         """``zennav/<robot>/status/<service>``: that service's ServiceStatus."""
-        return f"{self.root}/status/{check_name('service', service)}"
+        return Key(f"{self.root}/status/{check_name('service', service)}", m.ServiceStatus)
 
     @property
-    def status_all(self) -> str:
+    def status_all(self) -> Key[m.ServiceStatus]:
         """A key expression matching every service's status."""
-        return f"{self.root}/status/*"
+        return Key(f"{self.root}/status/*", m.ServiceStatus)
 
     def alive(self, service: str) -> str:
         """``zennav/<robot>/alive/<service>``: that service's liveliness token."""
@@ -151,9 +182,10 @@ class Topics:
         """The prefix of every liveliness token (``Bus.alive(prefix)`` lists them)."""
         return f"{self.root}/alive"
 
-    def key(self, name: str) -> str:
+    def key(self, name: str) -> Key[m.Message]:
         """The key of the registry's topic ``name`` (``status`` gives the wildcard key)."""
-        return f"{self.root}/{topic(name).suffix}"
+        spec = topic(name)
+        return Key(f"{self.root}/{spec.suffix}", spec.type)
 
     def spec_of(self, key: str) -> TopicSpec | None:
         """The registry entry whose key is ``key`` (a status key matches ``status``)."""

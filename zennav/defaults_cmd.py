@@ -21,7 +21,7 @@ from typing import Any
 
 from common.stack import StackConfig
 from sim.scenario import ScannerSpec
-from zennav.up_cmd import SERVICE_CONFIGS
+from zennav.registry import SERVICE_CONFIGS
 
 STACK = "stack"  # the section name of the top-level launch keys
 REQUIRED = "required"

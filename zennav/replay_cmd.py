@@ -46,15 +46,12 @@ from common.codec import encode
 from common.config import ConfigError, build
 from common.kinematics import RobotParams
 from common.messages import Message, wire_fields
-from common.node import Node, NodeContext, delivery, make_clock
+from common.node import Node, NodeContext, ServiceSpec, delivery, make_clock
 from common.stack import load_stack
-from common.topics import Topics, topic
-from services.global_planner.config import GlobalPlannerConfig
-from services.global_planner.node import GlobalPlannerNode
-from services.local_planner.config import LocalPlannerConfig
-from services.local_planner.node import LocalPlannerNode
+from common.topics import Key, Topics, topic
 from zennav.errors import CliError
 from zennav.recording import Keep, Recorded, RecordingError, read_recording
+from zennav.registry import GLOBAL_PLANNER, LOCAL_PLANNER, SPECS
 from zennav.status_cmd import add_common, stack_endpoints
 
 WAIT = 5.0  # [s] wall, for a subscriber before the first message
@@ -65,17 +62,19 @@ MEASURED = {"PlanResult": frozenset({"plan_ms"})}  # fields that time the run, n
 
 @dataclass(frozen=True)
 class Through:
-    """A node --through can re-run: its class, its config class and the topics it publishes."""
+    """A node --through can re-run: its spec, and the topics only it publishes (replan has
+    other publishers), which are compared."""
 
-    node: type[Node]
-    config: type[Any]
-    outputs: tuple[str, ...]  # keys only this node publishes (replan has other publishers)
+    spec: ServiceSpec[Any]
+    outputs: tuple[str, ...]
+
+    @classmethod
+    def of(cls, spec: ServiceSpec[Any]) -> Through:
+        others = {t for s in SPECS if s is not spec for t in s.outputs}
+        return cls(spec, tuple(t for t in spec.outputs if t not in others))
 
 
-THROUGH: dict[str, Through] = {
-    "local_planner": Through(LocalPlannerNode, LocalPlannerConfig, ("cmd_vel", "candidates")),
-    "global_planner": Through(GlobalPlannerNode, GlobalPlannerConfig, ("path", "plan_result")),
-}
+THROUGH: dict[str, Through] = {s.name: Through.of(s) for s in (LOCAL_PLANNER, GLOBAL_PLANNER)}
 
 
 def add_parser(sub: Any) -> None:
@@ -371,7 +370,7 @@ def through(
             bus = MemoryBus(network)
             clock, _ = make_clock("sim", bus, topics)
             ctx = NodeContext(name, bus, topics, clock, config, robot, "sim", Path.cwd())
-            node = spec.node(ctx)
+            node = spec.spec.make_node(ctx)
             for t in spec.outputs:
                 bus.subscribe(topics.key(t), topic(t).type, rerun[t].append)
             node.start()
@@ -382,7 +381,7 @@ def through(
         elif base != "status":
             if base in SERVED:
                 served[base] = r.msg
-            player.publish(r.key, r.msg)
+            player.publish(Key(r.key, type(r.msg)), r.msg)  # as recorded
     if node is not None:
         node.close()
     return ThroughResult(name, {t: compare(recorded[t], rerun[t]) for t in spec.outputs})
@@ -398,7 +397,7 @@ def through_cmd(args: argparse.Namespace, keep: Keep | None) -> int:
     else:
         section, robot = {}, RobotParams()
     try:
-        config = config_with(name, section, args.set, spec.config)
+        config = config_with(name, section, args.set, spec.spec.config)
     except ConfigError as exc:
         raise CliError(str(exc)) from None
     try:

@@ -2,10 +2,11 @@
 Zenoh, supervised.
 
 Before anything starts it validates the stack config (common/stack.py): every service listed
-in ``services`` must have a module ``services.<name>`` and its section must build into that
-service's config class (:data:`SERVICE_CONFIGS`); the goal comes from ``goal:``, else from the
-scenario of world_sim's section. A bad config stops it with one line naming the file and the
-key, exit 2, with nothing started. ``--check`` stops there: it prints ``ok: FILE`` and exits 0.
+in ``services`` must be one of zennav/registry.py, its section must build into that service's
+config class, pass its spec's check and the files it names must load (the spec's ``files``);
+the goal comes from ``goal:``, else from the scenario of world_sim's section. A bad config
+stops it with one line naming the file and the key, exit 2, with nothing started.
+``--check`` stops there: it prints ``ok: FILE`` and exits 0.
 
 Networking: with no ``endpoints`` in the config, it picks free loopback ports for itself and
 every service (``local_endpoints``) and passes each child its ``--listen``/``--connect`` of the
@@ -75,44 +76,24 @@ from common.messages import (
     VehicleStatus,
 )
 from common.messages import Path as PathMsg
-from common.node import service_config
+from common.node import ServiceSpec, service_config
 from common.stack import UP, LoadedStack, load_stack, local_endpoints, mesh
 from common.topics import Topics
-from services.global_planner.config import GlobalPlannerConfig
-from services.keypoint_manager.config import KeypointManagerConfig
-from services.local_planner.config import LocalPlannerConfig
-from services.map_server.config import MapServerConfig
-from services.mavlink_bridge.config import MavlinkBridgeConfig
-from services.recorder.config import RecorderConfig
 from services.recorder.mcap_file import fresh_out, split_name
 from services.recorder.node import out_path
 from services.rerun_sink.config import RerunSinkConfig
-from services.world_sim.config import WorldSimConfig
 from sim.scenario import Scenario, load_scenario
 from zennav.drive_figure import DriveTrace, draw_drive
 from zennav.errors import CliError
+from zennav.registry import BY_NAME, RECORDER, RERUN_SINK, SPECS
 from zennav.status_cmd import remove_runtime, write_runtime
 
 T = TypeVar("T")
+C = TypeVar("C")
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "stack.yaml"
 
-SERVICE_CONFIGS: dict[str, type[Any]] = {
-    "map_server": MapServerConfig,
-    "global_planner": GlobalPlannerConfig,
-    "keypoint_manager": KeypointManagerConfig,
-    "local_planner": LocalPlannerConfig,
-    "world_sim": WorldSimConfig,
-    "mavlink_bridge": MavlinkBridgeConfig,
-    "recorder": RecorderConfig,
-    "rerun_sink": RerunSinkConfig,
-}
-"""Every service zennav knows: its name (``python -m services.<name>``) and config class."""
-
 GOAL_HOLDER = "keypoint_manager"  # takes Goal requests, publishes and serves goal_status
-SIM = "world_sim"
-RECORDER = "recorder"  # given --out: where `up` says the recording is
-RERUN = "rerun_sink"
 RRD_NAME = "rerun.rrd"  # in --out
 STALE_POSE = 1.0  # [s] wall: no pose this long and the speed is not known
 
@@ -170,6 +151,11 @@ class Plan:
     scenario: Scenario | None  # world_sim's, when it runs here
     goal: tuple[float, float] | None  # [m] ENU
 
+    def section(self, spec: ServiceSpec[C]) -> C | None:
+        """The built section of the service of ``spec``, None when it does not run here."""
+        section = self.sections.get(spec.name)
+        return section if isinstance(section, spec.config) else None
+
 
 def validate(loaded: LoadedStack) -> Plan:
     """Every local service exists and its section builds; ConfigError naming file and key."""
@@ -177,22 +163,11 @@ def validate(loaded: LoadedStack) -> Plan:
     cfg = loaded.config
     sections: dict[str, Any] = {}
     for name in cfg.services:
-        cls = SERVICE_CONFIGS.get(name)
-        try:
-            spec = importlib.util.find_spec(f"services.{name}.__main__")
-        except ModuleNotFoundError:
-            spec = None
+        spec = BY_NAME.get(name)
         if spec is None:
-            known = ", ".join(SERVICE_CONFIGS)
-            raise ConfigError(
-                f"{where}: services: unknown service {name!r} "
-                f"(no module services.{name}; known: {known})"
-            )
-        if cls is None:
-            raise ConfigError(
-                f"{where}: services: {name!r} has no config class in zennav.up_cmd.SERVICE_CONFIGS"
-            )
-        sections[name] = service_config(loaded, name, cls)
+            known = ", ".join(BY_NAME)
+            raise ConfigError(f"{where}: services: unknown service {name!r} (known: {known})")
+        sections[name] = service_config(loaded, name, spec.config)
     if cfg.vehicle is not None:
         try:
             found = importlib.util.find_spec(cfg.vehicle.module) is not None
@@ -200,15 +175,22 @@ def validate(loaded: LoadedStack) -> Plan:
             found = False
         if not found:
             raise ConfigError(f"{where}: vehicle.module: no module {cfg.vehicle.module!r}")
-    scenario = None
-    for name, section in sections.items():  # the files the sections name load
-        if isinstance(section, MapServerConfig) and section.map is not None:
-            _load(loaded, f"{name}.map", section.map, load_map)
-        elif isinstance(section, MapServerConfig) and section.scenario is not None:
-            _load(loaded, f"{name}.scenario", section.scenario, load_scenario)
-        elif isinstance(section, WorldSimConfig):
-            section.check_time_base(cfg.time_base, f"{where}: {name}")
-            scenario = _load(loaded, f"{name}.scenario", section.scenario, load_scenario)
+    scenario: Scenario | None = None
+    for name, section in sections.items():  # the checks of each spec, the files it names
+        spec = BY_NAME[name]
+        if spec.check is not None:
+            spec.check(section, cfg.time_base, f"{where}: {name}")
+        for f in spec.files:
+            relative = getattr(section, f.key)
+            if relative is None:
+                continue
+            key = f"{name}.{f.key}"
+            if f.kind == "map":
+                _load(loaded, key, relative, load_map)
+                continue
+            named = _load(loaded, key, relative, load_scenario)
+            if f.goal:
+                scenario = named
     goal = cfg.goal if cfg.goal is not None else scenario.goal if scenario is not None else None
     if goal is not None and scenario is not None:
         grid = scenario.grid
@@ -242,8 +224,8 @@ class Recording:
 def recording_path(plan: Plan, out: Path | None) -> Recording | None:
     """The recorder's file when it runs here: ``OUT/recording.mcap`` with --out, else its
     section's ``out`` (absolute, never an existing recording's name); None without it."""
-    section = plan.sections.get(RECORDER)
-    if not isinstance(section, RecorderConfig):
+    section = plan.section(RECORDER)
+    if section is None:
         return None
     wanted = out / "recording.mcap" if out is not None else out_path(section.out)
     path = fresh_out(wanted.absolute())
@@ -252,12 +234,15 @@ def recording_path(plan: Plan, out: Path | None) -> Recording | None:
 
 
 def stack_goal(loaded: LoadedStack) -> tuple[float, float] | None:
-    """The goal `zennav up` sends: ``goal:``, else the scenario's of world_sim's section."""
+    """The goal `zennav up` sends: ``goal:``, else that of the scenario a section names for
+    it (world_sim's)."""
     if loaded.config.goal is not None:
         return loaded.config.goal
-    sim = loaded.sections.get(SIM)
-    if sim is not None and isinstance(sim.get("scenario"), str):
-        return load_scenario(loaded.resolve(sim["scenario"])).goal
+    for spec in SPECS:
+        section = loaded.sections.get(spec.name, {})
+        for f in spec.files:
+            if f.goal and isinstance(section.get(f.key), str):
+                return load_scenario(loaded.resolve(section[f.key])).goal
     return None
 
 
@@ -271,17 +256,19 @@ def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def rerun_args(headless: bool, section: Any, out: Path | None) -> tuple[list[str], str]:
-    """The rerun_sink's --sink/--rrd for this run, and where the view will be: --headless
-    writes an .rrd (into --out if given, else the section's file); otherwise a section that
-    serves a viewer serves it, and where a display exists a viewer is spawned."""
+def rerun_args(
+    headless: bool, section: RerunSinkConfig, out: Path | None
+) -> tuple[dict[str, str], str]:
+    """The rerun_sink's section keys for this run (its --sink/--rrd), and where the view will
+    be: --headless writes an .rrd (into --out if given, else the section's file); otherwise a
+    section that serves a viewer serves it, and where a display exists a viewer is spawned."""
     url = f"rerun+http://127.0.0.1:{section.grpc_port}/proxy"
     if not headless and section.sink == "serve":
-        return ["--sink", "serve"], url
+        return {"sink": "serve"}, url
     if not headless and has_display():
-        return ["--sink", "spawn"], f"viewer at {url}"
+        return {"sink": "spawn"}, f"viewer at {url}"
     rrd = (out / RRD_NAME) if out is not None else Path(section.rrd)
-    return ["--sink", "rrd", "--rrd", str(rrd)], str(rrd.resolve())
+    return {"sink": "rrd", "rrd": str(rrd)}, str(rrd.resolve())
 
 
 def rerun_seen(where: str | None) -> str | None:
@@ -532,17 +519,19 @@ def run_cmd(args: argparse.Namespace) -> int:
         log_path = out / "logs" / "vehicle.log" if out is not None else None
         argv = [sys.executable, "-m", cfg.vehicle.module, *cfg.vehicle.args]
         children["vehicle"] = Child("vehicle", argv, log_path)
+    overrides: dict[str, dict[str, str]] = {}  # service: {section key: text}, by its flags
+    if recording is not None:
+        overrides[RECORDER.name] = {"out": str(recording.requested)}
+    rerun = plan.section(RERUN_SINK)
+    if rerun is not None:
+        overrides[RERUN_SINK.name], rerun_where = rerun_args(args.headless, rerun, out)
     for name in cfg.services:
         argv = [sys.executable, "-m", f"services.{name}", "--config", str(loaded.path)]
-        if name == RECORDER and recording is not None:
-            argv += ["--out", str(recording.requested)]
+        argv += BY_NAME[name].argv(overrides.get(name, {}))
         if picked:
             listen, connect = mesh(endpoints, name)
             argv += [a for ep in listen for a in ("--listen", ep)]
             argv += [a for ep in connect for a in ("--connect", ep)]
-        if name == RERUN:
-            extra, rerun_where = rerun_args(args.headless, plan.sections[name], out)
-            argv += extra
         log_path = out / "logs" / f"{name}.log" if out is not None else None
         children[name] = Child(name, argv, log_path)
 

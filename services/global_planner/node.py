@@ -20,7 +20,7 @@ import numpy as np
 from common.clearance import DistanceField, known_map_field
 from common.grid import OccupancyGrid
 from common.messages import GoalStatus, MapMsg, Path, PlanResult, PoseStamped, ReplanRequest
-from common.node import Node, NodeContext, run_service
+from common.node import Node, NodeContext
 from services.global_planner.car_path import car_path
 from services.global_planner.config import GlobalPlannerConfig
 from services.global_planner.errors import PlanningError
@@ -31,7 +31,7 @@ from services.global_planner.routes import Commitment, rest_of
 class GlobalPlannerNode(Node):
     tick_period = 0.02
 
-    def __init__(self, ctx: NodeContext) -> None:
+    def __init__(self, ctx: NodeContext[GlobalPlannerConfig]) -> None:
         super().__init__(ctx)
         self.cfg: GlobalPlannerConfig = ctx.config
         self.radius = ctx.robot.radius  # [m]
@@ -256,7 +256,3 @@ def remembered_blocks(
             continue
         blocked |= np.hypot(cx - px, cy - py) <= reach
     return grid.with_blocked(blocked)
-
-
-def main() -> int:
-    return run_service("global_planner", GlobalPlannerConfig, GlobalPlannerNode)

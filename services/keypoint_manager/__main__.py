@@ -2,6 +2,7 @@
 
 import sys
 
-from services.keypoint_manager.node import main
+from common.node import run_service
+from services.keypoint_manager.spec import SPEC
 
-sys.exit(main())
+sys.exit(run_service(SPEC))

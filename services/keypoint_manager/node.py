@@ -34,7 +34,6 @@ from common.messages import (
 from common.node import (
     Node,
     NodeContext,
-    run_service,
 )
 from common.obstacle_layer import unexplained_hits
 from services.keypoint_manager.config import KeypointManagerConfig
@@ -44,7 +43,7 @@ MAPS_KEPT = 16  # map versions kept to pair a path with the map it was planned o
 
 
 class KeypointManagerNode(Node):
-    def __init__(self, ctx: NodeContext) -> None:
+    def __init__(self, ctx: NodeContext[KeypointManagerConfig]) -> None:
         super().__init__(ctx)
         self.cfg: KeypointManagerConfig = ctx.config
         self.radius = ctx.robot.radius  # [m]
@@ -265,7 +264,3 @@ class KeypointManagerNode(Node):
             self.bus.publish(
                 self.topics.replan, ReplanRequest(self.header(self.topics.replan), status.reason)
             )
-
-
-def main() -> int:
-    return run_service("keypoint_manager", KeypointManagerConfig, KeypointManagerNode)

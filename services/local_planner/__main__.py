@@ -2,6 +2,7 @@
 
 import sys
 
-from services.local_planner.node import main
+from common.node import run_service
+from services.local_planner.spec import SPEC
 
-sys.exit(main())
+sys.exit(run_service(SPEC))

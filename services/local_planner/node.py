@@ -34,7 +34,6 @@ from common.node import (
     Node,
     NodeContext,
     movers_of,
-    run_service,
     scan_ends_at,
 )
 from services.local_planner.carrot import Carrot
@@ -46,7 +45,7 @@ from services.local_planner.dwa import Evaluation
 class LocalPlannerNode(Node):
     tick_period = 0.005
 
-    def __init__(self, ctx: NodeContext) -> None:
+    def __init__(self, ctx: NodeContext[LocalPlannerConfig]) -> None:
         super().__init__(ctx)
         self.cfg: LocalPlannerConfig = ctx.config
         self.robot = ctx.robot
@@ -244,7 +243,3 @@ class LocalPlannerNode(Node):
                 r.best,
             ),
         )
-
-
-def main() -> int:
-    return run_service("local_planner", LocalPlannerConfig, LocalPlannerNode)

@@ -2,6 +2,7 @@
 
 import sys
 
-from services.map_server.node import main
+from common.node import run_service
+from services.map_server.spec import SPEC
 
-sys.exit(main())
+sys.exit(run_service(SPEC))

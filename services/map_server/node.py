@@ -24,14 +24,13 @@ from common.messages import Header, MapMsg
 from common.node import (
     Node,
     NodeContext,
-    run_service,
 )
 from common.obstacle_layer import clear_along_beams, unexplained_hits
 from services.map_server.config import MapServerConfig
 from sim.scenario import load_scenario
 
 
-def load_known_map(ctx: NodeContext) -> OccupancyGrid:
+def load_known_map(ctx: NodeContext[MapServerConfig]) -> OccupancyGrid:
     """The map the section names; a bad file is a one-line ConfigError naming it."""
     cfg: MapServerConfig = ctx.config
     try:
@@ -46,7 +45,9 @@ def load_known_map(ctx: NodeContext) -> OccupancyGrid:
 class MapServerNode(Node):
     tick_period = 0.02
 
-    def __init__(self, ctx: NodeContext, grid: OccupancyGrid | None = None) -> None:
+    def __init__(
+        self, ctx: NodeContext[MapServerConfig], grid: OccupancyGrid | None = None
+    ) -> None:
         """``grid``: a map already in memory (the lockstep runner's), instead of the file."""
         super().__init__(ctx)
         self.cfg: MapServerConfig = ctx.config
@@ -131,7 +132,3 @@ class MapServerNode(Node):
             if changed:
                 self.log.info("obstacle layer v%d: %d sensed cells", self.version, self.marked)
             self.publish()
-
-
-def main() -> int:
-    return run_service("map_server", MapServerConfig, MapServerNode)

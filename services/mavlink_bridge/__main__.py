@@ -2,6 +2,7 @@
 
 import sys
 
-from services.mavlink_bridge.node import main
+from common.node import run_service
+from services.mavlink_bridge.spec import SPEC
 
-sys.exit(main())
+sys.exit(run_service(SPEC))

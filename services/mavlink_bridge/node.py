@@ -29,7 +29,7 @@ from typing import Any
 
 from common.mavlink_signing import read_signing_key
 from common.messages import Pose2D, PoseStamped, Twist, VehicleStatus
-from common.node import Node, NodeContext, run_service
+from common.node import Node, NodeContext
 from services.mavlink_bridge import core as c
 from services.mavlink_bridge import protocol as p
 from services.mavlink_bridge.config import MavlinkBridgeConfig
@@ -144,7 +144,7 @@ class LinkThread:
 class MavlinkBridgeNode(Node):
     tick_period = TICK
 
-    def __init__(self, ctx: NodeContext) -> None:
+    def __init__(self, ctx: NodeContext[MavlinkBridgeConfig]) -> None:
         super().__init__(ctx)
         self.cfg: MavlinkBridgeConfig = ctx.config
         self.core = c.BridgeCore(self.cfg.settings(), ctx.robot)
@@ -285,10 +285,6 @@ class MavlinkBridgeNode(Node):
     def close(self) -> None:
         self.link.close()
         super().close()
-
-
-def main(argv: list[str] | None = None) -> int:
-    return run_service("mavlink_bridge", MavlinkBridgeConfig, MavlinkBridgeNode, argv)
 
 
 def status_text(msg: Any) -> str:

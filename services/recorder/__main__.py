@@ -2,6 +2,7 @@
 
 import sys
 
-from services.recorder.node import main
+from common.node import run_service
+from services.recorder.spec import SPEC
 
-sys.exit(main())
+sys.exit(run_service(SPEC))

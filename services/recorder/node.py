@@ -20,17 +20,15 @@ passes) overrides the section's ``out``.
 
 from __future__ import annotations
 
-import argparse
 import functools
 import json
 import queue
 import threading
 import time
-from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 
-from common.node import STATUS_PERIOD, Node, NodeContext, run_service
+from common.node import STATUS_PERIOD, Node, NodeContext
 from services.recorder.config import RecorderConfig
 from services.recorder.foxglove import VIEWS, schema_stub
 from services.recorder.mcap_file import RecordingSet, RecordingWriter, header_of
@@ -47,7 +45,7 @@ def out_path(template: str, now: float | None = None) -> Path:
 class RecorderNode(Node):
     tick_period = 0.2
 
-    def __init__(self, ctx: NodeContext, out: Path | None = None) -> None:
+    def __init__(self, ctx: NodeContext[RecorderConfig], out: Path | None = None) -> None:
         super().__init__(ctx)
         self.cfg: RecorderConfig = ctx.config
         self.expr = self.cfg.keys if self.cfg.keys is not None else ctx.topics.everything
@@ -210,16 +208,3 @@ class RecorderNode(Node):
                 self.missing(),
                 ", ".join(str(p) for p in self.set.files),
             )
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(add_help=False)
-    parser.add_argument("--out", type=Path, default=None)
-    known, rest = parser.parse_known_args(argv)
-    return run_service(
-        "recorder",
-        RecorderConfig,
-        lambda ctx: RecorderNode(ctx, out=known.out),
-        rest,
-        cpu=RecorderConfig.cpu,
-    )

@@ -2,6 +2,7 @@
 
 import sys
 
-from services.rerun_sink.node import main
+from common.node import run_service
+from services.rerun_sink.spec import SPEC
 
-sys.exit(main())
+sys.exit(run_service(SPEC))

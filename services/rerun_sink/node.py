@@ -13,16 +13,15 @@ the section (what `zennav up` passes: ``--headless`` writes the .rrd into its --
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 from common.messages import Message
-from common.node import Node, NodeContext, run_service
+from common.node import Node, NodeContext
 from common.topics import topic
 from services.rerun_sink.config import RerunSinkConfig
 from services.rerun_sink.flow import DropOldest, Throttle
@@ -65,7 +64,9 @@ def load_rr_log() -> ModuleType:
 class RerunSinkNode(Node):
     tick_period = 0.1  # [s] a viewer needs no more; fewer wake-ups beside the control loop
 
-    def __init__(self, ctx: NodeContext, loader: Callable[[], ModuleType] = load_rr_log) -> None:
+    def __init__(
+        self, ctx: NodeContext[RerunSinkConfig], loader: Callable[[], ModuleType] = load_rr_log
+    ) -> None:
         super().__init__(ctx)
         self.cfg: RerunSinkConfig = ctx.config
         throttle = Throttle(dataclasses.asdict(self.cfg.throttle))
@@ -153,25 +154,3 @@ class RerunSinkNode(Node):
         self.report()
         self.rec.flush(timeout_sec=2.0)
         self.rec.disconnect()
-
-
-def parse_overrides(argv: Sequence[str]) -> tuple[dict[str, str], list[str]]:
-    """``--sink`` and ``--rrd`` (what `zennav up` passes) and the rest for run_service."""
-    p = argparse.ArgumentParser(add_help=False)
-    p.add_argument("--sink", choices=("rrd", "serve", "spawn"), default=None)
-    p.add_argument("--rrd", default=None)
-    ns, rest = p.parse_known_args(list(argv))
-    overrides = {k: v for k, v in vars(ns).items() if v is not None}
-    return overrides, rest
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    import sys
-
-    overrides, rest = parse_overrides(sys.argv[1:] if argv is None else argv)
-
-    def make(ctx: NodeContext) -> RerunSinkNode:
-        ctx.config = dataclasses.replace(ctx.config, **overrides)
-        return RerunSinkNode(ctx)
-
-    return run_service("rerun_sink", RerunSinkConfig, make, rest, cpu=RerunSinkConfig.cpu)

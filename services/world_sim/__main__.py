@@ -2,6 +2,7 @@
 
 import sys
 
-from services.world_sim.node import main
+from common.node import run_service
+from services.world_sim.spec import SPEC
 
-sys.exit(main())
+sys.exit(run_service(SPEC))

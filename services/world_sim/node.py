@@ -47,7 +47,7 @@ from common.messages import (
     TrackedObstacles,
     Twist,
 )
-from common.node import Node, NodeContext, run_service
+from common.node import Node, NodeContext
 from services.world_sim.config import WorldSimConfig
 from sim.scenario import Scenario, build_world, load_scenario
 from sim.sensors import Scan as SensedScan
@@ -55,7 +55,7 @@ from sim.sensors import TrackedObstacle as SensedObstacle
 from sim.world import World
 
 
-def load(ctx: NodeContext) -> Scenario:
+def load(ctx: NodeContext[WorldSimConfig]) -> Scenario:
     cfg: WorldSimConfig = ctx.config
     try:
         return load_scenario(ctx.resolve(cfg.scenario))
@@ -66,7 +66,7 @@ def load(ctx: NodeContext) -> Scenario:
 class WorldSimNode(Node):
     def __init__(
         self,
-        ctx: NodeContext,
+        ctx: NodeContext[WorldSimConfig],
         clock: Callable[[], float] = time.monotonic,
         scenario: Scenario | None = None,
     ) -> None:
@@ -165,7 +165,7 @@ class SensorsOnlyNode(Node):
     """world_sim around a vehicle: the pose from the bus, the world's senses and verdict back
     (see the module docstring)."""
 
-    def __init__(self, ctx: NodeContext, scenario: Scenario | None = None) -> None:
+    def __init__(self, ctx: NodeContext[WorldSimConfig], scenario: Scenario | None = None) -> None:
         super().__init__(ctx)
         self.cfg: WorldSimConfig = ctx.config
         self.cfg.check_time_base(ctx.time_base, "world_sim")
@@ -290,11 +290,7 @@ def publish_outcome(
     node.bus.publish(key, SimOutcome(node.header(key, stamp), state, hit, st.x, st.y, d, progress))
 
 
-def make_node(ctx: NodeContext) -> Node:
+def make_node(ctx: NodeContext[WorldSimConfig]) -> Node:
     """The sim's own robot, or with ``sensors_only`` the world around a vehicle."""
     cfg: WorldSimConfig = ctx.config
     return SensorsOnlyNode(ctx) if cfg.sensors_only else WorldSimNode(ctx)
-
-
-def main() -> int:
-    return run_service("world_sim", WorldSimConfig, make_node)

@@ -118,7 +118,8 @@ def test_serve_and_get() -> None:
     assert got == grid_msg
     assert got is not grid_msg
     assert client.get(T.pose, PoseStamped, timeout=0.1) is None  # nobody serves it
-    assert client.get(T.map, PoseStamped, timeout=0.1) is None  # wrong type: dropped, counted
+    # a plain key (no type of its own) with the wrong type: dropped, counted
+    assert client.get(str(T.map), PoseStamped, timeout=0.1) is None
     assert client.dropped == {T.map: 1}
     with pytest.raises(ValueError, match="timeout"):
         client.get(T.map, MapMsg, timeout=0)
@@ -250,7 +251,7 @@ def test_another_release_is_counted_apart_and_logged_once_per_key(
     bus = MemoryBus(clock=clock)
     got: list[PoseStamped] = []
     bus.subscribe(T.pose, PoseStamped, got.append)
-    bus.subscribe(T.odom, PoseStamped, got.append)
+    bus.subscribe(str(T.odom), PoseStamped, got.append)  # a plain key: any type
     with caplog.at_level(logging.WARNING, logger="zennav.bus"):
         bus.publish_raw(T.pose, from_release(pose(1), "PoseStamped"))  # the release before
         bus.publish_raw(T.pose, from_release(pose(2), "PoseStamped/3"))
@@ -274,7 +275,7 @@ def test_another_release_is_counted_apart_and_logged_once_per_key(
 def test_a_reply_from_another_release_is_counted_apart() -> None:
     bus = MemoryBus()
     bus.serve_raw(T.map, lambda: from_release(pose(1), "PoseStamped"))
-    assert bus.get(T.map, PoseStamped) is None
+    assert bus.get(str(T.map), PoseStamped) is None  # a plain key: any type
     assert bus.other_release == {T.map: 1}
     assert bus.dropped == {}
 

@@ -34,7 +34,7 @@ from common.bus import (
     ZenohTransport,
     zenoh_config,
 )
-from common.messages import Header, MapMsg, Pose2D, PoseStamped, Twist
+from common.messages import Goal, Header, MapMsg, Pose2D, PoseStamped, Twist
 from common.stack import free_port_base
 from common.topics import Topics
 
@@ -222,7 +222,8 @@ def test_get_a_map_served_by_another_process(bus: ZenohBus, spawn: Callable[[str
     assert (got.width, got.height, got.resolution, got.origin) == (w, h, 0.25, (-1.0, -2.0))
     assert got.data == bytes((x * y) % 3 == 0 for y in range(h) for x in range(w))
     assert got.header == Header(5.0, 1)
-    assert bus.get(T.map, Twist, timeout=2.0) is None  # the wrong type is dropped and counted
+    # on a plain key (no type of its own) the wrong type is dropped and counted
+    assert bus.get(str(T.map), Twist, timeout=2.0) is None
     assert bus.dropped == {T.map: 1}
 
 
@@ -380,7 +381,7 @@ def test_has_subscribers_follows_the_subscribers(
 ) -> None:
     other = peer()
     assert not bus.has_subscribers(T.goal)  # it once said True for any key
-    sub = other.subscribe(T.goal, PoseStamped, lambda _m: None)
+    sub = other.subscribe(T.goal, Goal, lambda _m: None)
     assert wait_for(lambda: bus.has_subscribers(T.goal))
     sub.undeclare()
     assert wait_for(lambda: not bus.has_subscribers(T.goal))

@@ -3,9 +3,12 @@ sequence numbers, the node clock of a time base, and the heartbeat, on the in-me
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import logging
 import math
 from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 import pytest
@@ -26,12 +29,16 @@ from common.messages import (
 )
 from common.movers import MovingObstacleEstimate
 from common.node import (
+    FileKey,
     Heartbeat,
     Latest,
     Node,
     NodeContext,
+    Override,
     PoseHistory,
     ScanPairing,
+    ServiceSpec,
+    SpecError,
     make_clock,
     movers_of,
     scan_ends_at,
@@ -47,7 +54,7 @@ def pose(stamp: float, x: float = 0.0, seq: int = 1) -> PoseStamped:
     return PoseStamped(Header(stamp, seq), Pose2D(x, 0.0, 0.0))
 
 
-def ctx(bus: MemoryBus, clock: SimClock | WallClock, name: str = "svc") -> NodeContext:
+def ctx(bus: MemoryBus, clock: SimClock | WallClock, name: str = "svc") -> NodeContext[None]:
     return NodeContext(
         name, bus, TOPICS, clock, None, RobotParams(), "sim", Path("/"), logging.getLogger("t")
     )
@@ -78,7 +85,7 @@ def test_make_clock_sim_follows_the_clock_key_and_wall_is_monotonic() -> None:
     assert clock.now() == 0.0
     world.publish(TOPICS.clock, Header(3.5, 1))
     assert clock.now() == 3.5
-    world.publish(TOPICS.pose, Header(9.0, 1))  # another key does not move it
+    world.publish(str(TOPICS.pose), Header(9.0, 1))  # another key does not move it
     assert clock.now() == 3.5
     sub.undeclare()
     world.publish(TOPICS.clock, Header(4.0, 2))
@@ -325,6 +332,74 @@ def test_service_config_builds_a_section_or_names_file_and_key(tmp_path: Path) -
     msg = str(info.value)
     assert msg.startswith(f"{p.resolve()}: global_planner: unknown key 'replan_intervall'")
     assert "\n" not in msg
+
+
+# ---------------------------------------------------------------- a service as data
+
+
+@dataclasses.dataclass(frozen=True)
+class ViewConfig:
+    sink: Literal["rrd", "serve"] = "rrd"  # [-]
+    rrd: str = "out.rrd"  # [-]
+    scenario: str | None = None  # [-]
+
+    def __post_init__(self) -> None:
+        if not self.rrd.endswith(".rrd"):
+            raise ValueError(f"rrd must name an .rrd file, got {self.rrd!r}")
+
+
+def view_spec(**changes: object) -> ServiceSpec[ViewConfig]:
+    fields: dict[str, Any] = {
+        "name": "view",
+        "config": ViewConfig,
+        "make_node": Node,
+        "role": "observer",
+        "inputs": ("pose", "map"),
+        "outputs": (),
+        "files": (FileKey("scenario", "scenario"),),
+        "overrides": (Override("--sink", "sink"), Override("--rrd", "rrd")),
+    }
+    return ServiceSpec(**(fields | changes))
+
+
+def test_a_spec_names_only_registry_topics_and_keys_of_its_section() -> None:
+    assert view_spec().choices("sink") == ("rrd", "serve")
+    assert view_spec().choices("rrd") is None
+    with pytest.raises(SpecError, match="'posture' is no topic"):
+        view_spec(inputs=("posture",))
+    with pytest.raises(SpecError, match="an observer publishes nothing"):
+        view_spec(outputs=("map",))
+    with pytest.raises(SpecError, match="no key 'map'"):
+        view_spec(files=(FileKey("map", "map"),))
+    with pytest.raises(SpecError, match="no key 'out'"):
+        view_spec(overrides=(Override("--out", "out"),))
+    with pytest.raises(SpecError, match="service name"):
+        view_spec(name="a/b")
+    view_spec(role="robot", outputs=("map",))  # a robot's service may publish
+
+
+def test_a_spec_turns_section_keys_into_its_flags_and_back() -> None:
+    spec = view_spec()
+    argv = spec.argv({"sink": "serve", "rrd": "x.rrd"})
+    assert argv == ["--sink", "serve", "--rrd", "x.rrd"]
+    with pytest.raises(SpecError, match="no flag overrides 'scenario'"):
+        spec.argv({"scenario": "s.yaml"})
+    parser = argparse.ArgumentParser()
+    for o in spec.overrides:
+        parser.add_argument(o.flag, dest=o.key, default=None)
+    assert spec.overridden(ViewConfig(), parser.parse_args(argv)) == ViewConfig("serve", "x.rrd")
+    unchanged = ViewConfig(rrd="keep.rrd")
+    assert spec.overridden(unchanged, parser.parse_args([])) is unchanged
+    with pytest.raises(ConfigError, match=r"view: the command line: rrd must name an \.rrd"):
+        spec.overridden(ViewConfig(), parser.parse_args(["--rrd", "x.txt"]))
+
+
+def test_a_node_context_is_typed_by_its_config() -> None:
+    net = MemoryNetwork()
+    c: NodeContext[ViewConfig] = NodeContext(
+        "view", MemoryBus(net), TOPICS, SimClock(), ViewConfig(), RobotParams()
+    )
+    assert c.config.sink == "rrd"  # mypy knows the field: ctx.config is a ViewConfig
 
 
 # ---------------------------------------------------------------- placing scans at their stamp

@@ -8,7 +8,8 @@ import pytest
 import zenoh
 
 from common import messages as m
-from common.topics import REGISTRY, TopicError, Topics, topic
+from common.bus import MemoryBus, MemoryNetwork
+from common.topics import REGISTRY, Key, TopicError, Topics, TopicTypeError, _Key, topic
 
 KEYS = (
     "map",
@@ -162,3 +163,50 @@ def test_spec_of_finds_the_topic_of_a_key() -> None:
     assert t.spec_of("zennav/r1/status/a/b") is None  # one service name, no deeper
     assert t.spec_of("zennav/r1/sim") is None
     assert t.spec_of(t.alive("map_server")) is None  # tokens are not topics
+
+
+# ---------------------------------------------------------------- typed keys
+
+
+def test_every_key_of_topics_carries_its_registry_type() -> None:
+    t = Topics("typed")
+    for spec in REGISTRY:
+        key = t.key(spec.name)
+        assert isinstance(key, Key)
+        assert key.msg_type is spec.type
+        if spec.name != "status":
+            attr = getattr(t, spec.name)
+            assert attr == key
+            assert attr.msg_type is spec.type
+    assert t.status("svc").msg_type is m.ServiceStatus
+    assert t.status_all.msg_type is m.ServiceStatus
+    assert t.pose == "zennav/typed/pose"  # still the key expression, as a str
+    assert {t.pose: 1}["zennav/typed/pose"] == 1
+
+
+def test_a_subscription_of_the_wrong_type_fails_when_it_is_made() -> None:
+    t = Topics("typed")
+    bus = MemoryBus(MemoryNetwork())
+    got: list[m.PoseStamped] = []
+    with pytest.raises(TopicTypeError, match="zennav/typed/pose carries PoseStamped, not Scan"):
+        bus.subscribe(t.pose, m.Scan, lambda _m: None)  # type: ignore[misc]
+    with pytest.raises(TopicTypeError, match="carries Scan, not PoseStamped"):
+        bus.get(t.scan, m.PoseStamped, timeout=0.01)  # type: ignore[misc]
+    bus.subscribe(t.pose, m.PoseStamped, got.append)
+    pose = m.PoseStamped(m.Header(1.0, 1), m.Pose2D(1.0, 2.0, 0.0))
+    with pytest.raises(TopicTypeError, match="carries PoseStamped, not Twist"):
+        bus.publish(t.pose, m.Twist(m.Header(1.0, 1), 0.0, 0.0))  # type: ignore[misc]
+    bus.publish(t.pose, pose)
+    assert got == [pose]
+    # odom and cmd_vel share a type: the key, not the type, tells them apart
+    bus.publish(t.odom, m.Twist(m.Header(1.0, 1), 0.0, 0.0))
+
+
+def test_a_plain_key_takes_any_type_and_the_topics_class_agrees_with_the_registry() -> None:
+    bus = MemoryBus(MemoryNetwork())
+    got: list[m.Header] = []
+    bus.subscribe("raw/key", m.Header, got.append)  # type: ignore[arg-type]
+    bus.publish("raw/key", m.Header(2.0, 1))  # type: ignore[arg-type]
+    assert got == [m.Header(2.0, 1)]
+    with pytest.raises(TopicTypeError, match=r"Topics\.pose: the registry says PoseStamped"):
+        _Key(m.Scan).__set_name__(Topics, "pose")  # what a class body with it runs

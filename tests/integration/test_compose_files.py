@@ -17,7 +17,7 @@ from typing import Any
 import yaml
 
 from common.stack import UP, endpoint, free_port_base, load_stack, mesh
-from zennav.up_cmd import SERVICE_CONFIGS
+from zennav.registry import BY_NAME, EXTERNAL, SPECS
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 COMPOSE_FILE = REPO_ROOT / "docker-compose.yml"
@@ -28,18 +28,10 @@ COMPOSE_CONFIG = REPO_ROOT / "configs" / "compose.yaml"
 # The compose stack is the simulated robot's; a vehicle's services (the MAVLink bridge)
 # need a vehicle and run from a vehicle's config instead.
 VEHICLE_ONLY = {"mavlink_bridge"}
-SIM_SERVICES = tuple(n for n in SERVICE_CONFIGS if n not in VEHICLE_ONLY)
+SIM_SERVICES = tuple(s.name for s in SPECS if s.name not in VEHICLE_ONLY)
 STACK_CONFIG = REPO_ROOT / "configs" / "stack.yaml"
-PORTS = {  # the fixed endpoints the compose files and scripts/compose_test.sh agree on
-    UP: 7447,
-    "map_server": 7448,
-    "global_planner": 7449,
-    "keypoint_manager": 7450,
-    "local_planner": 7451,
-    "world_sim": 7452,
-    "recorder": 7453,
-    "rerun_sink": 7454,
-}
+FIRST_PORT = 7447  # the supervisor's ("up"); then each service's, in the registry's order
+PORTS = {name: FIRST_PORT + i for i, name in enumerate((UP, *SIM_SERVICES))}
 RECORDINGS_IN_IMAGE = "/recordings"  # the recorder's out, a volume on the host's build/recordings
 
 
@@ -58,7 +50,9 @@ def test_compose_keeps_to_what_docker_compose_1_29_and_v2_accept() -> None:
     assert "name" not in doc  # compose v2 only
     assert set(doc) <= {"services", "x-zennav"}
     keys = {"image", "build", "network_mode", "restart", "stop_grace_period", "command"}
-    mounts = {"recorder", "rerun_sink"}  # the recordings and the .rrd go to the host
+    # the observers' files (the recordings, the .rrd) go to the host
+    mounts = {s.name for s in SPECS if s.role == "observer"}
+    assert mounts == {"recorder", "rerun_sink"}
     for name, svc in doc["services"].items():
         assert set(svc) <= keys | ({"volumes"} if name in mounts else set())
 
@@ -79,6 +73,21 @@ def test_one_compose_service_per_service_with_the_names_of_zennav_up() -> None:
             f"services.{name}",
             f"--config={CONFIG_IN_IMAGE}",
         ], name
+
+
+def test_the_compose_stack_is_every_service_of_the_registry_a_simulated_robot_runs() -> None:
+    """Checked against the specs (zennav/registry.py): the robot's loop is closed within the
+    compose stack, every topic a service there consumes is produced there (or sent by the
+    operator), and only a vehicle's services are left out."""
+    services = tuple(compose()["services"])
+    assert all(name in BY_NAME for name in services)
+    assert set(BY_NAME) - set(services) == VEHICLE_ONLY
+    made = {t for name in services for t in BY_NAME[name].outputs}
+    for name in services:
+        # the vehicle's status comes from a bridge: keypoint_manager follows one if it runs
+        missing = set(BY_NAME[name].inputs) - made - set(EXTERNAL) - {"vehicle", "status"}
+        assert not missing, (name, missing)
+    assert "vehicle" in BY_NAME["mavlink_bridge"].outputs
 
 
 def test_the_compose_config_gives_every_service_its_fixed_loopback_endpoint() -> None:

@@ -15,7 +15,7 @@ from zennav.defaults_cmd import (
     keys,
     markdown,
 )
-from zennav.up_cmd import SERVICE_CONFIGS
+from zennav.registry import SERVICE_CONFIGS
 
 
 def test_every_config_class_is_a_section() -> None:

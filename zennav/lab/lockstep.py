@@ -3,7 +3,8 @@ with a stepped sim clock, deterministically. The experiments and `zennav simulat
 their figures are of the nodes users run, map server included.
 
 Each cycle: world_sim steps the world by one ``dt`` with the newest command and publishes the
-clock, the tracked obstacles, the scan, odometry and the pose; then map_server marks and
+clock, the tracked obstacles, the scan, odometry and the pose; then the other nodes tick in
+the order the stack's graph gives (zennav/registry.py, common/graph.py): map_server marks and
 clears, keypoint_manager follows (and may ask for a replan), global_planner plans,
 keypoint_manager adopts a new path, local_planner commands. Every message goes through the
 codec, as over Zenoh; nothing is shared between the nodes but the bus.
@@ -26,7 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -60,8 +61,10 @@ from services.map_server.node import MapServerNode
 from services.world_sim.config import WorldSimConfig
 from services.world_sim.node import WorldSimNode
 from sim.scenario import Scenario
+from zennav.registry import lockstep_order
 
 GOAL_ID = 1
+C = TypeVar("C")
 
 
 class Arm(StrEnum):
@@ -177,7 +180,7 @@ def run(
     log.setLevel(logging.ERROR)  # a run's collision is a result here, not news
     label = f"<scenario {sc.name}>"
 
-    def ctx(name: str, config: Any) -> NodeContext:
+    def ctx(name: str, config: C) -> NodeContext[C]:
         bus = MemoryBus(network, logger=log)
         clock, _ = make_clock("sim", bus, topics)
         return NodeContext(name, bus, topics, clock, config, s.robot, "sim", Path.cwd(), log)
@@ -194,23 +197,25 @@ def run(
     ms_cfg = build(MapServerConfig, {**s.map_server, "scenario": label})
 
     world = WorldSimNode(ctx("world_sim", ws_cfg), scenario=sc)
-    map_server = MapServerNode(ctx("map_server", ms_cfg), grid=sc.grid)
     local = LocalPlannerNode(ctx("local_planner", lp_cfg))
-    order: list[Node]
+    built: dict[str, Node] = {
+        "world_sim": world,
+        "map_server": MapServerNode(ctx("map_server", ms_cfg), grid=sc.grid),
+        "local_planner": local,
+    }
     if fusion:
-        keypoints = KeypointManagerNode(ctx("keypoint_manager", s.keypoint_manager))
-        planner = GlobalPlannerNode(ctx("global_planner", gp_cfg))
-        nodes: list[Node] = [world, map_server, keypoints, planner, local]
-        order = [map_server, keypoints, planner, keypoints, local]
-    else:
-        nodes = [world, map_server, local]
-        order = [map_server, local]
+        built["keypoint_manager"] = KeypointManagerNode(ctx("keypoint_manager", s.keypoint_manager))
+        built["global_planner"] = GlobalPlannerNode(ctx("global_planner", gp_cfg))
+    ticks = lockstep_order(list(built))  # world_sim last: it steps after the others' ticks
+    assert ticks[-1] == "world_sim"
+    order = [built[n] for n in ticks[:-1]]
+    starts = [built[n] for n in dict.fromkeys(ticks)]
     runner = MemoryBus(network, logger=log)
     rec = Recorder(runner, topics)
     if tap is not None:
         tap(runner, topics, lambda: world.world.time)
-    # world_sim last: its first frame (t = 0) must reach nodes already listening
-    for n in [*nodes[1:], nodes[0]]:
+    # in tick order, world_sim last: its first frame (t = 0) must reach nodes already listening
+    for n in starts:
         n.start()
     goal_seq = 0
 
@@ -265,7 +270,7 @@ def run(
             break
         if state == "timeout" or w.time >= max_time:
             break
-    for n in nodes:
+    for n in [world, *starts[:-1]]:
         n.close()
     flips = count_flips(rec.paths, gp_cfg.commitment.same_route)
     refused = local.local.refused if local.local is not None else 0

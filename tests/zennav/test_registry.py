@@ -1,0 +1,81 @@
+"""zennav.registry: every service's spec, the stack's graph over them, the lockstep order."""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+from common.graph import edges, unproduced
+from common.topics import REGISTRY
+from zennav.registry import (
+    BY_NAME,
+    EVERY_SERVICE,
+    EXTERNAL,
+    LATE,
+    RECORDER,
+    RERUN_SINK,
+    SERVICE_CONFIGS,
+    SPECS,
+    lockstep_order,
+)
+
+SERVICES = Path(__file__).resolve().parents[2] / "services"
+FUSION = ["world_sim", "map_server", "keypoint_manager", "global_planner", "local_planner"]
+
+
+def test_every_service_package_has_its_spec_and_the_registry_lists_each_once() -> None:
+    packages = sorted(p.name for p in SERVICES.iterdir() if (p / "__main__.py").is_file())
+    assert sorted(BY_NAME) == packages
+    assert len(SPECS) == len(BY_NAME)
+    for name in packages:
+        spec = importlib.import_module(f"services.{name}.spec").SPEC
+        assert BY_NAME[name] is spec
+        assert spec.name == name
+        main = (SERVICES / name / "__main__.py").read_text()
+        assert f"from services.{name}.spec import SPEC" in main
+    assert {s.name: s.config for s in SPECS} == SERVICE_CONFIGS
+
+
+def test_every_consumed_topic_has_a_producer_or_comes_from_the_operator() -> None:
+    missing = unproduced(SPECS)
+    assert set(missing) == {*EXTERNAL, *EVERY_SERVICE}
+    assert missing["status"] == ["recorder"]  # what only an observer records
+
+
+def test_observers_consume_only_and_nothing_consumes_what_only_an_observer_sees() -> None:
+    observers = [s for s in SPECS if s.role == "observer"]
+    assert {s.name for s in observers} == {"recorder", "rerun_sink"}
+    assert all(s.outputs == () for s in observers)
+    assert RECORDER.inputs == tuple(t.name for t in REGISTRY)
+    robot = [s for s in SPECS if s.role == "robot"]
+    assert all(s.outputs for s in robot)  # a robot service feeds the loop
+
+
+def test_the_lockstep_order_is_derived_from_the_graph() -> None:
+    assert lockstep_order(FUSION) == [
+        "map_server",
+        "keypoint_manager",
+        "global_planner",
+        "keypoint_manager",
+        "local_planner",
+        "world_sim",
+    ]
+    assert lockstep_order(FUSION[::-1]) == lockstep_order(FUSION)  # the listing does not matter
+    assert lockstep_order(["world_sim", "map_server", "local_planner"]) == [
+        "map_server",
+        "local_planner",
+        "world_sim",
+    ]
+
+
+def test_every_late_edge_is_an_edge_of_the_stack() -> None:
+    all_edges = edges(SPECS)
+    for late in LATE:
+        assert late.why
+        assert any(late.covers(e) for e in all_edges), late
+
+
+def test_the_overrides_zennav_up_passes_are_flags_of_the_service() -> None:
+    assert RERUN_SINK.argv({"sink": "rrd", "rrd": "x.rrd"}) == ["--sink", "rrd", "--rrd", "x.rrd"]
+    assert RECORDER.argv({"out": "r.mcap"}) == ["--out", "r.mcap"]
+    assert RERUN_SINK.choices("sink") == ("rrd", "serve", "spawn")
