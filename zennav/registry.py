@@ -39,6 +39,7 @@ __all__ = [
     "SPECS",
     "WORLD_SIM",
     "lockstep_order",
+    "markdown",
 ]
 
 SPECS: tuple[ServiceSpec[Any], ...] = (
@@ -79,3 +80,21 @@ LATE: tuple[Late, ...] = (
 def lockstep_order(names: Sequence[str]) -> list[str]:
     """The lockstep tick order of these services (world_sim last: it steps the world)."""
     return tick_order([BY_NAME[n] for n in names], LATE)
+
+
+def markdown() -> str:
+    """The stack's graph for the docs: each service with its role and topics, and the late
+    edges that give the lockstep order."""
+    lines = ["| service | role | consumes | publishes |", "|---|---|---|---|"]
+    for s in SPECS:
+        consumes, publishes = ", ".join(s.inputs) or "-", ", ".join(s.outputs) or "-"
+        lines.append(f"| {s.name} | {s.role} | {consumes} | {publishes} |")
+    lines += ["", "| from | topic | to | read | why |", "|---|---|---|---|---|"]
+    lines += [
+        f"| {lt.producer} | {lt.topic} | {lt.consumer} | {lt.when} | {lt.why} |" for lt in LATE
+    ]
+    order = lockstep_order(
+        ["world_sim", "map_server", "keypoint_manager", "global_planner", "local_planner"]
+    )
+    lines += ["", f"The lockstep order: {' -> '.join(order)}.", ""]
+    return "\n".join(lines)

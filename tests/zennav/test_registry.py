@@ -17,6 +17,7 @@ from zennav.registry import (
     SERVICE_CONFIGS,
     SPECS,
     lockstep_order,
+    markdown,
 )
 
 SERVICES = Path(__file__).resolve().parents[2] / "services"
@@ -79,3 +80,12 @@ def test_the_overrides_zennav_up_passes_are_flags_of_the_service() -> None:
     assert RERUN_SINK.argv({"sink": "rrd", "rrd": "x.rrd"}) == ["--sink", "rrd", "--rrd", "x.rrd"]
     assert RECORDER.argv({"out": "r.mcap"}) == ["--out", "r.mcap"]
     assert RERUN_SINK.choices("sink") == ("rrd", "serve", "spawn")
+
+
+def test_the_docs_table_has_every_service_and_the_order() -> None:
+    text = markdown()
+    for s in SPECS:
+        assert text.count(f"| {s.name} | {s.role} |") == 1
+    for late in LATE:
+        assert late.why in text
+    assert "map_server -> keypoint_manager -> global_planner -> keypoint_manager" in text
