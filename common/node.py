@@ -1,5 +1,7 @@
-"""What every service process shares: the node base, its inputs, the heartbeat, and the
-``python -m services.<name>`` entry point. Services import this; it imports no service.
+"""What every service process shares: the node base, its inputs, the heartbeat, the service
+as data (:class:`ServiceSpec`, one in each service package's ``spec.py``) and the
+``python -m services.<name>`` entry point that runs a spec. Services import this; it imports
+no service.
 
 A service is a thin :class:`Node` over its pure core. Callbacks only store messages (as the
 newest value of each input, stamped with the time it arrived on the node's clock); the work
