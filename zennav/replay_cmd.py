@@ -49,15 +49,13 @@ from common.codec import encode
 from common.config import ConfigError, build
 from common.kinematics import RobotParams
 from common.messages import Message, wire_fields
-from common.node import Node, NodeContext, delivery, make_clock
+from common.node import Node, NodeContext, ServiceSpec, delivery, make_clock
 from common.stack import load_stack
-from common.topics import Topics, topic
-from services.global_planner.config import GlobalPlannerConfig
-from services.global_planner.node import GlobalPlannerNode
+from common.topics import Key, Topics, topic
 from services.local_planner.config import LocalPlannerConfig
-from services.local_planner.node import LocalPlannerNode
 from zennav.errors import CliError
 from zennav.recording import Keep, Recorded, RecordingError, read_recording
+from zennav.registry import GLOBAL_PLANNER, LOCAL_PLANNER, SPECS
 from zennav.status_cmd import add_common, stack_endpoints
 
 WAIT = 5.0  # [s] wall, for a subscriber before the first message
@@ -68,16 +66,27 @@ MEASURED = {"PlanResult": frozenset({"plan_ms"})}  # fields that time the run, n
 
 @dataclass(frozen=True)
 class Through:
-    """A node --through can re-run: its class, its config class, the topics it publishes,
-    the output that marks one of its cycles, the input a cycle answers, and the inputs it
-    cannot run without (of its config)."""
+    """A node --through can re-run: its spec, the topics only it publishes (replan has other
+    publishers), which are compared, the output that marks one of its cycles, the input a
+    cycle answers, and the inputs it cannot run without (of its config)."""
 
-    node: type[Node]
-    config: type[Any]
-    outputs: tuple[str, ...]  # keys only this node publishes (replan has other publishers)
+    spec: ServiceSpec[Any]
+    outputs: tuple[str, ...]
     cycle: str | None  # one of these per cycle (None: every output is a cycle)
     trigger: str | None  # the input a cycle answers (a cycle before it ran on the period)
     needs: Callable[[Any], tuple[str, ...]]
+
+    @classmethod
+    def of(
+        cls,
+        spec: ServiceSpec[Any],
+        cycle: str | None,
+        trigger: str | None,
+        needs: Callable[[Any], tuple[str, ...]],
+    ) -> Through:
+        others = {t for s in SPECS if s is not spec for t in s.outputs}
+        outputs = tuple(t for t in spec.outputs if t not in others)
+        return cls(spec, outputs, cycle, trigger, needs)
 
 
 def _local_needs(cfg: LocalPlannerConfig) -> tuple[str, ...]:
@@ -85,21 +94,9 @@ def _local_needs(cfg: LocalPlannerConfig) -> tuple[str, ...]:
 
 
 THROUGH: dict[str, Through] = {
-    "local_planner": Through(
-        LocalPlannerNode,
-        LocalPlannerConfig,
-        ("cmd_vel", "candidates"),
-        "cmd_vel",
-        "pose",
-        _local_needs,
-    ),
-    "global_planner": Through(
-        GlobalPlannerNode,
-        GlobalPlannerConfig,
-        ("path", "plan_result"),
-        None,
-        None,
-        lambda _cfg: ("map", "pose", "goal_status"),
+    "local_planner": Through.of(LOCAL_PLANNER, "cmd_vel", "pose", _local_needs),
+    "global_planner": Through.of(
+        GLOBAL_PLANNER, None, None, lambda _cfg: ("map", "pose", "goal_status")
     ),
 }
 STEP = ("obstacles", "scan", "odom", "pose", "sim_outcome")  # world_sim's step after its clock
@@ -513,7 +510,7 @@ def through(
             bus = MemoryBus(network)
             clock, _ = make_clock("sim", bus, topics)
             ctx = NodeContext(name, bus, topics, clock, config, robot, "sim", Path.cwd())
-            node = spec.node(ctx)
+            node = spec.spec.make_node(ctx)
             for t in spec.outputs:
                 bus.subscribe(topics.key(t), topic(t).type, rerun[t].append)
             node.start()
@@ -525,7 +522,7 @@ def through(
         else:
             if base in SERVED:
                 served[base] = r.msg
-            player.publish(r.key, r.msg)
+            player.publish(Key(r.key, type(r.msg)), r.msg)  # as recorded
     if node is not None:
         node.close()
     keys = {t: compare(recorded[t], rerun[t]) for t in spec.outputs}
@@ -542,7 +539,7 @@ def through_cmd(args: argparse.Namespace, keep: Keep | None) -> int:
     else:
         section, robot = {}, RobotParams()
     try:
-        config = config_with(name, section, args.set, spec.config)
+        config = config_with(name, section, args.set, spec.spec.config)
     except ConfigError as exc:
         raise CliError(str(exc)) from None
     try:

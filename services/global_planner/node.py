@@ -30,7 +30,7 @@ from common.messages import (
     PoseStamped,
     ReplanRequest,
 )
-from common.node import Node, NodeContext, run_service
+from common.node import Node, NodeContext
 from services.global_planner.car_path import car_path
 from services.global_planner.config import GlobalPlannerConfig
 from services.global_planner.errors import PlanningError
@@ -59,7 +59,7 @@ class Pending:
 class GlobalPlannerNode(Node):
     tick_period = 0.02
 
-    def __init__(self, ctx: NodeContext) -> None:
+    def __init__(self, ctx: NodeContext[GlobalPlannerConfig]) -> None:
         super().__init__(ctx)
         self.cfg: GlobalPlannerConfig = ctx.config
         self.radius = ctx.robot.radius  # [m]
@@ -285,7 +285,3 @@ def remembered_blocks(
             continue
         blocked |= np.hypot(cx - px, cy - py) <= reach
     return grid.with_blocked(blocked)
-
-
-def main() -> int:
-    return run_service("global_planner", GlobalPlannerConfig, GlobalPlannerNode)

@@ -36,7 +36,6 @@ from common.node import (
     Node,
     NodeContext,
     movers_of,
-    run_service,
     scan_ends_at,
 )
 from services.local_planner.carrot import Carrot
@@ -47,7 +46,7 @@ from services.local_planner.controller import LocalCommand, LocalPlanner
 class LocalPlannerNode(Node):
     tick_period = 0.005
 
-    def __init__(self, ctx: NodeContext) -> None:
+    def __init__(self, ctx: NodeContext[LocalPlannerConfig]) -> None:
         super().__init__(ctx)
         self.cfg: LocalPlannerConfig = ctx.config
         self.robot = ctx.robot
@@ -260,7 +259,3 @@ class LocalPlannerNode(Node):
                 r.best,
             ),
         )
-
-
-def main() -> int:
-    return run_service("local_planner", LocalPlannerConfig, LocalPlannerNode)

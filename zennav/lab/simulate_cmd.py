@@ -17,7 +17,7 @@ from typing import Any
 
 from common.bus import MemoryBus
 from common.messages import Message
-from common.topics import REGISTRY, Topics
+from common.topics import REGISTRY, Key, Topics
 from services.recorder.mcap_file import RecordingWriter
 from sim.scenario import load_scenario
 from zennav.lab.lockstep import Arm, default_settings, run
@@ -74,7 +74,13 @@ def recording_tap(
             return t + n * ORDER
 
         for spec in REGISTRY:
-            key = topics.status_all if spec.name == "status" else topics.key(spec.name)
+            # Key is invariant in its type: the status wildcard's Key[ServiceStatus] is taken
+            # as the registry's Key[Message] the tap subscribes every topic with
+            key: Key[Message] = (
+                Key(topics.status_all, spec.type)
+                if spec.name == "status"
+                else topics.key(spec.name)
+            )
 
             def on_msg(msg: Message, name: str = spec.name, key: str = key) -> None:
                 writer.write(name, key, msg, log_time())
