@@ -5,9 +5,9 @@ For every key: its dotted name, type, default (as YAML would write it; ``require
 unit and meaning. Unit and meaning are the source comments of the field: the one beside it
 (``max_speed: float = 1.0  # [m/s] forward``, wrapped onto the next comment lines when it did
 not fit), and a comment block on the lines just above it. A comment line after a field's own
-comment continues it when the field's comment leaves a parenthesis open, or ends no sentence and
-was wrapped (the line's first word would not have fitted within a few columns of the line
-length); otherwise it begins the next field's block.
+comment continues it when the field's comment leaves a parenthesis open, or ends no sentence,
+the line begins none (no capital) and was wrapped (the line's first word would not have fitted
+within a few columns of the line length); otherwise it begins the next field's block.
 A field whose type is a dataclass (or one or None) is a section of its own, walked likewise.
 """
 
@@ -137,7 +137,7 @@ def _continues(text: str, previous_width: int, line: str, first: bool) -> bool:
     far, up to a line ``previous_width`` wide) rather than begin the next field's comment."""
     if text.count("(") > text.count(")"):
         return True
-    if text.endswith((".", ")")):
+    if text.endswith((".", ")")) or line[:1].isupper():  # a sentence ended, or one begins
         return False
     # The first line goes on only where the text was wrapped: its first word would have come
     # within a few columns of the line length (the wrap is not always at the last column).

@@ -43,14 +43,13 @@ class DwaConfig:
     evade_v_samples: int = 9  # [-] target speeds over the whole speed range, for evasion
     evade_w_samples: int = 13  # [-] target yaw rates over the whole yaw-rate range
     evade_headings: int = 16  # [-] headings to turn to on the spot and drive off along
-    evade_facing: float = 0.1  # [rad] turned to within this of its heading, an evasion drives
+    evade_facing: float = 0.1  # [rad] an evasion drives off once within this of its heading
     # Evasions are ranked by their predicted overlap with the movers, then their smallest gap
-    # to one (ties within evade_berth_tolerance), then their time inside the margin (ties
-    # within evade_violation_tolerance); the manoeuvre under way goes on while it is within
-    # evade_keep_tolerance of the least time inside the margin.
-    evade_berth_tolerance: float = 0.05  # [m]
-    evade_violation_tolerance: float = 0.01  # [m s]
-    evade_keep_tolerance: float = 0.05  # [m s]
+    # to one, then their time inside the margin; the manoeuvre under way goes on while it is
+    # within evade_keep_tolerance of the least time inside the margin.
+    evade_berth_tolerance: float = 0.05  # [m] smallest gaps this close rank as a tie
+    evade_violation_tolerance: float = 0.01  # [m s] times inside the margin this close tie
+    evade_keep_tolerance: float = 0.05  # [m s] the manoeuvre under way is kept within this
     # The vehicle's answer to a command, as rollouts model it: speed and yaw rate close on
     # the command with these time constants from the measured velocity (0: at once, the
     # paper's exact arcs). `zennav experiment vehicle` measures them; its dead time is
@@ -124,14 +123,13 @@ class ControllerConfig:
     max_recoveries: int = 3  # [-] in a row without progress, then STUCK
     reverse_speed: float = 0.2  # [m/s] a car's recovery: backing along its tightest arc
     evade_hold: float = 1.0  # [s] an evasion goes on this long after the last threatened cycle
-    at_rest: float = 0.05  # [m/s] slower than this, a robot counts as stopped (it stops within
-    # a few mm): a turn on the spot, or a recovery, starts only then
+    at_rest: float = 0.05  # [m/s] slower counts as stopped: a turn on the spot or recovery starts
     # A mover predicted, at constant velocity, to come within threat_distance of the robot's
-    # disc within threat_horizon (looked at every threat_step) leaves no time to turn on the
-    # spot blind: no turning to face the target, and a recovery under way ends.
-    threat_horizon: float = 2.0  # [s]
-    threat_step: float = 0.1  # [s]
-    threat_distance: float = 1.0  # [m]
+    # disc within threat_horizon leaves no time to turn on the spot blind: no turning to face
+    # the target, and a recovery under way ends.
+    threat_horizon: float = 2.0  # [s] how far ahead a mover's threat is predicted
+    threat_step: float = 0.1  # [s] the prediction's step
+    threat_distance: float = 1.0  # [m] a mover this near the robot's disc threatens it
 
     @property
     def threat_steps(self) -> int:

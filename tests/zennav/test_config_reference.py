@@ -40,6 +40,9 @@ class Outer:
     side: Literal["left", "right"] = "left"  # [-] a side
     span: tuple[float, float] | None = None  # [m] ends (an open
     # parenthesis goes on)
+    near: float = 1.0  # [m] a comment that ends no sentence and reaches far enough across it
+    # A capital begins the next key's block, however near the line length the comment came.
+    far: float = 2.0  # [m] beyond
     # The inner part.
     inner: Inner = field(default_factory=Inner)
 
@@ -57,6 +60,9 @@ EXPECTED = HEADER + (
 so it goes on here. |
 | `side` | "left" \\| "right" | "left" | - | a side. The side it keeps to. |
 | `span` | [float, float] \\| null | null | m | ends (an open parenthesis goes on) |
+| `near` | float | 1.0 | m | a comment that ends no sentence and reaches far enough across it |
+| `far` | float | 2.0 | m | beyond. A capital begins the next key's block, however near the \
+line length the comment came. |
 
 ## `inner` (tests.zennav.test_config_reference.Inner)
 
