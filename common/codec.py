@@ -42,11 +42,12 @@ from common.messages import (
 M = TypeVar("M", bound=Message)
 
 TYPE_KEY = "_type"
-WIRE_VERSION = 2  # bump on any change to any message's layout; 1 = the bare-name tags
+# Bump on any change to any message's layout or type name (1: bare-name tags; 3: PathMsg).
+WIRE_VERSION = 3
 _MAX_BIN = (
     MAX_MAP_SIDE * MAX_MAP_SIDE
 )  # [bytes] largest bin: a full map (a 1e6-point array is less)
-MAX_PAYLOAD = 2 * _MAX_BIN + 1024 * 1024  # [bytes] a Path with both arrays full, plus slack
+MAX_PAYLOAD = 2 * _MAX_BIN + 1024 * 1024  # [bytes] a PathMsg with both arrays full, plus slack
 _MAX_NESTING = 8  # maps inside maps; the deepest message needs 3
 
 

@@ -421,7 +421,7 @@ class MapMsg(Message):
     resolution: float  # [m/cell] > 0
     origin: tuple[float, float]  # [m] ENU (x, y) of the bottom-left cell's corner
     data: bytes = field(metadata={"max_len": MAX_MAP_SIDE * MAX_MAP_SIDE})  # height*width uint8
-    version: int = 0  # the map server's count of changes, >= 0; a Path names the one it used
+    version: int = 0  # the map server's count of changes, >= 0; a PathMsg names the one it used
 
     def _validate(self) -> None:
         _check(self.version >= 0, self, "version", f"must be >= 0, got {self.version}")
@@ -452,7 +452,7 @@ class MapMsg(Message):
 
 
 @dataclass(frozen=True, eq=False)
-class Path(Message):
+class PathMsg(Message):
     """A planned path and its key points (the turning points the robot steers through)."""
 
     header: Header
@@ -471,7 +471,7 @@ class KeyPoint(Message):
     """The key point the robot is heading to now, and how far along the path it is."""
 
     header: Header
-    index: int  # row of this key point in Path.key_points, >= 0
+    index: int  # row of this key point in PathMsg.key_points, >= 0
     x: float  # [m] ENU
     y: float  # [m] ENU
     progress: float  # share of the path done, 0..1
@@ -698,7 +698,7 @@ MESSAGE_TYPES: tuple[type[Message], ...] = (
     PoseStamped,
     Twist,
     MapMsg,
-    Path,
+    PathMsg,
     KeyPoint,
     Scan,
     TrackedObstacles,

@@ -85,7 +85,7 @@ REGISTRY: tuple[TopicSpec, ...] = (
         "goal_status", "goal_status", m.GoalStatus, "reliable", True, "the active goal's state"
     ),
     TopicSpec("replan", "replan", m.ReplanRequest, "reliable", False, "asks for a new path"),
-    TopicSpec("path", "path", m.Path, "reliable", False, "global path and key points"),
+    TopicSpec("path", "path", m.PathMsg, "reliable", False, "global path and key points"),
     TopicSpec("keypoint", "keypoint", m.KeyPoint, "droppable", False, "the key point ahead"),
     TopicSpec("plan_result", "plan_result", m.PlanResult, "reliable", False, "planning outcome"),
     TopicSpec(
@@ -162,7 +162,7 @@ class Topics:
     obstacles = _Key(m.TrackedObstacles)
     goal = _Key(m.Goal)
     replan = _Key(m.ReplanRequest)
-    path = _Key(m.Path)
+    path = _Key(m.PathMsg)
     keypoint = _Key(m.KeyPoint)
     plan_result = _Key(m.PlanResult)
     candidates = _Key(m.Candidates)

@@ -13,8 +13,7 @@ from typing import TypeVar
 import numpy as np
 
 from common.geometry import polyline_distance
-from common.messages import Path as PathMsg
-from common.messages import PoseStamped, TrackedObstacles
+from common.messages import PathMsg, PoseStamped, TrackedObstacles
 from sim.obstacles import rasterize_unknown
 from sim.scenario import Scenario
 from zennav.figure import RunPanel, draw_runs

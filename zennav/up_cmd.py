@@ -67,12 +67,12 @@ from common.maps.errors import MapFormatError
 from common.messages import (
     GoalStatus,
     KeyPoint,
+    PathMsg,
     PoseStamped,
     SimOutcome,
     TrackedObstacles,
     VehicleStatus,
 )
-from common.messages import Path as PathMsg
 from common.node import ServiceSpec, service_config
 from common.stack import UP, LoadedStack, load_stack, local_endpoints, mesh
 from common.topics import Topics

@@ -24,7 +24,7 @@ from common.grid import OccupancyGrid
 from common.messages import (
     GoalStatus,
     MapMsg,
-    Path,
+    PathMsg,
     PlanResult,
     PlanStatus,
     PoseStamped,
@@ -219,7 +219,9 @@ class GlobalPlannerNode(Node):
         )
         self.bus.publish(
             self.topics.path,
-            Path(self.header(self.topics.path), np.array(poses), key_points, msg.version, goal.id),
+            PathMsg(
+                self.header(self.topics.path), np.array(poses), key_points, msg.version, goal.id
+            ),
         )
         self.bus.publish(
             self.topics.plan_result,

@@ -27,7 +27,7 @@ from common.messages import (
     GoalStatus,
     KeyPoint,
     MapMsg,
-    Path,
+    PathMsg,
     PlanResult,
     PlanStatus,
     ReplanRequest,
@@ -58,7 +58,7 @@ class KeypointManagerNode(Node):
         self.manager: KeypointManager | None = None
         self.plan_grid: OccupancyGrid | None = None
         self.field: DistanceField | None = None
-        self.pending: Path | None = None
+        self.pending: PathMsg | None = None
         self.failed: PlanResult | None = None
         self.poses_used = 0
         self.last_request = -math.inf
@@ -72,7 +72,7 @@ class KeypointManagerNode(Node):
             c.pose_max_age, math.inf, c.obstacles_max_age, c.scan_pose_gap
         )
         self.subscribe(t.goal, Goal, self._on_goal)
-        self.subscribe(t.path, Path, self._on_path)
+        self.subscribe(t.path, PathMsg, self._on_path)
         self.subscribe(t.plan_result, PlanResult, self._on_plan_result)
         self._subs.append(self.bus.serve(t.goal_status, self._served_status))
         self.vehicle = self.latest("vehicle", t.vehicle, VehicleStatus, math.inf)
@@ -104,7 +104,7 @@ class KeypointManagerNode(Node):
             self.pending, self.failed = None, None
         self.wake.set()
 
-    def _on_path(self, msg: Path) -> None:
+    def _on_path(self, msg: PathMsg) -> None:
         with self.lock:
             if self.goal is not None and msg.goal_id == self.goal.id:
                 self.pending = msg

@@ -26,7 +26,7 @@ from common.messages import (
     LocalPlannerStatus,
     LocalState,
     MapMsg,
-    Path,
+    PathMsg,
     PoseStamped,
     ReplanRequest,
     Twist,
@@ -75,7 +75,7 @@ class LocalPlannerNode(Node):
         )
         self.odom = self.latest("odom", t.odom, Twist, c.odom_max_age)
         self.keypoint = self.latest("keypoint", t.keypoint, KeyPoint, c.keypoint_max_age)
-        self.subscribe(t.path, Path, self._on_path)
+        self.subscribe(t.path, PathMsg, self._on_path)
         self.subscribe(t.goal_status, GoalStatus, self._on_goal_status)
         self.follow(t.map, MapMsg, self._on_map, timeout=0.5)
         self._subs.append(self.bus.serve(t.local_status, lambda: self.last_status))
@@ -89,7 +89,7 @@ class LocalPlannerNode(Node):
             self.map = msg
         self.wake.set()
 
-    def _on_path(self, msg: Path) -> None:
+    def _on_path(self, msg: PathMsg) -> None:
         with self.lock:
             self.path_seen += 1
             self.route = msg.poses

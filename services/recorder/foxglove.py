@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from common.messages import MapMsg, Path, PoseStamped, Scan, TrackedObstacles
+from common.messages import MapMsg, PathMsg, PoseStamped, Scan, TrackedObstacles
 
 MAP_FRAME = "map"
 BASE_FRAME = "base_link"
@@ -143,7 +143,7 @@ def _update(t: float, entities: list[Doc], replace_all: bool) -> Doc:
     return {"deletions": deletions, "entities": entities}
 
 
-def path_scene(msg: Path) -> Doc:
+def path_scene(msg: PathMsg) -> Doc:
     """foxglove.SceneUpdate: the global path as a line and its key points as red spheres."""
     t = msg.header.stamp
     points = [{"x": float(x), "y": float(y), "z": 0.0} for x, y in msg.poses]

@@ -31,7 +31,7 @@ from common.messages import (
     KeyPoint,
     MapMsg,
     Message,
-    Path,
+    PathMsg,
     PlanResult,
     PoseStamped,
     Scan,
@@ -135,7 +135,7 @@ class Scene:
         if isinstance(msg, MapMsg):
             g = msg.to_grid()
             out.shapes.append(Grid("world/map", g.blocked, g.resolution, g.origin))
-        elif isinstance(msg, Path):
+        elif isinstance(msg, PathMsg):
             out.shapes.append(Strips("world/path", (np.asarray(msg.poses),), 0.03, (PATH_BLUE,)))
             kp = np.asarray(msg.key_points)
             out.shapes.append(Points("world/path/key_points", kp, np.full(len(kp), 0.12), (RED,)))

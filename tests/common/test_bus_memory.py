@@ -20,7 +20,7 @@ from common.bus import (
     QoS,
 )
 from common.codec import WIRE_VERSION, encode
-from common.messages import Header, MapMsg, Path, Pose2D, PoseStamped, ServiceStatus, Twist
+from common.messages import Header, MapMsg, PathMsg, Pose2D, PoseStamped, ServiceStatus, Twist
 from common.topics import Topics
 
 T = Topics("test")
@@ -66,9 +66,9 @@ def test_publish_subscribe_goes_through_the_codec() -> None:
     bus.publish(T.cmd_vel, Twist(H, 1.0, 0.0))  # another key: not delivered
     assert got == [sent]
     assert got[0] is not sent  # decoded from bytes, not handed over
-    path = Path(H, np.arange(6.0).reshape(3, 2), np.zeros((0, 2)))
-    paths: list[Path] = []
-    bus.subscribe(T.path, Path, paths.append)
+    path = PathMsg(H, np.arange(6.0).reshape(3, 2), np.zeros((0, 2)))
+    paths: list[PathMsg] = []
+    bus.subscribe(T.path, PathMsg, paths.append)
     bus.publish(T.path, path)
     assert paths == [path]
     assert not paths[0].poses.flags.writeable
@@ -254,7 +254,7 @@ def test_another_release_is_counted_apart_and_logged_once_per_key(
     bus.subscribe(str(T.odom), PoseStamped, got.append)  # a plain key: any type
     with caplog.at_level(logging.WARNING, logger="zennav.bus"):
         bus.publish_raw(T.pose, from_release(pose(1), "PoseStamped"))  # the release before
-        bus.publish_raw(T.pose, from_release(pose(2), "PoseStamped/3"))
+        bus.publish_raw(T.pose, from_release(pose(2), "PoseStamped/4"))
         clock.now += 60.0  # not rate-limited: once per key for the bus's lifetime
         bus.publish_raw(T.pose, from_release(pose(3), "PoseStamped"))
         bus.publish_raw(T.odom, from_release(pose(4), "PoseStamped"))

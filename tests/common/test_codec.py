@@ -49,7 +49,7 @@ def test_round_trip(msg: m.Message) -> None:
 
 
 def test_arrays_decode_read_only_with_the_documented_dtype() -> None:
-    path = decode(m.Path, encode(first(m.Path)))
+    path = decode(m.PathMsg, encode(first(m.PathMsg)))
     assert path.poses.dtype == np.float64
     assert not path.poses.flags.writeable
     scan = decode(m.Scan, encode(first(m.Scan)))
@@ -101,7 +101,7 @@ def delete(name: str) -> Callable[[dict[str, Any]], None]:
 
 
 POSE = m.PoseStamped(H, m.Pose2D(1.0, 2.0, 0.5))
-PATH = m.Path(H, np.zeros((3, 2)), np.zeros((1, 2)))
+PATH = m.PathMsg(H, np.zeros((3, 2)), np.zeros((1, 2)))
 SCAN = m.Scan(H, 0.0, 0.1, 5.0, np.ones(4, dtype=np.float32))
 MAP = m.MapMsg(H, 2, 2, 1.0, (0.0, 0.0), bytes([0, 1, 1, 0]))
 PLAN = m.PlanResult(H, "ok", "", 1.0, 1, 1.0, np.zeros((1, 2)))
@@ -121,7 +121,7 @@ GARBAGE: list[tuple[str, type[m.Message], bytes]] = [
     ("text", m.Twist, b"hello, world"),
     ("random", m.MapMsg, bytes(random.Random(3).randrange(256) for _ in range(64))),
     ("truncated", m.PoseStamped, encode(POSE)[:-3]),
-    ("truncated array", m.Path, encode(PATH)[:-8]),
+    ("truncated array", m.PathMsg, encode(PATH)[:-8]),
     ("trailing bytes", m.PoseStamped, encode(POSE) + b"\x00"),
     ("not a map", m.PoseStamped, pack([1, 2, 3])),
     ("a number", m.Twist, pack(3.5)),
@@ -167,9 +167,9 @@ BAD_FIELDS: list[tuple[str, type[m.Message], bytes, str]] = [
     ("inf x", m.PoseStamped, edited(POSE, put("pose.x", math.inf)), "PoseStamped.pose.x"),
     (
         "NaN in array",
-        m.Path,
+        m.PathMsg,
         edited(PATH, put("poses", f64(1, data=np.full(2, np.nan).tobytes()))),
-        "Path.poses",
+        "PathMsg.poses",
     ),
     ("NaN in origin", m.MapMsg, edited(MAP, put("origin", [0.0, math.nan])), "MapMsg.origin"),
     ("string for float", m.Twist, edited(m.Twist(H, 1, 2), put("v", "fast")), "Twist.v"),
@@ -190,9 +190,9 @@ BAD_FIELDS: list[tuple[str, type[m.Message], bytes, str]] = [
     ("str for bytes", m.MapMsg, edited(MAP, put("data", "abcd")), "MapMsg.data"),
     (
         "wrong dtype",
-        m.Path,
+        m.PathMsg,
         edited(PATH, put("poses", {"dtype": "<f4", "shape": [3, 2], "data": bytes(24)})),
-        "Path.poses",
+        "PathMsg.poses",
     ),
     (
         "big-endian dtype",
@@ -202,11 +202,11 @@ BAD_FIELDS: list[tuple[str, type[m.Message], bytes, str]] = [
     ),
     (
         "shape/data mismatch",
-        m.Path,
+        m.PathMsg,
         edited(PATH, put("poses", f64(3, data=bytes(32)))),
-        "Path.poses",
+        "PathMsg.poses",
     ),
-    ("wrong column count", m.Path, edited(PATH, put("poses", f64(2, 3))), "Path.poses"),
+    ("wrong column count", m.PathMsg, edited(PATH, put("poses", f64(2, 3))), "PathMsg.poses"),
     (
         "wrong ndim",
         m.Scan,
@@ -219,8 +219,18 @@ BAD_FIELDS: list[tuple[str, type[m.Message], bytes, str]] = [
         edited(SCAN, put("ranges", {"dtype": "<f4", "shape": [-1], "data": b""})),
         "Scan.ranges",
     ),
-    ("array not a map", m.Path, edited(PATH, put("key_points", [[0.0, 0.0]])), "Path.key_points"),
-    ("array extra key", m.Path, edited(PATH, put("poses", {**f64(1), "order": "F"})), "Path.poses"),
+    (
+        "array not a map",
+        m.PathMsg,
+        edited(PATH, put("key_points", [[0.0, 0.0]])),
+        "PathMsg.key_points",
+    ),
+    (
+        "array extra key",
+        m.PathMsg,
+        edited(PATH, put("poses", {**f64(1), "order": "F"})),
+        "PathMsg.poses",
+    ),
     ("map data short", m.MapMsg, edited(MAP, put("data", bytes(3))), "MapMsg.data"),
     ("map cell value", m.MapMsg, edited(MAP, put("data", bytes([0, 1, 7, 0]))), "MapMsg.data"),
     ("oversize map", m.MapMsg, edited(MAP, put("width", 5000)), "MapMsg.width"),
@@ -230,12 +240,12 @@ BAD_FIELDS: list[tuple[str, type[m.Message], bytes, str]] = [
         edited(SCAN, put("ranges", {"dtype": "<f4", "shape": [10_001], "data": bytes(40_004)})),
         "Scan.ranges",
     ),
-    ("oversize path", m.Path, edited(PATH, put("poses", f64(1_000_001))), "Path.poses"),
+    ("oversize path", m.PathMsg, edited(PATH, put("poses", f64(1_000_001))), "PathMsg.poses"),
     (
         "huge shape, no data",
-        m.Path,
+        m.PathMsg,
         edited(PATH, put("poses", {"dtype": "<f8", "shape": [2**62, 2], "data": b""})),
-        "Path.poses",
+        "PathMsg.poses",
     ),
     (
         "oversize string",
@@ -291,12 +301,13 @@ def test_bad_field_is_a_decode_error_naming_type_and_field(
 
 
 def test_the_type_tag_carries_the_wire_version() -> None:
-    assert WIRE_VERSION == 2
-    assert doc(POSE)["_type"] == "PoseStamped/2" == type_tag(m.PoseStamped)
+    assert WIRE_VERSION == 3
+    assert doc(POSE)["_type"] == "PoseStamped/3" == type_tag(m.PoseStamped)
+    assert type_tag(m.PathMsg) == "PathMsg/3"
 
 
 @pytest.mark.parametrize(
-    ("tag", "version"), [("PoseStamped", 1), ("PoseStamped/1", 1), ("PoseStamped/3", 3)]
+    ("tag", "version"), [("PoseStamped", 1), ("PoseStamped/2", 2), ("PoseStamped/4", 4)]
 )
 def test_the_right_type_from_another_release_is_a_release_mismatch(tag: str, version: int) -> None:
     # A bare name is what the release before wire versions sent.
@@ -313,16 +324,16 @@ def test_the_right_type_from_another_release_is_a_release_mismatch(tag: str, ver
 @pytest.mark.parametrize(
     "tag",
     [
-        "Twist/2",  # another type of this release
+        "Twist/3",  # another type of this release
         "Twist",  # another type of the release before
-        "Twist/3",
+        "Twist/2",
         "PoseStamped/",
         "PoseStamped/02",
         "PoseStamped/x",
         "PoseStamped/2/1",
         "PoseStamped/²",
         "PoseStamped/" + "9" * 5000,  # not worth an int()
-        "posestamped/2",
+        "posestamped/3",
         2,
         None,
     ],
@@ -331,7 +342,7 @@ def test_any_other_tag_is_a_plain_decode_error(tag: Any) -> None:
     with pytest.raises(DecodeError) as info:
         decode(m.PoseStamped, edited(POSE, put("_type", tag)))
     assert not isinstance(info.value, ReleaseMismatch)
-    assert str(info.value).startswith("PoseStamped._type: type tag must be 'PoseStamped/2'")
+    assert str(info.value).startswith("PoseStamped._type: type tag must be 'PoseStamped/3'")
     assert "\n" not in str(info.value)
 
 
@@ -455,7 +466,7 @@ def test_the_largest_allowed_messages_round_trip() -> None:
     big_map = m.MapMsg(H, side, side, 0.05, (0.0, 0.0), bytes(side * side))
     assert decode(m.MapMsg, encode(big_map)) == big_map
     n = m.MAX_PATH_POINTS
-    big_path = m.Path(H, np.ones((n, 2)), np.ones((n, 2)))
-    assert decode(m.Path, encode(big_path)) == big_path
+    big_path = m.PathMsg(H, np.ones((n, 2)), np.ones((n, 2)))
+    assert decode(m.PathMsg, encode(big_path)) == big_path
     with pytest.raises(DecodeError, match="exceeds"):
-        decode(m.Path, bytes(MAX_PAYLOAD + 1))
+        decode(m.PathMsg, bytes(MAX_PAYLOAD + 1))

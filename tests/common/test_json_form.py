@@ -42,8 +42,8 @@ def test_the_schema_rejects_what_the_codec_would() -> None:
     assert not validator.is_valid(good | {"extra": 1})  # additionalProperties
     assert not validator.is_valid({k: v for k, v in good.items() if k != "id"})  # required
     assert not validator.is_valid(good | {"x": "east"})
-    path = to_json(first(m.Path))
-    assert not jsonschema.Draft202012Validator(json_schema(m.Path)).is_valid(
+    path = to_json(first(m.PathMsg))
+    assert not jsonschema.Draft202012Validator(json_schema(m.PathMsg)).is_valid(
         path | {"poses": [[1.0, 2.0, 3.0]]}  # rows of two
     )
 

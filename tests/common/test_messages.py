@@ -76,17 +76,17 @@ def test_numbers_are_normalised() -> None:
         (lambda: m.MapMsg(H, 2, 2, 1.0, (0,), bytes(4)), "MapMsg.origin"),
         (lambda: m.MapMsg(H, 2, 2, 1.0, (0, math.nan), bytes(4)), "MapMsg.origin"),
         (lambda: m.MapMsg(H, 2, 2, 1.0, (0, 0), "abcd"), "MapMsg.data"),
-        (lambda: m.Path(H, np.zeros((3, 3)), np.zeros((0, 2))), "Path.poses"),
-        (lambda: m.Path(H, np.zeros((3, 2)), np.full((1, 2), np.nan)), "Path.key_points"),
-        (lambda: m.Path(H, np.array([["a", "b"]]), np.zeros((0, 2))), "Path.poses"),
+        (lambda: m.PathMsg(H, np.zeros((3, 3)), np.zeros((0, 2))), "PathMsg.poses"),
+        (lambda: m.PathMsg(H, np.zeros((3, 2)), np.full((1, 2), np.nan)), "PathMsg.key_points"),
+        (lambda: m.PathMsg(H, np.array([["a", "b"]]), np.zeros((0, 2))), "PathMsg.poses"),
         (lambda: m.KeyPoint(H, 0, 0, 0, 1.5, 0, "following"), "KeyPoint.progress"),
         (lambda: m.KeyPoint(H, -1, 0, 0, 0.5, 0, "following"), "KeyPoint.index"),
         (lambda: m.KeyPoint(H, 0, 0, 0, 0.5, -1, "following"), "KeyPoint.remaining"),
         (lambda: m.KeyPoint(H, 0, 0, 0, 0.5, 0, "x" * 4097), "KeyPoint.state"),
         (lambda: m.KeyPoint(H, 0, 0, 0, 0.5, 0, "tracking"), "KeyPoint.state"),  # type: ignore[arg-type]
         (lambda: m.MapMsg(H, 1, 1, 1.0, (0, 0), bytes(1), -1), "MapMsg.version"),
-        (lambda: m.Path(H, np.zeros((1, 2)), np.zeros((1, 2)), -1), "Path.map_version"),
-        (lambda: m.Path(H, np.zeros((1, 2)), np.zeros((1, 2)), 0, -1), "Path.goal_id"),
+        (lambda: m.PathMsg(H, np.zeros((1, 2)), np.zeros((1, 2)), -1), "PathMsg.map_version"),
+        (lambda: m.PathMsg(H, np.zeros((1, 2)), np.zeros((1, 2)), 0, -1), "PathMsg.goal_id"),
         (lambda: m.Goal(H, 1.0, 2.0, None, -1), "Goal.id"),
         (lambda: m.Goal(H, 1.0, 2.0, None, 1.5), "Goal.id"),  # type: ignore[arg-type]
         (lambda: m.GoalStatus(H, -1, 0, 0, None, "accepted", ""), "GoalStatus.id"),
@@ -126,7 +126,7 @@ def test_bad_fields_are_message_errors_naming_type_and_field(build: object, wher
 
 def test_arrays_are_private_read_only_copies_with_the_documented_dtype() -> None:
     poses = np.array([[0, 0], [1, 1]], dtype=np.int32)
-    path = m.Path(H, poses, [])
+    path = m.PathMsg(H, poses, [])
     assert path.poses.dtype == np.float64
     assert path.poses.shape == (2, 2)
     assert path.key_points.shape == (0, 2)
@@ -139,9 +139,9 @@ def test_arrays_are_private_read_only_copies_with_the_documented_dtype() -> None
 
 
 def test_equality() -> None:
-    a = m.Path(H, np.zeros((2, 2)), np.ones((1, 2)))
-    b = m.Path(H, np.zeros((2, 2)), np.ones((1, 2)))
-    c = m.Path(H, np.zeros((2, 2)), np.zeros((1, 2)))
+    a = m.PathMsg(H, np.zeros((2, 2)), np.ones((1, 2)))
+    b = m.PathMsg(H, np.zeros((2, 2)), np.ones((1, 2)))
+    c = m.PathMsg(H, np.zeros((2, 2)), np.zeros((1, 2)))
     assert a == b
     assert m.messages_equal(a, b)
     assert a != c
@@ -188,7 +188,7 @@ def test_new_fields_default_to_zero_and_empty() -> None:
     """Goal ids, map versions and the status detail may be left out when building one."""
     assert m.Goal(H, 1.0, 2.0).id == 0
     assert m.MapMsg(H, 1, 1, 1.0, (0, 0), bytes(1)).version == 0
-    path = m.Path(H, np.zeros((1, 2)), np.zeros((1, 2)))
+    path = m.PathMsg(H, np.zeros((1, 2)), np.zeros((1, 2)))
     assert (path.map_version, path.goal_id) == (0, 0)
     assert m.PlanResult(H, "ok", "", 0, 0, 0, []).goal_id == 0
     assert m.ServiceStatus(H, "s", 1, "h", "ready", 0, 0).detail == ""

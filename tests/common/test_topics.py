@@ -127,7 +127,7 @@ def test_the_registry_types_and_deliveries() -> None:
         "goal": m.Goal,
         "goal_status": m.GoalStatus,
         "replan": m.ReplanRequest,
-        "path": m.Path,
+        "path": m.PathMsg,
         "keypoint": m.KeyPoint,
         "plan_result": m.PlanResult,
         "candidates": m.Candidates,

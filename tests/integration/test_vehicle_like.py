@@ -34,13 +34,13 @@ from common.messages import (
     Goal,
     GoalStatus,
     Header,
+    PathMsg,
     Pose2D,
     PoseStamped,
     Scan,
     ServiceStatus,
     Twist,
 )
-from common.messages import Path as PathMsg
 from common.stack import UP, free_port_base, mesh
 from common.topics import Topics
 from services.keypoint_manager.manager import KeypointConfig

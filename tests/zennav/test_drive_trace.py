@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from common.messages import Header, Pose2D, PoseStamped
-from common.messages import Path as PathMsg
+from common.messages import Header, PathMsg, Pose2D, PoseStamped
 from zennav.drive_figure import DriveTrace
 
 

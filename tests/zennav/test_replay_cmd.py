@@ -41,7 +41,7 @@ def drive(path: Path, split: bool = False) -> list[tuple[str, m.Message, float]]
     sent: list[tuple[str, m.Message, float]] = []
     t = 10.0
     kp = np.array([[0.0, 0.0], [5.0, 1.0]])
-    sent.append((T.path, m.Path(m.Header(t, 1), kp, kp, 2, 9), t))
+    sent.append((T.path, m.PathMsg(m.Header(t, 1), kp, kp, 2, 9), t))
     for i in range(N_POSES):
         t += 0.03 + 0.04 * float(rng.random())
         sent.append((T.pose, m.PoseStamped(m.Header(t, i + 1), m.Pose2D(0.1 * i, 0.5, 0.2)), t))

@@ -24,7 +24,7 @@ def record(path: Path, first: int, last: int) -> None:
             msg = m.MapMsg(m.Header(0.0, 1), 20, 10, 0.5, (0.0, 0.0), grid.tobytes(), 1)
             w.write("map", T.map, msg, 0.01)
             kp = np.array([[0.5, 0.5], [9.0, 4.0]])
-            w.write("path", T.path, m.Path(m.Header(0.1, 1), kp, kp, 1, 7), 0.11)
+            w.write("path", T.path, m.PathMsg(m.Header(0.1, 1), kp, kp, 1, 7), 0.11)
         for i in range(first, last):
             t = 0.2 + 0.1 * i
             w.write("pose", T.pose, m.PoseStamped(m.Header(t, i + 1), m.Pose2D(0.5, 0.5, 0.1)), t)

@@ -42,11 +42,11 @@ from common.messages import (
     Header,
     KeyPoint,
     LocalPlannerStatus,
+    PathMsg,
     ReplanRequest,
     SimOutcome,
     SimState,
 )
-from common.messages import Path as PathMsg
 from common.node import Node, NodeContext, make_clock
 from common.stack import LoadedStack, load_stack
 from common.topics import Topics

@@ -22,12 +22,12 @@ from common.messages import (
     GoalStatus,
     Header,
     MapMsg,
+    PathMsg,
     PlanResult,
     Pose2D,
     PoseStamped,
     ReplanRequest,
 )
-from common.messages import Path as PathMsg
 from common.node import NodeContext
 from common.topics import Topics
 from services.global_planner.config import GlobalPlannerConfig

@@ -21,6 +21,7 @@ from common.messages import (
     Header,
     KeyPoint,
     MapMsg,
+    PathMsg,
     PlanResult,
     Pose2D,
     PoseStamped,
@@ -28,7 +29,6 @@ from common.messages import (
     Scan,
     VehicleStatus,
 )
-from common.messages import Path as PathMsg
 from common.node import NodeContext
 from common.topics import Topics
 from services.keypoint_manager.config import KeypointManagerConfig

@@ -27,13 +27,13 @@ from common.messages import (
     KeyPoint,
     LocalPlannerStatus,
     MapMsg,
+    PathMsg,
     Pose2D,
     PoseStamped,
     ReplanRequest,
     Scan,
     Twist,
 )
-from common.messages import Path as PathMsg
 from common.node import NodeContext
 from common.topics import Topics
 from services.local_planner.config import LocalPlannerConfig

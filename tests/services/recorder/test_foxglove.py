@@ -74,7 +74,7 @@ def test_pose_and_transform(foxglove: Callable[[Any, str], None]) -> None:
 def test_path_scene_line_and_red_key_points(foxglove: Callable[[Any, str], None]) -> None:
     poses = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
     keys = np.array([[0.0, 0.0], [1.0, 2.0]])
-    doc = fx.path_scene(m.Path(H, poses, keys, 3, 9))
+    doc = fx.path_scene(m.PathMsg(H, poses, keys, 3, 9))
     assert doc["deletions"] == []
     path, kp = doc["entities"]
     assert path["id"] == "path"

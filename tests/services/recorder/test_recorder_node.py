@@ -53,7 +53,7 @@ def traffic() -> list[tuple[str, m.Message]]:
         (T.goal, m.Goal(h(0.5, 1), 2.0, 1.0, None, 5)),
         (
             T.path,
-            m.Path(h(0.6, 1), np.array([[0.0, 0.0], [2.0, 1.0]]), np.array([[2.0, 1.0]]), 1, 5),
+            m.PathMsg(h(0.6, 1), np.array([[0.0, 0.0], [2.0, 1.0]]), np.array([[2.0, 1.0]]), 1, 5),
         ),
         (T.status("world_sim"), m.ServiceStatus(h(0.1, 1), "world_sim", 1, "h", "ready", 1, 0)),
     ]

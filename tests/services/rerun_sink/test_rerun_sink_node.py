@@ -38,7 +38,7 @@ def drive(pub: MemoryBus, seconds: float) -> None:
     grid = np.zeros((10, 20), dtype=np.uint8)
     pub.publish(T.map, m.MapMsg(m.Header(0.0, 1), 20, 10, 0.5, (0.0, 0.0), grid.tobytes(), 1))
     kp = [[0.5, 0.5], [9.0, 4.0]]
-    pub.publish(T.path, m.Path(m.Header(0.0, 1), kp, kp, 1, 1))
+    pub.publish(T.path, m.PathMsg(m.Header(0.0, 1), kp, kp, 1, 1))
     traj = np.zeros((2, 3, 2), dtype=np.float32)
     pub.publish(T.candidates, m.Candidates(m.Header(0.0, 1), traj, [1.0, 2.0], [1, 1], 1))
     for i in range(round(seconds * 20)):

@@ -51,7 +51,9 @@ def test_the_map_is_its_grid_and_the_path_has_red_key_points() -> None:
     assert isinstance(grid, Grid)
     assert grid.blocked.tolist() == [[False, False, True], [False, False, False]]
     assert (grid.resolution, grid.origin) == (0.5, (1.0, -1.0))
-    path = m.Path(m.Header(1.0, 1), [[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]], [[0.0, 0.0], [2.0, 1.0]])
+    path = m.PathMsg(
+        m.Header(1.0, 1), [[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]], [[0.0, 0.0], [2.0, 1.0]]
+    )
     out = shapes(Scene(0.2), "path", path)
     line = out["world/path"]
     assert isinstance(line, Strips)
