@@ -48,7 +48,9 @@ def _cells(metres: float, resolution: float) -> int:
     return max(1, round(metres / resolution))
 
 
-def _rooms(rng: np.random.Generator, res: float) -> BoolGrid:
+def _walled(rng: np.random.Generator, res: float) -> tuple[BoolGrid, int]:
+    """A site of 30-60 m a side (drawn from ``rng``) inside its outer walls, and the walls'
+    thickness [cells]."""
     width = float(rng.uniform(30.0, 60.0))
     height = float(rng.uniform(30.0, 60.0))
     w, h = _cells(width, res), _cells(height, res)
@@ -56,6 +58,12 @@ def _rooms(rng: np.random.Generator, res: float) -> BoolGrid:
     b = np.zeros((h, w), dtype=np.bool_)
     b[:t, :] = b[-t:, :] = True
     b[:, :t] = b[:, -t:] = True
+    return b, t
+
+
+def _rooms(rng: np.random.Generator, res: float) -> BoolGrid:
+    b, t = _walled(rng, res)
+    h, w = b.shape
 
     def cuts(n: int) -> list[int]:
         """Inner wall positions [cells] splitting n cells into rooms 5-10 m wide."""
@@ -134,13 +142,8 @@ def _rooms(rng: np.random.Generator, res: float) -> BoolGrid:
 
 
 def _warehouse(rng: np.random.Generator, res: float) -> BoolGrid:
-    width = float(rng.uniform(30.0, 60.0))
-    height = float(rng.uniform(30.0, 60.0))
-    w, h = _cells(width, res), _cells(height, res)
-    t = _cells(WALL, res)
-    b = np.zeros((h, w), dtype=np.bool_)
-    b[:t, :] = b[-t:, :] = True
-    b[:, :t] = b[:, -t:] = True
+    b, t = _walled(rng, res)
+    h, w = b.shape
     # Racks run east-west in bands separated by cross aisles; within a band, rows of racks
     # alternate with aisles. A 2 m apron along the walls is the way round.
     apron_x, apron_y = _cells(2.0, res), _cells(2.0, res)

@@ -62,42 +62,28 @@ def load(ctx: NodeContext[WorldSimConfig]) -> Scenario:
         raise ConfigError(f"world_sim: {exc}") from None
 
 
-class WorldSimNode(Node):
-    def __init__(
-        self,
-        ctx: NodeContext[WorldSimConfig],
-        clock: Callable[[], float] = time.monotonic,
-        scenario: Scenario | None = None,
-    ) -> None:
-        """``scenario``: one already in memory (the lockstep runner's), instead of the file."""
+class _World(Node):
+    """What the sim's robot and the world around a vehicle share: the scenario and its world,
+    the goal, the run's state and its verdict."""
+
+    def __init__(self, ctx: NodeContext[WorldSimConfig], scenario: Scenario | None) -> None:
         super().__init__(ctx)
         self.cfg: WorldSimConfig = ctx.config
         self.cfg.check_time_base(ctx.time_base, "world_sim")
         sc = scenario if scenario is not None else load(ctx)
         self.scenario = sc
         self.world = build_world(sc, ctx.robot, self.cfg.response)
-        self.speedup = self.cfg.speedup
-        self.tick_period = min(0.01, sc.spec.dt / self.speedup / 2)
         self.timeout = sc.timeout(ctx.robot)
         self.goal_tol = sc.spec.goal_tolerance
         self.goal = sc.goal
         self.d0 = max(math.dist(sc.start, sc.goal), 1e-9)
-        self.wall = clock
         self.state = SimState.PAUSED if self.cfg.start_on_goal else SimState.RUNNING
         self.hit = ""
-        self.wall0 = clock()
-        self.steps0 = 0
-        self.last_pub = -math.inf
 
     @property
     def running(self) -> bool:
         """Whether the world's clock runs (a goal is being driven to, no verdict yet)."""
         return self.state is SimState.RUNNING
-
-    def start(self) -> None:
-        self.cmd = self.latest("cmd_vel", self.topics.cmd_vel, Twist, self.cfg.stale_after)
-        self.subscribe(self.topics.goal, Goal, self._on_goal)
-        self.publish_frame()
 
     def _on_goal(self, msg: Goal) -> None:
         with self.lock:
@@ -105,10 +91,53 @@ class WorldSimNode(Node):
             st = self.world.state
             self.d0 = max(math.dist((st.x, st.y), self.goal), 1e-9)
             if self.state in (SimState.PAUSED, SimState.REACHED):
-                self.log.info("goal %.2f,%.2f: running at %.1fx", msg.x, msg.y, self.speedup)
+                self.resume(msg)
                 self.state = SimState.RUNNING
-                self.wall0, self.steps0 = self.wall(), self.world.steps
         self.wake.set()
+
+    def resume(self, msg: Goal) -> None:
+        """The world's clock starts again (from a pause, or after the last goal was reached)."""
+        raise NotImplementedError
+
+    def judge(self, hit: str | None, t: float) -> None:
+        """The verdict on the robot where the world has it at ``t`` [s]: ``hit``, what it
+        collided with (None: nothing)."""
+        st = self.world.state
+        if hit is not None:
+            self.state, self.hit = SimState.COLLISION, hit
+            self.log.warning("collision with %s at t=%.2f s", hit, t)
+        elif math.dist((st.x, st.y), self.goal) <= self.goal_tol:
+            self.state = SimState.REACHED
+            self.log.info("reached the goal at t=%.2f s", t)
+        elif t >= self.timeout - 1e-9:
+            self.state = SimState.TIMEOUT
+            self.log.warning("scenario timeout at t=%.2f s", t)
+
+
+class WorldSimNode(_World):
+    def __init__(
+        self,
+        ctx: NodeContext[WorldSimConfig],
+        clock: Callable[[], float] = time.monotonic,
+        scenario: Scenario | None = None,
+    ) -> None:
+        """``scenario``: one already in memory (the lockstep runner's), instead of the file."""
+        super().__init__(ctx, scenario)
+        self.speedup = self.cfg.speedup
+        self.tick_period = min(0.01, self.scenario.spec.dt / self.speedup / 2)
+        self.wall = clock
+        self.wall0 = clock()
+        self.steps0 = 0
+        self.last_pub = -math.inf
+
+    def start(self) -> None:
+        self.cmd = self.latest("cmd_vel", self.topics.cmd_vel, Twist, self.cfg.stale_after)
+        self.subscribe(self.topics.goal, Goal, self._on_goal)
+        self.publish_frame()
+
+    def resume(self, msg: Goal) -> None:
+        self.log.info("goal %.2f,%.2f: running at %.1fx", msg.x, msg.y, self.speedup)
+        self.wall0, self.steps0 = self.wall(), self.world.steps
 
     def command(self) -> tuple[float, float]:
         """The newest command, or stop when there is none or it is stale (sim time)."""
@@ -118,15 +147,7 @@ class WorldSimNode(Node):
     def step_once(self) -> None:
         v, w = self.command()
         res = self.world.step(v, w)
-        if res.collided:
-            self.state, self.hit = SimState.COLLISION, str(res.hit or "")
-            self.log.warning("collision with %s at t=%.2f s", res.hit, res.time)
-        elif math.dist((res.state.x, res.state.y), self.goal) <= self.goal_tol:
-            self.state = SimState.REACHED
-            self.log.info("reached the goal at t=%.2f s", res.time)
-        elif res.time >= self.timeout - 1e-9:
-            self.state = SimState.TIMEOUT
-            self.log.warning("scenario timeout at t=%.2f s", res.time)
+        self.judge(str(res.hit or "") if res.collided else None, res.time)
         self.publish_frame()
 
     def tick(self) -> None:
@@ -162,34 +183,18 @@ class WorldSimNode(Node):
         self.last_pub = self.wall()
 
 
-class SensorsOnlyNode(Node):
+class SensorsOnlyNode(_World):
     """world_sim around a vehicle: the pose from the bus, the world's senses and verdict back
     (see the module docstring)."""
 
     def __init__(self, ctx: NodeContext[WorldSimConfig], scenario: Scenario | None = None) -> None:
-        super().__init__(ctx)
-        self.cfg: WorldSimConfig = ctx.config
-        self.cfg.check_time_base(ctx.time_base, "world_sim")
-        sc = scenario if scenario is not None else load(ctx)
-        self.scenario = sc
-        self.world = build_world(sc, ctx.robot, self.cfg.response)
-        self.period = sc.spec.dt  # [s] wall, between senses
+        super().__init__(ctx, scenario)
+        self.period = self.scenario.spec.dt  # [s] wall, between senses
         self.tick_period = min(0.01, self.period / 2)
-        self.timeout = sc.timeout(ctx.robot)
-        self.goal_tol = sc.spec.goal_tolerance
-        self.goal = sc.goal
-        self.d0 = max(math.dist(sc.start, sc.goal), 1e-9)
-        self.state = SimState.PAUSED if self.cfg.start_on_goal else SimState.RUNNING
-        self.hit = ""
         self.wall0 = self.clock.now()  # [s] wall when the world's time last resumed ...
         self.time0 = 0.0  # [s] ... from this world time
         self.last_sense = -math.inf  # [s] wall
         self.sensed: tuple[float, int] | None = None  # the stamp and seq sensed last
-
-    @property
-    def running(self) -> bool:
-        """Whether the movers' clock runs (a goal is being driven to, no verdict yet)."""
-        return self.state is SimState.RUNNING
 
     def start(self) -> None:
         self.pose = self.latest("pose", self.topics.pose, PoseStamped, self.cfg.pose_max_age)
@@ -202,16 +207,9 @@ class SensorsOnlyNode(Node):
         """[s] the movers' time: wall seconds while running, frozen otherwise."""
         return self.time0 + (now - self.wall0) if self.running else self.world.time
 
-    def _on_goal(self, msg: Goal) -> None:
-        with self.lock:
-            self.goal = (msg.x, msg.y)
-            st = self.world.state
-            self.d0 = max(math.dist((st.x, st.y), self.goal), 1e-9)
-            if self.state in (SimState.PAUSED, SimState.REACHED):
-                self.log.info("goal %.2f,%.2f: the world runs on wall time", msg.x, msg.y)
-                self.time0, self.wall0 = self.world.time, self.clock.now()
-                self.state = SimState.RUNNING
-        self.wake.set()
+    def resume(self, msg: Goal) -> None:
+        self.log.info("goal %.2f,%.2f: the world runs on wall time", msg.x, msg.y)
+        self.time0, self.wall0 = self.world.time, self.clock.now()
 
     def tick(self) -> None:
         now = self.clock.now()
@@ -232,18 +230,6 @@ class SensorsOnlyNode(Node):
             if self.running:
                 self.judge(hit, t)
         self.publish_frame(msg.header.stamp)
-
-    def judge(self, hit: str | None, t: float) -> None:
-        st = self.world.state
-        if hit is not None:
-            self.state, self.hit = SimState.COLLISION, hit
-            self.log.warning("collision with %s at t=%.2f s", hit, t)
-        elif math.dist((st.x, st.y), self.goal) <= self.goal_tol:
-            self.state = SimState.REACHED
-            self.log.info("reached the goal at t=%.2f s", t)
-        elif t >= self.timeout - 1e-9:
-            self.state = SimState.TIMEOUT
-            self.log.warning("scenario timeout at t=%.2f s", t)
 
     def publish_frame(self, stamp: float) -> None:
         ranges, tracked = self.world.sense()
