@@ -251,8 +251,7 @@ class Bus:
     @property
     def dropped_total(self) -> int:
         """All bad payloads dropped so far (ServiceStatus.dropped)."""
-        with self._lock:
-            return sum(self._dropped.values())
+        return sum(self.dropped.values())
 
     @property
     def other_release(self) -> dict[str, int]:
@@ -264,8 +263,7 @@ class Bus:
     @property
     def other_release_total(self) -> int:
         """All payloads dropped for coming from another release so far."""
-        with self._lock:
-            return sum(self._other_release.values())
+        return sum(self.other_release.values())
 
     def _check_open(self) -> None:
         if self._closed:
