@@ -69,7 +69,7 @@ bench: $(STAMP)
 
 # docs/configuration.md from the config classes (a test fails when it differs from them).
 docs: $(STAMP)
-	$(BIN)/zennav defaults --markdown > docs/configuration.md
+	$(BIN)/python -m zennav.docs_gen
 
 clean:
 	rm -rf $(VENV) $(LATEST) out .pytest_cache .mypy_cache .ruff_cache

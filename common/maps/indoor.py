@@ -142,7 +142,7 @@ def _rooms(rng: np.random.Generator, res: float) -> BoolGrid:
 
 
 def _warehouse(rng: np.random.Generator, res: float) -> BoolGrid:
-    b, t = _walled(rng, res)
+    b, _ = _walled(rng, res)
     h, w = b.shape
     # Racks run east-west in bands separated by cross aisles; within a band, rows of racks
     # alternate with aisles. A 2 m apron along the walls is the way round.
