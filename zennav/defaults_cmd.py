@@ -12,14 +12,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import inspect
-import re
 import typing
 from typing import Any
 
 from common.stack import StackConfig
 from sim.scenario import ScannerSpec
-from zennav.config_reference import default_text, render
+from zennav.config_reference import default_text, field_notes, render
 from zennav.registry import SERVICE_CONFIGS
 
 STACK = "stack"  # the section name of the top-level launch keys
@@ -58,17 +56,9 @@ def keys(cls: type[Any]) -> list[dataclasses.Field[Any]]:
 
 
 def field_comments(cls: type[Any]) -> dict[str, str]:
-    """``name: type [= default]  # comment`` lines of a dataclass body and of its dataclass
-    bases, comment by field name (the first line of it)."""
-    out: dict[str, str] = {}
-    for klass in reversed(cls.__mro__):
-        if not dataclasses.is_dataclass(klass):
-            continue
-        for line in inspect.getsource(klass).splitlines():
-            m = re.match(r"    (\w+): [^#]*#\s*(.*)$", line)
-            if m:
-                out[m.group(1)] = m.group(2).strip()
-    return out
+    """Field name -> the comment beside it (``[unit] meaning``), over ``cls`` and its
+    dataclass bases: the configuration reference's reading of the source."""
+    return {name: note.beside for name, note in field_notes(cls).items()}
 
 
 SECTIONS: dict[str, type[Any]] = _sections()
