@@ -13,9 +13,9 @@ it was blocked stays an obstacle for the planner, so the route is not taken agai
 the obstacle leaves the scan (a mover that stopped and went, a door closed for a moment). A
 route abandoned for want of progress has no such point, so the route itself is remembered for
 ``stall_memory`` seconds, and a later replan for want of progress does not return to it: with
-two routes that both stall (a mover patrolling across each), the robot tried one, then the
-other, then the first again, each time turning back, until the time ran out (rooms_1107). It
-stays on the route it is on instead; a route blocked on the map, or a clearly shorter one,
+two routes that both stall (a mover patrolling across each), a robot would try one, then the
+other, then the first again, each time turning back, until the time runs out. It stays on the
+route it is on instead; a route blocked on the map, or a clearly shorter one,
 still replaces it.
 
 "The same route": every point of one lies within ``same_route`` [m] of the other polyline

@@ -224,8 +224,8 @@ class LocalPlanner:
         cmd = self._command(t, state, target, steer, moving, local)
         if cmd.v == 0.0 and cmd.w != 0.0 and abs(state.v) > self.control.at_rest:
             # A turn on the spot starts from rest: commanded while still moving, it brakes
-            # along a curve nothing has checked (warehouse_1085: a recovery resumed at 0.9 m/s
-            # swept into a rack). Brake straight first, along the arc V_a admitted.
+            # along a curve nothing has checked (a recovery resumed at speed sweeps into what
+            # is beside it). Brake straight first, along the arc V_a admitted.
             cmd = LocalCommand(0.0, 0.0, cmd.state, cmd.dwa, cmd.evasion)
         # A turn on the spot sweeps nothing a disc could touch: no field needed for it.
         if cmd.v != 0.0 and not command_is_clear(

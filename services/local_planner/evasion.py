@@ -275,9 +275,9 @@ def evade(
     idx = np.flatnonzero(static_ok)
     idx = idx[bare[idx] <= bare[idx].min() + 1e-6]
     # Then the widest berth, up to the comfort distance (all beyond it are alike): the
-    # prediction is a guess, and the least time inside the margin alone chose a tight loop
-    # round a mover that had just turned back, with 3 mm predicted to spare, over a turn away
-    # with 0.27 m (warehouse_7149, a collision).
+    # prediction is a guess, and the least time inside the margin alone can choose a tight
+    # loop round a mover that just turned back, with millimetres predicted to spare, over a
+    # turn away with a berth.
     berth = np.minimum(gap[idx], comfort)
     idx = idx[berth >= berth.max() - cfg.evade_berth_tolerance]
     least = violation[idx].min()

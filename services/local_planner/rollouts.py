@@ -105,9 +105,9 @@ def soft_radius(
     obstacle, a swerve round a mover, a gap that leaves no more) plans against its bare radius,
     so it can always move out again and through; the field is a lower bound, so that still
     never lets it touch. Why the band: with the switch exactly at the margin, a robot standing
-    just outside it in a 0.75 m gap found every way on "colliding" with the margin, and V_a let
-    it creep at 1 cm/s until the time ran out (warehouse_0059). Only a start pose inside even
-    the bare radius falls back to "no pose closer than now"."""
+    just outside it in a 0.75 m gap finds every way on "colliding" with the margin, and V_a lets
+    it creep at 1 cm/s. Only a start pose inside even the bare radius falls back to "no pose
+    closer than now"."""
     f0 = lookup(field, fox, foy, fres, x0, y0)
     if f0 - radius < radius - hard_radius:  # within one margin of the margin
         radius = hard_radius
