@@ -23,7 +23,7 @@ import sys
 import time
 from typing import Any
 
-from common.messages import PlanResult
+from common.messages import PlanResult, PlanStatus
 from zennav.errors import CliError
 from zennav.goal_client import GOAL_HOLDER, GoalClient, Heard, Resent, listen
 from zennav.status_cmd import NO_STACK, add_common, open_client, stack_endpoints, topics_of
@@ -61,7 +61,7 @@ def add_parser(sub: Any) -> None:
 def _plan_text(plan: PlanResult | None) -> str:
     if plan is None:
         return ""
-    if plan.status == "ok":
+    if plan.status is PlanStatus.OK:
         return (
             f": plan ok, {plan.length:.2f} m, {plan.key_points.shape[0]} key points, "
             f"{plan.plan_ms:.1f} ms"

@@ -70,6 +70,7 @@ from common.messages import (
     PathMsg,
     PoseStamped,
     SimOutcome,
+    SimState,
     TrackedObstacles,
     VehicleStatus,
 )
@@ -676,7 +677,7 @@ class Supervisor:
             if now - last_progress >= PROGRESS:
                 last_progress = now
                 self.progress(now, ready, gs, outcome, kp)
-            sim_state = outcome.state if outcome is not None and self.goal_id is not None else ""
+            sim_state = outcome.state if outcome is not None and self.goal_id is not None else None
             if args.until_goal:
                 end = self.verdict(gs, outcome, sim_state)
                 if end is not None:
@@ -691,14 +692,16 @@ class Supervisor:
         with self.heard.lock:
             outcome = self.heard.outcome
         self.reached = (gs is not None and gs.state == "succeeded") or (
-            outcome is not None and outcome.state == "reached"
+            outcome is not None and outcome.state is SimState.REACHED
         )
-        self.collisions = int(outcome is not None and outcome.state == "collision")
+        self.collisions = int(outcome is not None and outcome.state is SimState.COLLISION)
         return 0
 
-    def verdict(self, gs: GoalStatus | None, outcome: SimOutcome | None, sim: str) -> int | None:
+    def verdict(
+        self, gs: GoalStatus | None, outcome: SimOutcome | None, sim: SimState | None
+    ) -> int | None:
         """The exit code once the run is over, else None."""
-        if (gs is not None and gs.state == "succeeded") or sim == "reached":
+        if (gs is not None and gs.state == "succeeded") or sim is SimState.REACHED:
             self.reached = True
             who = f"goal {gs.id} succeeded" if gs is not None and gs.state == "succeeded" else ""
             _say(f"the robot reached the goal{f' ({who})' if who else ''}")
@@ -706,12 +709,12 @@ class Supervisor:
         if gs is not None and gs.state == "aborted":
             _say(f"goal {gs.id} aborted: {gs.reason or 'no reason given'}")
             return 1
-        if sim == "collision":
+        if sim is SimState.COLLISION:
             assert outcome is not None
             self.collisions = 1
             _say(f"collision with {outcome.hit or 'an obstacle'}")
             return 1
-        if sim == "timeout":
+        if sim is SimState.TIMEOUT:
             _say("the scenario's timeout passed")
             return 1
         return None

@@ -21,6 +21,7 @@ from common.grid import OccupancyGrid
 from common.kinematics import RobotState, arc_pose, wrap_angle
 from common.messages import (
     Candidates,
+    FollowState,
     GoalStatus,
     KeyPoint,
     LocalPlannerStatus,
@@ -173,7 +174,7 @@ class LocalPlannerNode(Node):
         if pose is None or (use_scan and scan is None) or kp is None:
             self.stop(f"stopped: {why}")
             return
-        if kp.state == "arrived":
+        if kp.state is FollowState.ARRIVED:
             self.stop("holding: arrived")
             return
         pts = np.zeros((0, 2))

@@ -42,6 +42,7 @@ from common.messages import (
     Header,
     KeyPoint,
     LocalPlannerStatus,
+    LocalState,
     PathMsg,
     ReplanRequest,
     SimOutcome,
@@ -253,7 +254,7 @@ def run(
             guide()
         for n in order:
             n.tick()
-        recoveries += rec.local is not None and rec.local.state == "recovering"
+        recoveries += rec.local is not None and rec.local.state is LocalState.RECOVERING
         if rec.goal is not None and rec.goal.state == "aborted":
             outcome = Outcome.STUCK
             break
