@@ -163,8 +163,15 @@ def test_the_dockerfile_takes_its_base_image_as_an_argument_and_installs_offline
 def test_the_build_context_holds_only_what_the_dockerfile_copies() -> None:
     rules = (REPO_ROOT / ".dockerignore").read_text().split()
     assert rules[rules.index("*") :][:1] == ["*"]
-    for kept in ("!build/wheelhouse/", "!configs/", "!zennav/scenarios/"):
-        assert kept in rules
+    # every COPY from the build context (not from another stage) is let back in
+    sources = [
+        line.split()[1]
+        for line in DOCKERFILE.read_text().splitlines()
+        if line.startswith("COPY ") and not line.startswith("COPY --from")
+    ]
+    assert "maps/" in sources
+    kept = {r[1:] for r in rules if r.startswith("!")}
+    assert set(sources) == kept, f"the Dockerfile copies {sources}, .dockerignore keeps {kept}"
 
 
 def test_make_compose_test_runs_the_script() -> None:
