@@ -43,7 +43,7 @@ M = TypeVar("M", bound=Message)
 
 TYPE_KEY = "_type"
 # Bump on any change to any message's layout or type name (1: bare-name tags; 3: PathMsg).
-WIRE_VERSION = 3
+WIRE_VERSION = 4
 _MAX_BIN = (
     MAX_MAP_SIDE * MAX_MAP_SIDE
 )  # [bytes] largest bin: a full map (a 1e6-point array is less)

@@ -109,6 +109,19 @@ class Lag:
         self._commands: deque[tuple[float, float, float]] = deque()  # (t [s], v, w)
         self._before = (0.0, 0.0, 0.0)  # in force before the kept ones: at first, rest
 
+    def held(self) -> tuple[tuple[tuple[float, float, float], ...], tuple[float, float, float]]:
+        """What it holds: the kept commands (t [s], v [m/s], w [rad/s]) and the one in force
+        before them; :meth:`hold` puts them back (a world resumed from its checkpoint)."""
+        return tuple(self._commands), self._before
+
+    def hold(
+        self,
+        commands: tuple[tuple[float, float, float], ...],
+        before: tuple[float, float, float],
+    ) -> None:
+        self._commands = deque(commands)
+        self._before = before
+
     def answer(
         self, now: float, v_cmd: float, w_cmd: float, state: RobotState, dt: float
     ) -> tuple[float, float]:

@@ -73,6 +73,7 @@ class SimState(StrEnum):
     REACHED = "reached"
     TIMEOUT = "timeout"
     COLLISION = "collision"
+    LOST = "lost"  # the world is gone (a sim restarted with no checkpoint during a goal)
 
     @property
     def ended(self) -> bool:
@@ -562,6 +563,7 @@ class SimOutcome(Message):
     y: float  # [m] ENU
     distance_to_goal: float  # [m] straight line, >= 0
     progress: float  # share of the start-goal distance covered, 0..1
+    reason: str = ""  # why the run is lost ("" unless lost)
 
     def _validate(self) -> None:
         _check(self.distance_to_goal >= 0.0, self, "distance_to_goal", "must be >= 0")
@@ -649,9 +651,11 @@ class ServiceStatus(Message):
     uptime: float  # [s] since the service started, >= 0
     dropped: int  # bad messages dropped so far, >= 0
     detail: str = ""  # what it waits for, or why it holds the robot (e.g. "waiting for: map")
+    busy: float = 0.0  # [s] how long its loop has been in the work it is doing (0: idle), >= 0
 
     def _validate(self) -> None:
         _check(bool(self.name), self, "name", "must not be empty")
+        _check(self.busy >= 0.0, self, "busy", f"must be >= 0, got {self.busy}")
         _check(self.pid >= 0, self, "pid", f"must be >= 0, got {self.pid}")
         _check(self.uptime >= 0.0, self, "uptime", f"must be >= 0, got {self.uptime}")
         _check(self.dropped >= 0, self, "dropped", f"must be >= 0, got {self.dropped}")

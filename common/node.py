@@ -16,9 +16,12 @@ local clock. A scan is paired with the recorded pose nearest its own stamp (both
 vehicle's clock), so a pose from the autopilot and a scan from a lidar pair by time, whatever
 their sequence numbers.
 
-ServiceStatus (``status/<name>``, every ``STATUS_PERIOD`` s and on every change): ``starting``
-until the node has what it needs (``Node.waiting_for``) and sees every other service of the
-stack on the bus, then ``ready``; ``detail`` says what it waits for or why it holds the robot.
+ServiceStatus (``status/<name>``, every ``STATUS_PERIOD`` s and on every change, from the
+node's own loop, so a hung loop stops it: the heartbeat's deadline is the stack's
+``hang_after``): ``starting`` until the node has what it needs (``Node.waiting_for``) and sees
+the services it consumes from (its ``--peer``s: `zennav up` passes the producers of its inputs)
+on the bus, then ``ready``; ``detail`` says what it waits for or why it holds the robot.
+Readiness is per dependency: a service that dies unreadies its consumers only.
 """
 
 from __future__ import annotations
@@ -398,8 +401,14 @@ def make_clock(time_base: TimeBase, bus: Bus, topics: Topics) -> tuple[Clock, Su
 
 
 class Heartbeat:
-    """ServiceStatus on status/<name>: ready once the node has what it needs and every other
-    service of the stack holds its liveliness token."""
+    """ServiceStatus on status/<name>: ready once the node has what it needs and every peer
+    (a service it consumes from) holds its liveliness token.
+
+    The node's loop works out the state (:meth:`poll`, which publishes every change); a
+    thread of its own repeats the newest every ``STATUS_PERIOD`` with ``busy``, how long the
+    loop has been in its current tick. So a loop stuck in its work says so (``busy`` grows),
+    and a process that is stopped or frozen goes silent: either way its heartbeat misses the
+    stack's ``hang_after`` deadline."""
 
     def __init__(self, ctx: NodeContext[Any], node: Node, peers: Sequence[str]) -> None:
         self.ctx = ctx
@@ -408,11 +417,14 @@ class Heartbeat:
         self.seq = 0
         self.peers = set(peers) - {ctx.name}
         self.seen: set[str] = set()
-        self.lock = threading.Lock()
+        self.lock = threading.Lock()  # seen, and what is published (state, detail, seq, last)
         self.state: ServiceState = "starting"
         self.detail = ""
         self.last = -math.inf
+        self.tick_started: float | None = None  # [s] monotonic, while the loop is in a tick
         self.sub = ctx.bus.watch_alive(ctx.topics.alive_prefix, self._alive)
+        self._stop = threading.Event()
+        self._pulse: threading.Thread | None = None
 
     def _alive(self, key: str, alive: bool) -> None:
         try:
@@ -422,25 +434,55 @@ class Heartbeat:
         with self.lock:
             (self.seen.add if alive else self.seen.discard)(name)
 
+    def start_pulse(self) -> None:
+        """Repeat the status every ``STATUS_PERIOD`` from a thread of its own."""
+        self._pulse = threading.Thread(
+            target=self._beat, name=f"{self.ctx.name}-heartbeat", daemon=True
+        )
+        self._pulse.start()
+
+    def _beat(self) -> None:
+        while not self._stop.wait(STATUS_PERIOD / 4):
+            with self.lock:
+                due = time.monotonic() - self.last >= STATUS_PERIOD
+                state, detail = self.state, self.detail
+            if due:
+                self.publish(state, detail)
+
+    def begin_tick(self) -> None:
+        self.tick_started = time.monotonic()
+
+    def end_tick(self) -> None:
+        self.tick_started = None
+
+    def busy(self) -> float:
+        """[s] the loop has been in its current tick (0 between ticks)."""
+        started = self.tick_started
+        return max(0.0, time.monotonic() - started) if started is not None else 0.0
+
     def poll(self, force: bool = False) -> None:
+        """Work out the state from the node and the peers; publish it when it changed."""
         with self.lock:
             missing_peers = sorted(self.peers - self.seen)
         needs = self.node.waiting_for()
         waiting = needs + [f"service {p}" for p in missing_peers]
         state: ServiceState = "starting" if waiting else "ready"
         detail = f"waiting for: {', '.join(waiting)}" if waiting else self.node.detail
-        if state != self.state:
-            self.ctx.log.info("%s%s", state, f" ({detail})" if detail else "")
-        changed = state != self.state or detail != self.detail
-        if force or changed or time.monotonic() - self.last >= STATUS_PERIOD:
+        with self.lock:
+            changed = state != self.state or detail != self.detail
+            if state != self.state:
+                self.ctx.log.info("%s%s", state, f" ({detail})" if detail else "")
+        if force or changed:
             self.publish(state, detail)
 
     def publish(self, state: ServiceState, detail: str = "") -> None:
-        self.state, self.detail = state, detail
-        self.last = time.monotonic()
-        self.seq += 1
+        with self.lock:
+            self.state, self.detail = state, detail
+            self.last = time.monotonic()
+            self.seq += 1
+            seq = self.seq
         msg = ServiceStatus(
-            Header(max(0.0, self.ctx.clock.now()), self.seq),
+            Header(max(0.0, self.ctx.clock.now()), seq),
             self.ctx.name,
             os.getpid(),
             socket.gethostname(),
@@ -448,11 +490,15 @@ class Heartbeat:
             time.monotonic() - self.t0,
             self.ctx.bus.dropped_total,
             detail[:200],
+            self.busy(),
         )
         with contextlib.suppress(BusError):
             self.ctx.bus.publish(self.ctx.topics.status(self.ctx.name), msg)
 
     def close(self) -> None:
+        self._stop.set()
+        if self._pulse is not None:
+            self._pulse.join(timeout=2 * STATUS_PERIOD)
         self.sub.undeclare()
 
 
@@ -566,7 +612,12 @@ def run_service(spec: ServiceSpec[Any], argv: Sequence[str] | None = None) -> in
     parser.add_argument("--listen", action="append", default=None, metavar="ENDPOINT")
     parser.add_argument("--connect", action="append", default=None, metavar="ENDPOINT")
     parser.add_argument(
-        "--peer", action="append", default=None, metavar="SERVICE", help="(zennav up) a peer"
+        "--peer",
+        action="append",
+        default=[],
+        metavar="SERVICE",
+        help="a service whose outputs this one consumes: ready waits for it (zennav up passes "
+        "them)",
     )
     for o in spec.overrides:
         parser.add_argument(
@@ -625,14 +676,16 @@ def run_service(spec: ServiceSpec[Any], argv: Sequence[str] | None = None) -> in
             name, bus, topics, clock, config, cfg.robot, cfg.time_base, loaded.path.parent, log
         )
         node = spec.make_node(ctx)
-        peers = args.peer if args.peer is not None else cfg.stack_services
-        heartbeat = Heartbeat(ctx, node, peers)
+        heartbeat = Heartbeat(ctx, node, args.peer)
         node.start()
         token = bus.announce(topics.alive(name))
         log.info("up: listen %s, connect %s", ",".join(listen), ",".join(connect))
         heartbeat.poll(force=True)
+        heartbeat.start_pulse()
         while not stop.is_set():
+            heartbeat.begin_tick()
             node.tick()
+            heartbeat.end_tick()
             heartbeat.poll()
             node.wake.wait(node.tick_period)
             node.wake.clear()

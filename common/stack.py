@@ -12,6 +12,7 @@ zenoh_config: null         # a Zenoh JSON5 file (TLS, auth, access control), rel
 goal: null                 # [m] ENU, what `zennav up` sends; null = the scenario's goal
 timeout: 300.0             # [s] wall, `zennav up --until-goal` gives up after this
 ready_timeout: 60.0        # [s] wall, for every service to report ready
+hang_after: 3.0            # [s] wall, no heartbeat this long: the service is hung (up restarts it)
 robot: {radius: 0.25, max_speed: 1.0}   # the robot profile every planner reads
 vehicle: null              # a simulated vehicle `zennav up` runs too: {module: sim.X, args: [...]}
 map_server: {map: maps/office.yaml}      # one section per service listed in `services`
@@ -80,6 +81,9 @@ class StackConfig:
     goal: tuple[float, float] | None = None  # [m] ENU; None = the scenario's goal
     timeout: float = 300.0  # [s] wall, --until-goal gives up after this
     ready_timeout: float = 60.0  # [s] wall, for all services to report ready
+    # A service's heartbeat comes once a second from its own loop; none for this long and it is
+    # hung (stopped, or stuck in its work): `zennav status` says so and `zennav up` restarts it.
+    hang_after: float = 3.0  # [s] wall
     vehicle: VehicleProcess | None = None  # [-] a simulated vehicle up runs; None: none
 
     def __post_init__(self) -> None:
@@ -106,6 +110,8 @@ class StackConfig:
                 raise ValueError(f"endpoints: no endpoint for {missing[0]!r}")
         if not (self.timeout > 0 and self.ready_timeout > 0):
             raise ValueError("timeout and ready_timeout must be > 0 s")
+        if not self.hang_after >= 2.0:  # two heartbeats: one late one is not a hang
+            raise ValueError(f"hang_after must be >= 2 s, got {self.hang_after!r}")
 
     @property
     def stack_services(self) -> tuple[str, ...]:

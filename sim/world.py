@@ -139,6 +139,19 @@ class StepResult:
     hit: str | None  # "static", "unknown" or "moving:<id>" when collided, else None
 
 
+@dataclass(frozen=True)
+class WorldSnapshot:
+    """What of a :class:`World` changes as it runs (the rest is its scenario's): enough to
+    resume it exactly where it was (:meth:`World.restore`)."""
+
+    steps: int  # [-] steps taken
+    time: float  # [s]
+    state: RobotState  # the robot
+    hit: str | None  # what it collided with, None: nothing
+    lag: tuple[tuple[float, float, float], ...] = ()  # commands a Response holds: (t [s], v, w)
+    lag_before: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the one in force before them
+
+
 class World:
     """A deterministic kinematic world; nothing random happens inside it.
 
@@ -231,6 +244,20 @@ class World:
         self._time = self._steps * self.dt
         self._hit = self.collision_at(self._state, self.time)
         return StepResult(self._steps, self.time, self._state, self._hit is not None, self._hit)
+
+    def snapshot(self) -> WorldSnapshot:
+        """The world's running state (the movers are functions of time, the tracker has none)."""
+        lag, before = self._lag.held() if self._lag is not None else ((), (0.0, 0.0, 0.0))
+        return WorldSnapshot(self._steps, self._time, self._state, self._hit, lag, before)
+
+    def restore(self, snap: WorldSnapshot) -> None:
+        """Resume where ``snap`` was taken (of a world of the same scenario)."""
+        if snap.steps < 0 or not math.isfinite(snap.time) or snap.time < 0:
+            raise WorldError(f"a snapshot's steps and time must be >= 0, got {snap}")
+        self._steps, self._time = snap.steps, snap.time
+        self._state, self._hit = snap.state, snap.hit
+        if self._lag is not None:
+            self._lag.hold(snap.lag, snap.lag_before)
 
     def place(self, state: RobotState, t: float) -> str | None:
         """Put the robot where something outside says it is (a vehicle's pose) at time t [s],

@@ -49,6 +49,7 @@ class Heard:
     last_change: float = field(default_factory=time.monotonic)  # [s] the newest token change
     status: dict[str, ServiceStatus] = field(default_factory=dict)  # each service's newest
     status_at: dict[str, float] = field(default_factory=dict)  # [s] monotonic, its arrival
+    ready_pid: dict[str, int] = field(default_factory=dict)  # the last pid heard ready
     goals: dict[int, GoalStatus] = field(default_factory=dict)  # newest status of each goal id
     newest_goal: GoalStatus | None = None  # the newest status heard, of any goal
     plans: dict[int, PlanResult] = field(default_factory=dict)  # newest of each goal id
@@ -57,8 +58,16 @@ class Heard:
     poses: list[tuple[float, float, float]] = field(default_factory=list)  # (stamp, x, y)
     pose_at: float = -math.inf  # [s] monotonic, when the newest pose arrived
 
-    def ready(self, services: tuple[str, ...], pids: Mapping[str, int | None]) -> set[str]:
-        """The services alive and ready (one named in ``pids``: that process's heartbeat)."""
+    def ready(
+        self,
+        services: tuple[str, ...],
+        pids: Mapping[str, int | None],
+        hang_after: float = math.inf,
+    ) -> set[str]:
+        """The services alive and ready by a heartbeat at most ``hang_after`` [s] old (one
+        named in ``pids``: that process's heartbeat: a restarted service is back when it says
+        so, not when it was started)."""
+        now = time.monotonic()
         with self.lock:
             out = set()
             for name in services:
@@ -67,8 +76,26 @@ class Heard:
                     continue
                 if name in pids and st.pid != pids[name]:
                     continue
+                if now - self.status_at[name] + st.busy > hang_after:
+                    continue
                 out.add(name)
             return out
+
+    def hung(self, name: str, pid: int | None, hang_after: float) -> str | None:
+        """Why ``name`` (process ``pid``, if given) is hung, or None: its heartbeat is over
+        ``hang_after`` [s] late (stopped or frozen), or, once it has been ready, its loop has
+        been in one piece of work that long. A service not heard yet is starting, not hung."""
+        with self.lock:
+            st = self.status.get(name)
+            if st is None or (pid is not None and st.pid != pid):
+                return None
+            silent = time.monotonic() - self.status_at[name]
+            was_ready = self.ready_pid.get(name) == st.pid
+        if silent > hang_after:
+            return f"no heartbeat for {silent:.1f} s"
+        if was_ready and st.busy + silent > hang_after:
+            return f"stuck in its work for {st.busy + silent:.1f} s"
+        return None
 
     def speed(self) -> float | None:
         """[m/s] over the poses of the last ~second of their own stamps; None when no pose
@@ -98,6 +125,8 @@ def listen(bus: Bus, topics: Topics, heard: Heard) -> None:
         with heard.lock:
             heard.status[msg.name] = msg
             heard.status_at[msg.name] = time.monotonic()
+            if msg.state == "ready":
+                heard.ready_pid[msg.name] = msg.pid
 
     def on_goal_status(msg: GoalStatus) -> None:
         with heard.lock:

@@ -40,6 +40,7 @@ __all__ = [
     "WORLD_SIM",
     "lockstep_order",
     "markdown",
+    "producers",
 ]
 
 SPECS: tuple[ServiceSpec[Any], ...] = (
@@ -75,6 +76,15 @@ LATE: tuple[Late, ...] = (
     Late("global_planner", "plan_result", "keypoint_manager", "again",
          "keypoint_manager hears a failed plan in the cycle it was made"),
 )  # fmt: skip
+
+
+def producers(name: str, services: Sequence[str]) -> tuple[str, ...]:
+    """The services of ``services`` whose outputs ``name`` consumes: what it waits for on the
+    bus (its readiness is per dependency; an observer produces nothing, so it gates no one)."""
+    wants = set(BY_NAME[name].inputs)
+    return tuple(
+        s for s in services if s != name and s in BY_NAME and wants & set(BY_NAME[s].outputs)
+    )
 
 
 def lockstep_order(names: Sequence[str]) -> list[str]:

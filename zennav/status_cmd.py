@@ -11,8 +11,11 @@ on nothing). ``--connect`` skips the file.
 
 A service is listed when its liveliness token ``alive/<name>`` is present; its pid, host,
 state, uptime, drop count and detail (what it waits for, or why it holds the robot) come from
-its ServiceStatus heartbeat (once a second). Plain output is a table; ``--json`` prints
-``{"services": [{"name", "pid", "host", "uptime_s", "state", "dropped", "detail"}]}``. Nothing
+its ServiceStatus heartbeat (once a second). A service whose token is present but whose
+heartbeat is over the stack's ``hang_after`` late is ``hung`` (stopped, or stuck in its work).
+Plain output is a table; ``--json`` prints
+``{"services": [{"name", "pid", "host", "uptime_s", "state", "dropped", "busy_s",
+"detail"}]}`` (``busy_s``: how long its loop has been in its current work). Nothing
 seen: one line on stderr, exit 1.
 """
 
@@ -21,6 +24,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import sys
 import time
@@ -28,12 +32,15 @@ from pathlib import Path
 from typing import Any
 
 from common.bus import BusError, ZenohBus
+from common.config import ConfigError
+from common.stack import StackConfig, load_stack
 from common.topics import TopicError, Topics, check_name
 from zennav.errors import CliError
 from zennav.goal_client import Heard, listen
 
 NO_STACK = "no zennav services seen on the bus"
 SETTLE = 0.3  # [s] no new token for this long (and every token has a status): done
+HANG_AFTER = StackConfig.hang_after  # [s] the default (a dataclass field's class attribute)
 
 
 def runtime_path(robot: str) -> Path:
@@ -155,18 +162,29 @@ def add_parser(sub: Any) -> None:
         ),
     )
     add_common(p)
-    p.add_argument("--timeout", type=float, default=2.0, help="[s] longest listen (default 2)")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        help="[s] longest listen: a service with its token but no heartbeat in it is hung "
+        "(default: the stack's hang_after)",
+    )
     p.add_argument("--json", action="store_true", help='{"services": [...]} on stdout')
     p.set_defaults(func=run_cmd)
 
 
-def collect(topics: Topics, endpoints: list[str], timeout: float) -> list[dict[str, Any]]:
-    """The live services, sorted by name (a service without a heartbeat yet: pid None)."""
+def collect(
+    topics: Topics, endpoints: list[str], timeout: float, hang_after: float = math.inf
+) -> list[dict[str, Any]]:
+    """The live services, sorted by name (a service without a heartbeat yet: pid None). One
+    whose token is present but whose heartbeat is over ``hang_after`` [s] late, or that sent
+    none in a listen of at least ``hang_after``, is ``hung``."""
     heard = Heard()
     bus = open_client(endpoints)
+    start = time.monotonic()
     try:
         listen(bus, topics, heard)
-        end = time.monotonic() + timeout
+        end = start + timeout
         while time.monotonic() < end:
             time.sleep(0.05)
             with heard.lock:
@@ -182,20 +200,39 @@ def collect(topics: Topics, endpoints: list[str], timeout: float) -> list[dict[s
     finally:
         bus.close()
     rows = []
+    listened = now - start
     for name in alive:
         st, at = status.get(name), status_at.get(name, now)
+        state: str = st.state if st is not None else "unknown"
+        detail = st.detail if st is not None else ""
+        if st is None and listened >= hang_after:
+            state, detail = "hung", f"no heartbeat in {listened:.1f} s, though its token is here"
+        elif st is not None and now - at > hang_after:
+            state, detail = "hung", f"no heartbeat for {now - at:.1f} s (it was {st.state})"
+        elif st is not None and st.state == "ready" and st.busy + now - at > hang_after:
+            state, detail = "hung", f"stuck in its work for {st.busy + now - at:.1f} s"
         rows.append(
             {
                 "name": name,
                 "pid": st.pid if st is not None else None,
                 "host": st.host if st is not None else None,
                 "uptime_s": round(st.uptime + (now - at), 1) if st is not None else None,
-                "state": st.state if st is not None else "unknown",
+                "state": state,
                 "dropped": st.dropped if st is not None else None,
-                "detail": st.detail if st is not None else "",
+                "busy_s": round(st.busy, 2) if st is not None else None,
+                "detail": detail,
             }
         )
     return rows
+
+
+def hang_after(robot: str) -> float:
+    """[s] the running stack's ``hang_after`` (its config file's), else the default's."""
+    path = stack_config(robot)
+    if path is not None:
+        with contextlib.suppress(ConfigError, OSError):
+            return load_stack(path).config.hang_after
+    return HANG_AFTER
 
 
 def _table(rows: list[dict[str, Any]]) -> str:
@@ -221,10 +258,12 @@ def _table(rows: list[dict[str, Any]]) -> str:
 
 def run_cmd(args: argparse.Namespace) -> int:
     topics = topics_of(args)
-    if not args.timeout > 0:
+    late = hang_after(args.robot)
+    timeout = late if args.timeout is None else args.timeout
+    if not (math.isfinite(timeout) and timeout > 0):
         raise CliError(f"--timeout must be > 0 s, got {args.timeout}")
     endpoints = stack_endpoints(args.robot, args.connect)
-    rows = collect(topics, endpoints, args.timeout) if endpoints else []
+    rows = collect(topics, endpoints, timeout, late) if endpoints else []
     if not rows:
         print(NO_STACK, file=sys.stderr)
         return 1

@@ -17,11 +17,15 @@ A ``vehicle`` (common/stack.py: a simulated vehicle such as the MAVLink rover em
 started first as ``python -m MODULE ARGS`` and supervised like a service, but it is not one:
 nothing waits for it on the bus.
 
-It starts every service of ``services`` as ``python -m services.<name> --config FILE``, waits
-until every service of the stack (``stack_services``: these and the remote ones of
-``endpoints``) holds its liveliness token and reports ``ready``, then sends the goal with a
-random 31-bit id and follows that goal's GoalStatus (keypoint_manager holds the goal). A
-service that dies is restarted with a doubling backoff. The goal is sent again only when the
+It starts every service of ``services`` as ``python -m services.<name> --config FILE``, each
+with a ``--peer`` for every service whose outputs it consumes (zennav/registry.py's
+``producers``: its readiness waits for those only), waits until every service of the stack
+(``stack_services``: these and the remote ones of ``endpoints``) holds its liveliness token
+and reports ``ready``, then sends the goal with a random 31-bit id and follows that goal's
+GoalStatus (keypoint_manager holds the goal). A service that dies is restarted with a
+doubling backoff; one whose heartbeat is over ``hang_after`` late is hung: it is killed and
+restarted the same way. A restarted service counts as back when its own status says ready,
+with its new pid. The goal is sent again only when the
 service holding goals does not have it: a keypoint_manager that restarted (the goal then gets a
 new id) or never heard the goal, and whose served ``goal_status`` is not ours
 (zennav/goal_client.py). Progress goes to stderr once a second; Ctrl-C (or SIGTERM) stops
@@ -30,7 +34,7 @@ every child.
 With --until-goal it ends: exit 0 when the goal status is ``succeeded`` (or world_sim reports
 ``reached``), 1 when it is ``aborted`` (the reason is printed), on a sim collision or timeout,
 or after --timeout wall seconds. --json prints one line {"reached", "collisions", "time_s",
-"goal": {"id", "state", "reason"}, "services": {name: {"pid", "restarts", "state"}},
+"goal": {"id", "state", "reason"}, "services": {name: {"pid", "restarts", "hangs", "state"}},
 "cross_track", "vehicle", "recording", "rerun"} at the end ("cross_track": the robot's
 largest, 95th percentile and mean distance from the planned path, {"max_m", "p95_m",
 "mean_m"}, null before a pose on a path; "vehicle", with a mavlink_bridge: its start-up in
@@ -50,9 +54,11 @@ import importlib.util
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -84,7 +90,7 @@ from sim.scenario import Scenario, load_scenario
 from zennav.drive_figure import DriveTrace, draw_drive
 from zennav.errors import CliError
 from zennav.goal_client import GOAL_HOLDER, GoalClient, Heard, Resent, listen
-from zennav.registry import BY_NAME, RECORDER, RERUN_SINK, SPECS
+from zennav.registry import BY_NAME, RECORDER, RERUN_SINK, SPECS, WORLD_SIM, producers
 from zennav.status_cmd import remove_runtime, write_runtime
 
 T = TypeVar("T")
@@ -93,6 +99,7 @@ C = TypeVar("C")
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "stack.yaml"
 
 RRD_NAME = "rerun.rrd"  # in --out
+CHECKPOINT = "world_sim.checkpoint.json"  # in --out (else in a folder of the run's own)
 
 BACKOFF_FIRST = 0.5  # [s] before the first restart of a service
 BACKOFF_MAX = 10.0  # [s]
@@ -281,6 +288,7 @@ class Child:
     proc: subprocess.Popen[bytes] | None = None
     log: IO[bytes] | None = None
     restarts: int = 0
+    hangs: int = 0  # times it was killed for a late heartbeat
     started: float = 0.0
     backoff: float = BACKOFF_FIRST
     restart_at: float | None = None
@@ -447,12 +455,19 @@ def run_cmd(args: argparse.Namespace) -> int:
     overrides: dict[str, dict[str, str]] = {}  # service: {section key: text}, by its flags
     if recording is not None:
         overrides[RECORDER.name] = {"out": str(recording.requested)}
+    # The world's checkpoint: this run's own, so a restart resumes this run and never another.
+    scratch = Path(tempfile.mkdtemp(prefix="zennav-up-"))
+    if plan.section(WORLD_SIM) is not None:
+        where = out if out is not None else scratch
+        overrides[WORLD_SIM.name] = {"checkpoint": str((where / CHECKPOINT).absolute())}
+        (where / CHECKPOINT).unlink(missing_ok=True)
     rerun = plan.section(RERUN_SINK)
     if rerun is not None:
         overrides[RERUN_SINK.name], rerun_where = rerun_args(args.headless, rerun, out)
     for name in cfg.services:
         argv = [sys.executable, "-m", f"services.{name}", "--config", str(loaded.path)]
         argv += BY_NAME[name].argv(overrides.get(name, {}))
+        argv += [a for p in producers(name, cfg.stack_services) for a in ("--peer", p)]
         if picked:
             listen, connect = mesh(endpoints, name)
             argv += [a for ep in listen for a in ("--listen", ep)]
@@ -495,6 +510,7 @@ def run_cmd(args: argparse.Namespace) -> int:
     finally:
         remove_runtime(runtime)
         _stop_all(children)
+        shutil.rmtree(scratch, ignore_errors=True)
         if bus is not None:
             bus.close()
         for s, h in old.items():
@@ -560,6 +576,7 @@ class Supervisor:
         self.last_state = ""
         self.recording: Path | None = None  # the recorder's first file
         self.plan_goal = plan.goal  # [m] the goal the run is following, for its figure
+        self.ready_before: set[str] = set()  # the services ready at the last look
 
     # -- the goal ----------------------------------------------------------------------------
 
@@ -620,6 +637,27 @@ class Supervisor:
     def pids(self) -> dict[str, int | None]:
         return {n: c.pid for n, c in self.children.items()}
 
+    def kill_hung(self) -> None:
+        """SIGKILL a child whose heartbeat is over ``hang_after`` late (stopped, or stuck in
+        its work); the supervision restarts it as any that died."""
+        for name, c in self.children.items():
+            if c.proc is None or c.restart_at is not None or c.proc.poll() is not None:
+                continue
+            why = self.heard.hung(name, c.pid, self.cfg.hang_after)
+            if why is not None:
+                _say(f"{name} (pid {c.pid}) hung: {why}; killing it")
+                c.hangs += 1
+                c.proc.kill()
+                c.proc.wait()
+
+    def say_back(self, ready: set[str], now: float) -> None:
+        """Say when a restarted service is ready again: by its own status, of its new pid."""
+        for name in ready - self.ready_before:
+            c = self.children.get(name)
+            if c is not None and c.restarts > 0:
+                _say(f"{name} is back: ready (pid {c.pid}) {now - c.started:.1f} s after its start")
+        self.ready_before = ready
+
     def not_ready_text(self, ready: set[str]) -> str:
         with self.heard.lock:
             status = dict(self.heard.status)
@@ -645,8 +683,10 @@ class Supervisor:
         n = len(self.services)
         while not self.stop.wait(0.05):
             now = time.monotonic()
+            self.kill_hung()
             supervise_children(self.children, now)
-            ready = self.heard.ready(self.services, self.pids())
+            ready = self.heard.ready(self.services, self.pids(), self.cfg.hang_after)
+            self.say_back(ready, now)
             if not all_ready_once:
                 if len(ready) == n:
                     all_ready_once = True
@@ -717,6 +757,10 @@ class Supervisor:
         if sim is SimState.TIMEOUT:
             _say("the scenario's timeout passed")
             return 1
+        if sim is SimState.LOST:
+            assert outcome is not None
+            _say(f"the run is lost: {outcome.reason}")
+            return 1
         return None
 
     def progress(
@@ -764,6 +808,7 @@ class Supervisor:
             services[name] = {
                 "pid": c.pid if c is not None else (st.pid if st is not None else None),
                 "restarts": c.restarts if c is not None else None,
+                "hangs": c.hangs if c is not None else None,
                 "state": st.state if st is not None else None,
             }
         return {

@@ -22,6 +22,11 @@ class WorldSimConfig:
     sensors_only: bool = False  # [-] true: the robot is a vehicle whose pose comes from the bus;
     # the sim supplies the world around it (scan, movers, verdict) on wall time
     pose_max_age: float = 0.5  # [s] wall, sensors_only: no sensing around an older pose
+    # The world survives its process: its state is saved to this file every step and a restart
+    # resumes from it (`zennav up` gives each run its own). null: none, and a restart while a
+    # goal is active reports the run lost (it never starts the world over silently).
+    checkpoint: str | None = None  # [-] file, relative to the config
+    goal_timeout: float = 1.0  # [s] wall, at start: the holder's answer of the active goal
     # The sim's robot answering its commands late, as a vehicle does (a measured one's:
     # `zennav experiment vehicle`); all 0: at once, within the acceleration limits.
     response: Response = field(default_factory=Response)
@@ -31,6 +36,8 @@ class WorldSimConfig:
             raise ValueError(f"speedup must be > 0, got {self.speedup!r}")
         if not (self.stale_after > 0 and self.paused_period > 0 and self.max_catch_up >= 1):
             raise ValueError("stale_after, paused_period must be > 0, max_catch_up >= 1")
+        if not self.goal_timeout > 0:
+            raise ValueError(f"goal_timeout must be > 0 s, got {self.goal_timeout!r}")
         if not self.pose_max_age > 0:
             raise ValueError(f"pose_max_age must be > 0 s, got {self.pose_max_age!r}")
 

@@ -11,6 +11,12 @@ republished every ``paused_period`` wall seconds), so a run starts when the stac
 the moving obstacles meet the robot as in the lockstep run. The sim decides ``reached``
 (within the scenario's goal tolerance of the goal) and ``collision``; both freeze the world.
 
+The world outlives its process. With a ``checkpoint`` file (`zennav up` gives each run one)
+the world's state and the run's are saved every step, and a restarted world_sim resumes from
+it: the same time, robot, goal and verdict, so the clock goes on and nobody sends the goal
+again. With none, a restart while the goal holder reports an open goal is a lost run
+(``lost``, with the reason), never a silent start over nor a wait for a goal already sent.
+
 With ``sensors_only`` (:class:`SensorsOnlyNode`) the robot is a vehicle: its pose comes from
 the bus (the MAVLink bridge publishes it) instead of from integrating cmd_vel, and the sim
 supplies only the virtual world around it: the scan of the map and the unknown obstacles, the
@@ -22,7 +28,8 @@ the verdict with that pose's own stamp, so a planner places the scan at exactly 
 (both on the vehicle's clock). The verdict is judged as in the sim: ``reached``, ``collision``
 (the vehicle's disc overlaps an obstacle of the world: latched, a new goal does not undo it)
 and ``timeout`` (the scenario's, in wall seconds since the run started); after a verdict the
-movers stand still, and the sensing goes on around the vehicle.
+movers stand still, and the sensing goes on around the vehicle. Its world runs on wall time
+and keeps no checkpoint: a restart during a goal is a lost run.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ from common.kinematics import RobotState
 from common.maps.errors import MapFormatError
 from common.messages import (
     Goal,
+    GoalStatus,
     Pose2D,
     PoseStamped,
     Scan,
@@ -48,6 +56,7 @@ from common.messages import (
     Twist,
 )
 from common.node import Node, NodeContext
+from services.world_sim import checkpoint
 from services.world_sim.config import WorldSimConfig
 from sim.scenario import Scenario, build_world, load_scenario
 from sim.sensors import RangeScanner
@@ -79,6 +88,20 @@ class _World(Node):
         self.d0 = max(math.dist(sc.start, sc.goal), 1e-9)
         self.state = SimState.PAUSED if self.cfg.start_on_goal else SimState.RUNNING
         self.hit = ""
+        self.lost = ""  # why the run is lost ("" unless it is)
+
+    def check_goal(self) -> None:
+        """At start with no world to resume: a goal the holder says is still open was being
+        driven to in a world this process no longer has, so the run is lost (said, not
+        started over, and not waited on)."""
+        gs = self.bus.get(self.topics.goal_status, GoalStatus, timeout=self.cfg.goal_timeout)
+        if gs is not None and gs.open:
+            self.state = SimState.LOST
+            self.lost = (
+                f"world_sim restarted with no checkpoint while goal {gs.id} was {gs.state}: "
+                "the world it was driving in is gone"
+            )
+            self.log.error("the run is lost: %s", self.lost)
 
     @property
     def running(self) -> bool:
@@ -90,9 +113,9 @@ class _World(Node):
             self.goal = (msg.x, msg.y)
             st = self.world.state
             self.d0 = max(math.dist((st.x, st.y), self.goal), 1e-9)
-            if self.state in (SimState.PAUSED, SimState.REACHED):
+            if self.state in (SimState.PAUSED, SimState.REACHED, SimState.LOST):
                 self.resume(msg)
-                self.state = SimState.RUNNING
+                self.state, self.lost = SimState.RUNNING, ""
         self.wake.set()
 
     def resume(self, msg: Goal) -> None:
@@ -129,11 +152,52 @@ class WorldSimNode(_World):
         self.wall0 = clock()
         self.steps0 = 0
         self.last_pub = -math.inf
+        cp = self.cfg.checkpoint
+        self.checkpoint = ctx.resolve(cp) if cp is not None else None
+        self.world_of = (
+            checkpoint.fingerprint(ctx.resolve(self.cfg.scenario), ctx.robot)
+            if self.checkpoint is not None
+            else ""
+        )
 
     def start(self) -> None:
         self.cmd = self.latest("cmd_vel", self.topics.cmd_vel, Twist, self.cfg.stale_after)
         self.subscribe(self.topics.goal, Goal, self._on_goal)
+        if not self.resume_checkpoint():
+            self.check_goal()
         self.publish_frame()
+
+    def resume_checkpoint(self) -> bool:
+        """Put the world back where the checkpoint has it; False when there is none.
+        ConfigError (exit 2, nothing started) for one that cannot be resumed."""
+        if self.checkpoint is None:
+            return False
+        try:
+            cp = checkpoint.load(self.checkpoint, self.world_of)
+        except checkpoint.CheckpointError as exc:
+            raise ConfigError(f"world_sim: checkpoint: {exc}") from None
+        if cp is None:
+            return False
+        self.world.restore(cp.world)
+        self.state, self.hit, self.goal, self.d0 = cp.state, cp.hit, cp.goal, cp.d0
+        self.wall0, self.steps0 = self.wall(), self.world.steps
+        st = cp.world.state
+        self.log.info(
+            "resumed from %s at t=%.2f s: %s, robot at (%.2f, %.2f)",
+            self.checkpoint,
+            self.world.time,
+            self.state,
+            st.x,
+            st.y,
+        )
+        return True
+
+    def save_checkpoint(self) -> None:
+        if self.checkpoint is not None:
+            cp = checkpoint.Checkpoint(
+                self.world.snapshot(), self.state, self.hit, self.goal, self.d0
+            )
+            checkpoint.save(self.checkpoint, cp, self.world_of)
 
     def resume(self, msg: Goal) -> None:
         self.log.info("goal %.2f,%.2f: running at %.1fx", msg.x, msg.y, self.speedup)
@@ -149,6 +213,7 @@ class WorldSimNode(_World):
         res = self.world.step(v, w)
         self.judge(str(res.hit or "") if res.collided else None, res.time)
         self.publish_frame()
+        self.save_checkpoint()
 
     def tick(self) -> None:
         now = self.wall()
@@ -179,7 +244,7 @@ class WorldSimNode(_World):
         publish_senses(self, t, self.world.scanner, ranges, tracked)
         b.publish(tp.odom, Twist(self.header(tp.odom, t), st.v, st.w))
         b.publish(tp.pose, PoseStamped(self.header(tp.pose, t), Pose2D(st.x, st.y, st.yaw)))
-        publish_outcome(self, t, self.world, self.state, self.hit, self.goal, self.d0)
+        publish_outcome(self, t, self.world, self.state, self.hit, self.goal, self.d0, self.lost)
         self.last_pub = self.wall()
 
 
@@ -199,6 +264,7 @@ class SensorsOnlyNode(_World):
     def start(self) -> None:
         self.pose = self.latest("pose", self.topics.pose, PoseStamped, self.cfg.pose_max_age)
         self.subscribe(self.topics.goal, Goal, self._on_goal)
+        self.check_goal()
 
     def waiting_for(self) -> list[str]:
         return ["pose"] if self.pose.last() is None else []
@@ -234,7 +300,9 @@ class SensorsOnlyNode(_World):
     def publish_frame(self, stamp: float) -> None:
         ranges, tracked = self.world.sense()
         publish_senses(self, stamp, self.world.scanner, ranges, tracked)
-        publish_outcome(self, stamp, self.world, self.state, self.hit, self.goal, self.d0)
+        publish_outcome(
+            self, stamp, self.world, self.state, self.hit, self.goal, self.d0, self.lost
+        )
 
 
 def publish_senses(
@@ -267,13 +335,16 @@ def publish_outcome(
     hit: str,
     goal: tuple[float, float],
     d0: float,
+    lost: str = "",
 ) -> None:
-    """The verdict (SimOutcome) on the robot where ``world`` has it, stamped ``stamp`` [s]."""
+    """The verdict (SimOutcome) on the robot where ``world`` has it, stamped ``stamp`` [s]
+    (``lost``: why the run is lost)."""
     st = world.state
     d = math.dist((st.x, st.y), goal)
     progress = min(1.0, max(0.0, 1.0 - d / d0))
     key = node.topics.sim_outcome
-    node.bus.publish(key, SimOutcome(node.header(key, stamp), state, hit, st.x, st.y, d, progress))
+    out = SimOutcome(node.header(key, stamp), state, hit, st.x, st.y, d, progress, lost)
+    node.bus.publish(key, out)
 
 
 def make_node(ctx: NodeContext[WorldSimConfig]) -> Node:

@@ -2,7 +2,7 @@
 clock and the verdict. With ``sensors_only`` it reads a vehicle's pose instead of publishing
 its own robot's (and neither the clock nor odometry): the wiring here is the sim's own robot."""
 
-from common.node import FileKey, ServiceSpec
+from common.node import FileKey, Override, ServiceSpec
 from services.world_sim.config import WorldSimConfig
 from services.world_sim.node import make_node
 
@@ -11,8 +11,9 @@ SPEC = ServiceSpec(
     config=WorldSimConfig,
     make_node=make_node,
     role="robot",
-    inputs=("cmd_vel", "goal"),
+    inputs=("cmd_vel", "goal", "goal_status"),
     outputs=("clock", "obstacles", "scan", "odom", "pose", "sim_outcome"),
     files=(FileKey("scenario", "scenario", goal=True),),
+    overrides=(Override("--checkpoint", "checkpoint"),),
     check=WorldSimConfig.check_time_base,
 )

@@ -254,7 +254,7 @@ def test_another_release_is_counted_apart_and_logged_once_per_key(
     bus.subscribe(str(T.odom), PoseStamped, got.append)  # a plain key: any type
     with caplog.at_level(logging.WARNING, logger="zennav.bus"):
         bus.publish_raw(T.pose, from_release(pose(1), "PoseStamped"))  # the release before
-        bus.publish_raw(T.pose, from_release(pose(2), "PoseStamped/4"))
+        bus.publish_raw(T.pose, from_release(pose(2), f"PoseStamped/{WIRE_VERSION + 1}"))
         clock.now += 60.0  # not rate-limited: once per key for the bus's lifetime
         bus.publish_raw(T.pose, from_release(pose(3), "PoseStamped"))
         bus.publish_raw(T.odom, from_release(pose(4), "PoseStamped"))

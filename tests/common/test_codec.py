@@ -301,13 +301,13 @@ def test_bad_field_is_a_decode_error_naming_type_and_field(
 
 
 def test_the_type_tag_carries_the_wire_version() -> None:
-    assert WIRE_VERSION == 3
-    assert doc(POSE)["_type"] == "PoseStamped/3" == type_tag(m.PoseStamped)
-    assert type_tag(m.PathMsg) == "PathMsg/3"
+    assert WIRE_VERSION == 4
+    assert doc(POSE)["_type"] == "PoseStamped/4" == type_tag(m.PoseStamped)
+    assert type_tag(m.PathMsg) == "PathMsg/4"
 
 
 @pytest.mark.parametrize(
-    ("tag", "version"), [("PoseStamped", 1), ("PoseStamped/2", 2), ("PoseStamped/4", 4)]
+    ("tag", "version"), [("PoseStamped", 1), ("PoseStamped/3", 3), ("PoseStamped/5", 5)]
 )
 def test_the_right_type_from_another_release_is_a_release_mismatch(tag: str, version: int) -> None:
     # A bare name is what the release before wire versions sent.
@@ -324,7 +324,7 @@ def test_the_right_type_from_another_release_is_a_release_mismatch(tag: str, ver
 @pytest.mark.parametrize(
     "tag",
     [
-        "Twist/3",  # another type of this release
+        "Twist/4",  # another type of this release
         "Twist",  # another type of the release before
         "Twist/2",
         "PoseStamped/",
@@ -333,7 +333,7 @@ def test_the_right_type_from_another_release_is_a_release_mismatch(tag: str, ver
         "PoseStamped/2/1",
         "PoseStamped/²",
         "PoseStamped/" + "9" * 5000,  # not worth an int()
-        "posestamped/3",
+        "posestamped/4",
         2,
         None,
     ],
@@ -342,7 +342,7 @@ def test_any_other_tag_is_a_plain_decode_error(tag: Any) -> None:
     with pytest.raises(DecodeError) as info:
         decode(m.PoseStamped, edited(POSE, put("_type", tag)))
     assert not isinstance(info.value, ReleaseMismatch)
-    assert str(info.value).startswith("PoseStamped._type: type tag must be 'PoseStamped/3'")
+    assert str(info.value).startswith("PoseStamped._type: type tag must be 'PoseStamped/4'")
     assert "\n" not in str(info.value)
 
 

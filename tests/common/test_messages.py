@@ -227,7 +227,14 @@ def test_the_enumerated_values_on_the_wire_are_the_recorded_ones() -> None:
         "error",
     ]
     assert [s.value for s in m.FollowState] == ["following", "blocked", "arrived"]
-    assert [s.value for s in m.SimState] == ["paused", "running", "reached", "timeout", "collision"]
+    assert [s.value for s in m.SimState] == [
+        "paused",
+        "running",
+        "reached",
+        "timeout",
+        "collision",
+        "lost",
+    ]
     assert [s.value for s in m.LocalState] == [
         "driving",
         "rotating",
@@ -240,6 +247,7 @@ def test_the_enumerated_values_on_the_wire_are_the_recorded_ones() -> None:
         m.SimState.REACHED,
         m.SimState.TIMEOUT,
         m.SimState.COLLISION,
+        m.SimState.LOST,
     }
 
 

@@ -128,7 +128,16 @@ def test_status_lists_the_stack_and_goal_reaches_the_planner(stack: Stack) -> No
     env = stack.env
     doc = wait_ready(stack)
     for s in doc["services"]:
-        assert set(s) == {"name", "pid", "host", "uptime_s", "state", "dropped", "detail"}
+        assert set(s) == {
+            "name",
+            "pid",
+            "host",
+            "uptime_s",
+            "state",
+            "dropped",
+            "busy_s",
+            "detail",
+        }
         assert isinstance(s["detail"], str)
         assert isinstance(s["pid"], int)
         assert s["pid"] > 0
