@@ -13,6 +13,8 @@ goal: null                 # [m] ENU, what `zennav up` sends; null = the scenari
 timeout: 300.0             # [s] wall, `zennav up --until-goal` gives up after this
 ready_timeout: 60.0        # [s] wall, for every service to report ready
 hang_after: 3.0            # [s] wall, no heartbeat this long: the service is hung (up restarts it)
+stuck_after: 10.0          # [s] wall, its loop in one piece of work this long: hung too
+observer_hang_after: 30.0  # [s] wall, both for an observer (it runs on idle CPU only)
 robot: {radius: 0.25, max_speed: 1.0}   # the robot profile every planner reads
 vehicle: null              # a simulated vehicle `zennav up` runs too: {module: sim.X, args: [...]}
 map_server: {map: maps/office.yaml}      # one section per service listed in `services`
@@ -84,6 +86,12 @@ class StackConfig:
     # A service's heartbeat comes once a second from its own loop; none for this long and it is
     # hung (stopped, or stuck in its work): `zennav status` says so and `zennav up` restarts it.
     hang_after: float = 3.0  # [s] wall
+    # Its loop in one piece of work this long (its heartbeat says how long): hung too. Longer,
+    # since a loaded machine stretches honest work (a first compile, a big map) in wall time.
+    stuck_after: float = 10.0  # [s] wall
+    # Both for an observer (a recorder, a viewer): it runs on idle CPU only, so under load it may
+    # be starved that long without being hung; and it never gates the robot.
+    observer_hang_after: float = 30.0  # [s] wall
     vehicle: VehicleProcess | None = None  # [-] a simulated vehicle up runs; None: none
 
     def __post_init__(self) -> None:
@@ -110,8 +118,9 @@ class StackConfig:
                 raise ValueError(f"endpoints: no endpoint for {missing[0]!r}")
         if not (self.timeout > 0 and self.ready_timeout > 0):
             raise ValueError("timeout and ready_timeout must be > 0 s")
-        if not self.hang_after >= 2.0:  # two heartbeats: one late one is not a hang
-            raise ValueError(f"hang_after must be >= 2 s, got {self.hang_after!r}")
+        for key in ("hang_after", "stuck_after", "observer_hang_after"):
+            if not getattr(self, key) >= 2.0:  # two heartbeats: one late one is not a hang
+                raise ValueError(f"{key} must be >= 2 s, got {getattr(self, key)!r}")
 
     @property
     def stack_services(self) -> tuple[str, ...]:

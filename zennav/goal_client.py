@@ -40,6 +40,14 @@ def new_goal_id() -> int:
     return random.SystemRandom().randrange(1, 2**31)
 
 
+@dataclass(frozen=True)
+class Deadline:
+    """How late a service's heartbeat may be before the service counts as hung."""
+
+    silent: float  # [s] no heartbeat this long: stopped or frozen
+    stuck: float  # [s] its loop in one piece of work this long (once it has been ready)
+
+
 @dataclass
 class Heard:
     """What a client hears of a stack (callbacks on zenoh threads; guarded by lock)."""
@@ -62,11 +70,11 @@ class Heard:
         self,
         services: tuple[str, ...],
         pids: Mapping[str, int | None],
-        hang_after: float = math.inf,
+        deadlines: Mapping[str, Deadline] | None = None,
     ) -> set[str]:
-        """The services alive and ready by a heartbeat at most ``hang_after`` [s] old (one
-        named in ``pids``: that process's heartbeat: a restarted service is back when it says
-        so, not when it was started)."""
+        """The services alive, ready and not hung by their ``deadlines`` (one named in
+        ``pids``: that process's heartbeat: a restarted service is back when it says so, not
+        when it was started)."""
         now = time.monotonic()
         with self.lock:
             out = set()
@@ -76,24 +84,28 @@ class Heard:
                     continue
                 if name in pids and st.pid != pids[name]:
                     continue
-                if now - self.status_at[name] + st.busy > hang_after:
-                    continue
+                if deadlines is not None:
+                    silent = now - self.status_at[name]
+                    d = deadlines[name]
+                    if silent > d.silent or silent + st.busy > d.stuck:
+                        continue
                 out.add(name)
             return out
 
-    def hung(self, name: str, pid: int | None, hang_after: float) -> str | None:
+    def hung(self, name: str, pid: int | None, deadline: Deadline) -> str | None:
         """Why ``name`` (process ``pid``, if given) is hung, or None: its heartbeat is over
-        ``hang_after`` [s] late (stopped or frozen), or, once it has been ready, its loop has
-        been in one piece of work that long. A service not heard yet is starting, not hung."""
+        ``deadline.silent`` late (stopped or frozen), or, once it has been ready, its loop has
+        been in one piece of work over ``deadline.stuck``. A service not heard yet is
+        starting, not hung."""
         with self.lock:
             st = self.status.get(name)
             if st is None or (pid is not None and st.pid != pid):
                 return None
             silent = time.monotonic() - self.status_at[name]
             was_ready = self.ready_pid.get(name) == st.pid
-        if silent > hang_after:
+        if silent > deadline.silent:
             return f"no heartbeat for {silent:.1f} s"
-        if was_ready and st.busy + silent > hang_after:
+        if was_ready and st.busy + silent > deadline.stuck:
             return f"stuck in its work for {st.busy + silent:.1f} s"
         return None
 

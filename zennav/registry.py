@@ -14,6 +14,7 @@ from typing import Any
 
 from common.graph import Late, tick_order
 from common.node import ServiceSpec
+from common.stack import StackConfig
 from services.global_planner.spec import SPEC as GLOBAL_PLANNER
 from services.keypoint_manager.spec import SPEC as KEYPOINT_MANAGER
 from services.local_planner.spec import SPEC as LOCAL_PLANNER
@@ -22,6 +23,7 @@ from services.mavlink_bridge.spec import SPEC as MAVLINK_BRIDGE
 from services.recorder.spec import SPEC as RECORDER
 from services.rerun_sink.spec import SPEC as RERUN_SINK
 from services.world_sim.spec import SPEC as WORLD_SIM
+from zennav.goal_client import Deadline
 
 __all__ = [
     "BY_NAME",
@@ -38,6 +40,7 @@ __all__ = [
     "SERVICE_CONFIGS",
     "SPECS",
     "WORLD_SIM",
+    "deadline",
     "lockstep_order",
     "markdown",
     "producers",
@@ -85,6 +88,15 @@ def producers(name: str, services: Sequence[str]) -> tuple[str, ...]:
     return tuple(
         s for s in services if s != name and s in BY_NAME and wants & set(BY_NAME[s].outputs)
     )
+
+
+def deadline(cfg: StackConfig, name: str) -> Deadline:
+    """How late ``name``'s heartbeat may be before it is hung: an observer's is longer (it
+    runs on idle CPU only)."""
+    spec = BY_NAME.get(name)
+    if spec is not None and spec.role == "observer":
+        return Deadline(cfg.observer_hang_after, cfg.observer_hang_after)
+    return Deadline(cfg.hang_after, cfg.stuck_after)
 
 
 def lockstep_order(names: Sequence[str]) -> list[str]:

@@ -28,19 +28,21 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from common.bus import BusError, ZenohBus
 from common.config import ConfigError
+from common.kinematics import RobotParams
 from common.stack import StackConfig, load_stack
 from common.topics import TopicError, Topics, check_name
 from zennav.errors import CliError
-from zennav.goal_client import Heard, listen
+from zennav.goal_client import GOAL_HOLDER, Deadline, Heard, listen
+from zennav.registry import deadline
 
 NO_STACK = "no zennav services seen on the bus"
 SETTLE = 0.3  # [s] no new token for this long (and every token has a status): done
-HANG_AFTER = StackConfig.hang_after  # [s] the default (a dataclass field's class attribute)
 
 
 def runtime_path(robot: str) -> Path:
@@ -174,11 +176,14 @@ def add_parser(sub: Any) -> None:
 
 
 def collect(
-    topics: Topics, endpoints: list[str], timeout: float, hang_after: float = math.inf
+    topics: Topics,
+    endpoints: list[str],
+    timeout: float,
+    deadline_of: Callable[[str], Deadline] | None = None,
 ) -> list[dict[str, Any]]:
     """The live services, sorted by name (a service without a heartbeat yet: pid None). One
-    whose token is present but whose heartbeat is over ``hang_after`` [s] late, or that sent
-    none in a listen of at least ``hang_after``, is ``hung``."""
+    whose token is present but whose heartbeat is later than its ``deadline_of(name)``, or
+    that sent none in a listen at least that long, is ``hung``."""
     heard = Heard()
     bus = open_client(endpoints)
     start = time.monotonic()
@@ -203,13 +208,14 @@ def collect(
     listened = now - start
     for name in alive:
         st, at = status.get(name), status_at.get(name, now)
+        d = deadline_of(name) if deadline_of is not None else Deadline(math.inf, math.inf)
         state: str = st.state if st is not None else "unknown"
         detail = st.detail if st is not None else ""
-        if st is None and listened >= hang_after:
+        if st is None and listened >= d.silent:
             state, detail = "hung", f"no heartbeat in {listened:.1f} s, though its token is here"
-        elif st is not None and now - at > hang_after:
+        elif st is not None and now - at > d.silent:
             state, detail = "hung", f"no heartbeat for {now - at:.1f} s (it was {st.state})"
-        elif st is not None and st.state == "ready" and st.busy + now - at > hang_after:
+        elif st is not None and st.state == "ready" and st.busy + now - at > d.stuck:
             state, detail = "hung", f"stuck in its work for {st.busy + now - at:.1f} s"
         rows.append(
             {
@@ -226,13 +232,13 @@ def collect(
     return rows
 
 
-def hang_after(robot: str) -> float:
-    """[s] the running stack's ``hang_after`` (its config file's), else the default's."""
+def running_config(robot: str) -> StackConfig | None:
+    """The running stack's config (its file's), None when there is none or it is unreadable."""
     path = stack_config(robot)
     if path is not None:
         with contextlib.suppress(ConfigError, OSError):
-            return load_stack(path).config.hang_after
-    return HANG_AFTER
+            return load_stack(path).config
+    return None
 
 
 def _table(rows: list[dict[str, Any]]) -> str:
@@ -258,8 +264,16 @@ def _table(rows: list[dict[str, Any]]) -> str:
 
 def run_cmd(args: argparse.Namespace) -> int:
     topics = topics_of(args)
-    late = hang_after(args.robot)
-    timeout = late if args.timeout is None else args.timeout
+    cfg = running_config(args.robot)
+
+    if cfg is None:  # not run by a `zennav up` of this host: the defaults' deadlines
+        cfg = StackConfig(services=(GOAL_HOLDER,), time_base="sim", robot=RobotParams())
+
+    def late(name: str) -> Deadline:
+        assert cfg is not None
+        return deadline(cfg, name)
+
+    timeout = cfg.hang_after if args.timeout is None else args.timeout
     if not (math.isfinite(timeout) and timeout > 0):
         raise CliError(f"--timeout must be > 0 s, got {args.timeout}")
     endpoints = stack_endpoints(args.robot, args.connect)

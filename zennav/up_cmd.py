@@ -20,16 +20,19 @@ nothing waits for it on the bus.
 It starts every service of ``services`` as ``python -m services.<name> --config FILE``, each
 with a ``--peer`` for every service whose outputs it consumes (zennav/registry.py's
 ``producers``: its readiness waits for those only), waits until every service of the stack
-(``stack_services``: these and the remote ones of ``endpoints``) holds its liveliness token
-and reports ``ready``, then sends the goal with a random 31-bit id and follows that goal's
-GoalStatus (keypoint_manager holds the goal). A service that dies is restarted with a
-doubling backoff; one whose heartbeat is over ``hang_after`` late is hung: it is killed and
-restarted the same way. A restarted service counts as back when its own status says ready,
-with its new pid. The goal is sent again only when the
-service holding goals does not have it: a keypoint_manager that restarted (the goal then gets a
-new id) or never heard the goal, and whose served ``goal_status`` is not ours
-(zennav/goal_client.py). Progress goes to stderr once a second; Ctrl-C (or SIGTERM) stops
-every child.
+(``stack_services``: these and the remote ones of ``endpoints``) but the observers holds its
+liveliness token and reports ``ready`` (an observer, a recorder or a viewer, never gates the
+robot), then sends the goal with a random 31-bit id and follows that goal's GoalStatus
+(keypoint_manager holds the goal). A service that dies is restarted with a doubling backoff;
+one whose heartbeat is over ``hang_after`` late, or that says its loop has been in one piece
+of work over ``stuck_after`` (both ``observer_hang_after`` for an observer, which runs on idle
+CPU only), is hung: it is killed and restarted the same way. A restarted service counts as
+back when its own status says ready, with its new pid. world_sim gets a checkpoint file of
+the run's own (in --out, else a scratch folder), so a restarted world resumes the run. The
+goal is sent again only when the service holding goals does not have it: a keypoint_manager
+that restarted (the goal then gets a new id) or never heard the goal, and whose served
+``goal_status`` is not ours (zennav/goal_client.py). Progress goes to stderr once a second;
+Ctrl-C (or SIGTERM) stops every child.
 
 With --until-goal it ends: exit 0 when the goal status is ``succeeded`` (or world_sim reports
 ``reached``), 1 when it is ``aborted`` (the reason is printed), on a sim collision or timeout,
@@ -90,7 +93,7 @@ from sim.scenario import Scenario, load_scenario
 from zennav.drive_figure import DriveTrace, draw_drive
 from zennav.errors import CliError
 from zennav.goal_client import GOAL_HOLDER, GoalClient, Heard, Resent, listen
-from zennav.registry import BY_NAME, RECORDER, RERUN_SINK, SPECS, WORLD_SIM, producers
+from zennav.registry import BY_NAME, RECORDER, RERUN_SINK, SPECS, WORLD_SIM, deadline, producers
 from zennav.status_cmd import remove_runtime, write_runtime
 
 T = TypeVar("T")
@@ -576,7 +579,8 @@ class Supervisor:
         self.last_state = ""
         self.recording: Path | None = None  # the recorder's first file
         self.plan_goal = plan.goal  # [m] the goal the run is following, for its figure
-        self.ready_before: set[str] = set()  # the services ready at the last look
+        self.back: dict[str, int | None] = {}  # the restarted process said to be back, by name
+        self.deadlines = {n: deadline(self.cfg, n) for n in self.services}  # [s] by role
 
     # -- the goal ----------------------------------------------------------------------------
 
@@ -638,12 +642,14 @@ class Supervisor:
         return {n: c.pid for n, c in self.children.items()}
 
     def kill_hung(self) -> None:
-        """SIGKILL a child whose heartbeat is over ``hang_after`` late (stopped, or stuck in
-        its work); the supervision restarts it as any that died."""
+        """SIGKILL a child whose heartbeat misses its deadline (stopped, or stuck in its
+        work); the supervision restarts it as any that died."""
         for name, c in self.children.items():
             if c.proc is None or c.restart_at is not None or c.proc.poll() is not None:
                 continue
-            why = self.heard.hung(name, c.pid, self.cfg.hang_after)
+            if name not in self.deadlines:
+                continue  # a vehicle: it has no heartbeat on the bus
+            why = self.heard.hung(name, c.pid, self.deadlines[name])
             if why is not None:
                 _say(f"{name} (pid {c.pid}) hung: {why}; killing it")
                 c.hangs += 1
@@ -652,11 +658,11 @@ class Supervisor:
 
     def say_back(self, ready: set[str], now: float) -> None:
         """Say when a restarted service is ready again: by its own status, of its new pid."""
-        for name in ready - self.ready_before:
+        for name in ready:
             c = self.children.get(name)
-            if c is not None and c.restarts > 0:
+            if c is not None and c.restarts > 0 and self.back.get(name) != c.pid:
+                self.back[name] = c.pid
                 _say(f"{name} is back: ready (pid {c.pid}) {now - c.started:.1f} s after its start")
-        self.ready_before = ready
 
     def not_ready_text(self, ready: set[str]) -> str:
         with self.heard.lock:
@@ -680,17 +686,21 @@ class Supervisor:
         deadline = t0 + self.timeout if (args.until_goal or args.timeout is not None) else math.inf
         all_ready_once = False
         last_progress = -math.inf
-        n = len(self.services)
+        # The robot's services gate the goal; the observers (a recorder, a viewer) never do.
+        gating = {n for n in self.services if n not in BY_NAME or BY_NAME[n].role == "robot"}
+        n = len(gating)
         while not self.stop.wait(0.05):
             now = time.monotonic()
             self.kill_hung()
             supervise_children(self.children, now)
-            ready = self.heard.ready(self.services, self.pids(), self.cfg.hang_after)
+            ready = self.heard.ready(self.services, self.pids(), self.deadlines)
             self.say_back(ready, now)
             if not all_ready_once:
-                if len(ready) == n:
+                if gating <= ready:
                     all_ready_once = True
-                    _say(f"all {n} services ready in {now - t0:.1f} s")
+                    others = len(self.services) - n
+                    but = f" ({len(ready) - n} of {others} observers)" if others else ""
+                    _say(f"the robot's {n} services ready in {now - t0:.1f} s{but}")
                     if self.plan.goal is not None:
                         self.send_goal(bus)
                     else:
@@ -704,7 +714,10 @@ class Supervisor:
                     return 1
                 elif now - last_progress >= PROGRESS:
                     last_progress = now
-                    _say(f"services {len(ready)}/{n} ready; {self.not_ready_text(ready)}")
+                    _say(
+                        f"services {len(ready)}/{len(self.services)} ready; "
+                        f"{self.not_ready_text(ready)}"
+                    )
                 continue
             self.check_holder(ready)
             gs = self.goal_status()

@@ -7,6 +7,7 @@ import argparse
 import dataclasses
 import logging
 import math
+import time
 from pathlib import Path
 from typing import Any, Literal
 
@@ -28,6 +29,7 @@ from common.messages import (
     Twist,
 )
 from common.node import (
+    STATUS_PERIOD,
     FileKey,
     Heartbeat,
     Latest,
@@ -302,6 +304,35 @@ def test_heartbeat_counts_what_its_bus_dropped() -> None:
     hb.poll(force=True)
     assert statuses[-1].state == "ready"
     assert statuses[-1].dropped == 1
+
+
+def test_the_heartbeat_repeats_itself_from_its_own_thread_and_says_how_long_a_tick_runs() -> None:
+    net = MemoryNetwork()
+    bus, viewer = MemoryBus(net), MemoryBus(net)
+    statuses: list[ServiceStatus] = []
+    viewer.subscribe(TOPICS.status("svc"), ServiceStatus, statuses.append)
+    c = ctx(bus, SimClock())
+    hb = Heartbeat(c, Node(c), [])
+    hb.poll(force=True)
+    assert statuses[-1].state == "ready"
+    assert statuses[-1].busy == 0.0
+    hb.begin_tick()  # a tick that does not end: the loop is stuck in it
+    hb.start_pulse()
+    try:
+        deadline = time.monotonic() + 10.0
+        while len(statuses) < 3 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert len(statuses) >= 3  # repeated with the loop stuck: the process is not frozen
+        assert statuses[-1].state == "ready"
+        assert statuses[-1].busy >= STATUS_PERIOD  # ... and says how long it has been stuck
+        assert statuses[-1].busy > statuses[-2].busy
+        hb.end_tick()
+        assert hb.busy() == 0.0
+    finally:
+        hb.close()
+    n = len(statuses)
+    time.sleep(1.5 * STATUS_PERIOD)
+    assert len(statuses) == n  # closed: no more
 
 
 # ---------------------------------------------------------------- service_config

@@ -7,7 +7,7 @@ import pytest
 from common.bus import MemoryBus, MemoryNetwork
 from common.messages import Goal, GoalState, GoalStatus, Header, ServiceStatus
 from common.topics import Topics
-from zennav.goal_client import GOAL_HOLDER, GoalClient, Heard, Resent, listen
+from zennav.goal_client import GOAL_HOLDER, Deadline, GoalClient, Heard, Resent, listen
 
 T = Topics("gc")
 
@@ -138,3 +138,42 @@ def test_a_restarted_holder_serving_another_open_goal_is_that_goal(
     assert isinstance(served, GoalStatus)
     assert served.id == gid + 1
     assert len(holder.goals) == 1  # nothing sent again
+
+
+def status(name: str, pid: int, state: str = "ready", busy: float = 0.0) -> ServiceStatus:
+    return ServiceStatus(Header(0.0, 1), name, pid, "h", state, 1.0, 0, "", busy)  # type: ignore[arg-type]
+
+
+D = Deadline(silent=3.0, stuck=10.0)
+
+
+def test_a_late_heartbeat_is_a_hang_and_a_stuck_loop_is_one_once_ready(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    now = [1000.0]
+    monkeypatch.setattr("zennav.goal_client.time.monotonic", lambda: now[0])
+    net = MemoryNetwork()
+    heard, svc = Heard(), MemoryBus(net)
+    listen(MemoryBus(net), T, heard)
+    token = svc.announce(T.alive("local_planner"))
+    key = T.status("local_planner")
+    assert heard.hung("local_planner", 7, D) is None  # not heard yet: starting, not hung
+    svc.publish(key, status("local_planner", 7, "starting", busy=10.0))
+    assert heard.hung("local_planner", 7, D) is None  # busy while starting (a first compile)
+    now[0] += 3.5
+    assert heard.hung("local_planner", 7, D) == "no heartbeat for 3.5 s"
+    assert heard.hung("local_planner", 8, D) is None  # another process: not this one's
+    svc.publish(key, status("local_planner", 7))
+    assert heard.ready(("local_planner",), {"local_planner": 7}, {"local_planner": D}) == {
+        "local_planner"
+    }
+    now[0] += 1.0
+    svc.publish(key, status("local_planner", 7, busy=9.5))  # in one tick for 9.5 s
+    assert heard.hung("local_planner", 7, D) is None
+    now[0] += 0.75
+    assert heard.hung("local_planner", 7, D) == "stuck in its work for 10.2 s"
+    assert heard.ready(("local_planner",), {"local_planner": 7}, {"local_planner": D}) == set()
+    assert heard.ready(
+        ("local_planner",), {"local_planner": 7}, {"local_planner": Deadline(30.0, 30.0)}
+    ) == {"local_planner"}
+    token.undeclare()

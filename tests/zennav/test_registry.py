@@ -6,7 +6,10 @@ import importlib
 from pathlib import Path
 
 from common.graph import edges, unproduced
+from common.kinematics import RobotParams
+from common.stack import StackConfig
 from common.topics import REGISTRY
+from zennav.goal_client import Deadline
 from zennav.registry import (
     BY_NAME,
     EVERY_SERVICE,
@@ -16,8 +19,10 @@ from zennav.registry import (
     RERUN_SINK,
     SERVICE_CONFIGS,
     SPECS,
+    deadline,
     lockstep_order,
     markdown,
+    producers,
 )
 
 SERVICES = Path(__file__).resolve().parents[2] / "services"
@@ -89,3 +94,35 @@ def test_the_docs_table_has_every_service_and_the_order() -> None:
     for late in LATE:
         assert late.why in text
     assert "map_server -> keypoint_manager -> global_planner -> keypoint_manager" in text
+
+
+def test_a_service_waits_for_the_producers_of_what_it_consumes_only() -> None:
+    stack = (
+        "map_server",
+        "global_planner",
+        "keypoint_manager",
+        "local_planner",
+        "world_sim",
+        "recorder",
+        "rerun_sink",
+    )
+    assert producers("map_server", stack) == ("world_sim",)  # the scan and pose it senses with
+    assert producers("world_sim", stack) == ("keypoint_manager", "local_planner")
+    assert producers("local_planner", stack) == (
+        "map_server",
+        "global_planner",
+        "keypoint_manager",
+        "world_sim",
+    )
+    for name in stack:  # an observer produces nothing: nobody waits for it
+        assert not {"recorder", "rerun_sink"} & set(producers(name, stack))
+    # with a bridge instead of a sim, the bridge gives the pose
+    assert producers("map_server", ("map_server", "mavlink_bridge")) == ("mavlink_bridge",)
+
+
+def test_an_observers_heartbeat_deadline_is_its_own() -> None:
+    cfg = StackConfig(("world_sim",), "sim", RobotParams(), hang_after=4.0, stuck_after=12.0)
+    assert deadline(cfg, "local_planner") == Deadline(4.0, 12.0)
+    late = cfg.observer_hang_after
+    assert deadline(cfg, "recorder") == deadline(cfg, "rerun_sink") == Deadline(late, late)
+    assert late > cfg.stuck_after > cfg.hang_after

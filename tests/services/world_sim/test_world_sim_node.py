@@ -4,6 +4,7 @@ every step's frame and its verdict (SimOutcome)."""
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from pathlib import Path
 
@@ -11,9 +12,10 @@ import pytest
 
 from common.bus import MemoryBus, MemoryNetwork
 from common.config import ConfigError
-from common.kinematics import RobotParams
+from common.kinematics import Response, RobotParams
 from common.messages import (
     Goal,
+    GoalStatus,
     Header,
     Message,
     PoseStamped,
@@ -44,6 +46,7 @@ class Rig:
         goal: tuple[float, float] = (10.5, 1.5),
         extra: str = "",
         robot: RobotParams | None = None,
+        net: MemoryNetwork | None = None,
         **cfg: object,
     ) -> None:
         p = tmp_path / "world.yaml"
@@ -55,7 +58,7 @@ class Rig:
             + f"dt: {DT}\n"
             + extra
         )
-        self.net = MemoryNetwork()
+        self.net = net if net is not None else MemoryNetwork()
         bus = MemoryBus(self.net)
         clock, self.clock_sub = make_clock("sim", bus, T)  # its own clock follows its frames
         config = WorldSimConfig(**{"scenario": "world.yaml", "speedup": SPEEDUP, **cfg})  # type: ignore[arg-type]
@@ -275,3 +278,78 @@ def test_the_scenario_path_is_relative_to_the_config(tmp_path: Path) -> None:
     with pytest.raises(ConfigError) as info:
         WorldSimNode(ctx)
     assert str(tmp_path / "missing.yaml") in str(info.value)
+
+
+# ---------------------------------------------------------------- a restart
+
+
+def test_a_restart_resumes_the_world_from_its_checkpoint_exactly(tmp_path: Path) -> None:
+    lag = Response(speed_delay=0.25, speed_tau=0.2, yaw_delay=0.125)  # commands held in flight
+    rig = Rig(tmp_path, checkpoint="cp.json", response=lag)
+    rig.goal()
+    for i in range(12):
+        rig.cmd(1.0, 0.3 if i % 3 else -0.2)
+        rig.advance(0.25)
+    died_at, state = rig.node.world.time, rig.node.world.state
+    assert state.v > 0.5
+    assert died_at == 3.0
+    # the process dies here; another starts from the same config and finds the checkpoint
+    again = Rig(tmp_path, checkpoint="cp.json", response=lag)
+    assert again.node.state is SimState.RUNNING  # nobody sends the goal again
+    assert again.node.world.time == died_at
+    assert again.node.world.state == state
+    assert again.poses()[0].header.stamp == died_at  # the clock goes on, never back to 0
+    assert again.node.goal == rig.node.goal
+    for i in range(8):  # both driven alike from here: the same world, bit for bit
+        for r in (rig, again):
+            r.cmd(0.8, 0.1 * i)
+            r.advance(0.25)
+        assert again.node.world.state == rig.node.world.state
+    theirs, ours = again.outcomes()[-1], rig.outcomes()[-1]
+    assert dataclasses.replace(theirs, header=ours.header) == ours  # a new process: its own seq
+    assert theirs.header.stamp == ours.header.stamp
+
+
+def test_a_checkpoint_of_another_world_or_a_broken_one_is_refused(tmp_path: Path) -> None:
+    rig = Rig(tmp_path, checkpoint="cp.json")
+    rig.goal()
+    rig.cmd(1.0)
+    rig.advance(0.5)
+    with pytest.raises(ConfigError, match=r"cp\.json: a checkpoint of another scenario or robot"):
+        Rig(tmp_path, grid=WALLED, checkpoint="cp.json")
+    with pytest.raises(ConfigError, match="another scenario or robot"):
+        Rig(tmp_path, robot=RobotParams(radius=0.3), checkpoint="cp.json")
+    (tmp_path / "cp.json").write_text('{"format": 1, "world_of": ')
+    with pytest.raises(ConfigError, match=r"world_sim: checkpoint: .*cp.json: not a world_sim"):
+        Rig(tmp_path, checkpoint="cp.json")
+
+
+def test_a_restart_without_a_checkpoint_during_a_goal_is_a_lost_run(tmp_path: Path) -> None:
+    net = MemoryNetwork()
+    holder = MemoryBus(net)  # the goal holder still has goal 7 open
+    open_goal = GoalStatus(Header(0.0, 1), 7, 10.5, 1.5, None, "active", "")
+    holder.serve(T.goal_status, lambda: open_goal)
+    rig = Rig(tmp_path, net=net)
+    assert rig.node.state is SimState.LOST
+    last = rig.outcomes()[-1]
+    assert last.state is SimState.LOST
+    assert last.reason == (
+        "world_sim restarted with no checkpoint while goal 7 was active: "
+        "the world it was driving in is gone"
+    )
+    rig.wall += 5.0
+    rig.node.tick()
+    assert rig.node.world.time == 0.0  # it does not start the world over by itself
+    rig.goal(gid=8)  # a new goal is a new run, from where this world has the robot
+    assert rig.node.state is SimState.RUNNING
+    rig.advance(0.5)
+    assert rig.outcomes()[-1].reason == ""
+
+
+def test_a_fresh_start_with_no_open_goal_waits_for_one(tmp_path: Path) -> None:
+    net = MemoryNetwork()
+    holder = MemoryBus(net)
+    done = GoalStatus(Header(0.0, 1), 7, 10.5, 1.5, None, "succeeded", "")
+    holder.serve(T.goal_status, lambda: done)
+    rig = Rig(tmp_path, net=net)
+    assert rig.node.state is SimState.PAUSED
