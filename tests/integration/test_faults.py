@@ -138,8 +138,13 @@ def test_every_service_killed_in_turn_and_a_stopped_one_and_the_robot_still_arri
         if up.proc.poll() is None:
             up.proc.send_signal(signal.SIGINT)
             up.proc.wait(timeout=30.0)
-    assert up.proc.stdout is not None
-    summary = json.loads(up.proc.stdout.read().strip().splitlines()[-1])
+        up.reader.join(timeout=10.0)
+        assert up.proc.stdout is not None
+        assert up.proc.stderr is not None
+        stdout = up.proc.stdout.read()
+        up.proc.stdout.close()
+        up.proc.stderr.close()
+    summary = json.loads(stdout.strip().splitlines()[-1])
     assert summary["reached"] is True
     assert summary["collisions"] == 0
     assert summary["goal"]["state"] in ("succeeded", "active")  # the sim may say reached first
