@@ -1,11 +1,19 @@
-"""The MAVLink 2 signing key file, read the same way by the bridge and the emulator."""
+"""The MAVLink 2 signing key file, read the same way by the bridge and the emulator, and the
+signing clock."""
 
 from __future__ import annotations
 
 import hashlib
+import time
 from pathlib import Path
 
 KEY_BYTES = 32  # a MAVLink 2 secret key
+MAVLINK_EPOCH = 1420070400  # [s] 2015-01-01 UTC, where MAVLink signing timestamps start
+
+
+def signing_timestamp() -> int:
+    """[10 us] now on MAVLink's signing clock (a peer refuses timestamps that go back)."""
+    return int((time.time() - MAVLINK_EPOCH) * 1e5)
 
 
 def read_signing_key(path: Path) -> bytes:

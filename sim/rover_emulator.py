@@ -26,6 +26,13 @@ What it copies from Rover (ArduPilot's GCS_MAVLink_Rover.cpp, mode_guided.cpp, A
   when a yaw rate comes with it, the yaw rate clockwise-positive;
 - the GUIDED timeout: no target for 3 s and the rover stops; out of GUIDED, or disarmed, it
   stops;
+- MAVLink 2 signing (GCS_Signing.cpp), with ``--signing-key`` or set over the link by
+  SETUP_SIGNING (refused while armed, "ERROR: Won't setup signing when armed"; an all-zero key
+  and timestamp turn it off): once keyed, every link signs what it sends and drops, unread,
+  every frame not signed with the key, but RADIO_STATUS and RADIO. ArduPilot also accepts
+  anything unsigned on its first link (channel 0, SERIAL0: the SITL's TCP 5760, a board's
+  USB), taken as physically secure; the emulator's links are all like its SERIAL1 and up,
+  where signing is enforced. The key lives as long as the process (ArduPilot stores it);
 - the motion: common.kinematics' model of the robot profile (its speed, yaw-rate and
   acceleration limits, and its kinematics: a unicycle, as Rover's skid steering (the SITL's
   rover-skid) turns on the spot, or a car, as Rover's separate steering and throttle (the
@@ -59,7 +66,7 @@ from typing import IO, Any, get_args
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from common.kinematics import Kinematics, Lag, Response, RobotParams, RobotState, step, wrap_angle
-from common.mavlink_signing import read_signing_key
+from common.mavlink_signing import read_signing_key, signing_timestamp
 
 # What ArduPilot calls the kinematics (its skid steering), accepted for common.kinematics' name.
 KINEMATICS_ALIASES: dict[str, Kinematics] = {"skid": "unicycle"}
@@ -83,6 +90,9 @@ BODY_FRAMES = {8, 9}
 POS_IGNORE, VEL_IGNORE, ACC_IGNORE = 0b111, 0b111000, 0b111000000
 YAW_IGNORE, YAW_RATE_IGNORE = 1024, 2048
 STREAMABLE = {0, 1, 24, 30, 32, 33}  # HEARTBEAT, SYS_STATUS, GPS_RAW_INT, ATTITUDE, LPN, GPI
+# What ArduPilot takes unsigned once keyed (GCS_Signing.cpp): the telemetry radios' own
+# messages, as those radios cannot sign.
+UNSIGNED_ACCEPTED = {mavlink2.MAVLINK_MSG_ID_RADIO_STATUS, mavlink2.MAVLINK_MSG_ID_RADIO}
 EARTH_RADIUS = 6378137.0  # [m] WGS-84 equatorial, for the local offsets of lat/lon
 
 
@@ -315,12 +325,16 @@ class _Peer:
         self.server, self.sock, self.addr, self.udp = server, sock, addr, udp
         self.mav = mavlink2.MAVLink(self, srcSystem=1, srcComponent=1)
         self.mav.robust_parsing = True
-        key = server.key
-        if key is not None:
-            self.mav.signing.secret_key = key
-            self.mav.signing.sign_outgoing = True
-            self.mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)
+        self.mav.signing.allow_unsigned_callback = lambda _mav, msg_id: msg_id in UNSIGNED_ACCEPTED
+        self.use_key(server.key)
         self.dead = False
+
+    def use_key(self, key: bytes | None, timestamp: int = 0) -> None:
+        """Sign with ``key`` and refuse what is not signed with it (None: signing off)."""
+        signing = self.mav.signing
+        signing.secret_key = key
+        signing.sign_outgoing = key is not None
+        signing.timestamp = max(signing.timestamp, signing_timestamp(), timestamp)
 
     def write(self, data: bytes) -> None:
         try:
@@ -566,6 +580,23 @@ class EmulatorServer:
                 self.send_origin()
         elif kind == "COMMAND_LONG":
             self.command(peer, msg, now)
+        elif kind == "SETUP_SIGNING":
+            self.setup_signing(msg)
+
+    def setup_signing(self, msg: Any) -> None:
+        """ArduPilot's handle_setup_signing: the key for every link, at once."""
+        if msg.target_system not in (0, 1):
+            return
+        if self.model.armed:
+            self._event("setup_signing", accepted=False)
+            self.statustext("ERROR: Won't setup signing when armed", severity=3)
+            return
+        key = bytes(msg.secret_key)
+        off = msg.initial_timestamp == 0 and not any(key)
+        self.key = None if off else key
+        for p in [*self.peers, *([self.udp_peer] if self.udp_peer else [])]:
+            p.use_key(self.key, msg.initial_timestamp)
+        self._event("setup_signing", accepted=True, signing=not off)
 
     def command(self, peer: _Peer, msg: Any, now: float) -> None:
         m = self.model

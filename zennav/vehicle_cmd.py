@@ -9,7 +9,8 @@ per field, the preflight's reasons one per line; ``--json`` prints one line ``{"
 "preflight": [...], "note", "stage"}`` (stage: where the bridge is with the vehicle,
 services/mavlink_bridge/core.py's Stage). Exit 0 when the vehicle can be commanded (link up,
 nothing in the preflight), 3 when something is in the way; nothing heard: one line on
-stderr, exit 1.
+stderr, exit 1. ``zennav vehicle sign`` (zennav/vehicle_sign.py) sets the vehicle's MAVLink
+signing key.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from typing import Any
 from common.bus import BusError
 from common.messages import VehicleStatus
 from common.topics import Topics
+from zennav import vehicle_sign
 from zennav.errors import CliError
 from zennav.status_cmd import add_common, open_client, stack_endpoints, topics_of
 
@@ -44,6 +46,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--timeout", type=float, default=3.0, help="[s] longest wait (default 3)")
     p.add_argument("--json", action="store_true", help="one JSON line on stdout")
     p.set_defaults(func=run_cmd)
+    actions = p.add_subparsers(dest="action", metavar="{sign}", parser_class=type(p))
+    vehicle_sign.add_parser(actions)
 
 
 def fetch(topics: Topics, endpoints: list[str], timeout: float) -> VehicleStatus | None:

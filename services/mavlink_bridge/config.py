@@ -99,4 +99,5 @@ class MavlinkBridgeConfig:
             ignored_after=self.ignored_after,
             moving_speed=self.moving_speed,
             moved_distance=self.moved_distance,
+            signing=self.signing_key is not None,
         )

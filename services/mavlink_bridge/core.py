@@ -244,6 +244,7 @@ class BridgeSettings:
     ignored_after: float  # [s]
     moving_speed: float  # [m/s]
     moved_distance: float  # [m]
+    signing: bool  # the bridge signs what it sends (it has a signing key)
 
 
 @dataclass(frozen=True)
@@ -337,6 +338,10 @@ class BridgeCore:
         # the preflight's "targets ignored": commanding motion without the position moving
         self.moving_since: float | None = None
         self.moving_from: tuple[float, float] | None = None
+        # signatures: when the vehicle's frames last failed the key, or last came signed
+        self.bad_signature_at = -math.inf
+        self.bad_signatures = 0
+        self.signed_at = -math.inf
 
     # --- the link ------------------------------------------------------------------------
 
@@ -377,6 +382,15 @@ class BridgeCore:
         self.reboots += 1
         self.events.append(f"the vehicle rebooted ({why}): starting it over")
         self._session_reset()
+
+    def on_signatures(self, bad: int, signed: int, now: float) -> None:
+        """``bad`` frames refused for their signature (the bridge's key is not the vehicle's,
+        or the vehicle does not sign), ``signed`` frames that came signed, since the last call."""
+        if bad:
+            self.bad_signatures += bad
+            self.bad_signature_at = now
+        if signed:
+            self.signed_at = now
 
     def heartbeat_fresh(self, now: float) -> bool:
         return self.link_up and 0.0 <= now - self.heartbeat_at <= self.s.heartbeat_timeout
@@ -644,6 +658,11 @@ class BridgeCore:
                 why.append(f"no heartbeat from the vehicle{note}")
             else:
                 why.append(f"no heartbeat for {age:.1f} s{note}")
+            if now - self.bad_signature_at <= self.s.heartbeat_timeout:
+                why.append(
+                    f"{self.bad_signatures} messages from the vehicle refused for their "
+                    "signature: it signs with another key than signing_key, or not at all"
+                )
             return why
         mode = p.mode_name(self.custom_mode) if self.custom_mode is not None else "unknown"
         refused = f": {self.refusal}" if self.refusal else ""
@@ -669,6 +688,15 @@ class BridgeCore:
                 why.append(f"not in GUIDED (mode {mode}; set_guided: false: set it yourself)")
             if not self.armed:
                 why.append("not armed (arm: false: arm it yourself)")
+        if (
+            stage in (Stage.MODE, Stage.ARMING)
+            and not self.s.signing
+            and now - self.signed_at <= self.s.heartbeat_timeout
+        ):
+            why.append(
+                "the vehicle signs its messages and no signing_key is set: "
+                "it ignores the bridge's unsigned commands"
+            )
         if self.origin is None and self.local is None:
             hint = " (set ekf_origin when there is no GPS)"
             if self.s.ekf_origin:

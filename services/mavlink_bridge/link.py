@@ -16,12 +16,13 @@ import select
 import socket
 import termios
 import threading
-import time
 import tty
 from collections.abc import Sequence
 from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from common.mavlink_signing import signing_timestamp
 
 READ_SIZE = 4096  # [bytes] per read
 CONNECT_TIMEOUT = 2.0  # [s] for a TCP connect
@@ -220,8 +221,12 @@ class MavLink:
             self.mav.signing.secret_key = key
             self.mav.signing.sign_outgoing = True
             self.mav.signing.link_id = 0
-            epoch_2015 = 1420070400
-            self.mav.signing.timestamp = int((time.time() - epoch_2015) * 1e5)
+            self.mav.signing.timestamp = signing_timestamp()
+        # With a key, frames signed with another key (or not signed) are refused; without
+        # one, signed frames are read unchecked. Both are counted, so the bridge can say why
+        # a vehicle is deaf or silent to it.
+        self.bad_signatures = 0  # [-] frames refused for their signature
+        self.signed_frames = 0  # [-] frames that carried a signature
 
     def write(self, data: bytes) -> None:  # pymavlink's MAVLink writes through this
         self.transport.write(bytes(data))
@@ -235,8 +240,16 @@ class MavLink:
         data = self.transport.read(timeout)
         if not data:
             return ()
-        msgs = self.mav.parse_buffer(data) or ()
-        return [m for m in msgs if m.get_type() != "BAD_DATA"]
+        out = []
+        for m in self.mav.parse_buffer(data) or ():
+            if m.get_type() == "BAD_DATA":
+                if "signature" in str(m.reason):
+                    self.bad_signatures += 1
+                continue
+            if m.get_header().incompat_flags & mavlink2.MAVLINK_IFLAG_SIGNED:
+                self.signed_frames += 1
+            out.append(m)
+        return out
 
     def close(self) -> None:
         self.transport.close()

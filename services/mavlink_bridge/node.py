@@ -47,6 +47,13 @@ class Received:
 
 
 @dataclass(frozen=True)
+class Signatures:
+    bad: int  # frames refused for their signature since the last report
+    signed: int  # frames that came signed since the last report
+    at: float  # [s] monotonic
+
+
+@dataclass(frozen=True)
 class LinkChange:
     up: bool
     note: str
@@ -60,7 +67,7 @@ class LinkThread:
         self,
         cfg: MavlinkBridgeConfig,
         key: bytes | None,
-        deliver: Callable[[Received | LinkChange], None],
+        deliver: Callable[[Received | LinkChange | Signatures], None],
     ) -> None:
         self.cfg = cfg
         self.key = key
@@ -92,6 +99,7 @@ class LinkThread:
                 self.link = link
             self.deliver(LinkChange(True, "", time.monotonic()))
             note = ""
+            counted = (0, 0)
             while not self.stop.is_set():
                 try:
                     msgs = link.receive(READ_TIMEOUT)
@@ -105,6 +113,10 @@ class LinkThread:
                 now = time.monotonic()
                 for msg in msgs:
                     self.deliver(Received(msg, now))
+                seen = (link.bad_signatures, link.signed_frames)
+                if seen != counted:
+                    self.deliver(Signatures(seen[0] - counted[0], seen[1] - counted[1], now))
+                    counted = seen
             with self.lock:
                 if self.link is link:
                     self.link = None
@@ -151,7 +163,7 @@ class MavlinkBridgeNode(Node):
         key = None
         if self.cfg.signing_key is not None:
             key = read_signing_key(Path(ctx.resolve(self.cfg.signing_key)))
-        self.inbox: queue.SimpleQueue[Received | LinkChange] = queue.SimpleQueue()
+        self.inbox: queue.SimpleQueue[Received | LinkChange | Signatures] = queue.SimpleQueue()
         self.link = LinkThread(self.cfg, key, self._deliver)
         self.commands: deque[tuple[float, float, float]] = deque(maxlen=64)
         self.poses = 0
@@ -161,7 +173,7 @@ class MavlinkBridgeNode(Node):
         self.last_summary: tuple[object, ...] = ()  # link, mode, armed, preflight: on change
         self.t0 = time.monotonic()
 
-    def _deliver(self, item: Received | LinkChange) -> None:
+    def _deliver(self, item: Received | LinkChange | Signatures) -> None:
         self.inbox.put(item)
         self.wake.set()
 
@@ -195,6 +207,8 @@ class MavlinkBridgeNode(Node):
                 break
             if isinstance(item, LinkChange):
                 self._link_change(item)
+            elif isinstance(item, Signatures):
+                self.core.on_signatures(item.bad, item.signed, item.at)
             else:
                 self._received(item.msg, item.at)
         with self.lock:

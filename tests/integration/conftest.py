@@ -198,10 +198,8 @@ def two_hosts() -> Iterator[TwoHosts]:
         yield hosts
 
 
-@pytest.fixture
-def loopback_host() -> Iterator[Host]:
-    """One network namespace with loopback only (a SITL listens on every interface: here that
-    is 127.0.0.1 of this namespace and nothing else); everything in it goes at teardown."""
+@contextlib.contextmanager
+def _loopback_namespace() -> Iterator[Host]:
     ip = _ip_binary()
     if ip is None:
         pytest.skip("loopback_host needs the `ip` command (iproute2), not found")
@@ -216,4 +214,19 @@ def loopback_host() -> Iterator[Host]:
         cleanup.callback(_ip, ip, "netns", "delete", host.name)
         cleanup.callback(host.kill_all)
         _ip(ip, "-n", host.name, "link", "set", "lo", "up")
+        yield host
+
+
+@pytest.fixture
+def loopback_host() -> Iterator[Host]:
+    """One network namespace with loopback only (a SITL listens on every interface: here that
+    is 127.0.0.1 of this namespace and nothing else); everything in it goes at teardown."""
+    with _loopback_namespace() as host:
+        yield host
+
+
+@pytest.fixture(scope="module")
+def module_loopback_host() -> Iterator[Host]:
+    """The same, shared by a module's tests (one SITL for all of them)."""
+    with _loopback_namespace() as host:
         yield host

@@ -484,3 +484,41 @@ def test_a_ground_stations_heartbeat_is_not_the_vehicles() -> None:
 def test_the_placement_comes_from_the_config() -> None:
     s = MavlinkBridgeConfig(map_origin=(1.0, 2.0), map_heading=0.5).settings()
     assert s.placement == MapPlacement((1.0, 2.0), 0.5)
+
+
+# --- signing ---------------------------------------------------------------------------------
+
+
+def test_a_vehicle_whose_signatures_fail_the_key_is_said_while_it_lasts() -> None:
+    core = make(signing_key="vehicle.key")
+    core.on_link(True, 0.0)
+    core.on_signatures(4, 0, 1.0)
+    core.on_signatures(3, 0, 2.0)
+    why = (
+        "7 messages from the vehicle refused for their signature: it signs with another key "
+        "than signing_key, or not at all"
+    )
+    assert core.preflight(2.0) == ["no heartbeat from the vehicle", why]
+    assert core.preflight(5.0) == ["no heartbeat from the vehicle", why]  # heartbeat_timeout 3 s
+    assert core.preflight(5.1) == ["no heartbeat from the vehicle"]
+
+
+def test_a_signing_vehicle_and_no_key_is_said_while_the_bridge_asks_in_vain() -> None:
+    why = (
+        "the vehicle signs its messages and no signing_key is set: it ignores the bridge's "
+        "unsigned commands"
+    )
+    core = make()
+    core.on_link(True, 0.0)
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
+    assert why not in core.preflight(0.0)  # nothing signed heard yet
+    core.on_signatures(0, 5, 0.5)
+    assert core.stage(0.5) is c.Stage.MODE
+    assert core.preflight(0.5)[:2] == ["not in GUIDED (mode MANUAL): asked 0x", why]
+    core.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 3.0)
+    assert why not in core.preflight(3.6)  # nothing signed for heartbeat_timeout
+    keyed = make(signing_key="vehicle.key")
+    keyed.on_link(True, 0.0)
+    keyed.on_heartbeat(heartbeat(p.ROVER_MODE_MANUAL, DISARMED), 0.0)
+    keyed.on_signatures(0, 5, 0.5)
+    assert why not in keyed.preflight(0.5)  # it signs too: its commands count

@@ -11,6 +11,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from common.config import ConfigError, build
+from common.mavlink_signing import signing_timestamp
 from services.mavlink_bridge import protocol as p
 from services.mavlink_bridge.config import MavlinkBridgeConfig
 from services.mavlink_bridge.link import (
@@ -147,3 +148,53 @@ def test_a_path_that_is_not_a_serial_port_is_one_link_error() -> None:
         open_transport("/no/such/device", 115200)
     with pytest.raises(LinkError, match="unsupported baud rate 12345"):
         open_transport("/dev/null", 12345)
+
+
+class Replay:
+    """A transport that hands out the bytes given, once."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+
+    def read(self, timeout: float) -> bytes:
+        out, self.data = self.data, b""
+        return out
+
+    def write(self, data: bytes) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def frames(key: bytes | None, count: int) -> bytes:
+    """``count`` vehicle heartbeats, signed with ``key`` (None: unsigned)."""
+    sender = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    if key is not None:
+        sender.signing.secret_key = key
+        sender.signing.sign_outgoing = True
+        sender.signing.timestamp = signing_timestamp()
+    hb = sender.heartbeat_encode(p.MAV_TYPE_GROUND_ROVER, p.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 3)
+    return b"".join(bytes(hb.pack(sender)) for _ in range(count))
+
+
+KEY, OTHER = bytes(range(32)), bytes(range(1, 33))
+
+
+@pytest.mark.parametrize(
+    ("ours", "theirs", "read", "bad", "signed"),
+    [
+        (KEY, KEY, 3, 0, 3),  # the same key: read, and counted signed
+        (KEY, OTHER, 0, 3, 0),  # another key: refused, counted
+        (KEY, None, 0, 3, 0),  # a keyed link refuses the unsigned too
+        (None, KEY, 3, 0, 3),  # no key: signed frames read unchecked, counted
+        (None, None, 3, 0, 0),
+    ],
+    ids=["same-key", "another-key", "keyed-unsigned", "unkeyed-signed", "unkeyed-unsigned"],
+)
+def test_the_link_counts_frames_by_their_signature(
+    ours: bytes | None, theirs: bytes | None, read: int, bad: int, signed: int
+) -> None:
+    link = MavLink(Replay(frames(theirs, 3)), 1, 191, ours)
+    assert len(link.receive(0.0)) == read
+    assert (link.bad_signatures, link.signed_frames) == (bad, signed)
