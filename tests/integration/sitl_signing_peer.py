@@ -78,7 +78,8 @@ class Watch:
         self.modes: list[int] = []
         self.armed = False
         self.start: tuple[float, float] | None = None
-        self.far = 0.0  # [m] from where it was first heard
+        self.last: tuple[float, float] | None = None
+        self.far = 0.0  # [m] from where it was at the mark (first heard, or mark())
         self.acks: dict[int, int] = {}
         self.last_hb = 0.0
 
@@ -99,6 +100,7 @@ class Watch:
                 self.armed |= bool(msg.base_mode & 128)
             elif kind == "GLOBAL_POSITION_INT":
                 lat, lon = msg.lat / 1e7, msg.lon / 1e7
+                self.last = (lat, lon)
                 if self.start is None:
                     self.start = (lat, lon)
                 north = math.radians(lat - self.start[0]) * EARTH_RADIUS
@@ -108,6 +110,11 @@ class Watch:
                 self.far = max(self.far, math.hypot(north, east))
             elif kind == "COMMAND_ACK":
                 self.acks[msg.command] = msg.result
+
+    def mark(self) -> None:
+        """Measure from where it is now."""
+        if self.last is not None:
+            self.start, self.far = self.last, 0.0
 
     def doc(self) -> dict[str, Any]:
         return {
@@ -123,6 +130,7 @@ def probe(args: argparse.Namespace) -> dict[str, Any]:
     conn = connect(args.port, key)
     w = Watch(conn)
     w.pump(1.0)  # its heartbeat and where it is, before anything is asked
+    w.mark()
     sent: list[int] = []
     if args.mode is not None:
         cmd = mavutil.mavlink.MAV_CMD_DO_SET_MODE
@@ -175,6 +183,8 @@ def bridge(args: argparse.Namespace) -> dict[str, Any]:
     bus = ZenohBus.open(listen, conn_to, qos=delivery(topics))
     bus.subscribe(topics.vehicle, VehicleStatus, on_status)
     w = Watch(connect(args.watch_port, None, sysid=251))
+    w.pump(0.5)
+    w.mark()
     seq = 0
 
     def command(v: float) -> None:

@@ -11,7 +11,7 @@ What ArduPilot does, as these tests hold it to: before a key, anything is taken 
 once keyed, it signs all it sends and drops, with no COMMAND_ACK and no effect, every
 message not signed with its key, on every port but SERIAL0 (channel 0, taken as a secure
 USB link: there, unsigned commands are still acknowledged and obeyed). The tests run in file
-order on the one vehicle; the last one arms it.
+order on the one vehicle: the bridge with the key leaves it GUIDED and armed for the last.
 """
 
 from __future__ import annotations
@@ -130,6 +130,7 @@ def test_once_keyed_the_rover_ignores_unsigned_commands_but_on_serial0(sitl: Sig
     assert keyed["acks"] == {MAV_CMD_DO_SET_MODE: 0}, keyed
     channel0 = sitl.probe(SERIAL0, "--mode", "MANUAL")
     assert channel0["acks"] == {MAV_CMD_DO_SET_MODE: 0}, channel0
+    print(f"unsigned on SERIAL2: {stranger}; signed: {keyed}; unsigned on SERIAL0: {channel0}")
 
 
 @pytest.mark.parametrize(
@@ -158,6 +159,7 @@ def test_a_bridge_without_the_key_cannot_drive_it_and_says_why(
     assert GUIDED not in vehicle["modes"], out
     assert vehicle["armed"] is False, out
     assert vehicle["moved_m"] < STILL, out
+    print(f"bridge, key {key}: stages {out['stages']}, preflight {out['preflight']!r}")
 
 
 def test_the_bridge_with_the_key_takes_the_rover_and_drives_it(sitl: SignedSitl) -> None:
@@ -171,3 +173,18 @@ def test_the_bridge_with_the_key_takes_the_rover_and_drives_it(sitl: SignedSitl)
     assert vehicle["armed"] is True, out
     assert vehicle["moved_m"] >= 1.0, out
     print(f"signed bridge: stages {out['stages']}, moved {vehicle['moved_m']} m")
+
+
+def test_a_stranger_cannot_drive_the_rover_the_bridge_left_guided_and_armed(
+    sitl: SignedSitl,
+) -> None:
+    """Left GUIDED and armed by the bridge, the rover would follow any velocity target it took:
+    a stranger's unsigned 1 m/s targets for 2 s on SERIAL2 do not move it; the same signed
+    with the key do."""
+    stranger = sitl.probe(SERIAL2, "--drive", "2")
+    assert stranger["modes"] == [GUIDED], stranger
+    assert stranger["armed"] is True, stranger
+    assert stranger["moved_m"] < STILL, stranger
+    keyed = sitl.probe(SERIAL2, "--key", str(sitl.key), "--drive", "2")
+    assert keyed["moved_m"] >= 0.5, keyed
+    print(f"GUIDED, armed: unsigned moved {stranger['moved_m']} m, signed {keyed['moved_m']} m")
