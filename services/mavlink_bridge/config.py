@@ -43,7 +43,7 @@ class MavlinkBridgeConfig:
     moving_speed: float = 0.05  # [m/s] a command at least this fast counts as commanding motion
     moved_distance: float = 0.02  # [m] a LOCAL_POSITION change of at least this counts as moving
     status_period: float = 0.5  # [s] between VehicleStatus messages
-    signing_key: str | None = None  # [-] MAVLink 2 signing key file, or null
+    signing_key: str | None = None  # [-] MAVLink 2 signing key file, or null (zennav vehicle sign)
 
     def __post_init__(self) -> None:
         check_connection(self.connection)

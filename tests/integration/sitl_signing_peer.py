@@ -81,6 +81,7 @@ class Watch:
         self.last: tuple[float, float] | None = None
         self.far = 0.0  # [m] from where it was at the mark (first heard, or mark())
         self.acks: dict[int, int] = {}
+        self.frames = self.signed = 0  # the vehicle's messages, and those of them signed
         self.last_hb = 0.0
 
     def pump(self, seconds: float, ack: int | None = None) -> None:
@@ -93,6 +94,8 @@ class Watch:
             msg = self.conn.recv_match(blocking=True, timeout=0.05)
             if msg is None or msg.get_srcSystem() != 1:
                 continue
+            self.frames += 1
+            self.signed += msg.get_header().incompat_flags & 1
             kind = msg.get_type()
             if kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
                 if not self.modes or self.modes[-1] != msg.custom_mode:
@@ -122,6 +125,7 @@ class Watch:
             "armed": self.armed,
             "moved_m": round(self.far, 3),
             "heard": self.start is not None,
+            "signed": f"{self.signed}/{self.frames}",
         }
 
 

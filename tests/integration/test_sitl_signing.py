@@ -38,7 +38,7 @@ HOME = "-35.363261,149.165230,584,45"
 SERIAL0, SERIAL1, SERIAL2 = 5760, 5762, 5763  # TCP ports of the SITL's serial links (-I0)
 MAV_CMD_DO_SET_MODE, MAV_CMD_COMPONENT_ARM_DISARM = "176", "400"
 GUIDED = 15
-STILL = 0.05  # [m] a rover that moved less than this did not move
+STILL = 0.2  # [m] moved less: not moved (at rest its position wanders by centimetres)
 RUN_TIMEOUT = 150.0  # [s] wall, for one peer's run; reached only on failure
 
 pytestmark = pytest.mark.skipif(
@@ -107,6 +107,7 @@ def sitl(module_loopback_host: Any, tmp_path_factory: pytest.TempPathFactory) ->
     # no key yet: an unsigned command on SERIAL2 is taken (the probe sees acks)
     before = run.probe(SERIAL2, "--mode", "MANUAL")
     assert before["acks"] == {MAV_CMD_DO_SET_MODE: 0}, before
+    assert before["signed"].startswith("0/"), before
     run.key.write_text(os.urandom(32).hex() + "\n")
     sign = [sys.executable, "-m", "zennav", "vehicle", "sign", "--connection",
             f"tcp:127.0.0.1:{SERIAL1}", "--key", str(run.key), "--json"]  # fmt: skip
@@ -122,6 +123,8 @@ def test_once_keyed_the_rover_ignores_unsigned_commands_but_on_serial0(sitl: Sig
     The same port takes the same command signed with the key; SERIAL0 takes it unsigned."""
     stranger = sitl.probe(SERIAL2, "--mode", "GUIDED", "--arm", "--drive", "2")
     assert stranger["heard"], stranger  # the rover's messages are signed, and readable
+    signed, frames = map(int, stranger["signed"].split("/"))
+    assert signed == frames > 0, stranger
     assert stranger["acks"] == {}, stranger
     assert GUIDED not in stranger["modes"], stranger
     assert stranger["armed"] is False, stranger
@@ -167,7 +170,7 @@ def test_the_bridge_with_the_key_takes_the_rover_and_drives_it(sitl: SignedSitl)
     move the rover at least 1 m."""
     out = sitl.bridge(sitl.key, "driving", 4.0)
     assert out["reached"], out
-    assert out["stages"][-1] == "driving" or "driving" in out["stages"], out
+    assert "driving" in out["stages"], out
     vehicle = out["vehicle"]
     assert GUIDED in vehicle["modes"], out
     assert vehicle["armed"] is True, out
