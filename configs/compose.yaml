@@ -26,6 +26,9 @@ keypoint_manager: {}
 local_planner: {}
 world_sim:
   scenario: ../zennav/scenarios/paper_fusion.yaml
+  # in the container's own files: a restart (restart: on-failure) resumes the run; a new
+  # container (down, then up) starts a new one
+  checkpoint: /tmp/world_sim.checkpoint.json
 recorder:
   out: /recordings/zennav-{time}.mcap   # a volume: the host's build/recordings
 rerun_sink: {}          # writes out/rerun_sink.rrd: /out in its container, ./out on the host

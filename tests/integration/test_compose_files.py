@@ -116,6 +116,8 @@ def test_the_compose_config_is_the_stack_config_with_explicit_endpoints() -> Non
     sections = {n: dict(s) for n, s in boxed.sections.items()}
     out = sections["recorder"].pop("out")
     assert out.startswith(f"{RECORDINGS_IN_IMAGE}/")
+    # and the world keeps its checkpoint in the container's own files (`zennav up` gives it one)
+    assert sections["world_sim"].pop("checkpoint") == "/tmp/world_sim.checkpoint.json"
     assert sections == {n: dict(s) for n, s in stack.sections.items()}
     assert compose()["services"]["recorder"]["volumes"] == [
         f"./build/recordings:{RECORDINGS_IN_IMAGE}"
