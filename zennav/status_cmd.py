@@ -197,15 +197,21 @@ def collect(
                 complete = bool(heard.alive) and heard.alive <= heard.status.keys()
             if settled and complete:
                 break
-        now = time.monotonic()
-        with heard.lock:
-            alive = sorted(heard.alive)
-            status = dict(heard.status)
-            status_at = dict(heard.status_at)
     finally:
         bus.close()
+    return rows_of(heard, time.monotonic() - start, deadline_of)
+
+
+def rows_of(
+    heard: Heard, listened: float, deadline_of: Callable[[str], Deadline] | None = None
+) -> list[dict[str, Any]]:
+    """The rows of what ``heard`` holds after a listen of ``listened`` [s] (see collect)."""
+    now = time.monotonic()
+    with heard.lock:
+        alive = sorted(heard.alive)
+        status = dict(heard.status)
+        status_at = dict(heard.status_at)
     rows = []
-    listened = now - start
     for name in alive:
         st, at = status.get(name), status_at.get(name, now)
         d = deadline_of(name) if deadline_of is not None else Deadline(math.inf, math.inf)

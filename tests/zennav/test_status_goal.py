@@ -16,8 +16,12 @@ from pathlib import Path
 
 import pytest
 
+from common.bus import MemoryBus, MemoryNetwork
+from common.messages import Header, ServiceStatus
+from common.topics import Topics
 from zennav.cli import main
-from zennav.status_cmd import NO_STACK, runtime_path
+from zennav.goal_client import Deadline, Heard, listen
+from zennav.status_cmd import NO_STACK, rows_of, runtime_path
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = REPO_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
@@ -204,3 +208,38 @@ def test_a_stale_runtime_file_is_no_stack(
     )
     assert main(["status", "--robot", "stale"]) == 1
     assert capsys.readouterr().err.strip() == NO_STACK
+
+
+def test_status_calls_a_silent_or_stuck_service_hung(monkeypatch: pytest.MonkeyPatch) -> None:
+    now = [500.0]
+    monkeypatch.setattr("zennav.goal_client.time.monotonic", lambda: now[0])
+    monkeypatch.setattr("zennav.status_cmd.time.monotonic", lambda: now[0])
+    net = MemoryNetwork()
+    heard, svc = Heard(), MemoryBus(net)
+    listen(MemoryBus(net), Topics("st"), heard)
+    tokens = [svc.announce(Topics("st").alive(n)) for n in ("a", "b", "c", "d")]
+
+    def beat(name: str, busy: float = 0.0) -> None:
+        msg = ServiceStatus(Header(0.0, 1), name, 1, "h", "ready", 1.0, 0, "", busy)
+        svc.publish(Topics("st").status(name), msg)
+
+    beat("a")  # silent since
+    now[0] += 2.0
+    beat("b", busy=9.0)  # stuck in one tick
+    beat("c")  # well
+    now[0] += 1.5
+    rows = {r["name"]: r for r in rows_of(heard, 3.5, lambda _n: Deadline(3.0, 10.0))}
+    assert (rows["a"]["state"], rows["a"]["detail"]) == (
+        "hung",
+        "no heartbeat for 3.5 s (it was ready)",
+    )
+    assert (rows["b"]["state"], rows["b"]["detail"]) == ("hung", "stuck in its work for 10.5 s")
+    assert (rows["c"]["state"], rows["c"]["busy_s"]) == ("ready", 0.0)
+    assert (rows["d"]["state"], rows["d"]["detail"]) == (
+        "hung",
+        "no heartbeat in 3.5 s, though its token is here",
+    )
+    short = {r["name"]: r["state"] for r in rows_of(heard, 1.0, lambda _n: Deadline(30.0, 30.0))}
+    assert short == {"a": "ready", "b": "ready", "c": "ready", "d": "unknown"}
+    for t in tokens:
+        t.undeclare()
