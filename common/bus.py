@@ -14,8 +14,21 @@ per key for the bus's lifetime: it is a deployment mistake, not noise. An except
 callback or a provider is logged (rate-limited the same way, with its traceback) and the
 subscription keeps working.
 
-QoS: the Bus asks its ``qos`` function once per key, when that key's publisher is declared
-(:data:`RELIABLE` for every key by default); ZenohTransport declares the publisher with it.
+QoS: the Bus asks its ``qos`` function once per key, when that key's publisher or first
+subscription is declared (:data:`RELIABLE` for every key by default); ZenohTransport declares the
+publisher with it. A subscription to a droppable key (``block=False``) is fed through a bounded
+ring that drops its oldest sample when the callback falls behind: a slow consumer of high-rate
+state then loses stale samples instead of holding back the session's receiving side, which would
+stall every reliable key behind it (a blocked reliable publisher closes its link after zenoh's
+``wait_before_close``, 5 s, and a large map in flight is lost with it).
+
+Link faults (ZenohTransport): the bus follows its session's transports (``health``). When a
+transport opens (a peer or router came back, a lease ran out and the link was made again) it
+re-declares its own liveliness tokens and checks each liveliness watch against a liveliness
+query, after the links settle; and it checks the watches every ``LIVELINESS_RESYNC`` s anyway.
+Zenoh re-sends a session's declarations over a new transport, but when the old transport to
+the same session closes after the new one opened (a process stopped beyond its lease, then
+resumed), the closing one's token undeclarations can win and leave a live token unseen for good.
 
 Threading (ZenohTransport): each subscription's callback runs on its own Python thread created
 by zenoh-python, so one subscription's callbacks never overlap, but different subscriptions' do.
@@ -28,6 +41,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import dataclasses
 import enum
 import json
 import logging
@@ -52,6 +66,10 @@ LOG_PERIOD = 5.0  # [s] at most one log line per key and kind of trouble in this
 TX_QUEUE_DATA = 16  # [batches] a link's transmit queue at priority DATA
 ZENOH_TX_QUEUE_DATA = 2  # [batches] zenoh's own default for it
 TX_QUEUE_KEY = "transport/link/tx/queue/size/data"
+DROPPABLE_RING = 64  # [samples] a droppable subscription's backlog before its oldest is dropped
+LINK_SETTLE = 1.0  # [s] wall, quiet time after a link event before the liveliness repair
+LIVELINESS_RESYNC = 5.0  # [s] wall, between checks of the liveliness watches without an event
+RESYNC_TIMEOUT = 1.0  # [s] a resync's liveliness query
 ENCODING = "application/msgpack"  # what ZenohTransport labels every payload (the codec's)
 
 
@@ -101,6 +119,36 @@ RELIABLE = QoS()
 DROPPABLE = QoS(reliable=False, block=False, express=True)
 
 
+@dataclass(frozen=True)
+class LinkHealth:
+    """What a bus has noticed of its links and queries since it opened (a snapshot).
+
+    MemoryTransport has no links: only ``timed_out`` counts there.
+    """
+
+    links: int = 0  # [-] transports open now, to peers and routers
+    lost: int = 0  # [-] transports closed: a session left or died, a lease ran out, a router went
+    reconnected: int = 0  # [-] transports opened again to a session (or a router's endpoint) lost
+    isolated: bool = False  # [-] links were up and none is now: everything else is unreachable
+    reannounced: int = 0  # [-] times this bus re-declared its liveliness tokens after a link event
+    repaired: int = 0  # [-] liveliness appearances a watch had missed and a resync supplied
+    timed_out: int = 0  # [-] gets that waited their whole timeout without a valid answer
+    last: str = ""  # [-] the newest link event, e.g. "link to router 1f2e3d4c lost"
+
+    def summary(self) -> str:
+        """One line for a status: "" while nothing has gone wrong."""
+        parts = []
+        if self.isolated:
+            parts.append("no link: every peer and router unreachable")
+        if self.lost:
+            parts.append(f"{self.lost} link(s) lost, {self.reconnected} back, {self.links} up")
+        if self.repaired:
+            parts.append(f"{self.repaired} missed liveliness token(s) recovered")
+        if self.timed_out:
+            parts.append(f"{self.timed_out} query reply(ies) lost to the timeout")
+        return "; ".join(parts)
+
+
 class Transport(Protocol):
     """Moves bytes between buses: no codec, no message types. Key checks raise ValueError;
     transport failures and use after close() raise BusError."""
@@ -111,10 +159,11 @@ class Transport(Protocol):
         ...
 
     def declare_subscriber(
-        self, key: str, on_payload: Callable[[str, bytes], None]
+        self, key: str, on_payload: Callable[[str, bytes], None], qos: QoS = RELIABLE
     ) -> Subscription:
         """Call ``on_payload(key it was published on, payload)`` for every put matching
-        ``key`` (a key expression)."""
+        ``key`` (a key expression). With ``qos.block`` False (droppable state) a callback that
+        falls behind may miss the oldest samples; otherwise none is missed."""
         ...
 
     def declare_queryable(self, key: str, answer: Callable[[], bytes | None]) -> Subscription:
@@ -139,6 +188,10 @@ class Transport(Protocol):
     ) -> Subscription:
         """Call ``on_change(key, alive)`` for tokens matching ``key_expr``: the present ones
         (alive=True), then every appearance and disappearance."""
+        ...
+
+    def health(self) -> LinkHealth:
+        """What this transport has noticed of its links (``timed_out`` is the Bus's)."""
         ...
 
     def close(self) -> None:
@@ -228,6 +281,7 @@ class Bus:
         self._closed = False
         self._dropped: dict[str, int] = {}
         self._other_release: dict[str, int] = {}
+        self._timed_out = 0
         self._last_log: dict[tuple[str, str], float] = {}
         self._suppressed: dict[tuple[str, str], int] = {}
 
@@ -264,6 +318,13 @@ class Bus:
     def other_release_total(self) -> int:
         """All payloads dropped for coming from another release so far."""
         return sum(self.other_release.values())
+
+    @property
+    def health(self) -> LinkHealth:
+        """What the bus has noticed of its links and queries (see :class:`LinkHealth`)."""
+        with self._lock:
+            timed_out = self._timed_out
+        return dataclasses.replace(self._transport.health(), timed_out=timed_out)
 
     def _check_open(self) -> None:
         if self._closed:
@@ -306,7 +367,7 @@ class Bus:
             except Exception:
                 self._error("callback", sample_key, f"subscriber callback {_name(callback)}")
 
-        return self._transport.declare_subscriber(key, on_payload)
+        return self._transport.declare_subscriber(key, on_payload, self._qos_for(key))
 
     def serve(self, key: Key[M], provider: Callable[[], M | None]) -> Subscription:
         """Answer get(key) with ``provider()`` (no answer while it returns None; an answer not
@@ -338,13 +399,26 @@ class Bus:
         return self._transport.declare_queryable(key, guarded)
 
     def get(self, key: Key[M], cls: type[M], timeout: float = 1.0) -> M | None:
-        """The first valid ``cls`` answer of a server of ``key``, or None within ``timeout`` [s]."""
+        """The first valid ``cls`` answer of a server of ``key``, or None within ``timeout`` [s].
+
+        None after the whole timeout (a reply too slow or lost: ``health.timed_out`` counts
+        it) is not "no server": a caller that must have the value asks again or waits for the
+        key's next publication (every served key of the stack is also republished)."""
         _typed(key, cls)
         self._check_open()
+        start = time.monotonic()
         for reply_key, payload in self._transport.get(key, _check_timeout(timeout)):
             msg = self._decode(reply_key, payload, cls)
             if msg is not None:
                 return msg
+        if time.monotonic() - start >= timeout:
+            with self._lock:
+                self._timed_out += 1
+            suppressed = self._may_log("timeout", key)
+            if suppressed is not None:
+                self._log.warning(
+                    "no answer on %s within %.3g s%s", key, timeout, self._more(suppressed)
+                )
         return None
 
     def announce(self, key: str) -> Token:
@@ -600,7 +674,7 @@ class MemoryTransport:
             s.on_payload(key, shared)
 
     def declare_subscriber(
-        self, key: str, on_payload: Callable[[str, bytes], None]
+        self, key: str, on_payload: Callable[[str, bytes], None], qos: QoS = RELIABLE
     ) -> Subscription:
         return self._declare(self.network.subs, _SubEntry(_keyexpr(key), on_payload))
 
@@ -644,6 +718,9 @@ class MemoryTransport:
         for key in present:
             on_change(key, True)
         return handle
+
+    def health(self) -> LinkHealth:
+        return LinkHealth()
 
     def close(self) -> None:
         """Withdraw this transport's subscriptions, servers and tokens (others' stay)."""
@@ -765,16 +842,160 @@ def _quietly(entity: Subscription) -> Callable[[], None]:
     return undeclare
 
 
-class ZenohTransport:
-    """Bytes over a Zenoh session (zenoh-python 1.x), which it owns: close() closes it."""
+class _LiveToken:
+    """One of this session's liveliness tokens, which the transport can declare again."""
 
-    def __init__(self, session: zenoh.Session) -> None:
+    def __init__(self, liveliness: zenoh.Liveliness, key: zenoh.KeyExpr) -> None:
+        self._liveliness = liveliness
+        self._key = key
+        self._lock = threading.Lock()
+        self._token: zenoh.LivelinessToken | None = liveliness.declare_token(key)
+
+    def redeclare(self) -> bool:
+        """Withdraw it and declare it anew; False once undeclared. Zenoh sends a key's token
+        declaration over a link once, so a second token on the key would not go out again:
+        only a fresh declaration after the withdrawal reaches a session that lost the first
+        (the watches that had it see it go and come back at once)."""
+        with self._lock:
+            old = self._token
+            if old is None:
+                return False
+            _quietly(old)()
+            self._token = self._liveliness.declare_token(self._key)
+        return True
+
+    def undeclare(self) -> None:
+        with self._lock:
+            token, self._token = self._token, None
+        if token is not None:
+            _quietly(token)()
+
+
+class _Watch:
+    """One liveliness watch: what it has reported alive, so that a resync adds only what it
+    missed, and zenoh's repeated events reach the callback once."""
+
+    def __init__(self, key_expr: zenoh.KeyExpr, on_change: Callable[[str, bool], None]) -> None:
+        self.key_expr = key_expr
+        self._on_change = on_change
+        self._lock = threading.Lock()
+        self._alive: set[str] = set()
+        self.events = 0  # zenoh events so far: a resync whose query overlapped one is stale
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        key, alive = str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT
+        with self._lock:  # the callback under the lock: a resync cannot interleave with it
+            self.events += 1
+            if alive == (key in self._alive):
+                return
+            (self._alive.add if alive else self._alive.discard)(key)
+            self._on_change(key, alive)
+
+    def add_missing(self, present: list[str], events_before: int) -> int:
+        """Report the tokens of a liveliness query (asked after ``events_before`` events)
+        that the watch missed; how many. Only additions: a token absent from one query may
+        just have answered late, and departures come from zenoh itself (undeclaration,
+        lease expiry)."""
+        with self._lock:
+            if self.events != events_before:
+                return 0  # an event came meanwhile: the next resync asks again
+            missing = sorted(set(present) - self._alive)
+            for key in missing:
+                self._alive.add(key)
+                self._on_change(key, True)
+            return len(missing)
+
+
+class _Links:
+    """The session's transports as the transport-events listener reports them."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        # zid -> transports open to it: a new transport to a session can open before the
+        # old one is seen closing (a resumed process), so presence alone would lose count
+        self.open: dict[str, int] = {}
+        self.seen: set[str] = set()  # every zid a transport was ever open to
+        self.lost_kinds: dict[str, int] = {}  # whatami -> transports lost and not yet back
+        self.lost = 0
+        self.reconnected = 0
+        self.reannounced = 0
+        self.repaired = 0
+        self.last = ""
+
+    def on_event(self, zid: str, whatami: str, opened: bool) -> bool:
+        """Count a transport event; True when a transport to a session known before opened
+        again (the same zid: that session lived on, and either side may have lost the
+        other's declarations meanwhile)."""
+        with self.lock:
+            name = f"{whatami} {zid[:8]}"
+            count = self.open.get(zid, 0)
+            if opened:
+                returned = zid in self.seen
+                # A router restarted on the same endpoint comes back under a new zid: a
+                # transport to a kind of session lost earlier is a reconnection too.
+                lost_kind = self.lost_kinds.get(whatami, 0)
+                back = returned or lost_kind > 0
+                if back:
+                    self.reconnected += 1
+                    if lost_kind > 0:
+                        self.lost_kinds[whatami] = lost_kind - 1
+                self.open[zid] = count + 1
+                self.seen.add(zid)
+                self.last = f"link to {name} {'back' if back else 'up'}"
+                return returned
+            if count > 0:
+                if count == 1:
+                    del self.open[zid]
+                else:
+                    self.open[zid] = count - 1
+                self.lost += 1
+                self.lost_kinds[whatami] = self.lost_kinds.get(whatami, 0) + 1
+                self.last = f"link to {name} lost"
+            return False
+
+    def health(self) -> LinkHealth:
+        with self.lock:
+            return LinkHealth(
+                links=len(self.open),
+                lost=self.lost,
+                reconnected=self.reconnected,
+                isolated=bool(self.seen) and not self.open,
+                reannounced=self.reannounced,
+                repaired=self.repaired,
+                last=self.last,
+            )
+
+
+class ZenohTransport:
+    """Bytes over a Zenoh session (zenoh-python 1.x), which it owns: close() closes it.
+
+    A daemon thread follows the session's transports: after a link event settles
+    (``LINK_SETTLE``) it re-declares this session's liveliness tokens (only when a link to a
+    session lost earlier came back: not for a new session, such as a restarted service) and
+    resyncs the liveliness watches; it resyncs them every ``LIVELINESS_RESYNC`` s anyway.
+    """
+
+    def __init__(self, session: zenoh.Session, logger: logging.Logger | None = None) -> None:
         self._session = session
+        self._log = logger or logging.getLogger("zennav.bus")
         self._lock = threading.Lock()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._closing = False
         self._decl = _Declarations()
+        self._tokens: set[_LiveToken] = set()
+        self._watches: set[_Watch] = set()
+        self._links = _Links()
+        self._stop = threading.Event()
+        self._nudge = threading.Event()  # a link event: repair once the links settle
+        self._returned = False  # a lost session's link came back: re-declare the tokens
         _close_before_thread_join(self)
+        listener = session.info.declare_transport_events_listener(
+            self._on_transport_event, history=True
+        )
+        self._decl.track(_quietly(listener))
+        threading.Thread(
+            target=_repair_loop, args=(weakref.ref(self), self._stop), daemon=True
+        ).start()
 
     @classmethod
     def open(
@@ -792,6 +1013,44 @@ class ZenohTransport:
     @property
     def session(self) -> zenoh.Session:
         return self._session
+
+    def health(self) -> LinkHealth:
+        return self._links.health()
+
+    def _on_transport_event(self, event: zenoh.TransportEvent) -> None:
+        opened = event.kind == zenoh.SampleKind.PUT
+        transport = event.transport
+        if self._links.on_event(str(transport.zid), str(transport.whatami).lower(), opened):
+            self._returned = True
+        self._log.log(logging.INFO if opened else logging.WARNING, "%s", self._links.last)
+        self._nudge.set()
+
+    def repair(self, redeclare: bool) -> None:
+        """Re-declare the tokens (``redeclare``) and add to each liveliness watch what a
+        liveliness query finds and the watch missed. The repair thread calls it."""
+        if redeclare:
+            with self._lock:
+                tokens = list(self._tokens)
+            redeclared = [t.redeclare() for t in tokens]  # every one, not up to the first
+            if any(redeclared):
+                with self._links.lock:
+                    self._links.reannounced += 1
+                self._log.info("a lost session's link came back: liveliness re-declared")
+        with self._lock:
+            watches = list(self._watches)
+        for watch in watches:
+            before = watch.events
+            try:
+                present = self.liveliness_get(str(watch.key_expr), RESYNC_TIMEOUT)
+            except BusError:
+                return  # closing, or the session failed: the next round tries again
+            added = watch.add_missing(present, before)
+            if added:
+                with self._links.lock:
+                    self._links.repaired += added
+                self._log.warning(
+                    "liveliness on %s: %d missed token(s) found", watch.key_expr, added
+                )
 
     def _publisher(self, key: str, qos: QoS) -> zenoh.Publisher:
         pub = self._publishers.get(key)  # no lock on the hot path: a dict read is atomic
@@ -828,7 +1087,7 @@ class ZenohTransport:
         return bool(getattr(status, "matching", status))
 
     def declare_subscriber(
-        self, key: str, on_payload: Callable[[str, bytes], None]
+        self, key: str, on_payload: Callable[[str, bytes], None], qos: QoS = RELIABLE
     ) -> Subscription:
         self._decl.check_open()
 
@@ -837,8 +1096,18 @@ class ZenohTransport:
                 return  # the bus never deletes; nothing to pass on
             on_payload(str(sample.key_expr), sample.payload.to_bytes())
 
-        sub = self._session.declare_subscriber(_keyexpr(key), on_sample)
-        return self._decl.track(_quietly(sub))
+        if qos.block:
+            sub = self._session.declare_subscriber(_keyexpr(key), on_sample)
+            return self._decl.track(_quietly(sub))
+        # zenoh-python hands a callback's samples to its thread through a bounded queue, and
+        # a full one holds the session's receiving side: a ring drops the oldest instead.
+        ring = self._session.declare_subscriber(
+            _keyexpr(key), zenoh.handlers.RingChannel(DROPPABLE_RING)
+        )
+        threading.Thread(
+            target=_drain, args=(ring.handler, on_sample), name=f"ring {key}", daemon=True
+        ).start()
+        return self._decl.track(_quietly(ring))
 
     def declare_queryable(self, key: str, answer: Callable[[], bytes | None]) -> Subscription:
         self._decl.check_open()
@@ -873,8 +1142,16 @@ class ZenohTransport:
 
     def declare_token(self, key: str) -> Token:
         self._decl.check_open()
-        token = self._session.liveliness().declare_token(_keyexpr(key))
-        return self._decl.track(_quietly(token))
+        token = _LiveToken(self._session.liveliness(), _keyexpr(key))
+        with self._lock:
+            self._tokens.add(token)
+
+        def undeclare() -> None:
+            with self._lock:
+                self._tokens.discard(token)
+            token.undeclare()
+
+        return self._decl.track(undeclare)
 
     def liveliness_get(self, key_expr: str, timeout: float) -> list[str]:
         self._decl.check_open()
@@ -892,14 +1169,18 @@ class ZenohTransport:
         self, key_expr: str, on_change: Callable[[str, bool], None]
     ) -> Subscription:
         self._decl.check_open()
+        ke = _keyexpr(key_expr)
+        watch = _Watch(ke, on_change)
+        sub = self._session.liveliness().declare_subscriber(ke, watch.on_sample, history=True)
+        with self._lock:
+            self._watches.add(watch)
 
-        def on_sample(sample: zenoh.Sample) -> None:
-            on_change(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+        def undeclare() -> None:
+            with self._lock:
+                self._watches.discard(watch)
+            _quietly(sub)()
 
-        sub = self._session.liveliness().declare_subscriber(
-            _keyexpr(key_expr), on_sample, history=True
-        )
-        return self._decl.track(_quietly(sub))
+        return self._decl.track(undeclare)
 
     def close(self) -> None:
         with self._lock:  # no publisher is declared after this
@@ -907,8 +1188,40 @@ class ZenohTransport:
                 return
             self._closing = True
             self._publishers = {}
+        self._stop.set()
+        self._nudge.set()
         self._decl.close()  # outside the lock: a callback may be publishing
         self._session.close()  # type: ignore[no-untyped-call]
+
+
+def _drain(handler: zenoh.Handler[zenoh.Sample], on_sample: Callable[[zenoh.Sample], None]) -> None:
+    """Feed a ring's samples to ``on_sample`` until the subscriber is undeclared."""
+    while True:
+        try:
+            sample = handler.recv()
+        except zenoh.ZError:
+            return  # the ring went with its subscriber
+        on_sample(sample)
+
+
+def _repair_loop(ref: weakref.ref[ZenohTransport], stop: threading.Event) -> None:
+    """The repair thread of a ZenohTransport (held weakly, so the thread never keeps it)."""
+    while not stop.is_set():
+        live = ref()
+        if live is None:
+            return
+        nudge = live._nudge
+        del live
+        nudged = nudge.wait(LIVELINESS_RESYNC)
+        while nudged and not stop.is_set():  # wait for the links to settle
+            nudge.clear()
+            nudged = nudge.wait(LINK_SETTLE)
+        live = ref()
+        if live is None or stop.is_set():
+            return
+        redeclare, live._returned = live._returned, False
+        live.repair(redeclare)
+        del live
 
 
 def _open_session(config: zenoh.Config) -> zenoh.Session:
@@ -929,7 +1242,7 @@ class ZenohBus(Bus):
         clock: Callable[[], float] = time.monotonic,
         qos: Callable[[str], QoS] | None = None,
     ) -> None:
-        self._zenoh = ZenohTransport(session)
+        self._zenoh = ZenohTransport(session, logger)
         super().__init__(self._zenoh, logger=logger, clock=clock, qos=qos)
 
     @classmethod
