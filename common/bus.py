@@ -22,13 +22,11 @@ state then loses stale samples instead of holding back the session's receiving s
 stall every reliable key behind it (a blocked reliable publisher closes its link after zenoh's
 ``wait_before_close``, 5 s, and a large map in flight is lost with it).
 
-Link faults (ZenohTransport): the bus follows its session's transports (``health``). When a
-transport opens (a peer or router came back, a lease ran out and the link was made again) it
-re-declares its own liveliness tokens and checks each liveliness watch against a liveliness
-query, after the links settle; and it checks the watches every ``LIVELINESS_RESYNC`` s anyway.
-Zenoh re-sends a session's declarations over a new transport, but when the old transport to
-the same session closes after the new one opened (a process stopped beyond its lease, then
-resumed), the closing one's token undeclarations can win and leave a live token unseen for good.
+Link faults (ZenohTransport): the bus follows its session's transports (``health``), and
+repairs what zenoh leaves broken (see :class:`ZenohTransport`): a transport replaced at once
+(a process stopped beyond its lease and resumed) re-opens the session; a lost session's link
+coming back re-declares the liveliness tokens; the liveliness watches are checked against a
+liveliness query after every link event and every ``LIVELINESS_RESYNC`` s.
 
 Threading (ZenohTransport): each subscription's callback runs on its own Python thread created
 by zenoh-python, so one subscription's callbacks never overlap, but different subscriptions' do.
@@ -45,6 +43,7 @@ import dataclasses
 import enum
 import json
 import logging
+import math
 import os
 import re
 import threading
@@ -61,6 +60,7 @@ from common.messages import Message
 from common.topics import Key
 
 M = TypeVar("M", bound=Message)
+R = TypeVar("R")
 
 LOG_PERIOD = 5.0  # [s] at most one log line per key and kind of trouble in this period
 TX_QUEUE_DATA = 16  # [batches] a link's transmit queue at priority DATA
@@ -70,6 +70,9 @@ DROPPABLE_RING = 64  # [samples] a droppable subscription's backlog before its o
 LINK_SETTLE = 1.0  # [s] wall, quiet time after a link event before the liveliness repair
 LIVELINESS_RESYNC = 5.0  # [s] wall, between checks of the liveliness watches without an event
 RESYNC_TIMEOUT = 1.0  # [s] a resync's liveliness query
+REPLACED_WINDOW = 0.25  # [s] a transport to a session opened this soon after the last closed
+# (or the other way round) replaced it at once: the case zenoh can leave half made
+REOPEN_TIMEOUT = 5.0  # [s] wall, for a re-opened session's listening port to be free again
 ENCODING = "application/msgpack"  # what ZenohTransport labels every payload (the codec's)
 
 
@@ -132,6 +135,7 @@ class LinkHealth:
     isolated: bool = False  # [-] links were up and none is now: everything else is unreachable
     reannounced: int = 0  # [-] times this bus re-declared its liveliness tokens after a link event
     repaired: int = 0  # [-] liveliness appearances a watch had missed and a resync supplied
+    reopened: int = 0  # [-] sessions replaced by a new one after a half-made link replacement
     timed_out: int = 0  # [-] gets that waited their whole timeout without a valid answer
     last: str = ""  # [-] the newest link event, e.g. "link to router 1f2e3d4c lost"
 
@@ -144,6 +148,8 @@ class LinkHealth:
             parts.append(f"{self.lost} link(s) lost, {self.reconnected} back, {self.links} up")
         if self.repaired:
             parts.append(f"{self.repaired} missed liveliness token(s) recovered")
+        if self.reopened:
+            parts.append(f"session re-opened {self.reopened} time(s)")
         if self.timed_out:
             parts.append(f"{self.timed_out} query reply(ies) lost to the timeout")
         return "; ".join(parts)
@@ -842,33 +848,45 @@ def _quietly(entity: Subscription) -> Callable[[], None]:
     return undeclare
 
 
-class _LiveToken:
-    """One of this session's liveliness tokens, which the transport can declare again."""
+class _Binding:
+    """One declaration that outlives its session: ``make(session)`` declares it and returns
+    how to withdraw it; a re-opened session gets it made again."""
 
-    def __init__(self, liveliness: zenoh.Liveliness, key: zenoh.KeyExpr) -> None:
-        self._liveliness = liveliness
-        self._key = key
+    def __init__(self, make: Callable[[zenoh.Session], Callable[[], None]]) -> None:
+        self._make = make
         self._lock = threading.Lock()
-        self._token: zenoh.LivelinessToken | None = liveliness.declare_token(key)
+        self._undo: Callable[[], None] | None = None
+        self._gone = False
 
-    def redeclare(self) -> bool:
-        """Withdraw it and declare it anew; False once undeclared. Zenoh sends a key's token
-        declaration over a link once, so a second token on the key would not go out again:
-        only a fresh declaration after the withdrawal reaches a session that lost the first
-        (the watches that had it see it go and come back at once)."""
+    def bind(self, session: zenoh.Session) -> None:
+        """Declare it on ``session`` (a new one: the old declaration went with its session)."""
         with self._lock:
-            old = self._token
-            if old is None:
+            if not self._gone:
+                self._undo = self._make(session)
+
+    def unbind(self) -> None:
+        """Withdraw it from its session, to be bound again on the next one."""
+        with self._lock:
+            undo, self._undo = self._undo, None
+        if undo is not None:
+            undo()
+
+    def redeclare(self, session: zenoh.Session) -> bool:
+        """Withdraw it and declare it anew on ``session``; False once undeclared."""
+        with self._lock:
+            if self._gone:
                 return False
-            _quietly(old)()
-            self._token = self._liveliness.declare_token(self._key)
-        return True
+            if self._undo is not None:
+                self._undo()
+            self._undo = self._make(session)
+            return True
 
     def undeclare(self) -> None:
         with self._lock:
-            token, self._token = self._token, None
-        if token is not None:
-            _quietly(token)()
+            self._gone = True
+            undo, self._undo = self._undo, None
+        if undo is not None:
+            undo()
 
 
 class _Watch:
@@ -915,21 +933,28 @@ class _Links:
         # old one is seen closing (a resumed process), so presence alone would lose count
         self.open: dict[str, int] = {}
         self.seen: set[str] = set()  # every zid a transport was ever open to
+        self.closed_at: dict[str, float] = {}  # zid -> [s] monotonic, its last close
         self.lost_kinds: dict[str, int] = {}  # whatami -> transports lost and not yet back
         self.lost = 0
         self.reconnected = 0
         self.reannounced = 0
         self.repaired = 0
+        self.reopened = 0
         self.last = ""
 
-    def on_event(self, zid: str, whatami: str, opened: bool) -> bool:
-        """Count a transport event; True when a transport to a session known before opened
-        again (the same zid: that session lived on, and either side may have lost the
-        other's declarations meanwhile)."""
+    def on_event(self, zid: str, whatami: str, opened: bool) -> tuple[bool, bool]:
+        """Count a transport event. (returned, replaced): returned when a transport to a
+        session known before opened again (the same zid: that session lived on, and either
+        side may have lost the other's declarations meanwhile); replaced when it opened while
+        the one before to that session was open still, or within ``REPLACED_WINDOW`` of its
+        close."""
         with self.lock:
             name = f"{whatami} {zid[:8]}"
             count = self.open.get(zid, 0)
+            now = time.monotonic()
             if opened:
+                recent = now - self.closed_at.get(zid, -math.inf) < REPLACED_WINDOW
+                replaced = zid in self.seen and (count > 0 or recent)
                 returned = zid in self.seen
                 # A router restarted on the same endpoint comes back under a new zid: a
                 # transport to a kind of session lost earlier is a reconnection too.
@@ -942,16 +967,17 @@ class _Links:
                 self.open[zid] = count + 1
                 self.seen.add(zid)
                 self.last = f"link to {name} {'back' if back else 'up'}"
-                return returned
+                return returned, replaced
             if count > 0:
                 if count == 1:
                     del self.open[zid]
                 else:
                     self.open[zid] = count - 1
+                self.closed_at[zid] = now
                 self.lost += 1
                 self.lost_kinds[whatami] = self.lost_kinds.get(whatami, 0) + 1
                 self.last = f"link to {name} lost"
-            return False
+            return False, False
 
     def health(self) -> LinkHealth:
         with self.lock:
@@ -962,6 +988,7 @@ class _Links:
                 isolated=bool(self.seen) and not self.open,
                 reannounced=self.reannounced,
                 repaired=self.repaired,
+                reopened=self.reopened,
                 last=self.last,
             )
 
@@ -969,33 +996,59 @@ class _Links:
 class ZenohTransport:
     """Bytes over a Zenoh session (zenoh-python 1.x), which it owns: close() closes it.
 
-    A daemon thread follows the session's transports: after a link event settles
-    (``LINK_SETTLE``) it re-declares this session's liveliness tokens (only when a link to a
-    session lost earlier came back: not for a new session, such as a restarted service) and
-    resyncs the liveliness watches; it resyncs them every ``LIVELINESS_RESYNC`` s anyway.
+    A daemon thread follows the session's transports and, after a link event settles
+    (``LINK_SETTLE``):
+
+    - when a transport to a session replaced another to it at once (within
+      ``REPLACED_WINDOW``: this process was stopped beyond its lease and resumed, or zenoh
+      closed a congested link and made it again), re-opens the session (``reopen``: the same
+      config, a new zid) and declares everything again on it. Zenoh 1.10.2 can leave such a
+      replacement half made: both sides hold the transport, but this side's routing has lost
+      the other session, so no declaration (token, subscriber) crosses it again, and
+      re-declaring does not help; only a new session does;
+    - else when a link to a session lost earlier came back, re-declares this session's
+      liveliness tokens (not for a new session, such as a restarted service);
+    - and resyncs the liveliness watches; it resyncs them every ``LIVELINESS_RESYNC`` s
+      anyway.
+
+    Without ``reopen`` (a session made elsewhere) a replacement only re-declares the tokens.
     """
 
-    def __init__(self, session: zenoh.Session, logger: logging.Logger | None = None) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        logger: logging.Logger | None = None,
+        reopen: Callable[[], zenoh.Session] | None = None,
+    ) -> None:
         self._session = session
         self._log = logger or logging.getLogger("zennav.bus")
+        self._reopen = reopen
         self._lock = threading.Lock()
+        self._swap = threading.RLock()  # held while the session is replaced
+        self._ready = threading.Event()  # clear while the session is replaced
+        self._ready.set()
+        self._generation = 0  # sessions replaced so far
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._closing = False
         self._decl = _Declarations()
-        self._tokens: set[_LiveToken] = set()
+        self._bindings: set[_Binding] = set()
+        self._tokens: set[_Binding] = set()
         self._watches: set[_Watch] = set()
         self._links = _Links()
         self._stop = threading.Event()
         self._nudge = threading.Event()  # a link event: repair once the links settle
         self._returned = False  # a lost session's link came back: re-declare the tokens
+        self._replaced = False  # a transport replaced another at once: re-open the session
         _close_before_thread_join(self)
-        listener = session.info.declare_transport_events_listener(
-            self._on_transport_event, history=True
+        self._bind(
+            lambda s: _quietly(
+                s.info.declare_transport_events_listener(self._on_transport_event, history=True)
+            )
         )
-        self._decl.track(_quietly(listener))
-        threading.Thread(
-            target=_repair_loop, args=(weakref.ref(self), self._stop), daemon=True
-        ).start()
+        # Our threads call into zenoh; close() joins them, since a daemon thread still inside
+        # a zenoh call when the interpreter exits aborts the process.
+        self._threads: list[threading.Thread] = []
+        self._start(_repair_loop, weakref.ref(self), self._stop)
 
     @classmethod
     def open(
@@ -1005,33 +1058,71 @@ class ZenohTransport:
         mode: str = "peer",
         *,
         config_file: str | os.PathLike[str] | None = None,
+        logger: logging.Logger | None = None,
     ) -> ZenohTransport:
         """A new session; the arguments are :func:`zenoh_config`'s."""
-        config = zenoh_config(endpoints_listen, endpoints_connect, mode, config_file=config_file)
-        return cls(_open_session(config))
+
+        def new_session() -> zenoh.Session:
+            config = zenoh_config(
+                endpoints_listen, endpoints_connect, mode, config_file=config_file
+            )
+            return _open_session(config)
+
+        return cls(new_session(), logger, new_session)
 
     @property
     def session(self) -> zenoh.Session:
+        """The current session (a re-open replaces it)."""
         return self._session
 
     def health(self) -> LinkHealth:
         return self._links.health()
 
+    def _start(self, target: Callable[..., None], *args: object) -> None:
+        thread = threading.Thread(target=target, args=args, daemon=True)
+        with self._lock:
+            self._threads = [t for t in self._threads if t.is_alive()]
+            self._threads.append(thread)
+        thread.start()
+
+    def _bind(self, make: Callable[[zenoh.Session], Callable[[], None]]) -> _Handle:
+        """Declare ``make`` on the session now and on every re-opened one; the handle
+        withdraws it."""
+        binding = _Binding(make)
+        with self._swap:
+            self._decl.check_open()
+            binding.bind(self._session)
+            with self._lock:
+                self._bindings.add(binding)
+
+        def undeclare() -> None:
+            with self._lock:
+                self._bindings.discard(binding)
+            binding.undeclare()
+
+        return self._decl.track(undeclare)
+
     def _on_transport_event(self, event: zenoh.TransportEvent) -> None:
         opened = event.kind == zenoh.SampleKind.PUT
         transport = event.transport
-        if self._links.on_event(str(transport.zid), str(transport.whatami).lower(), opened):
-            self._returned = True
+        zid, whatami = str(transport.zid), str(transport.whatami).lower()
+        returned, replaced = self._links.on_event(zid, whatami, opened)
+        self._returned |= returned
+        self._replaced |= replaced
         self._log.log(logging.INFO if opened else logging.WARNING, "%s", self._links.last)
         self._nudge.set()
 
-    def repair(self, redeclare: bool) -> None:
-        """Re-declare the tokens (``redeclare``) and add to each liveliness watch what a
-        liveliness query finds and the watch missed. The repair thread calls it."""
-        if redeclare:
-            with self._lock:
-                tokens = list(self._tokens)
-            redeclared = [t.redeclare() for t in tokens]  # every one, not up to the first
+    def repair(self, redeclare: bool, reopen: bool = False) -> None:
+        """Re-open the session (``reopen``, when it can), or re-declare the tokens
+        (``redeclare``); then add to each liveliness watch what a liveliness query finds and
+        the watch missed. The repair thread calls it."""
+        if reopen and self._reopen is not None:
+            self.reopen()
+        elif redeclare or reopen:
+            with self._swap:
+                with self._lock:
+                    tokens = list(self._tokens)
+                redeclared = [t.redeclare(self._session) for t in tokens]  # all, not the first
             if any(redeclared):
                 with self._links.lock:
                     self._links.reannounced += 1
@@ -1052,11 +1143,60 @@ class ZenohTransport:
                     "liveliness on %s: %d missed token(s) found", watch.key_expr, added
                 )
 
+    def reopen(self) -> None:
+        """Close the session and open a new one (the same config, a new zid) with every
+        declaration made again on it. Publications wait for it; a new session that cannot
+        open leaves the bus failing with BusError."""
+        if self._reopen is None:
+            raise BusError("this bus cannot re-open its session (it was given one)")
+        with self._swap:
+            if self._closing:
+                return
+            self._ready.clear()
+            try:
+                with self._lock:
+                    publishers, self._publishers = list(self._publishers.values()), {}
+                    bindings = list(self._bindings)
+                old, self._generation = self._session, self._generation + 1
+                # Everything is withdrawn before the session closes, as close() does: a
+                # session closed under live callbacks can hang in zenoh-python.
+                for binding in bindings:
+                    binding.unbind()
+                for pub in publishers:
+                    _quietly(pub)()
+                with contextlib.suppress(zenoh.ZError):
+                    old.close()  # type: ignore[no-untyped-call]
+                self._session = self._open_again()
+                with self._links.lock:
+                    self._links.open.clear()  # the old session's transports went with it
+                    self._links.closed_at.clear()  # the new ones replace nothing
+                    self._links.reopened += 1
+                    self._links.last = "session re-opened"
+                for binding in bindings:
+                    binding.bind(self._session)
+            finally:
+                self._ready.set()
+        self._log.warning(
+            "a link was replaced at once (a stop or a congested link): re-opened the session"
+        )
+
+    def _open_again(self) -> zenoh.Session:
+        """A new session; its listening port may take a moment to be free again."""
+        assert self._reopen is not None
+        deadline = time.monotonic() + REOPEN_TIMEOUT
+        while True:
+            try:
+                return self._reopen()
+            except BusError:
+                if time.monotonic() >= deadline:
+                    raise
+                time.sleep(0.1)
+
     def _publisher(self, key: str, qos: QoS) -> zenoh.Publisher:
         pub = self._publishers.get(key)  # no lock on the hot path: a dict read is atomic
         if pub is not None:
             return pub
-        with self._lock:
+        with self._swap, self._lock:
             if self._closing:
                 raise BusError("the bus is closed")
             pub = self._publishers.get(key)
@@ -1074,11 +1214,23 @@ class ZenohTransport:
                 self._publishers[key] = pub
             return pub
 
-    def put(self, key: str, payload: bytes, qos: QoS) -> None:
+    def _call(self, what: str, fn: Callable[[zenoh.Session], R]) -> R:
+        """``fn(session)``; once more on the new session if a re-open closed the one it had;
+        BusError naming ``what`` for any other zenoh failure."""
+        generation = self._generation
         try:
-            self._publisher(key, qos).put(payload)
+            return fn(self._session)
         except zenoh.ZError as exc:
-            raise BusError(f"publish on {key} failed: {_one_line(exc)}") from None
+            if self._ready.is_set() and generation == self._generation:
+                raise BusError(f"{what} failed: {_one_line(exc)}") from None
+        self._ready.wait(REOPEN_TIMEOUT)
+        try:
+            return fn(self._session)
+        except zenoh.ZError as exc:
+            raise BusError(f"{what} failed: {_one_line(exc)}") from None
+
+    def put(self, key: str, payload: bytes, qos: QoS) -> None:
+        self._call(f"publish on {key}", lambda _s: self._publisher(key, qos).put(payload))
 
     def has_subscribers(self, key: str, qos: QoS) -> bool:
         """Whether any subscriber (here or remote) matches ``key`` now."""
@@ -1090,24 +1242,23 @@ class ZenohTransport:
         self, key: str, on_payload: Callable[[str, bytes], None], qos: QoS = RELIABLE
     ) -> Subscription:
         self._decl.check_open()
+        ke = _keyexpr(key)
 
         def on_sample(sample: zenoh.Sample) -> None:
             if sample.kind != zenoh.SampleKind.PUT:
                 return  # the bus never deletes; nothing to pass on
             on_payload(str(sample.key_expr), sample.payload.to_bytes())
 
-        if qos.block:
-            sub = self._session.declare_subscriber(_keyexpr(key), on_sample)
-            return self._decl.track(_quietly(sub))
-        # zenoh-python hands a callback's samples to its thread through a bounded queue, and
-        # a full one holds the session's receiving side: a ring drops the oldest instead.
-        ring = self._session.declare_subscriber(
-            _keyexpr(key), zenoh.handlers.RingChannel(DROPPABLE_RING)
-        )
-        threading.Thread(
-            target=_drain, args=(ring.handler, on_sample), name=f"ring {key}", daemon=True
-        ).start()
-        return self._decl.track(_quietly(ring))
+        def make(session: zenoh.Session) -> Callable[[], None]:
+            if qos.block:
+                return _quietly(session.declare_subscriber(ke, on_sample))
+            # zenoh-python hands a callback's samples to its thread through a bounded queue,
+            # and a full one holds the session's receiving side: a ring drops the oldest.
+            ring = session.declare_subscriber(ke, zenoh.handlers.RingChannel(DROPPABLE_RING))
+            self._start(_drain, ring.handler, on_sample)
+            return _quietly(ring)
+
+        return self._bind(make)
 
     def declare_queryable(self, key: str, answer: Callable[[], bytes | None]) -> Subscription:
         self._decl.check_open()
@@ -1119,15 +1270,12 @@ class ZenohTransport:
                 if payload is not None:
                     query.reply(ke, payload, encoding=ENCODING)
 
-        return self._decl.track(_quietly(self._session.declare_queryable(ke, on_query)))
+        return self._bind(lambda s: _quietly(s.declare_queryable(ke, on_query)))
 
     def get(self, key: str, timeout: float) -> Iterator[tuple[str, bytes]]:
         self._decl.check_open()
         ke = _keyexpr(key)
-        try:
-            replies = self._session.get(ke, timeout=timeout)
-        except zenoh.ZError as exc:
-            raise BusError(f"get on {key} failed: {_one_line(exc)}") from None
+        replies = self._call(f"get on {key}", lambda s: s.get(ke, timeout=timeout))
 
         def answers() -> Iterator[tuple[str, bytes]]:
             try:
@@ -1142,28 +1290,32 @@ class ZenohTransport:
 
     def declare_token(self, key: str) -> Token:
         self._decl.check_open()
-        token = _LiveToken(self._session.liveliness(), _keyexpr(key))
-        with self._lock:
-            self._tokens.add(token)
+        ke = _keyexpr(key)
+        binding = _Binding(lambda s: _quietly(s.liveliness().declare_token(ke)))
+        with self._swap:
+            self._decl.check_open()
+            binding.bind(self._session)
+            with self._lock:
+                self._bindings.add(binding)
+                self._tokens.add(binding)
 
         def undeclare() -> None:
             with self._lock:
-                self._tokens.discard(token)
-            token.undeclare()
+                self._bindings.discard(binding)
+                self._tokens.discard(binding)
+            binding.undeclare()
 
         return self._decl.track(undeclare)
 
     def liveliness_get(self, key_expr: str, timeout: float) -> list[str]:
         self._decl.check_open()
         ke = _keyexpr(key_expr)
-        keys = []
-        try:
-            for reply in self._session.liveliness().get(ke, timeout=timeout):
-                if reply.ok is not None:
-                    keys.append(str(reply.ok.key_expr))
-        except zenoh.ZError as exc:
-            raise BusError(f"liveliness query on {key_expr} failed: {_one_line(exc)}") from None
-        return keys
+
+        def query(session: zenoh.Session) -> list[str]:
+            replies = session.liveliness().get(ke, timeout=timeout)
+            return [str(r.ok.key_expr) for r in replies if r.ok is not None]
+
+        return self._call(f"liveliness query on {key_expr}", query)
 
     def watch_liveliness(
         self, key_expr: str, on_change: Callable[[str, bool], None]
@@ -1171,19 +1323,21 @@ class ZenohTransport:
         self._decl.check_open()
         ke = _keyexpr(key_expr)
         watch = _Watch(ke, on_change)
-        sub = self._session.liveliness().declare_subscriber(ke, watch.on_sample, history=True)
+        handle = self._bind(
+            lambda s: _quietly(s.liveliness().declare_subscriber(ke, watch.on_sample, history=True))
+        )
         with self._lock:
             self._watches.add(watch)
 
         def undeclare() -> None:
             with self._lock:
                 self._watches.discard(watch)
-            _quietly(sub)()
+            handle.undeclare()
 
-        return self._decl.track(undeclare)
+        return _Handle(undeclare)
 
     def close(self) -> None:
-        with self._lock:  # no publisher is declared after this
+        with self._swap, self._lock:  # no re-open, and no publisher declared, after this
             if self._closing:
                 return
             self._closing = True
@@ -1192,6 +1346,11 @@ class ZenohTransport:
         self._nudge.set()
         self._decl.close()  # outside the lock: a callback may be publishing
         self._session.close()  # type: ignore[no-untyped-call]
+        with self._lock:
+            threads = list(self._threads)
+        for thread in threads:
+            if thread is not threading.current_thread():
+                thread.join(timeout=RESYNC_TIMEOUT + 1.0)
 
 
 def _drain(handler: zenoh.Handler[zenoh.Sample], on_sample: Callable[[zenoh.Sample], None]) -> None:
@@ -1200,7 +1359,7 @@ def _drain(handler: zenoh.Handler[zenoh.Sample], on_sample: Callable[[zenoh.Samp
         try:
             sample = handler.recv()
         except zenoh.ZError:
-            return  # the ring went with its subscriber
+            return  # the ring went with its subscriber (or its session)
         on_sample(sample)
 
 
@@ -1220,7 +1379,11 @@ def _repair_loop(ref: weakref.ref[ZenohTransport], stop: threading.Event) -> Non
         if live is None or stop.is_set():
             return
         redeclare, live._returned = live._returned, False
-        live.repair(redeclare)
+        reopen, live._replaced = live._replaced, False
+        try:
+            live.repair(redeclare, reopen)
+        except BusError as exc:  # the new session did not open: the bus fails from now on
+            live._log.error("%s", exc)
         del live
 
 
@@ -1241,8 +1404,10 @@ class ZenohBus(Bus):
         logger: logging.Logger | None = None,
         clock: Callable[[], float] = time.monotonic,
         qos: Callable[[str], QoS] | None = None,
+        reopen: Callable[[], zenoh.Session] | None = None,
     ) -> None:
-        self._zenoh = ZenohTransport(session, logger)
+        """``reopen``: a new session like ``session``, for a re-open (see ZenohTransport)."""
+        self._zenoh = ZenohTransport(session, logger, reopen)
         super().__init__(self._zenoh, logger=logger, clock=clock, qos=qos)
 
     @classmethod
@@ -1263,8 +1428,14 @@ class ZenohBus(Bus):
         authentication, access control); the endpoints, ``mode``, multicast scouting off and
         shared memory off are the stack's and go on top of it (see :func:`zenoh_config`).
         """
-        config = zenoh_config(endpoints_listen, endpoints_connect, mode, config_file=config_file)
-        return cls(_open_session(config), logger=logger, qos=qos)
+
+        def new_session() -> zenoh.Session:
+            config = zenoh_config(
+                endpoints_listen, endpoints_connect, mode, config_file=config_file
+            )
+            return _open_session(config)
+
+        return cls(new_session(), logger=logger, qos=qos, reopen=new_session)
 
     @property
     def session(self) -> zenoh.Session:

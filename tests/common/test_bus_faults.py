@@ -267,21 +267,20 @@ def test_clients_ride_out_a_router_replaced_under_them(
 # --- a process stopped beyond its lease ------------------------------------------------------
 
 
-def test_a_service_stopped_beyond_its_lease_is_seen_to_go_and_its_link_comes_back(
+def test_a_service_stopped_beyond_its_lease_is_seen_to_go_and_comes_back_whole(
     tmp_path: Path, procs: list[Proc], buses: Callable[..., ZenohBus]
 ) -> None:
-    # Full recovery (its token and its map back here) is not asserted: about one resume in
-    # three here, zenoh 1.10.2 ends half-open (this side holds a transport to the service
-    # that the service does not), and nothing but a new session clears it.
     own, theirs = free_endpoint(), free_endpoint()
     bus = buses([own], [theirs], config_file=lease_file(tmp_path))
     changes: list[tuple[str, bool]] = []
     bus.watch_alive(T.alive_prefix, lambda key, alive: changes.append((key, alive)))
     statuses: list[ServiceStatus] = []
     bus.subscribe(T.status("map_server"), ServiceStatus, statuses.append)
+    maps: list[MapMsg] = []
+    bus.subscribe(T.map, MapMsg, maps.append)
     server = map_server(tmp_path, procs, theirs, own)
     key = T.alive("map_server")
-    assert wait_for(lambda: key in alive_keys(bus)), server.log()
+    assert wait_for(lambda: key in alive_keys(bus) and len(maps) > 0), server.log()
     assert wait_for(lambda: any(s.state == "ready" for s in statuses)), server.log()
     assert bus.health.lost == 0
 
@@ -292,9 +291,20 @@ def test_a_service_stopped_beyond_its_lease_is_seen_to_go_and_its_link_comes_bac
     assert health.lost == 1, health
     assert health.last.endswith(" lost"), health
     time.sleep(LEASE / 1000)  # stay stopped well beyond the lease (the others gave up)
+    stopped_at = len(statuses)
     server.signal(signal.SIGCONT)
-    assert wait_for(lambda: bus.health.reconnected >= 1), bus.health
-    assert bus.health.links >= 1
+
+    def back() -> bool:
+        return bool(changes) and changes[-1] == (key, True) and key in alive_keys(bus)
+
+    assert wait_for(back), f"the token never came back: {changes}, {bus.health}\n{server.log()}"
+    received = len(maps)
+    assert wait_for(lambda: len(maps) > received), f"no map after the resume\n{server.log()}"
+    assert wait_for(lambda: len(statuses) > stopped_at + 1 and statuses[-1].state == "ready")
+    assert bus.health.reconnected >= 1
+    # the service noticed too (and, when its link to us was replaced at once, re-opened)
+    assert wait_for(lambda: "WARNING zennav.map_server.bus" in server.log()), server.log()
+    assert " lost" in server.log()
     assert server.proc.poll() is None, server.log()
 
 
