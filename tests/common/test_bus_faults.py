@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from common.bus import DROPPABLE, RELIABLE, LinkHealth, QoS, ZenohBus
+from common.bus import DROPPABLE, RELIABLE, LinkHealth, QoS, ZenohBus, ZenohTransport, _Links
 from common.messages import Header, MapMsg, Pose2D, PoseStamped, ServiceStatus
 from common.stack import free_port_base
 from common.topics import Topics
@@ -386,3 +386,63 @@ def test_link_health_summary_is_empty_while_all_is_well() -> None:
     assert LinkHealth(links=3).summary() == ""
     text = LinkHealth(links=1, lost=2, reconnected=1, repaired=1).summary()
     assert text == "2 link(s) lost, 1 back, 1 up; 1 missed liveliness token(s) recovered"
+
+
+# --- the pieces, one at a time ---------------------------------------------------------------
+
+
+def test_a_transport_replaced_at_once_is_told_from_a_reconnection() -> None:
+    links = _Links()
+    assert links.on_event("a" * 32, "peer", True) == (False, False)  # a new session
+    assert links.on_event("a" * 32, "peer", True) == (True, True)  # a second one over the first
+    assert links.on_event("a" * 32, "peer", False) == (False, False)
+    assert links.on_event("a" * 32, "peer", False) == (False, False)
+    assert links.on_event("a" * 32, "peer", True) == (True, True)  # at once after its close
+    assert links.on_event("a" * 32, "peer", False) == (False, False)
+    links.closed_at["a" * 32] = time.monotonic() - 10.0  # long after its close: a reconnection
+    assert links.on_event("a" * 32, "peer", True) == (True, False)
+    assert links.on_event("b" * 32, "router", False) == (False, False)  # never open: ignored
+    health = links.health()
+    assert (health.links, health.lost, health.reconnected) == (1, 3, 3)
+    assert health.last == "link to peer aaaaaaaa back"
+
+
+def test_a_reopened_session_keeps_every_declaration(
+    buses: Callable[..., ZenohBus],
+) -> None:
+    own = free_endpoint()
+    other = buses([own], [])
+    bus = buses([free_endpoint()], [own])
+    the_map = MapMsg(Header(1.0, 1), 2, 2, 0.5, (0.0, 0.0), bytes([0, 1, 1, 0]))
+    bus.serve(T.map, lambda: the_map)
+    bus.announce(T.alive("reopened"))
+    poses: list[int] = []
+    bus.subscribe(T.pose, PoseStamped, lambda p: poses.append(p.header.seq))
+    seen: list[tuple[str, bool]] = []
+    bus.watch_alive(T.alive_prefix, lambda key, alive: seen.append((key, alive)))
+    other.announce(T.alive("other"))
+    seq = 0
+
+    def works() -> bool:
+        nonlocal seq
+        seq += 1
+        other.publish(T.pose, PoseStamped(Header(0.0, seq), Pose2D(0.0, 0.0, 0.0)))
+        return (
+            seq in poses
+            and T.alive("reopened") in alive_keys(other)
+            and other.get(T.map, MapMsg, timeout=0.5) == the_map
+            and (T.alive("other"), True) in seen
+        )
+
+    assert wait_for(works)
+    old = bus.session
+    assert isinstance(bus.transport, ZenohTransport)
+    bus.transport.reopen()
+    assert bus.session is not old
+    assert old.is_closed()
+    assert bus.health.reopened == 1
+    assert "session re-opened 1 time(s)" in bus.health.summary()
+    poses.clear()
+    assert wait_for(works), bus.health
+    bus.publish(T.pose, PoseStamped(Header(0.0, 0), Pose2D(0.0, 0.0, 0.0)))  # its own too
+    assert wait_for(lambda: 0 in poses)
