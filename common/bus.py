@@ -114,6 +114,9 @@ class QoS:
     priority: Priority = Priority.DATA
 
 
+# What must arrive whole (map, goal, path) blocks under congestion: a large sample sent with
+# DROP can lose one fragment and with it the whole sample, every time the queue is full
+# (eclipse-zenoh/zenoh#1835, #1494).
 RELIABLE = QoS()
 # High-rate state that the next sample supersedes (pose, cmd_vel): under congestion drop it
 # (zenoh's own default for publications, and what rmw_zenoh does for best-effort topics) rather
@@ -872,7 +875,11 @@ class _Binding:
             undo()
 
     def redeclare(self, session: zenoh.Session) -> bool:
-        """Withdraw it and declare it anew on ``session``; False once undeclared."""
+        """Withdraw it and declare it anew on ``session``; False once undeclared. In that
+        order: a second token on the same key first would not go out again over a link that
+        carried the first (a key's tokens count as one there, eclipse-zenoh/zenoh#1617), so
+        only a fresh declaration reaches a session that lost it; the watches that had it see
+        it go and come back at once."""
         with self._lock:
             if self._gone:
                 return False
