@@ -142,6 +142,17 @@ class LinkHealth:
     timed_out: int = 0  # [-] gets that waited their whole timeout without a valid answer
     last: str = ""  # [-] the newest link event, e.g. "link to router 1f2e3d4c lost"
 
+    def trouble(self) -> str:
+        """What is wrong now, for a service's status ("" while nothing is): cut off, or a
+        session that had to be re-opened. The counts of links lost are history (a restarted
+        peer is a new session; a full mesh forming closes a duplicate link), so not here."""
+        parts = []
+        if self.isolated:
+            parts.append("no link: every peer and router unreachable")
+        if self.reopened:
+            parts.append(f"session re-opened {self.reopened} time(s)")
+        return "; ".join(parts)
+
     def summary(self) -> str:
         """One line for a status: "" while nothing has gone wrong."""
         parts = []

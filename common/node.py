@@ -468,9 +468,7 @@ class Heartbeat:
         waiting = needs + [f"service {p}" for p in missing_peers]
         state: ServiceState = "starting" if waiting else "ready"
         detail = f"waiting for: {', '.join(waiting)}" if waiting else self.node.detail
-        # What the bus noticed of its links (lost, back, re-opened); a get that timed out is
-        # left out: at start-up nothing serves yet, and that is no fault.
-        link = dataclasses.replace(self.ctx.bus.health, timed_out=0).summary()
+        link = self.ctx.bus.health.trouble()  # cut off, or re-opened
         if link:
             detail = f"{detail}; link: {link}" if detail else f"link: {link}"
         with self.lock:

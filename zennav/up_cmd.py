@@ -55,6 +55,7 @@ import argparse
 import contextlib
 import importlib.util
 import json
+import logging
 import math
 import os
 import shutil
@@ -498,7 +499,12 @@ def run_cmd(args: argparse.Namespace) -> int:
     summary: dict[str, Any] | None = None
     try:
         try:
-            bus = ZenohBus.open(*mesh(endpoints, UP), config_file=plan.loaded.zenoh_config_path)
+            # Its own link events are no news (the services' stop ends them all): errors only.
+            quiet = logging.getLogger("zennav.up.bus")
+            quiet.setLevel(logging.ERROR)
+            bus = ZenohBus.open(
+                *mesh(endpoints, UP), logger=quiet, config_file=plan.loaded.zenoh_config_path
+            )
         except BusError as exc:
             raise CliError(str(exc)) from None
         # where `zennav status` / `zennav goal` find this stack's mesh (ports may be picked now)
