@@ -491,11 +491,17 @@ class Scan(Message):
     header: Header
     angle_min: float  # [rad] first beam, CCW from forward
     angle_increment: float  # [rad] between beams
-    range_max: float  # [m] > 0; a beam with no return reads range_max
+    range_max: float  # [m] > 0, within float32; a beam with no return reads range_max
     ranges: F32Array = field(metadata=_array("float32", (-1,), MAX_SCAN_BEAMS))  # (n,) [m]
 
     def _validate(self) -> None:
-        _check(self.range_max > 0.0, self, "range_max", f"must be > 0, got {self.range_max}")
+        top = float(np.finfo(np.float32).max)  # the ranges are float32: so is their bound
+        _check(
+            0.0 < self.range_max <= top,
+            self,
+            "range_max",
+            f"must be > 0 and <= {top:.4g}, got {self.range_max}",
+        )
         if self.ranges.size:
             lo, hi = float(self.ranges.min()), float(self.ranges.max())
             _check(lo >= 0.0, self, "ranges", f"must be >= 0, got {lo}")

@@ -231,6 +231,12 @@ BAD_FIELDS: list[tuple[str, type[m.Message], bytes, str]] = [
         edited(PATH, put("poses", {**f64(1), "order": "F"})),
         "PathMsg.poses",
     ),
+    (
+        "range_max beyond float32",
+        m.Scan,
+        edited(SCAN, put("range_max", 1e39)),
+        "Scan.range_max",
+    ),
     ("map data short", m.MapMsg, edited(MAP, put("data", bytes(3))), "MapMsg.data"),
     ("map cell value", m.MapMsg, edited(MAP, put("data", bytes([0, 1, 7, 0]))), "MapMsg.data"),
     ("oversize map", m.MapMsg, edited(MAP, put("width", 5000)), "MapMsg.width"),
