@@ -446,7 +446,8 @@ class Heartbeat:
             socket.gethostname(),
             state,
             time.monotonic() - self.t0,
-            self.ctx.bus.dropped_total,
+            # every payload refused, another release's too (the bus keeps those apart)
+            self.ctx.bus.dropped_total + self.ctx.bus.other_release_total,
             detail[:200],
         )
         with contextlib.suppress(BusError):

@@ -214,6 +214,11 @@ class LocalPlannerNode(Node):
                 "a command that would touch an obstacle was refused (%d so far)",
                 self.local.refused,
             )
+        if not (math.isfinite(cmd.v) and math.isfinite(cmd.w)):
+            # A Twist cannot even hold it; braking is the one safe command left.
+            self.log.error("the planner's command is not finite (%s, %s): braking", cmd.v, cmd.w)
+            self.stop(f"stopped: the planner's command was not finite ({cmd.v}, {cmd.w})")
+            return
         self.last_cmd = (cmd.v, cmd.w)
         self.bus.publish(self.topics.cmd_vel, Twist(self.header(self.topics.cmd_vel), cmd.v, cmd.w))
         self.publish_candidates(t, cmd)

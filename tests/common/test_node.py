@@ -10,11 +10,13 @@ import math
 from pathlib import Path
 from typing import Any, Literal
 
+import msgpack
 import numpy as np
 import pytest
 
 from common.bus import MemoryBus, MemoryNetwork
 from common.clock import SimClock, WallClock
+from common.codec import encode
 from common.config import ConfigError
 from common.kinematics import RobotParams
 from common.messages import (
@@ -302,6 +304,13 @@ def test_heartbeat_counts_what_its_bus_dropped() -> None:
     hb.poll(force=True)
     assert statuses[-1].state == "ready"
     assert statuses[-1].dropped == 1
+    # a Twist of another release is refused too: counted apart on the bus, in the status too
+    other = msgpack.unpackb(encode(Twist(Header(0.0, 1), 0.0, 0.0)))
+    other["_type"] = "Twist/2"
+    sender.publish_raw(TOPICS.odom, msgpack.packb(other))
+    hb.poll(force=True)
+    assert (bus.dropped_total, bus.other_release_total) == (1, 1)
+    assert statuses[-1].dropped == 2
 
 
 # ---------------------------------------------------------------- service_config

@@ -6,6 +6,7 @@ goes stale."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import logging
 import math
@@ -37,6 +38,7 @@ from common.messages import (
 from common.node import NodeContext
 from common.topics import Topics
 from services.local_planner.config import LocalPlannerConfig
+from services.local_planner.controller import LocalCommand
 from services.local_planner.node import LocalPlannerNode
 
 T = Topics()
@@ -357,3 +359,30 @@ def test_the_state_machine_is_published_when_it_changes_and_served() -> None:
     assert all((s.recoveries, s.refused) == (0, 0) for s in statuses)
     assert [s.header.seq for s in statuses] == list(range(1, len(statuses) + 1))
     assert v.manager.get(T.local_status, LocalPlannerStatus, timeout=1.0) == statuses[-1]
+
+
+def test_a_non_finite_command_from_the_core_is_never_published() -> None:
+    """Should the core ever compute NaN or inf, the node brakes and says why (the Twist could
+    not hold it: without the check the node would die), and drives again once it is finite."""
+    v = Vehicle()
+    v.run(1.0)
+    assert v.cmds[-1].v > 0.0
+    assert v.node.local is not None
+    step = v.node.local.step
+    for bad in (math.nan, math.inf, -math.inf):
+
+        def broken(*args: object, bad: float = bad) -> LocalCommand:
+            cmd = step(*args)  # type: ignore[arg-type]
+            return dataclasses.replace(cmd, v=bad)
+
+        v.node.local.step = broken  # type: ignore[method-assign]
+        n = len(v.cmds)
+        v.run(0.2)
+        assert len(v.cmds) > n
+        assert all(is_stop(c) for c in v.cmds[n:])
+        assert v.node.detail.startswith("stopped: the planner's command was not finite (")
+    v.node.local.step = step  # type: ignore[method-assign]
+    v.run(0.5)
+    assert v.node.detail == ""
+    assert v.cmds[-1].v > 0.0
+    assert all(math.isfinite(c.v) and math.isfinite(c.w) for c in v.cmds)

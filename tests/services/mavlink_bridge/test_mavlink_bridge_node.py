@@ -23,6 +23,7 @@ from common.topics import Topics
 from services.mavlink_bridge.config import MavlinkBridgeConfig
 from services.mavlink_bridge.node import MavlinkBridgeNode
 from sim.rover_emulator import EmulatorConfig, EmulatorServer, RoverModel
+from tests.common import bad_payloads
 
 T = Topics("node-test")
 TIMEOUT = 20.0  # [s] reached only on failure
@@ -106,5 +107,46 @@ def test_the_node_wires_the_vehicle_to_the_bus(
         assert served == status[-1]  # late joiners get the newest
         assert (served.link, served.mode, served.armed) == ("up", "GUIDED", 1)
         assert served.connection == cfg.connection
+    finally:
+        node.close()
+
+
+def test_a_non_finite_command_never_reaches_the_vehicle(
+    vehicle: tuple[EmulatorServer, int, list[str]],
+) -> None:
+    """NaN/inf Twists on cmd_vel, between good ones: dropped and counted on the bus (the
+    codec's finiteness rule), so the core never sees them and no target sent is non-finite."""
+    server, port, _got = vehicle
+    targets: list[tuple[float, float]] = []
+    server.on_received = lambda msg, _at: (
+        targets.append((msg.vx, msg.yaw_rate))
+        if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+        else None
+    )
+    net = MemoryNetwork()
+    planner = MemoryBus(net)
+    cfg = MavlinkBridgeConfig(connection=f"tcp:127.0.0.1:{port}", arm=True)
+    bus = MemoryBus(net)
+    ctx = NodeContext("mavlink_bridge", bus, T, WallClock(), cfg, RobotParams(), "wall", Path.cwd())
+    node = MavlinkBridgeNode(ctx)
+    node.start()
+    bad = bad_payloads.non_finite_twists()
+    sent = 0
+    try:
+        run_until(node, lambda: node.core.armed and node.detail == "", "GUIDED and armed")
+
+        def commanded() -> bool:
+            nonlocal sent
+            planner.publish(T.cmd_vel, Twist(Header(time.monotonic(), sent + 1), 0.5, 0.0))
+            planner.publish_raw(T.cmd_vel, bad[sent % len(bad)])
+            sent += 1
+            return server.model.state.v > 0.2 and sent >= 2 * len(bad)
+
+        run_until(node, commanded, "the rover to speed up on the good commands")
+        assert bus.dropped == {T.cmd_vel: sent}
+        assert node.core.refused == 0  # nothing non-finite got as far as the core
+        assert targets
+        assert all(math.isfinite(vx) and math.isfinite(r) for vx, r in targets)
+        assert max(vx for vx, _ in targets) == pytest.approx(0.5)
     finally:
         node.close()

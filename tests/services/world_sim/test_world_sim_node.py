@@ -5,6 +5,7 @@ every step's frame and its verdict (SimOutcome)."""
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 
 import pytest
@@ -27,6 +28,7 @@ from common.node import NodeContext, make_clock
 from common.topics import Topics
 from services.world_sim.config import WorldSimConfig
 from services.world_sim.node import WorldSimNode
+from tests.common import bad_payloads
 
 T = Topics()
 DT = 0.125  # [s] sim per step, and ...
@@ -275,3 +277,25 @@ def test_the_scenario_path_is_relative_to_the_config(tmp_path: Path) -> None:
     with pytest.raises(ConfigError) as info:
         WorldSimNode(ctx)
     assert str(tmp_path / "missing.yaml") in str(info.value)
+
+
+def test_a_non_finite_command_never_reaches_the_world(tmp_path: Path) -> None:
+    """NaN/inf in v or w: dropped and counted by the codec's finiteness rule, before the
+    world; the robot drives on the last good command (and stops when that goes stale)."""
+    rig = Rig(tmp_path)
+    rig.goal()
+    bad = bad_payloads.non_finite_twists()
+    for payload in bad:
+        rig.cmd(1.0)
+        rig.stack.publish_raw(T.cmd_vel, payload)
+        rig.advance(0.05)
+    assert rig.node.bus.dropped == {T.cmd_vel: len(bad)}
+    assert rig.node.world.state.v > 0.1  # the good commands drove it
+    st = rig.node.world.state
+    assert all(math.isfinite(x) for x in (st.x, st.y, st.yaw, st.v, st.w))
+    assert all(math.isfinite(p.pose.x + p.pose.y + p.pose.yaw) for p in rig.poses())
+    for i in range(60):  # only NaN from here on: as good as no command, it brakes
+        rig.stack.publish_raw(T.cmd_vel, bad[i % len(bad)])
+        rig.advance(0.05)
+    assert rig.node.world.state.v == 0.0
+    assert rig.node.bus.dropped_total == len(bad) + 60
