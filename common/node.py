@@ -648,11 +648,13 @@ def run_service(spec: ServiceSpec[Any], argv: Sequence[str] | None = None) -> in
             log.info("cpu while stopping: %s", finish_share())
         if heartbeat is not None:
             heartbeat.publish("stopping" if code == 0 else "error", reason)
-            heartbeat.close()
         if token is not None:
             token.undeclare()
         if node is not None:
             node.close()
+        if heartbeat is not None:  # once more: closing may have counted drops (a queue drained)
+            heartbeat.publish(heartbeat.state, reason)
+            heartbeat.close()
         if clock_sub is not None:
             clock_sub.undeclare()
         bus.close()

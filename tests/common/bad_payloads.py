@@ -60,11 +60,15 @@ def non_finite_poses() -> list[bytes]:
     return out
 
 
-def garbage(rng: random.Random, expected: type[Message], big: int = 0) -> bytes:
+def oversized(expected: type[Message], size: int) -> bytes:
+    """``expected``'s type tag and ``size`` bytes of bin in a field it does not have."""
+    return document(expected, junk=bytes(size))
+
+
+def garbage(rng: random.Random, expected: type[Message]) -> bytes:
     """One payload that is no valid ``expected`` message: random bytes, a valid message of
-    another type, a field of the wrong type, a huge one (``big`` bytes of bin, when given), a
-    NaN/inf Twist or pose."""
-    kind = rng.randrange(7)
+    another type, a field of the wrong type, a NaN/inf Twist or pose."""
+    kind = rng.randrange(6)
     if kind == 0:
         return rng.randbytes(rng.randrange(1, 200))
     if kind == 1:  # a real message, valid, of a type other than the key's
@@ -75,6 +79,4 @@ def garbage(rng: random.Random, expected: type[Message], big: int = 0) -> bytes:
         return rng.choice(non_finite_poses())
     if kind == 4:  # a field of the wrong type
         return document(Twist, header={"stamp": "now", "seq": -1}, v=[1], w={"x": 2})
-    if kind == 5 and big:
-        return pack({"_type": "Junk/3", "data": bytes(big)})
     return pack(rng.choice([[1, 2, 3], "text", 3.5, None, {"_type": 7}, {}]))
