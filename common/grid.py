@@ -8,6 +8,7 @@ places an image (its ``origin`` is the pose of the lower-left pixel).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,6 +44,12 @@ class OccupancyGrid:
         ox, oy = (float(v) for v in self.origin)
         if not (np.isfinite(ox) and np.isfinite(oy)):
             raise GridError(f"origin must be finite, got {self.origin}")
+        far = (ox + b.shape[1] * self.resolution, oy + b.shape[0] * self.resolution)
+        if not (math.isfinite(far[0]) and math.isfinite(far[1])):
+            raise GridError(
+                f"the map's far corner is not finite (origin {self.origin}, resolution "
+                f"{self.resolution} m/cell, {b.shape[1]} x {b.shape[0]} cells)"
+            )
         object.__setattr__(self, "origin", (ox, oy))
 
     @property

@@ -23,9 +23,13 @@ import numba
 Kinematics = Literal["unicycle", "car"]
 
 
+PROFILE_LIMIT = 1000.0  # [m, m/s, rad/s, ...] beyond it a ground robot's figure is a typo
+
+
 @dataclass(frozen=True)
 class RobotParams:
-    """A robot's size, limits and kinematics. These defaults are the only defaults."""
+    """A robot's size, limits and kinematics. These defaults are the only defaults; each is
+    at most PROFILE_LIMIT in its unit."""
 
     radius: float = 0.25  # [m] footprint disc
     max_speed: float = 1.0  # [m/s] forward
@@ -60,7 +64,9 @@ class RobotParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"robot.{name} must be a positive number, got {value!r}")
-        if not (math.isfinite(self.min_speed) and self.min_speed <= self.max_speed):
+            if value > PROFILE_LIMIT:
+                raise ValueError(f"robot.{name} must be <= {PROFILE_LIMIT:g}, got {value!r}")
+        if not (-PROFILE_LIMIT <= self.min_speed <= self.max_speed):
             raise ValueError(
                 f"robot.min_speed must be <= max_speed ({self.max_speed}), got {self.min_speed!r}"
             )

@@ -33,6 +33,7 @@ defaults meant for the sim.
 
 from __future__ import annotations
 
+import math
 import os
 import random
 import re
@@ -104,8 +105,13 @@ class StackConfig:
             missing = [s for s in self.services if s not in self.endpoints]
             if missing:
                 raise ValueError(f"endpoints: no endpoint for {missing[0]!r}")
-        if not (self.timeout > 0 and self.ready_timeout > 0):
-            raise ValueError("timeout and ready_timeout must be > 0 s")
+        if not (0 < self.timeout < math.inf and 0 < self.ready_timeout < math.inf):
+            raise ValueError(
+                f"timeout and ready_timeout must be finite and > 0 s, got {self.timeout} "
+                f"and {self.ready_timeout}"
+            )
+        if self.goal is not None and not all(math.isfinite(v) for v in self.goal):
+            raise ValueError(f"goal must be finite, got {list(self.goal)}")
 
     @property
     def stack_services(self) -> tuple[str, ...]:

@@ -47,6 +47,7 @@ from common.grid import OccupancyGrid
 from common.kinematics import Response, RobotParams, RobotState
 from common.maps import load_map, parse_ascii_grid, save_ros_map, to_ascii
 from common.maps.errors import MapFormatError
+from common.messages import MAX_SCAN_BEAMS
 from sim.obstacles import (
     ConstantVelocityMotion,
     MovingObstacle,
@@ -56,6 +57,17 @@ from sim.obstacles import (
 )
 from sim.sensors import RangeScanner
 from sim.world import World
+
+MAX_DT = 1.0  # [s] longest step: beyond it a robot or a mover jumps across whole cells
+MAX_BEAMS = MAX_SCAN_BEAMS  # [-] what one Scan message carries
+
+
+def _finite(**values: float | tuple[float, ...] | None) -> None:
+    """ValueError naming the first value that is not a finite number (None passes)."""
+    for name, value in values.items():
+        numbers = value if isinstance(value, tuple) else (value,)
+        if any(v is not None and not math.isfinite(v) for v in numbers):
+            raise ValueError(f"{name} must be finite, got {value}")
 
 
 @dataclass(frozen=True)
@@ -73,6 +85,14 @@ class MovingSpec:
     def __post_init__(self) -> None:
         if bool(self.waypoints) == (self.start is not None):
             raise ValueError(f"moving obstacle {self.id}: give either waypoints or start")
+        try:
+            _finite(radius=self.radius, speed=self.speed, start=self.start, velocity=self.velocity)
+            for point in self.waypoints:
+                _finite(waypoint=point)
+        except ValueError as exc:
+            raise ValueError(f"moving obstacle {self.id}: {exc}") from None
+        if self.radius < 0 or self.speed < 0:
+            raise ValueError(f"moving obstacle {self.id}: radius and speed must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -93,12 +113,14 @@ class ScannerSpec:
     seed: int = 0  # [-] seeds the noise
 
     def __post_init__(self) -> None:
-        if self.beams < 1:
-            raise ValueError(f"beams must be >= 1, got {self.beams}")
+        if not 1 <= self.beams <= MAX_BEAMS:
+            raise ValueError(f"beams must be 1..{MAX_BEAMS}, got {self.beams}")
         if not (math.isfinite(self.max_range) and self.max_range > 0.0):
             raise ValueError(f"max_range must be > 0 m, got {self.max_range}")
         if not (math.isfinite(self.noise_std) and self.noise_std >= 0.0):
             raise ValueError(f"noise_std must be >= 0 m, got {self.noise_std}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
 
 
 @dataclass(frozen=True)
@@ -124,8 +146,20 @@ class ScenarioFile:
     scanner: ScannerSpec = field(default_factory=ScannerSpec)
 
     def __post_init__(self) -> None:
-        if not (self.goal_tolerance > 0 and self.dt > 0):
-            raise ValueError("goal_tolerance and dt must be > 0")
+        _finite(
+            start=self.start,
+            goal=self.goal,
+            resolution=self.resolution,
+            origin=self.origin,
+            start_yaw=self.start_yaw,
+            timeout=self.timeout,
+            goal_tolerance=self.goal_tolerance,
+            dt=self.dt,
+        )
+        if not (self.goal_tolerance > 0 and 0 < self.dt <= MAX_DT):
+            raise ValueError(f"goal_tolerance must be > 0 and dt 0..{MAX_DT} s")
+        if self.timeout is not None and self.timeout <= 0:
+            raise ValueError(f"timeout must be > 0 s, got {self.timeout}")
         if self.route_length is not None and not (
             math.isfinite(self.route_length) and self.route_length >= 0
         ):
@@ -209,6 +243,8 @@ def from_file_spec(spec: ScenarioFile, base: Path, where: str) -> Scenario:
             ).grid
     except MapFormatError:
         raise
+    except ValueError as exc:  # the grid's own checks (GridError)
+        raise ConfigError(f"{where}: {exc}") from None
     try:
         unknown = tuple(
             UnknownObstacle(u.x, u.y, u.width, u.height) for u in spec.unknown_obstacles

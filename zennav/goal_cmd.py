@@ -79,10 +79,10 @@ def run_cmd(args: argparse.Namespace) -> int:
     timeout = args.timeout if args.timeout is not None else WAIT_TIMEOUT if args.wait else TIMEOUT
     if not (math.isfinite(timeout) and timeout > 0):
         raise CliError(f"--timeout must be > 0 s, got {timeout}")
-    for name in ("x", "y", "yaw"):
+    for name, label in (("x", "x"), ("y", "y"), ("yaw", "--yaw")):
         v = getattr(args, name)
         if v is not None and not math.isfinite(v):
-            raise CliError(f"{name} must be a finite number, got {v}")
+            raise CliError(f"{label} must be a finite number, got {v}")
     endpoints = stack_endpoints(args.robot, args.connect)
     if not endpoints:
         print(NO_STACK, file=sys.stderr)

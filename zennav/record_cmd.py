@@ -67,8 +67,10 @@ def stack_robot(robot: str, config: Path | None) -> RobotParams:
 def run_cmd(args: argparse.Namespace) -> int:
     topics = topics_of(args)
     duration = math.inf if args.duration is None else float(args.duration)
-    if not duration > 0:
-        raise CliError(f"--duration must be > 0 s, got {args.duration}")
+    if not duration > 0 or (args.duration is not None and math.isinf(duration)):
+        raise CliError(
+            f"--duration must be finite and > 0 s (leave it out: until Ctrl-C), got {args.duration}"
+        )
     section: dict[str, Any] = {}
     if args.keys is not None:
         section["keys"] = args.keys

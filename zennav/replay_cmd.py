@@ -216,6 +216,8 @@ def replay_onto_bus(args: argparse.Namespace, keep: Keep | None) -> int:
     rate = float(args.rate)
     if not (math.isfinite(rate) and rate > 0):
         raise CliError(f"--rate must be > 0, got {args.rate}")
+    if not (math.isfinite(args.wait) and args.wait >= 0):
+        raise CliError(f"--wait must be finite and >= 0 s, got {args.wait}")
     try:
         first = list(_take(read_recording(args.file, keep), 200))
     except RecordingError as exc:

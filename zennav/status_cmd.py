@@ -21,13 +21,16 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
+import re
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from common.bus import BusError, ZenohBus
+from common.stack import ENDPOINT_PATTERN
 from common.topics import TopicError, Topics, check_name
 from zennav.errors import CliError
 from zennav.goal_client import Heard, listen
@@ -98,6 +101,9 @@ def _running(robot: str) -> dict[str, Any] | None:
 def stack_endpoints(robot: str, connect: list[str] | None) -> list[str]:
     """The endpoints to connect to: ``connect`` if given, else the running stack's (or [])."""
     if connect:
+        for ep in connect:
+            if re.fullmatch(ENDPOINT_PATTERN, ep) is None:
+                raise CliError(f"--connect: {ep!r} is not a Zenoh endpoint like tcp/HOST:PORT")
         return list(connect)
     doc = _running(robot)
     try:
@@ -221,8 +227,8 @@ def _table(rows: list[dict[str, Any]]) -> str:
 
 def run_cmd(args: argparse.Namespace) -> int:
     topics = topics_of(args)
-    if not args.timeout > 0:
-        raise CliError(f"--timeout must be > 0 s, got {args.timeout}")
+    if not 0 < args.timeout < math.inf:
+        raise CliError(f"--timeout must be finite and > 0 s, got {args.timeout}")
     endpoints = stack_endpoints(args.robot, args.connect)
     rows = collect(topics, endpoints, args.timeout) if endpoints else []
     if not rows:

@@ -60,7 +60,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, TypeVar
 
-from common.bus import BusError, ZenohBus
+from common.bus import BusError, ZenohBus, zenoh_config
 from common.config import ConfigError
 from common.maps import load_map
 from common.maps.errors import MapFormatError
@@ -171,6 +171,12 @@ def validate(loaded: LoadedStack) -> Plan:
             found = False
         if not found:
             raise ConfigError(f"{where}: vehicle.module: no module {cfg.vehicle.module!r}")
+    z = loaded.zenoh_config_path
+    if z is not None:  # read as the sessions will read it, before any is opened
+        try:
+            zenoh_config([], [], config_file=z)
+        except BusError as exc:
+            raise ConfigError(f"{where}: zenoh_config: {exc}") from None
     scenario: Scenario | None = None
     for name, section in sections.items():  # the checks of each spec, the files it names
         spec = BY_NAME[name]

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import threading
 import time
@@ -127,8 +128,8 @@ def _text(doc: dict[str, Any]) -> str:
 
 def run_cmd(args: argparse.Namespace) -> int:
     topics = topics_of(args)
-    if not args.timeout > 0:
-        raise CliError(f"--timeout must be > 0 s, got {args.timeout}")
+    if not 0 < args.timeout < math.inf:
+        raise CliError(f"--timeout must be finite and > 0 s, got {args.timeout}")
     endpoints = stack_endpoints(args.robot, args.connect)
     st = fetch(topics, endpoints, args.timeout) if endpoints else None
     if st is None:

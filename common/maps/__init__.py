@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from common.grid import OccupancyGrid
+from common.grid import GridError, OccupancyGrid
 from common.maps.ascii import AsciiMap, load_ascii_map, parse_ascii_grid, to_ascii
 from common.maps.errors import MapFormatError
 from common.maps.generate import GeneratedMap, generate_paper_map
@@ -42,8 +42,11 @@ def load_map(path: str | os.PathLike[str]) -> OccupancyGrid:
         raise MapFormatError(p, f"unsupported map format {kind}: use .map, .yaml, .yml or .txt")
     if not p.is_file():
         raise MapFormatError(p, "no such map file")
-    if suffix == ".map":
-        return load_movingai_map(p)
-    if suffix == ".txt":
-        return load_ascii_map(p).grid
-    return load_ros_map(p)
+    try:
+        if suffix == ".map":
+            return load_movingai_map(p)
+        if suffix == ".txt":
+            return load_ascii_map(p).grid
+        return load_ros_map(p)
+    except GridError as exc:  # well-formed, but no grid can be placed so (a far corner at inf)
+        raise MapFormatError(p, str(exc)) from None

@@ -167,7 +167,7 @@ def test_endpoints_missing_a_listed_service(tmp_path: Path) -> None:
         ),
         (
             "services: [map_server]\nmap_server: {}\ntimeout: 0\n",
-            ": timeout and ready_timeout must be > 0 s",
+            ": timeout and ready_timeout must be finite and > 0 s, got 0.0 and 60.0",
         ),
         (
             "services: [map_server]\nmap_server: {}\nrobot: {radius: -1}\n",

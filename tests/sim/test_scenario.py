@@ -262,9 +262,15 @@ def test_unknown_top_level_key(tmp_path: Path) -> None:
 
 
 def test_bad_values(tmp_path: Path) -> None:
-    for text in ("goal_tolerance: 0\n", "goal_tolerance: -0.1\n", "dt: 0\n"):
+    for text in ("goal_tolerance: 0\n", "goal_tolerance: -0.1\n", "dt: 0\n", "dt: 1.5\n"):
         p = write(tmp_path, "grid: |\n  ...\n" + BASE + text)
-        assert config_error(p) == f"{p}: goal_tolerance and dt must be > 0"
+        assert config_error(p) == f"{p}: goal_tolerance must be > 0 and dt 0..1.0 s"
+    for text, what in (
+        (BASE + "dt: .nan\n", "dt"),
+        ("start: [.inf, 0.5]\ngoal: [2.5, 0.5]\n", "start"),
+    ):
+        p = write(tmp_path, "grid: |\n  ...\n" + text)
+        assert config_error(p).startswith(f"{p}: {what} must be finite, got "), config_error(p)
     p = write(tmp_path, "grid: |\n  ...\n" + BASE + "scanner: {beams: 1.5}\n")
     assert config_error(p) == f"{p}.scanner.beams: expected a whole number, got 1.5"
 

@@ -105,7 +105,7 @@ def on_disk(path: Path) -> int:
 
 def test_record_refuses_bad_arguments(tmp_path: Path) -> None:
     for args, words in (
-        (["--duration", "0"], "--duration must be > 0 s"),
+        (["--duration", "0"], "--duration must be finite and > 0 s"),
         (["--out", str(tmp_path / "x.bag"), "--connect", "tcp/127.0.0.1:1"], "out must name"),
         (["--robot", "a/b"], "robot name must match"),
     ):

@@ -20,6 +20,7 @@ from common.messages import Message
 from common.topics import REGISTRY, Key, Topics
 from services.recorder.mcap_file import RecordingWriter
 from sim.scenario import load_scenario
+from zennav.errors import CliError
 from zennav.lab.lockstep import Arm, default_settings, run
 
 ORDER = 1e-7  # [s] log time between two messages of one step: their order of delivery
@@ -91,6 +92,8 @@ def recording_tap(
 
 
 def run_cmd(args: argparse.Namespace) -> int:
+    if args.seed is not None and args.seed < 0:
+        raise CliError(f"--seed must be >= 0, got {args.seed}")
     sc = load_scenario(args.scenario)
     if args.seed is not None:
         spec = dataclasses.replace(
