@@ -12,6 +12,7 @@ read is one line and exit 2.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import struct
 import sys
@@ -51,6 +52,8 @@ def summarise(path: Path) -> dict[str, Any]:
                 if record.name == "zennav.keys":
                     keys = {k: json.loads(v) for k, v in record.metadata.items()}
     except OSError as exc:
+        if exc.errno == errno.EINVAL:  # the reader sought before the start: a file cut short
+            raise CliError(str(unreadable(path, exc))) from None
         raise CliError(f"{path}: cannot read: {exc.strerror or exc}") from None
     except RecordingError as exc:
         raise CliError(str(exc)) from None

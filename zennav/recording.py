@@ -16,6 +16,7 @@ a one-line :class:`RecordingError` naming the file (and the channel).
 
 from __future__ import annotations
 
+import errno
 import heapq
 import json
 import re
@@ -152,6 +153,8 @@ def _guarded(path: Path, keep: Keep | None) -> Iterator[Recorded]:
         with path.open("rb") as f:
             yield from _read_one(path, f, keep)
     except OSError as exc:
+        if exc.errno == errno.EINVAL:  # the reader sought before the start: a file cut short
+            raise unreadable(path, exc) from None
         raise RecordingError(f"{path}: cannot read: {exc.strerror or exc}") from None
     except RecordingError:
         raise
