@@ -40,7 +40,7 @@ TYPES: tuple[type[m.Message], ...] = m.MESSAGE_TYPES
 ENCODED: list[tuple[type[m.Message], bytes]] = [(type(s), encode(s)) for s in SAMPLES]
 SMALL = [(cls, p) for cls, p in ENCODED if len(p) < 4000]  # mutations of big ones cost time
 LOOP_PAYLOADS = 100_000  # the direct loop alone; hypothesis and the bus add to the count
-HYPOTHESIS_EXAMPLES = 600  # per hypothesis test
+HYPOTHESIS_EXAMPLES = 400  # per hypothesis test: the slow part (~7 ms an example)
 SEED = int(os.environ.get("ZENNAV_FUZZ_SEED", random.SystemRandom().randrange(2**32)))
 
 
