@@ -491,7 +491,8 @@ class Heartbeat:
             socket.gethostname(),
             state,
             time.monotonic() - self.t0,
-            self.ctx.bus.dropped_total,
+            # every payload refused, another release's too (the bus keeps those apart)
+            self.ctx.bus.dropped_total + self.ctx.bus.other_release_total,
             detail[:200],
             self.busy(),
         )
@@ -703,11 +704,13 @@ def run_service(spec: ServiceSpec[Any], argv: Sequence[str] | None = None) -> in
             log.info("cpu while stopping: %s", finish_share())
         if heartbeat is not None:
             heartbeat.publish("stopping" if code == 0 else "error", reason)
-            heartbeat.close()
         if token is not None:
             token.undeclare()
         if node is not None:
             node.close()
+        if heartbeat is not None:  # once more: closing may have counted drops (a queue drained)
+            heartbeat.publish(heartbeat.state, reason)
+            heartbeat.close()
         if clock_sub is not None:
             clock_sub.undeclare()
         bus.close()

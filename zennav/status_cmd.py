@@ -26,6 +26,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import sys
 import time
 from collections.abc import Callable
@@ -35,7 +36,7 @@ from typing import Any
 from common.bus import BusError, ZenohBus
 from common.config import ConfigError
 from common.kinematics import RobotParams
-from common.stack import StackConfig, load_stack
+from common.stack import ENDPOINT_PATTERN, StackConfig, load_stack
 from common.topics import TopicError, Topics, check_name
 from zennav.errors import CliError
 from zennav.goal_client import GOAL_HOLDER, Deadline, Heard, listen
@@ -107,6 +108,9 @@ def _running(robot: str) -> dict[str, Any] | None:
 def stack_endpoints(robot: str, connect: list[str] | None) -> list[str]:
     """The endpoints to connect to: ``connect`` if given, else the running stack's (or [])."""
     if connect:
+        for ep in connect:
+            if re.fullmatch(ENDPOINT_PATTERN, ep) is None:
+                raise CliError(f"--connect: {ep!r} is not a Zenoh endpoint like tcp/HOST:PORT")
         return list(connect)
     doc = _running(robot)
     try:
@@ -280,8 +284,8 @@ def run_cmd(args: argparse.Namespace) -> int:
         return deadline(cfg, name)
 
     timeout = cfg.hang_after if args.timeout is None else args.timeout
-    if not (math.isfinite(timeout) and timeout > 0):
-        raise CliError(f"--timeout must be > 0 s, got {args.timeout}")
+    if not 0 < timeout < math.inf:
+        raise CliError(f"--timeout must be finite and > 0 s, got {args.timeout}")
     endpoints = stack_endpoints(args.robot, args.connect)
     rows = collect(topics, endpoints, timeout, late) if endpoints else []
     if not rows:

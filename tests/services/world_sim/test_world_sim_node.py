@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 from pathlib import Path
 
 import pytest
@@ -29,6 +30,7 @@ from common.node import NodeContext, make_clock
 from common.topics import Topics
 from services.world_sim.config import WorldSimConfig
 from services.world_sim.node import WorldSimNode
+from tests.common import bad_payloads
 
 T = Topics()
 DT = 0.125  # [s] sim per step, and ...
@@ -353,3 +355,25 @@ def test_a_fresh_start_with_no_open_goal_waits_for_one(tmp_path: Path) -> None:
     holder.serve(T.goal_status, lambda: done)
     rig = Rig(tmp_path, net=net)
     assert rig.node.state is SimState.PAUSED
+
+
+def test_a_non_finite_command_never_reaches_the_world(tmp_path: Path) -> None:
+    """NaN/inf in v or w: dropped and counted by the codec's finiteness rule, before the
+    world; the robot drives on the last good command (and stops when that goes stale)."""
+    rig = Rig(tmp_path)
+    rig.goal()
+    bad = bad_payloads.non_finite_twists()
+    for payload in bad:
+        rig.cmd(1.0)
+        rig.stack.publish_raw(T.cmd_vel, payload)
+        rig.advance(0.05)
+    assert rig.node.bus.dropped == {T.cmd_vel: len(bad)}
+    assert rig.node.world.state.v > 0.1  # the good commands drove it
+    st = rig.node.world.state
+    assert all(math.isfinite(x) for x in (st.x, st.y, st.yaw, st.v, st.w))
+    assert all(math.isfinite(p.pose.x + p.pose.y + p.pose.yaw) for p in rig.poses())
+    for i in range(60):  # only NaN from here on: as good as no command, it brakes
+        rig.stack.publish_raw(T.cmd_vel, bad[i % len(bad)])
+        rig.advance(0.05)
+    assert rig.node.world.state.v == 0.0
+    assert rig.node.bus.dropped_total == len(bad) + 60
