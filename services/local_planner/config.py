@@ -160,7 +160,9 @@ class LocalPlannerConfig:
     candidates_period: float = 0.5  # [s] between rollout sets published for viewers
     pose_max_age: float = 0.25  # [s] an older pose stops the robot
     scan_max_age: float = 0.5  # [s] an older scan stops the robot
-    keypoint_max_age: float = 1.0  # [s] an older key point stops the robot
+    # It comes with every pose (the sim's step, a vehicle's telemetry), maybe from another
+    # host: older means that link is down, and the robot must stop within 0.5 s of it.
+    keypoint_max_age: float = 0.3  # [s] an older key point stops the robot
     obstacles_max_age: float = 0.5  # [s] tracked movers older than this are not used
     odom_max_age: float = 0.5  # [s] older odometry: the last command stands in for it
     scan_pose_gap: float = 0.25  # [s] widest gap between the poses a scan is placed between

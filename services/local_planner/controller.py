@@ -7,6 +7,8 @@ closer within ``stuck_time``, or no command is admissible, it recovers by rotati
 spin behaviour; a robot crowded inside its safety margin backs straight off instead where that
 is clear and leaves it more room, like Nav2's back-up behaviour. After ``max_recoveries`` in a
 row without progress it reports STUCK, which the key-point manager turns into a replan request.
+Time the node holds the robot instead (:meth:`LocalPlanner.hold`: an input it needs is stale)
+pauses that window, so a robot that drives on after a link cut does not recover first.
 A recovery, like any turn on the spot, starts only once the robot is at rest, and a threatening
 mover ends it.
 
@@ -131,6 +133,7 @@ class LocalPlanner:
     # kept for the next evasion until a cycle's DWA finds no need to evade
     _commanded: tuple[float, float] | None = field(default=None, init=False)  # last sent
     _commanded_at: float = field(default=-math.inf, init=False)  # [s] when
+    _held_since: float | None = field(default=None, init=False)  # [s] held by its node since
 
     @property
     def recoveries(self) -> int:
@@ -147,6 +150,13 @@ class LocalPlanner:
         self._recovery = None
         self._evade_until = -math.inf
         self._evading = None
+
+    def hold(self, t: float) -> None:
+        """Its node holds the robot at ``t`` [s] instead of stepping (an input it needs is
+        stale): the time until the next step pauses the progress window, since a robot held
+        (its link to the key points cut, say) is not a robot that fails to get closer."""
+        if self._held_since is None:
+            self._held_since = t
 
     def _recovery_command(self, sign: float) -> tuple[float, float]:
         """The recovery's command turning toward ``sign`` (+1 counter-clockwise): a unicycle
@@ -249,6 +259,9 @@ class LocalPlanner:
         aim = (steer.x, steer.y) if steer is not None else target
         dist = steer.remaining if steer is not None else math.dist(target, (state.x, state.y))
         p = self._progress
+        if self._held_since is not None:
+            p.start += max(0.0, t - self._held_since)
+            self._held_since = None
         if p.target != target:
             p.target = target
             p.restart(t, dist)

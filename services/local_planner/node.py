@@ -172,6 +172,7 @@ class LocalPlannerNode(Node):
             or self.keypoint.why_not()
         )
         if pose is None or (use_scan and scan is None) or kp is None:
+            self.local.hold(now)
             self.stop(f"stopped: {why}")
             return
         if kp.state is FollowState.ARRIVED:

@@ -8,6 +8,10 @@ network. Processes started through :meth:`Host.popen` get their own session (pro
 teardown kills those groups, then everything still in the namespaces, then deletes the
 namespaces (the veth goes with them), whether the test passed or not.
 
+The link can be cut and healed: :meth:`TwoHosts.set_link` takes the veth down and up, and
+:meth:`TwoHosts.drop` drops one host's incoming and/or outgoing traffic on it with a packet
+filter in that host's namespace (nft, else iptables; one way only is a half-open link).
+
 Without root, without ``ip``, or where ``ip netns add`` is refused, the fixture skips.
 """
 
@@ -30,6 +34,7 @@ import pytest
 IP_TIMEOUT = 30.0  # [s] for one `ip` command; only reached if the kernel is stuck
 KILL_TIMEOUT = 10.0  # [s] for a SIGKILLed process to be reaped on a loaded machine
 LINK_TIMEOUT = 10.0  # [s] for both veth ends to report carrier
+FAULT_TABLE = "zennav_fault"  # the nft table of TwoHosts.drop, private to each namespace
 IFNAME = {"a": "veth-a", "b": "veth-b"}  # private to each namespace, so fixed names are fine
 
 _runs = itertools.count()  # several tests in one pytest process each get their own pair
@@ -44,10 +49,14 @@ def _one_line(text: str) -> str:
     return lines[-1] if lines else "(no output)"
 
 
-def _ip_binary() -> str | None:
-    # Root's PATH in CI may lack the sbin directories `ip` lives in.
+def _tool(name: str) -> str | None:
+    # Root's PATH in CI may lack the sbin directories `ip`, `nft` and `iptables` live in.
     path = os.pathsep.join([os.environ.get("PATH", ""), "/usr/sbin", "/sbin"])
-    return shutil.which("ip", path=path)
+    return shutil.which(name, path=path)
+
+
+def _ip_binary() -> str | None:
+    return _tool("ip")
 
 
 def _ip(ip: str, *args: str) -> str:
@@ -148,6 +157,47 @@ class TwoHosts:
         """Kill every process started in either host (teardown does this too)."""
         for host in self.hosts:
             host.kill_all()
+
+    def set_link(self, up: bool) -> None:
+        """Take the veth down (a's end: both ends lose carrier) or back up, with carrier."""
+        _ip(self.a.ip, "-n", self.a.name, "link", "set", self.a.ifname, "up" if up else "down")
+        if up:
+            for host in self.hosts:
+                _wait_carrier(self.a.ip, host)
+
+    @staticmethod
+    def packet_filter() -> str | None:
+        """The packet filter :meth:`drop` uses ("nft" or "iptables"), None without either."""
+        return next((t for t in ("nft", "iptables") if _tool(t) is not None), None)
+
+    def drop(self, host: Host, incoming: bool, outgoing: bool) -> None:
+        """Drop what ``host``'s veth end receives and/or sends (a packet filter in its
+        namespace: nft, else iptables); :meth:`undrop` lifts it. NetnsError without either."""
+        rules = [(c, f) for c, f, on in (("input", "i", incoming), ("output", "o", outgoing)) if on]
+        nft, iptables = _tool("nft"), _tool("iptables")
+        run = [host.ip, "netns", "exec", host.name]
+        if nft is not None:
+            chains = "".join(
+                f"chain zennav_{c} {{ type filter hook {c} priority 0; "
+                f'{f}ifname "{host.ifname}" drop; }}; '
+                for c, f in rules
+            )
+            _ip(*run, nft, f"table inet {FAULT_TABLE} {{ {chains}}}")
+        elif iptables is not None:
+            for c, f in rules:
+                _ip(*run, iptables, "-A", c.upper(), f"-{f}", host.ifname, "-j", "DROP")
+        else:
+            raise NetnsError("no packet filter: neither nft nor iptables is installed")
+
+    def undrop(self, host: Host) -> None:
+        """Lift :meth:`drop`'s filter in ``host``."""
+        nft, iptables = _tool("nft"), _tool("iptables")
+        run = [host.ip, "netns", "exec", host.name]
+        if nft is not None:
+            _ip(*run, nft, "delete", "table", "inet", FAULT_TABLE)
+        elif iptables is not None:
+            for chain in ("INPUT", "OUTPUT"):
+                _ip(*run, iptables, "-F", chain)  # a new namespace has no rules of its own
 
 
 def _wait_carrier(ip: str, host: Host) -> None:

@@ -251,6 +251,17 @@ def test_reset_cancels_a_recovery_rotation() -> None:
     assert lp.step(1.125, AT, AHEAD, NO_POINTS, []).state is LocalState.DRIVING
 
 
+def test_time_held_by_the_node_pauses_the_progress_window() -> None:
+    lp = planner()  # stuck_time 1
+    lp.step(0.0, AT, AHEAD, NO_POINTS, [])
+    lp.step(0.5, AT, AHEAD, NO_POINTS, [])
+    for t in (0.75, 2.0, 5.0):  # held: an input was stale
+        lp.hold(t)
+    # 0.75 s without progress before the hold, none from 0.75 to 5.25 (held)
+    assert lp.step(5.25, AT, AHEAD, NO_POINTS, []).state is LocalState.DRIVING
+    assert lp.step(5.5, AT, AHEAD, NO_POINTS, []).state is LocalState.RECOVERING  # 1 s in all
+
+
 def test_nothing_admissible_while_moving_brakes() -> None:
     # a wall filling x >= 10.5, each cell holding the distance from its east edge to it
     east = -5.0 + (np.arange(400) + 1) * 0.125

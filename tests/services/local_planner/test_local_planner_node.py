@@ -26,6 +26,7 @@ from common.messages import (
     Header,
     KeyPoint,
     LocalPlannerStatus,
+    LocalState,
     MapMsg,
     PathMsg,
     Pose2D,
@@ -236,8 +237,23 @@ def test_a_stale_key_point_stops_the_robot() -> None:
     v.run(1.5, keypoint=False)
     last = v.last_kp
     first_stop = next(c for c in v.cmds_after(last) if is_stop(c))
-    assert last + v.cfg.keypoint_max_age < first_stop.header.stamp <= last + 1.0 + 0.06
+    # the next pose after keypoint_max_age stops it
+    limit = last + v.cfg.keypoint_max_age + POSE_PERIOD + 0.01
+    assert last + v.cfg.keypoint_max_age < first_stop.header.stamp <= limit
     assert v.node.detail.startswith("stopped: keypoint stale (")
+
+
+def test_a_robot_held_by_a_stale_key_point_drives_on_without_a_recovery() -> None:
+    v = Vehicle()
+    v.run(2.0)
+    statuses: list[LocalPlannerStatus] = []
+    v.manager.subscribe(T.local_status, LocalPlannerStatus, statuses.append)
+    held = 2 * v.cfg.controller.stuck_time  # [s] the key points cut off, the robot at rest
+    v.run(held, keypoint=False)
+    assert v.node.detail.startswith("stopped: keypoint stale (")
+    v.run(1.0)
+    assert v.cmds[-1].v > 0.5  # the time held counted, it would turn on the spot (a recovery)
+    assert all(s.state is LocalState.DRIVING for s in statuses), statuses
 
 
 def test_idle_without_a_key_point_publishes_nothing() -> None:
