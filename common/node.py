@@ -64,6 +64,7 @@ from common.messages import (
 )
 from common.movers import static_points
 from common.scan import F64, beam_ends
+from common.security import check_identity
 from common.stack import LoadedStack, load_stack, mesh
 from common.topics import Key, TopicError, Topics, check_name, topic
 
@@ -604,12 +605,25 @@ def run_service(spec: ServiceSpec[Any], argv: Sequence[str] | None = None) -> in
         )
         return 2
     topics = Topics(cfg.namespace)
+    zenoh_file = loaded.zenoh_config_for(name)
+    if cfg.security.enabled:
+        try:
+            check_identity(loaded.keys, name)
+        except ConfigError as exc:
+            log.error("bad config: %s", exc)
+            return 2
+        if zenoh_file is None or not zenoh_file.is_file():
+            log.error(
+                "bad config: %s: no %s (zennav security --config %s)",
+                loaded.path, zenoh_file, loaded.path,
+            )  # fmt: skip
+            return 2
     try:
         bus = ZenohBus.open(
             listen,
             connect,
             logger=logging.getLogger(f"zennav.{name}.bus"),
-            config_file=loaded.zenoh_config_path,
+            config_file=zenoh_file,
             qos=delivery(topics),
         )
     except BusError as exc:

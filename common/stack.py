@@ -8,7 +8,8 @@ services: [map_server, global_planner, keypoint_manager, local_planner, world_si
 endpoints:                 # every service of the stack, here or on another host; "up" is
   up: tcp/127.0.0.1:7447   # the supervisor and the command-line tools. Omitted: loopback,
   map_server: tcp/127.0.0.1:7448   # free ports picked by `zennav up`
-zenoh_config: null         # a Zenoh JSON5 file (TLS, auth, access control), relative to here
+zenoh_config: null         # a Zenoh JSON5 file (timeouts, ...), relative to here
+security: {enabled: false} # the secure profile (common/security.py): TLS, auth, access control
 goal: null                 # [m] ENU, what `zennav up` sends; null = the scenario's goal
 timeout: 300.0             # [s] wall, `zennav up --until-goal` gives up after this
 ready_timeout: 60.0        # [s] wall, for every service to report ready
@@ -45,6 +46,7 @@ from typing import Any
 from common.clock import TimeBase
 from common.config import ConfigError, build, load_yaml
 from common.kinematics import RobotParams
+from common.security import KeyFolder, SecurityConfig
 from common.topics import TopicError, check_name
 
 UP = "up"  # the endpoint name of the supervisor and the command-line tools
@@ -77,6 +79,7 @@ class StackConfig:
     namespace: str = "robot0"  # [-] bus namespace zennav/<namespace>
     endpoints: dict[str, str] = field(default_factory=dict)  # [-] name: endpoint; {} = local
     zenoh_config: str | None = None  # [-] Zenoh JSON5 file, relative to the config file
+    security: SecurityConfig = field(default_factory=SecurityConfig)  # the secure profile
     goal: tuple[float, float] | None = None  # [m] ENU; None = the scenario's goal
     timeout: float = 300.0  # [s] wall, --until-goal gives up after this
     ready_timeout: float = 60.0  # [s] wall, for all services to report ready
@@ -106,6 +109,19 @@ class StackConfig:
                 raise ValueError(f"endpoints: no endpoint for {missing[0]!r}")
         if not (self.timeout > 0 and self.ready_timeout > 0):
             raise ValueError("timeout and ready_timeout must be > 0 s")
+        if self.security.enabled:
+            self._check_secure()
+
+    def _check_secure(self) -> None:
+        if self.zenoh_config is not None:
+            raise ValueError("security generates the Zenoh config: drop zenoh_config")
+        for name, ep in self.endpoints.items():
+            if not ep.startswith("tls/"):
+                raise ValueError(f"endpoints.{name}: {ep!r}: the secure profile needs tls/")
+        taken = {UP, *self.stack_services}
+        clash = [c for c in self.security.clients if c in taken]
+        if clash:
+            raise ValueError(f"security.clients: {clash[0]!r} names a service or the supervisor")
 
     @property
     def stack_services(self) -> tuple[str, ...]:
@@ -135,6 +151,18 @@ class LoadedStack:
     def zenoh_config_path(self) -> Path | None:
         z = self.config.zenoh_config
         return None if z is None else self.resolve(z)
+
+    @property
+    def keys(self) -> KeyFolder:
+        """The secure profile's folder of keys, certificates and generated Zenoh configs."""
+        return KeyFolder(self.resolve(self.config.security.dir))
+
+    def zenoh_config_for(self, name: str) -> Path | None:
+        """The Zenoh config file ``name`` (a service, ``up`` or a client) opens its session
+        with: its generated one under the secure profile, else ``zenoh_config``."""
+        if self.config.security.enabled:
+            return self.keys.zenoh_config(name)
+        return self.zenoh_config_path
 
 
 def parse_stack(data: Mapping[str, Any], path: Path) -> LoadedStack:
@@ -169,8 +197,8 @@ def load_stack(path: str | os.PathLike[str]) -> LoadedStack:
     return parse_stack(load_yaml(p), p)
 
 
-def endpoint(port: int, host: str = HOST) -> str:
-    return f"tcp/{host}:{port}"
+def endpoint(port: int, host: str = HOST, scheme: str = "tcp") -> str:
+    return f"{scheme}/{host}:{port}"
 
 
 def _ephemeral_range() -> tuple[int, int]:
@@ -208,11 +236,12 @@ def free_port_base(count: int, attempts: int = 200) -> int:
     raise ConfigError(f"no {count} consecutive free loopback ports found")
 
 
-def local_endpoints(services: tuple[str, ...]) -> dict[str, str]:
+def local_endpoints(services: tuple[str, ...], scheme: str = "tcp") -> dict[str, str]:
     """Loopback endpoints on free ports for ``up`` and each service (what `zennav up` picks
-    when the config gives none)."""
+    when the config gives none); ``scheme`` tls for the secure profile."""
     base = free_port_base(len(services) + 1)
-    return {UP: endpoint(base)} | {name: endpoint(base + 1 + i) for i, name in enumerate(services)}
+    ends = {UP: endpoint(base, scheme=scheme)}
+    return ends | {n: endpoint(base + 1 + i, scheme=scheme) for i, n in enumerate(services)}
 
 
 def mesh(endpoints: Mapping[str, str], name: str) -> tuple[list[str], list[str]]:

@@ -28,6 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
         record_cmd,
         recover_cmd,
         replay_cmd,
+        security_cmd,
         status_cmd,
         topics_cmd,
         up_cmd,
@@ -53,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     vehicle_cmd.add_parser(sub)
     view_cmd.add_parser(sub)
     replay_cmd.add_parser(sub)
+    security_cmd.add_parser(sub)
     return parser
 
 

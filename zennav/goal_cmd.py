@@ -26,7 +26,7 @@ from typing import Any
 from common.messages import PlanResult, PlanStatus
 from zennav.errors import CliError
 from zennav.goal_client import GOAL_HOLDER, GoalClient, Heard, Resent, listen
-from zennav.status_cmd import NO_STACK, add_common, open_client, stack_endpoints, topics_of
+from zennav.status_cmd import NO_STACK, add_client, open_client, stack_endpoints, topics_of
 
 RESEND = 1.0  # [s] no status of the goal this long: is it at the holder? else again
 PROGRESS = 1.0  # [s] between progress lines (--wait)
@@ -47,7 +47,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("x", type=float, help="[m] ENU east")
     p.add_argument("y", type=float, help="[m] ENU north")
     p.add_argument("--yaw", type=float, default=None, help="[rad] final heading (default: free)")
-    add_common(p)
+    add_client(p)
     p.add_argument("--wait", action="store_true", help="until the goal succeeded or aborted")
     p.add_argument(
         "--timeout",
@@ -88,7 +88,7 @@ def run_cmd(args: argparse.Namespace) -> int:
         print(NO_STACK, file=sys.stderr)
         return 1
     heard = Heard()
-    bus = open_client(endpoints)
+    bus = open_client(endpoints, args)
     try:
         listen(bus, topics, heard)
         end = time.monotonic() + timeout

@@ -30,7 +30,7 @@ from common.stack import load_stack
 from services.recorder.config import RecorderConfig
 from services.recorder.node import RecorderNode, out_path
 from zennav.errors import CliError
-from zennav.status_cmd import add_common, open_client, stack_config, stack_endpoints, topics_of
+from zennav.status_cmd import add_client, open_client, stack_config, stack_endpoints, topics_of
 
 
 def add_parser(sub: Any) -> None:
@@ -39,16 +39,10 @@ def add_parser(sub: Any) -> None:
         help="record a running stack's bus into MCAP",
         description="Record every key of the robot (or --keys) into an MCAP file.",
     )
-    add_common(p)
+    add_client(p)
     p.add_argument("--keys", default=None, metavar="EXPR", help="Zenoh key expression")
     p.add_argument("--out", type=Path, default=None, help="FILE.mcap (default: the section's)")
     p.add_argument("--duration", type=float, default=None, help="[s] wall; default: until Ctrl-C")
-    p.add_argument(
-        "--config",
-        type=Path,
-        default=None,
-        help="the stack's config, for its robot profile (default: the running zennav up's)",
-    )
     p.set_defaults(func=run_cmd)
 
 
@@ -85,7 +79,7 @@ def run_cmd(args: argparse.Namespace) -> int:
     log = logging.getLogger("zennav.record")
     # as the recorder service does: before the session, so that its threads inherit it
     log.info("cpu: %s", apply_cpu_policy(config.cpu()))
-    bus = open_client(endpoints)
+    bus = open_client(endpoints, args)
     stop = threading.Event()
 
     def on_signal(_signum: int, _frame: object) -> None:

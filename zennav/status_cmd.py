@@ -28,6 +28,8 @@ from pathlib import Path
 from typing import Any
 
 from common.bus import BusError, ZenohBus
+from common.security import check_identity
+from common.stack import load_stack
 from common.topics import TopicError, Topics, check_name
 from zennav.errors import CliError
 from zennav.goal_client import Heard, listen
@@ -113,10 +115,28 @@ def stack_config(robot: str) -> Path | None:
     return Path(config) if isinstance(config, str) else None
 
 
-def open_client(endpoints: list[str]) -> ZenohBus:
-    """A peer session that connects to ``endpoints`` and listens on nothing."""
+def client_zenoh_config(args: argparse.Namespace) -> Path | None:
+    """The Zenoh config a command-line client joins with: under a secure stack (``--config``,
+    else the running `zennav up`'s), its identity's (``--as``, default ``up``) generated one."""
+    path = args.config if args.config is not None else stack_config(args.robot)
+    if path is None:
+        return None
+    loaded = load_stack(path)  # ConfigError: one line, exit 2
+    if loaded.config.security.enabled:
+        check_identity(loaded.keys, args.identity)
+        zenoh_file = loaded.keys.zenoh_config(args.identity)
+        if not zenoh_file.is_file():
+            raise CliError(f"no {zenoh_file} (zennav security --config {loaded.path})")
+        return zenoh_file
+    return loaded.zenoh_config_path
+
+
+def open_client(endpoints: list[str], args: argparse.Namespace) -> ZenohBus:
+    """A peer session that connects to ``endpoints`` and listens on nothing, with the Zenoh
+    config of :func:`client_zenoh_config`."""
+    config_file = client_zenoh_config(args)
     try:
-        return ZenohBus.open([], endpoints)
+        return ZenohBus.open([], endpoints, config_file=config_file)
     except (BusError, ValueError) as exc:
         raise CliError(f"cannot join the bus: {exc}") from None
 
@@ -138,6 +158,25 @@ def add_common(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_client(p: argparse.ArgumentParser) -> None:
+    """:func:`add_common`, and how a client joins: ``--config``, ``--as``."""
+    add_common(p)
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="the stack's config: its robot profile, its security (default: the running "
+        "zennav up's)",
+    )
+    p.add_argument(
+        "--as",
+        dest="identity",
+        default="up",
+        metavar="NAME",
+        help="a secure stack: join as this client (its keys in security.dir; default up)",
+    )
+
+
 def topics_of(args: argparse.Namespace) -> Topics:
     try:
         return Topics(args.robot)
@@ -154,16 +193,18 @@ def add_parser(sub: Any) -> None:
             "what each waits for."
         ),
     )
-    add_common(p)
+    add_client(p)
     p.add_argument("--timeout", type=float, default=2.0, help="[s] longest listen (default 2)")
     p.add_argument("--json", action="store_true", help='{"services": [...]} on stdout')
     p.set_defaults(func=run_cmd)
 
 
-def collect(topics: Topics, endpoints: list[str], timeout: float) -> list[dict[str, Any]]:
+def collect(
+    topics: Topics, endpoints: list[str], timeout: float, args: argparse.Namespace
+) -> list[dict[str, Any]]:
     """The live services, sorted by name (a service without a heartbeat yet: pid None)."""
     heard = Heard()
-    bus = open_client(endpoints)
+    bus = open_client(endpoints, args)
     try:
         listen(bus, topics, heard)
         end = time.monotonic() + timeout
@@ -224,7 +265,7 @@ def run_cmd(args: argparse.Namespace) -> int:
     if not args.timeout > 0:
         raise CliError(f"--timeout must be > 0 s, got {args.timeout}")
     endpoints = stack_endpoints(args.robot, args.connect)
-    rows = collect(topics, endpoints, args.timeout) if endpoints else []
+    rows = collect(topics, endpoints, args.timeout, args) if endpoints else []
     if not rows:
         print(NO_STACK, file=sys.stderr)
         return 1

@@ -75,6 +75,7 @@ from common.messages import (
     VehicleStatus,
 )
 from common.node import ServiceSpec, service_config
+from common.security import check_identity
 from common.stack import UP, LoadedStack, load_stack, local_endpoints, mesh
 from common.topics import Topics
 from services.recorder.mcap_file import fresh_out, split_name
@@ -85,6 +86,7 @@ from zennav.drive_figure import DriveTrace, draw_drive
 from zennav.errors import CliError
 from zennav.goal_client import GOAL_HOLDER, GoalClient, Heard, Resent, listen
 from zennav.registry import BY_NAME, RECORDER, RERUN_SINK, SPECS
+from zennav.security import write_configs
 from zennav.status_cmd import remove_runtime, write_runtime
 
 T = TypeVar("T")
@@ -418,6 +420,9 @@ def run_cmd(args: argparse.Namespace) -> int:
     path: Path = args.config if args.config is not None else DEFAULT_CONFIG
     loaded = load_stack(path)  # ConfigError: one line, exit 2 (cli.main)
     plan = validate(loaded)
+    if loaded.config.security.enabled:
+        for name in (*loaded.config.services, UP):  # SecurityError: one line, exit 2
+            check_identity(loaded.keys, name)
     if args.check:
         print(f"ok: {loaded.path}")
         return 0
@@ -435,8 +440,11 @@ def run_cmd(args: argparse.Namespace) -> int:
         (out / "logs").mkdir(parents=True, exist_ok=True)
 
     rerun_where: str | None = None
+    if cfg.security.enabled:  # each process's Zenoh config, from this config and the specs
+        write_configs(loaded, (*cfg.services, UP))  # SecurityError: one line, exit 2
     picked = not cfg.endpoints
-    endpoints = local_endpoints(cfg.services) if picked else dict(cfg.endpoints)
+    scheme = "tls" if cfg.security.enabled else "tcp"
+    endpoints = local_endpoints(cfg.services, scheme) if picked else dict(cfg.endpoints)
     topics = Topics(cfg.namespace)
     recording = recording_path(plan, out)
     children: dict[str, Child] = {}
@@ -480,7 +488,7 @@ def run_cmd(args: argparse.Namespace) -> int:
     summary: dict[str, Any] | None = None
     try:
         try:
-            bus = ZenohBus.open(*mesh(endpoints, UP), config_file=plan.loaded.zenoh_config_path)
+            bus = ZenohBus.open(*mesh(endpoints, UP), config_file=loaded.zenoh_config_for(UP))
         except BusError as exc:
             raise CliError(str(exc)) from None
         # where `zennav status` / `zennav goal` find this stack's mesh (ports may be picked now)

@@ -25,7 +25,7 @@ from common.bus import BusError
 from common.messages import VehicleStatus
 from common.topics import Topics
 from zennav.errors import CliError
-from zennav.status_cmd import add_common, open_client, stack_endpoints, topics_of
+from zennav.status_cmd import add_client, open_client, stack_endpoints, topics_of
 
 NO_VEHICLE = "no vehicle status on the bus (is mavlink_bridge running?)"
 BLOCKED = 3  # exit code: heard, but the vehicle will not move
@@ -40,13 +40,15 @@ def add_parser(sub: Any) -> None:
             "battery, commands sent/refused/suppressed, and why it will not move."
         ),
     )
-    add_common(p)
+    add_client(p)
     p.add_argument("--timeout", type=float, default=3.0, help="[s] longest wait (default 3)")
     p.add_argument("--json", action="store_true", help="one JSON line on stdout")
     p.set_defaults(func=run_cmd)
 
 
-def fetch(topics: Topics, endpoints: list[str], timeout: float) -> VehicleStatus | None:
+def fetch(
+    topics: Topics, endpoints: list[str], timeout: float, args: argparse.Namespace
+) -> VehicleStatus | None:
     """The served status, else the next published one, within ``timeout`` [s]."""
     got: list[VehicleStatus] = []
     arrived = threading.Event()
@@ -55,7 +57,7 @@ def fetch(topics: Topics, endpoints: list[str], timeout: float) -> VehicleStatus
         got.append(msg)
         arrived.set()
 
-    bus = open_client(endpoints)
+    bus = open_client(endpoints, args)
     try:
         bus.subscribe(topics.vehicle, VehicleStatus, on_status)
         end = time.monotonic() + timeout
@@ -130,7 +132,7 @@ def run_cmd(args: argparse.Namespace) -> int:
     if not args.timeout > 0:
         raise CliError(f"--timeout must be > 0 s, got {args.timeout}")
     endpoints = stack_endpoints(args.robot, args.connect)
-    st = fetch(topics, endpoints, args.timeout) if endpoints else None
+    st = fetch(topics, endpoints, args.timeout, args) if endpoints else None
     if st is None:
         print(NO_VEHICLE, file=sys.stderr)
         return 1
