@@ -23,7 +23,8 @@
 # Bounded: every step has its own timeout and the whole run gives up after COMPOSE_TEST_TIMEOUT
 # seconds (default 600). Environment: PYTHON (the venv's python, for pip), COMPOSE (the compose
 # command; default docker-compose, else `docker compose`), DEBIAN_MIRROR (overrides the mirror
-# read from /etc/apt), COMPOSE_TEST_TIMEOUT.
+# read from /etc/apt), COMPOSE_TEST_TIMEOUT, ZENNAV_SECURE=1 (the secure profile: fresh keys in
+# build/keys, docker-compose.secure.yml over docker-compose.yml, configs/compose-secure.yaml).
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
@@ -33,6 +34,13 @@ BASE_IMAGE=zennav-base:bookworm
 IMAGE=zennav:latest
 PROJECT=zennav
 CONFIG_IN_IMAGE=/opt/zennav/configs/compose.yaml
+SECURE=${ZENNAV_SECURE:-0}
+KEYS=$ROOT/build/keys # the secure profile's, mounted at /keys in every container
+KEYS_MOUNT=()
+if ((SECURE)); then
+    CONFIG_IN_IMAGE=/opt/zennav/configs/compose-secure.yaml
+    KEYS_MOUNT=(-v "$KEYS:/keys")
+fi
 PORTS=(7447 7448 7449 7450 7451 7452 7453 7454)
 WHEELHOUSE=$ROOT/build/wheelhouse
 OUT=$ROOT/build/compose-test
@@ -109,6 +117,7 @@ else
     COMPOSE_CMD=(docker compose)
 fi
 COMPOSE_CMD+=(-p "$PROJECT" -f "$ROOT/docker-compose.yml")
+((SECURE)) && COMPOSE_CMD+=(-f "$ROOT/docker-compose.secure.yml")
 [[ -x $PYTHON ]] || die "no $PYTHON (make install)"
 ((EUID == 0)) || die "needs root (dockerd, debootstrap)"
 
@@ -231,6 +240,11 @@ RECORDINGS=$ROOT/build/recordings # the recorder container's /recordings
 rm -rf "$RECORDINGS"
 mkdir -p "$RECORDINGS"
 bounded 60 "${COMPOSE_DOWN[@]}" >/dev/null 2>&1 || true
+if ((SECURE)); then # fresh test keys for every run: never a committed or a stale one
+    rm -rf "$KEYS"
+    "$PYTHON" -m zennav keys --out "$KEYS" --config "$ROOT/configs/compose-secure.yaml" >&2 ||
+        die "zennav keys failed"
+fi
 say "docker-compose up: $(compose config --services | tr '\n' ' ')"
 bounded 120 "${COMPOSE_CMD[@]}" up -d --no-build >"$OUT/up.log" 2>&1 ||
     die "docker-compose up failed: $(tail -n 5 "$OUT/up.log")"
@@ -240,7 +254,7 @@ budget=$(left)
 # The supervisor: joins the mesh as "up" (7447), like `zennav up` without starting anything.
 set +e
 bounded $((READY_TIMEOUT + RUN_TIMEOUT + 30)) docker run --rm -i --network host \
-    --name zennav-supervisor "$IMAGE" python - "$CONFIG_IN_IMAGE" "$READY_TIMEOUT" \
+    "${KEYS_MOUNT[@]}" --name zennav-supervisor "$IMAGE" python - "$CONFIG_IN_IMAGE" "$READY_TIMEOUT" \
     "$RUN_TIMEOUT" <<'PY'
 """Wait until every service is ready, send the goal, follow its GoalStatus and the sim."""
 import math
@@ -267,7 +281,11 @@ def say(text: str) -> None:
     print(f"compose-test: supervisor: {text}", file=sys.stderr, flush=True)
 
 
-bus = ZenohBus.open(*mesh(cfg.endpoints, UP))
+if cfg.security.enabled:  # its own Zenoh config, with this container's paths
+    from zennav.security import write_configs
+
+    write_configs(loaded, [UP])
+bus = ZenohBus.open(*mesh(cfg.endpoints, UP), config_file=loaded.zenoh_config_for(UP))
 listen(bus, topics, heard)
 
 
