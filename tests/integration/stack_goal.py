@@ -37,7 +37,7 @@ def main(config: str, x: float, y: float) -> int:
         with lock:
             outcome[:] = [msg]
 
-    with ZenohBus.open(listen, connect) as bus:
+    with ZenohBus.open(listen, connect, config_file=loaded.zenoh_config_for(UP)) as bus:
         bus.subscribe(topics.status_all, ServiceStatus, on_status)
         bus.subscribe(topics.sim_outcome, SimOutcome, on_outcome)
         deadline = time.monotonic() + TIMEOUT
