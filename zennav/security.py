@@ -76,7 +76,11 @@ def grants(cfg: StackConfig) -> list[Grant]:
     alive_all = f"{t.alive_prefix}/**"
     out: list[Grant] = []
     for name in cfg.stack_services:
-        spec = BY_NAME[name]
+        spec = BY_NAME.get(name)
+        if spec is None:
+            raise SecurityError(
+                f"no service {name!r} to grant anything (known: {', '.join(BY_NAME)})"
+            )
         outputs = tuple(t.key(o) for o in spec.outputs)
         served = tuple(t.key(o) for o in spec.outputs if topic(o).served)
         if spec.role == "observer" or set(spec.inputs) >= {x.name for x in REGISTRY}:
@@ -195,6 +199,11 @@ def write_configs(loaded: LoadedStack, names: Iterable[str]) -> list[Path]:
     """Check the identities ``names`` and write each one's Zenoh config (0600: it holds its
     password); SecurityError in one line for a missing or bad file."""
     cfg, folder = loaded.config, loaded.keys
+    unknown = [n for n in cfg.stack_services if n not in BY_NAME]
+    if unknown:
+        raise SecurityError(
+            f"{loaded.path}: no service {unknown[0]!r} (known: {', '.join(BY_NAME)})"
+        )
     known = identities(cfg)
     written = []
     for name in names:

@@ -269,3 +269,21 @@ def test_the_session_config_of_each_process(keyed: Path) -> None:
     plain = StackConfig(services=("world_sim",), time_base="sim", robot=RobotParams())
     assert plain.security == SecurityConfig()
     assert plain.security.enabled is False
+
+
+def test_security_names_an_unknown_service_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    eps = endpoints("tls") | {"planner_x": "tls/127.0.0.1:7460"}
+    path = write_secure_stack(tmp_path, endpoints=eps)
+    make_keys(tmp_path / "keys", ["up"])
+    capsys.readouterr()
+    assert main(["security", "--config", str(path), "up"]) == 2
+    one_line(capsys.readouterr().err, str(path), "no service 'planner_x'")
+
+
+def test_keys_refuses_a_bad_client_name(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    capsys.readouterr()
+    assert main(["keys", "--out", str(tmp_path / "k"), "--client", "a/b"]) == 2
+    one_line(capsys.readouterr().err, "--client")
+    assert not (tmp_path / "k").exists()
