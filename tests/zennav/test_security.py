@@ -287,3 +287,68 @@ def test_keys_refuses_a_bad_client_name(tmp_path: Path, capsys: pytest.CaptureFi
     assert main(["keys", "--out", str(tmp_path / "k"), "--client", "a/b"]) == 2
     one_line(capsys.readouterr().err, "--client")
     assert not (tmp_path / "k").exists()
+
+
+BUS_CALLS = {  # a transport's method: the Zenoh ACL message kind it sends
+    "put": "put",
+    "declare_subscriber": "declare_subscriber",
+    "declare_queryable": "declare_queryable",
+    "get": "query",
+    "declare_token": "liveliness_token",
+    "liveliness_get": "liveliness_query",
+    "watch_liveliness": "declare_liveliness_subscriber",
+}
+
+
+class Recording:
+    """A transport that notes, per ACL message kind, the keys its node uses."""
+
+    def __init__(self, inner: Any, used: set[tuple[str, str]]) -> None:
+        self.inner, self.used = inner, used
+
+    def __getattr__(self, attr: str) -> Any:
+        fn = getattr(self.inner, attr)
+        kind = BUS_CALLS.get(attr)
+        if kind is None:
+            return fn
+
+        def noted(key: str, *args: Any, **kwargs: Any) -> Any:
+            self.used.add((kind, key))
+            return fn(key, *args, **kwargs)
+
+        return noted
+
+
+def test_the_list_covers_what_the_real_nodes_do_on_the_bus(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The five robot services, driving the paper's scenario in lockstep for 5 s of sim time:
+    every key each one publishes, subscribes, serves, asks or watches is one its grant
+    allows (the secure stack would silently miss the rest)."""
+    import zennav.lab.lockstep as lockstep
+    from common.node import NodeContext
+    from sim.scenario import load_scenario
+
+    used: dict[str, set[tuple[str, str]]] = {}
+
+    def recording_context(name: str, bus: Any, *args: Any) -> NodeContext[Any]:
+        bus._transport = Recording(bus._transport, used.setdefault(name, set()))
+        return NodeContext(name, bus, *args)
+
+    monkeypatch.setattr(lockstep, "NodeContext", recording_context)
+    sc = load_scenario(REPO_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml")
+    lockstep.run(sc, lockstep.Arm.FUSION, max_time=5.0)
+    assert set(used) == set(ALL)
+    cfg = StackConfig(services=ALL, time_base="sim", robot=RobotParams(), namespace="lockstep")
+    allowed = {g.name: g.keys for g in grants(cfg)}
+    assert ("query", "zennav/lockstep/map") in used["global_planner"]
+    assert ("declare_queryable", "zennav/lockstep/map") in used["map_server"]
+    for name, uses in used.items():
+        kinds = {kind for kind, _ in uses}  # the recording saw what the node does
+        assert {"put", "declare_subscriber"} <= kinds, (name, kinds)
+        for kind, key in uses:
+            keys = allowed[name].get(kind, ())
+            assert keys, (name, kind, key)
+            assert any(zenoh.KeyExpr(k).includes(zenoh.KeyExpr(key)) for k in keys), (
+                name,
+                kind,
+                key,
+            )
