@@ -64,7 +64,6 @@ from common.messages import (
 )
 from common.movers import static_points
 from common.scan import F64, beam_ends
-from common.security import check_identity
 from common.stack import LoadedStack, load_stack, mesh
 from common.topics import Key, TopicError, Topics, check_name, topic
 
@@ -607,6 +606,8 @@ def run_service(spec: ServiceSpec[Any], argv: Sequence[str] | None = None) -> in
     topics = Topics(cfg.namespace)
     zenoh_file = loaded.zenoh_config_for(name)
     if cfg.security.enabled:
+        from common.identity import check_identity  # cryptography: the secure profile's only
+
         try:
             check_identity(loaded.keys, name)
         except ConfigError as exc:

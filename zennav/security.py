@@ -39,18 +39,12 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-from common.security import (
-    KeyFolder,
-    SecurityError,
-    check_identity,
-    load_passwords,
-    write_private,
-)
+from common.identity import check_identity
+from common.security import CERT_DAYS, KeyFolder, SecurityError, load_passwords, write_private
 from common.stack import UP, LoadedStack, StackConfig
 from common.topics import REGISTRY, Topics, topic
 from zennav.registry import BY_NAME, SPECS
 
-CERT_DAYS = 365  # [d] how long `zennav keys` certificates are valid
 DEFAULT_HOSTS = ("127.0.0.1", "localhost")  # every certificate's names: loopback
 SENDS = ("put", "declare_queryable", "reply", "liveliness_token")
 READS = ("declare_subscriber", "query", "liveliness_query", "declare_liveliness_subscriber")

@@ -19,18 +19,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from common.security import CERT_DAYS
 from common.stack import load_stack
 from common.topics import TopicError, check_name
 from zennav.errors import CliError
-from zennav.security import (
-    CERT_DAYS,
-    DEFAULT_HOSTS,
-    default_names,
-    endpoint_hosts,
-    identities,
-    make_keys,
-    write_configs,
-)
 
 
 def add_parser(sub: Any) -> None:
@@ -56,6 +48,9 @@ def add_parser(sub: Any) -> None:
 
 
 def keys_cmd(args: argparse.Namespace) -> int:
+    # here, not at the top: the cryptography package only for the commands that need it
+    from zennav.security import DEFAULT_HOSTS, default_names, endpoint_hosts, identities, make_keys
+
     hosts = list(DEFAULT_HOSTS) + list(args.host)
     if args.config is not None:
         cfg = load_stack(args.config).config
@@ -71,13 +66,15 @@ def keys_cmd(args: argparse.Namespace) -> int:
     names += [n for n in args.client if n not in names]
     if not 0 < args.days <= 3650:
         raise CliError(f"--days must be 1..3650, got {args.days}")
-    make_keys(args.out, names, hosts, args.days)
+    make_keys(args.out, names, hosts, days=args.days)
     print(f"{args.out}: a CA and {len(names)} identities ({', '.join(names)})")
     print(f"keep {args.out / 'ca.key'} apart: it signs new identities")
     return 0
 
 
 def security_cmd(args: argparse.Namespace) -> int:
+    from zennav.security import identities, write_configs
+
     loaded = load_stack(args.config)
     if not loaded.config.security.enabled:
         raise CliError(f"{loaded.path}: security.enabled is false")

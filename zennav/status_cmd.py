@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 from common.bus import BusError, ZenohBus
-from common.security import check_identity
 from common.stack import load_stack
 from common.topics import TopicError, Topics, check_name
 from zennav.errors import CliError
@@ -123,6 +122,8 @@ def client_zenoh_config(args: argparse.Namespace) -> Path | None:
         return None
     loaded = load_stack(path)  # ConfigError: one line, exit 2
     if loaded.config.security.enabled:
+        from common.identity import check_identity  # cryptography: the secure profile's only
+
         check_identity(loaded.keys, args.identity)
         zenoh_file = loaded.keys.zenoh_config(args.identity)
         if not zenoh_file.is_file():

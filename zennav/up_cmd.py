@@ -75,7 +75,6 @@ from common.messages import (
     VehicleStatus,
 )
 from common.node import ServiceSpec, service_config
-from common.security import check_identity
 from common.stack import UP, LoadedStack, load_stack, local_endpoints, mesh
 from common.topics import Topics
 from services.recorder.mcap_file import fresh_out, split_name
@@ -86,7 +85,6 @@ from zennav.drive_figure import DriveTrace, draw_drive
 from zennav.errors import CliError
 from zennav.goal_client import GOAL_HOLDER, GoalClient, Heard, Resent, listen
 from zennav.registry import BY_NAME, RECORDER, RERUN_SINK, SPECS
-from zennav.security import write_configs
 from zennav.status_cmd import remove_runtime, write_runtime
 
 T = TypeVar("T")
@@ -421,6 +419,8 @@ def run_cmd(args: argparse.Namespace) -> int:
     loaded = load_stack(path)  # ConfigError: one line, exit 2 (cli.main)
     plan = validate(loaded)
     if loaded.config.security.enabled:
+        from common.identity import check_identity  # cryptography: the secure profile's only
+
         for name in (*loaded.config.services, UP):  # SecurityError: one line, exit 2
             check_identity(loaded.keys, name)
     if args.check:
@@ -441,6 +441,8 @@ def run_cmd(args: argparse.Namespace) -> int:
 
     rerun_where: str | None = None
     if cfg.security.enabled:  # each process's Zenoh config, from this config and the specs
+        from zennav.security import write_configs
+
         write_configs(loaded, (*cfg.services, UP))  # SecurityError: one line, exit 2
     picked = not cfg.endpoints
     scheme = "tls" if cfg.security.enabled else "tcp"

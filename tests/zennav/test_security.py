@@ -18,8 +18,9 @@ import yaml
 import zenoh
 
 from common.config import ConfigError
+from common.identity import check_identity
 from common.kinematics import RobotParams
-from common.security import KeyFolder, SecurityConfig, SecurityError, check_identity
+from common.security import KeyFolder, SecurityConfig, SecurityError
 from common.stack import UP, StackConfig, load_stack
 from zennav.cli import main
 from zennav.security import access_control, grants, identities, make_keys, zenoh_document
