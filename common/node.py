@@ -659,12 +659,27 @@ def run_service(spec: ServiceSpec[Any], argv: Sequence[str] | None = None) -> in
         )
         return 2
     topics = Topics(cfg.namespace)
+    zenoh_file = loaded.zenoh_config_for(name)
+    if cfg.security.enabled:
+        from common.identity import check_identity  # cryptography: the secure profile's only
+
+        try:
+            check_identity(loaded.keys, name)
+        except ConfigError as exc:
+            log.error("bad config: %s", exc)
+            return 2
+        if zenoh_file is None or not zenoh_file.is_file():
+            log.error(
+                "bad config: %s: no %s (zennav security --config %s)",
+                loaded.path, zenoh_file, loaded.path,
+            )  # fmt: skip
+            return 2
     try:
         bus = ZenohBus.open(
             listen,
             connect,
             logger=logging.getLogger(f"zennav.{name}.bus"),
-            config_file=loaded.zenoh_config_path,
+            config_file=zenoh_file,
             qos=delivery(topics),
         )
     except BusError as exc:

@@ -436,6 +436,11 @@ def run_cmd(args: argparse.Namespace) -> int:
     path: Path = args.config if args.config is not None else DEFAULT_CONFIG
     loaded = load_stack(path)  # ConfigError: one line, exit 2 (cli.main)
     plan = validate(loaded)
+    if loaded.config.security.enabled:
+        from common.identity import check_identity  # cryptography: the secure profile's only
+
+        for name in (*loaded.config.services, UP):  # SecurityError: one line, exit 2
+            check_identity(loaded.keys, name)
     if args.check:
         print(f"ok: {loaded.path}")
         return 0
@@ -453,8 +458,13 @@ def run_cmd(args: argparse.Namespace) -> int:
         (out / "logs").mkdir(parents=True, exist_ok=True)
 
     rerun_where: str | None = None
+    if cfg.security.enabled:  # each process's Zenoh config, from this config and the specs
+        from zennav.security import write_configs
+
+        write_configs(loaded, (*cfg.services, UP))  # SecurityError: one line, exit 2
     picked = not cfg.endpoints
-    endpoints = local_endpoints(cfg.services) if picked else dict(cfg.endpoints)
+    scheme = "tls" if cfg.security.enabled else "tcp"
+    endpoints = local_endpoints(cfg.services, scheme) if picked else dict(cfg.endpoints)
     topics = Topics(cfg.namespace)
     recording = recording_path(plan, out)
     children: dict[str, Child] = {}
@@ -509,7 +519,7 @@ def run_cmd(args: argparse.Namespace) -> int:
             quiet = logging.getLogger("zennav.up.bus")
             quiet.setLevel(logging.ERROR)
             bus = ZenohBus.open(
-                *mesh(endpoints, UP), logger=quiet, config_file=plan.loaded.zenoh_config_path
+                *mesh(endpoints, UP), logger=quiet, config_file=loaded.zenoh_config_for(UP)
             )
         except BusError as exc:
             raise CliError(str(exc)) from None

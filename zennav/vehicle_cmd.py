@@ -28,7 +28,7 @@ from common.messages import VehicleStatus
 from common.topics import Topics
 from zennav import vehicle_sign
 from zennav.errors import CliError
-from zennav.status_cmd import add_common, open_client, stack_endpoints, topics_of
+from zennav.status_cmd import add_client, open_client, stack_endpoints, topics_of
 
 NO_VEHICLE = "no vehicle status on the bus (is mavlink_bridge running?)"
 BLOCKED = 3  # exit code: heard, but the vehicle will not move
@@ -43,7 +43,7 @@ def add_parser(sub: Any) -> None:
             "battery, commands sent/refused/suppressed, and why it will not move."
         ),
     )
-    add_common(p)
+    add_client(p)
     p.add_argument("--timeout", type=float, default=3.0, help="[s] longest wait (default 3)")
     p.add_argument("--json", action="store_true", help="one JSON line on stdout")
     p.set_defaults(func=run_cmd)
@@ -51,7 +51,9 @@ def add_parser(sub: Any) -> None:
     vehicle_sign.add_parser(actions)
 
 
-def fetch(topics: Topics, endpoints: list[str], timeout: float) -> VehicleStatus | None:
+def fetch(
+    topics: Topics, endpoints: list[str], timeout: float, args: argparse.Namespace
+) -> VehicleStatus | None:
     """The served status, else the next published one, within ``timeout`` [s]."""
     got: list[VehicleStatus] = []
     arrived = threading.Event()
@@ -60,7 +62,7 @@ def fetch(topics: Topics, endpoints: list[str], timeout: float) -> VehicleStatus
         got.append(msg)
         arrived.set()
 
-    bus = open_client(endpoints)
+    bus = open_client(endpoints, args)
     try:
         bus.subscribe(topics.vehicle, VehicleStatus, on_status)
         end = time.monotonic() + timeout
@@ -135,7 +137,7 @@ def run_cmd(args: argparse.Namespace) -> int:
     if not 0 < args.timeout < math.inf:
         raise CliError(f"--timeout must be finite and > 0 s, got {args.timeout}")
     endpoints = stack_endpoints(args.robot, args.connect)
-    st = fetch(topics, endpoints, args.timeout) if endpoints else None
+    st = fetch(topics, endpoints, args.timeout, args) if endpoints else None
     if st is None:
         print(NO_VEHICLE, file=sys.stderr)
         return 1
