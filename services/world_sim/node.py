@@ -90,11 +90,22 @@ class _World(Node):
         self.hit = ""
         self.lost = ""  # why the run is lost ("" unless it is)
 
+    def follow_holder(self) -> None:
+        """Hear the goal holder's goal status (asked for at once: a late joiner's answer)."""
+        self.held: GoalStatus | None = None  # the goal holder's newest word
+        key = self.topics.goal_status
+        self.follow(key, GoalStatus, self._on_goal_status, timeout=self.cfg.goal_timeout)
+
+    def _on_goal_status(self, msg: GoalStatus) -> None:
+        with self.lock:
+            self.held = msg
+
     def check_goal(self) -> None:
         """At start with no world to resume: a goal the holder says is still open was being
         driven to in a world this process no longer has, so the run is lost (said, not
         started over, and not waited on)."""
-        gs = self.bus.get(self.topics.goal_status, GoalStatus, timeout=self.cfg.goal_timeout)
+        with self.lock:
+            gs = self.held
         if gs is not None and gs.open:
             self.state = SimState.LOST
             self.lost = (
@@ -163,6 +174,7 @@ class WorldSimNode(_World):
     def start(self) -> None:
         self.cmd = self.latest("cmd_vel", self.topics.cmd_vel, Twist, self.cfg.stale_after)
         self.subscribe(self.topics.goal, Goal, self._on_goal)
+        self.follow_holder()
         if not self.resume_checkpoint():
             self.check_goal()
         self.publish_frame()
@@ -264,6 +276,7 @@ class SensorsOnlyNode(_World):
     def start(self) -> None:
         self.pose = self.latest("pose", self.topics.pose, PoseStamped, self.cfg.pose_max_age)
         self.subscribe(self.topics.goal, Goal, self._on_goal)
+        self.follow_holder()
         self.check_goal()
 
     def waiting_for(self) -> list[str]:

@@ -11,7 +11,7 @@ SPEC = ServiceSpec(
     config=WorldSimConfig,
     make_node=make_node,
     role="robot",
-    inputs=("cmd_vel", "goal"),  # and, once at start, it asks for goal_status (a lost run?)
+    inputs=("cmd_vel", "goal", "goal_status"),
     outputs=("clock", "obstacles", "scan", "odom", "pose", "sim_outcome"),
     files=(FileKey("scenario", "scenario", goal=True),),
     overrides=(Override("--checkpoint", "checkpoint"),),

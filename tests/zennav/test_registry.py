@@ -107,7 +107,7 @@ def test_a_service_waits_for_the_producers_of_what_it_consumes_only() -> None:
         "rerun_sink",
     )
     assert producers("map_server", stack) == ("world_sim",)  # the scan and pose it senses with
-    assert producers("world_sim", stack) == ("local_planner",)
+    assert producers("world_sim", stack) == ("keypoint_manager", "local_planner")
     assert producers("local_planner", stack) == (
         "map_server",
         "global_planner",
