@@ -24,6 +24,7 @@ keypoint_manager: {}
 local_planner: {}
 world_sim:
   scenario: ../zennav/scenarios/paper_fusion.yaml
+  checkpoint: /tmp/world_sim.checkpoint.json   # in the container's own files, as compose.yaml
 recorder:
   out: /recordings/zennav-{time}.mcap   # a volume: the host's build/recordings
 rerun_sink: {}          # writes out/rerun_sink.rrd: /out in its container, ./out on the host

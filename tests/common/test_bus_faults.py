@@ -428,7 +428,7 @@ def test_a_reopened_session_keeps_every_declaration(
         seq += 1
         other.publish(T.pose, PoseStamped(Header(0.0, seq), Pose2D(0.0, 0.0, 0.0)))
         return (
-            seq in poses
+            bool(poses)  # one of those sent so far (delivery is not synchronous)
             and T.alive("reopened") in alive_keys(other)
             and other.get(T.map, MapMsg, timeout=0.5) == the_map
             and (T.alive("other"), True) in seen

@@ -135,8 +135,11 @@ def stack(two_hosts: Any, tmp_path: Path, timeout: float | None = None) -> Itera
                 continue
             cfg = robot_cfg if host is robot else compute_cfg
             log = files.enter_context((tmp_path / f"{name}.log").open("wb"))
+            # each waits for the other host's services, so its status says when it lost them
+            there = [n for n, h in home.items() if n != "up" and h is not host]
             procs[name] = host.popen(
-                [sys.executable, "-m", f"services.{name}", "--config", str(cfg)],
+                [sys.executable, "-m", f"services.{name}", "--config", str(cfg)]
+                + [a for n in there for a in ("--peer", n)],
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 env=child_env(),

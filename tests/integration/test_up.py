@@ -330,5 +330,10 @@ def test_up_waits_for_the_remote_services_and_says_what_each_waits_for(tmp_path:
     assert doc["reached"] is False
     assert doc["goal"] == {"id": None, "state": None, "reason": ""}
     assert set(doc["services"]) == {"global_planner", "map_server"}
-    assert doc["services"]["map_server"] == {"pid": None, "restarts": None, "state": None}
+    assert doc["services"]["map_server"] == {
+        "pid": None,
+        "restarts": None,
+        "hangs": None,
+        "state": None,
+    }
     assert doc["services"]["global_planner"]["restarts"] == 0

@@ -126,7 +126,8 @@ def paper_runs(paper: Scenario) -> dict[Arm, RunResult]:
 
 
 def test_an_outcome_is_the_sims_verdict_or_stuck() -> None:
-    ended = [s for s in SimState if s.ended]
+    # a lost run (a sim restarted with no world to resume) cannot happen in lockstep
+    ended = [s for s in SimState if s.ended and s is not SimState.LOST]
     assert [Outcome(s.value) for s in ended] == [
         Outcome.REACHED,
         Outcome.TIMEOUT,
