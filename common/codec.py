@@ -44,6 +44,7 @@ M = TypeVar("M", bound=Message)
 TYPE_KEY = "_type"
 # Bump on any change to any message's layout or type name (1: bare-name tags; 3: PathMsg).
 WIRE_VERSION = 4
+_MAX_DIM = 2**31 - 1  # [-] largest size of any one array dimension
 _MAX_BIN = (
     MAX_MAP_SIDE * MAX_MAP_SIDE
 )  # [bytes] largest bin: a full map (a 1e6-point array is less)
@@ -219,6 +220,8 @@ class _Decoder:
                 raise self.fail(path, f"shape[{i}] must be {want}, got {got}")
         if shape[0] > spec.max_len:
             raise self.fail(path, f"more than {spec.max_len} rows ({shape[0]})")
+        if max(shape, default=0) > _MAX_DIM:  # with a 0 beside it the data would check out
+            raise self.fail(path, f"a size over {_MAX_DIM} ({max(shape)})")
         data = raw["data"]
         if not isinstance(data, bytes):
             raise self.fail(path, f"data must be bin, got {_kind_name(data)}")

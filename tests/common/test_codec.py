@@ -476,3 +476,16 @@ def test_the_largest_allowed_messages_round_trip() -> None:
     assert decode(m.PathMsg, encode(big_path)) == big_path
     with pytest.raises(DecodeError, match="exceeds"):
         decode(m.PathMsg, bytes(MAX_PAYLOAD + 1))
+
+
+def test_an_array_size_too_big_for_numpy_is_a_decode_error() -> None:
+    # with a 0 beside it, no data is needed: the size itself must be refused (the fuzzer's find)
+    cand = first(m.Candidates)
+    doc = msgpack.unpackb(encode(cand), raw=False)
+    doc["trajectories"] = {
+        "dtype": doc["trajectories"]["dtype"],
+        "shape": [0, 2**63, 2],
+        "data": b"",
+    }
+    with pytest.raises(DecodeError, match=r"Candidates\.trajectories: a size over 2147483647"):
+        decode(m.Candidates, msgpack.packb(doc, use_bin_type=True))
