@@ -818,6 +818,9 @@ def zenoh_config(
     config.insert_json5("connect/endpoints", json.dumps(endpoints_connect))
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("transport/shared_memory/enabled", "false")
+    if mode == "client":  # wait for the router, however late it comes (zenoh's default: fail)
+        config.insert_json5("connect/timeout_ms", "-1")
+        config.insert_json5("connect/exit_on_failure", "false")
     # Room for a burst: a node publishes several express samples at once (world_sim's clock,
     # pose, odom, scan, obstacles each step), each its own batch; with zenoh's 2 batches a
     # link, a subscriber of them all (local_planner, the recorder) lost some (DROP after 1 ms)
@@ -1403,6 +1406,16 @@ def _repair_loop(ref: weakref.ref[ZenohTransport], stop: threading.Event) -> Non
         except BusError as exc:  # the new session did not open: the bus fails from now on
             live._log.error("%s", exc)
         del live
+
+
+def open_router(
+    endpoints_listen: list[str], *, config_file: str | os.PathLike[str] | None = None
+) -> zenoh.Session:
+    """A Zenoh router (a router-mode session, what zenohd runs) listening on these endpoints:
+    it routes between the clients and peers that connect to it; BusError if it cannot open."""
+    if not endpoints_listen:
+        raise ValueError("a router needs at least one endpoint to listen on")
+    return _open_session(zenoh_config(endpoints_listen, [], "router", config_file=config_file))
 
 
 def _open_session(config: zenoh.Config) -> zenoh.Session:

@@ -130,6 +130,24 @@ def build(cls: type[T], data: Mapping[str, Any], where: str = "config") -> T:
         raise ConfigError(f"{where}: {exc}") from None
 
 
+def from_text(cls: type[Any], key: str, text: str, where: str) -> Any:
+    """The value of ``cls``'s field ``key`` written as ``text`` on a command line: as is for a
+    string field, else read as YAML (``[1.5, 2.0]``, ``null``, ``3``) and checked as a config
+    file's value would be; ConfigError naming ``where``."""
+    tp = typing.get_type_hints(cls)[key]
+    stringy = tp is str or (
+        typing.get_origin(tp) in (typing.Union, types.UnionType, typing.Literal)
+        and all(a is str or isinstance(a, str) or a is type(None) for a in typing.get_args(tp))
+    )
+    if stringy:
+        return text
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        raise ConfigError(f"{where}: {text!r} is not a value") from None
+    return _convert(tp, value, where)
+
+
 def load_yaml(path: str | os.PathLike[str]) -> dict[str, Any]:
     """A YAML file's top-level mapping; any failure is a one-line ConfigError naming the file."""
     p = Path(path)

@@ -51,7 +51,7 @@ import numpy.typing as npt
 
 from common.bus import DROPPABLE, RELIABLE, Bus, BusError, QoS, Subscription, Token, ZenohBus
 from common.clock import Clock, SimClock, TimeBase, WallClock
-from common.config import ConfigError, build
+from common.config import ConfigError, build, from_text
 from common.cpu import CpuShare, apply_cpu_policy, finish_share
 from common.kinematics import RobotParams, wrap_angle
 from common.messages import (
@@ -67,7 +67,7 @@ from common.messages import (
 )
 from common.movers import static_points
 from common.scan import F64, beam_ends
-from common.stack import LoadedStack, load_stack, mesh
+from common.stack import LoadedStack, links, load_stack
 from common.topics import Key, TopicError, Topics, check_name, topic
 
 STATUS_PERIOD = 1.0  # [s] wall, between heartbeats
@@ -592,8 +592,13 @@ class ServiceSpec(Generic[C]):
 
     def overridden(self, config: C, args: argparse.Namespace) -> C:
         """``config`` with the keys its flags were given; ConfigError for a bad value."""
-        values = {o.key: getattr(args, o.key) for o in self.overrides}
-        values = {k: v for k, v in values.items() if v is not None}
+        texts = {o.key: getattr(args, o.key) for o in self.overrides}
+        where = f"{self.name}: the command line"
+        values = {
+            k: from_text(self.config, k, v, f"{where}: {k}")
+            for k, v in texts.items()
+            if v is not None
+        }
         if not values:
             return config
         try:
@@ -623,6 +628,16 @@ def run_service(spec: ServiceSpec[Any], argv: Sequence[str] | None = None) -> in
         help="a service whose outputs this one consumes: ready waits for it (zennav up passes "
         "them)",
     )
+    parser.add_argument(
+        "--namespace", default=None, help="the robot's namespace (default: the config's)"
+    )
+    parser.add_argument(
+        "--router",
+        default=None,
+        metavar="ENDPOINT",
+        help="join the bus as a client of this Zenoh router (default: the config's router, "
+        "else the mesh)",
+    )
     for o in spec.overrides:
         parser.add_argument(
             o.flag, dest=o.key, choices=spec.choices(o.key), default=None, help=f"{name}.{o.key}"
@@ -650,9 +665,17 @@ def run_service(spec: ServiceSpec[Any], argv: Sequence[str] | None = None) -> in
     if cpu is not None:
         log.info("cpu: %s", apply_cpu_policy(cpu(config)))
     cfg = loaded.config
-    listen, connect = mesh(cfg.endpoints, name)
-    listen = args.listen if args.listen is not None else listen
-    connect = args.connect if args.connect is not None else connect
+    try:
+        if args.router is not None:
+            cfg = dataclasses.replace(cfg, router=args.router, endpoints={})
+        if args.namespace is not None:
+            cfg = dataclasses.replace(cfg, namespace=args.namespace)
+    except ValueError as exc:
+        log.error("bad command line: %s", exc)
+        return 2
+    how = links(cfg.endpoints, cfg.router, name)
+    listen = args.listen if args.listen is not None and how.mode == "peer" else how.listen
+    connect = args.connect if args.connect is not None and how.mode == "peer" else how.connect
     if not listen and not connect:
         log.error(
             "bad config: %s: endpoints has no entry for %r (or pass --listen)", loaded.path, name
@@ -678,6 +701,7 @@ def run_service(spec: ServiceSpec[Any], argv: Sequence[str] | None = None) -> in
         bus = ZenohBus.open(
             listen,
             connect,
+            how.mode,
             logger=logging.getLogger(f"zennav.{name}.bus"),
             config_file=zenoh_file,
             qos=delivery(topics),
@@ -698,7 +722,7 @@ def run_service(spec: ServiceSpec[Any], argv: Sequence[str] | None = None) -> in
         heartbeat = Heartbeat(ctx, node, args.peer)
         node.start()
         token = bus.announce(topics.alive(name))
-        log.info("up: listen %s, connect %s", ",".join(listen), ",".join(connect))
+        log.info("up: listen %s, connect %s (%s)", ",".join(listen), ",".join(connect), how.mode)
         heartbeat.poll(force=True)
         heartbeat.start_pulse()
         while not stop.is_set():

@@ -8,6 +8,7 @@ services: [map_server, global_planner, keypoint_manager, local_planner, world_si
 endpoints:                 # every service of the stack, here or on another host; "up" is
   up: tcp/127.0.0.1:7447   # the supervisor and the command-line tools. Omitted: loopback,
   map_server: tcp/127.0.0.1:7448   # free ports picked by `zennav up`
+router: null               # instead of endpoints: a Zenoh router every process is a client of
 zenoh_config: null         # a Zenoh JSON5 file (timeouts, ...), relative to here
 security: {enabled: false} # the secure profile (common/security.py): TLS, auth, access control
 goal: null                 # [m] ENU, what `zennav up` sends; null = the scenario's goal
@@ -28,7 +29,11 @@ if it dies, and stops it with them. A real vehicle (or a SITL started by hand) n
 
 Networking (one rule, for `zennav up` and for a service started by hand): every process
 listens on its own endpoint and connects to every other one's, an explicit full mesh with
-multicast scouting off, so no data depends on gossip or on one hub staying up.
+multicast scouting off, so no data depends on gossip or on one hub staying up. With
+``router`` instead, every process is a client of that Zenoh router (`zennav router`, or
+zenohd) and Zenoh's routing carries everything: the way for a fleet, whose robots would
+otherwise need a mesh of every service of every robot, and for hosts that reach one another
+only through a router (:func:`links`).
 
 A key that is neither a launch key nor a service of ``services`` is an error, and so is a
 listed service without its section: a rover config that forgets a section must not run on
@@ -82,6 +87,7 @@ class StackConfig:
     robot: RobotParams  # the robot profile every planner (and the sim's robot) uses
     namespace: str = "robot0"  # [-] bus namespace zennav/<namespace>
     endpoints: dict[str, str] = field(default_factory=dict)  # [-] name: endpoint; {} = local
+    router: str | None = None  # [-] a Zenoh router's endpoint: all are its clients; None: mesh
     zenoh_config: str | None = None  # [-] Zenoh JSON5 file, relative to the config file
     security: SecurityConfig = field(default_factory=SecurityConfig)  # the secure profile
     goal: tuple[float, float] | None = None  # [m] ENU; None = the scenario's goal
@@ -116,6 +122,15 @@ class StackConfig:
                 raise ValueError(
                     f"endpoints.{name}: {ep!r} is not a Zenoh endpoint like tcp/HOST:PORT"
                 )
+        if self.router is not None:
+            if re.fullmatch(ENDPOINT_PATTERN, self.router) is None:
+                raise ValueError(
+                    f"router: {self.router!r} is not a Zenoh endpoint like tcp/HOST:PORT"
+                )
+            if self.endpoints:
+                raise ValueError("router and endpoints are two ways to connect: give one")
+            if self.security.enabled:
+                raise ValueError("router: the secure profile runs on the mesh of endpoints only")
         if self.endpoints:
             missing = [s for s in self.services if s not in self.endpoints]
             if missing:
@@ -263,6 +278,22 @@ def local_endpoints(services: tuple[str, ...], scheme: str = "tcp") -> dict[str,
     base = free_port_base(len(services) + 1)
     ends = {UP: endpoint(base, scheme=scheme)}
     return ends | {n: endpoint(base + 1 + i, scheme=scheme) for i, n in enumerate(services)}
+
+
+@dataclass(frozen=True)
+class Links:
+    """How one process joins the bus: its Zenoh mode and endpoints."""
+
+    mode: str  # [-] peer (the mesh) or client (of a router)
+    listen: list[str]
+    connect: list[str]
+
+
+def links(endpoints: Mapping[str, str], router: str | None, name: str) -> Links:
+    """``name``'s links: a client of ``router`` when there is one, else its place in the mesh."""
+    if router is not None:
+        return Links("client", [], [router])
+    return Links("peer", *mesh(endpoints, name))
 
 
 def mesh(endpoints: Mapping[str, str], name: str) -> tuple[list[str], list[str]]:

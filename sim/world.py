@@ -10,6 +10,11 @@ the default limits (1 m/s, dt 0.1 s) it moves 0.1 m, far less than its 0.5 m dia
 
 Geometry is exact: the robot is a disc, a blocked cell is its closed square in world metres,
 and a moving obstacle is a disc. Off-map is blocked, as the grid says.
+
+A fleet's other robots (:class:`Peer`) are discs too, where their own worlds last put them
+(:meth:`World.set_peers`): the scanner sees them, the tracker tracks them as movers, and
+overlapping one is a collision with ``robot:<name>``. They come from outside, so they are not
+part of a snapshot: a restored world hears them again.
 """
 
 from __future__ import annotations
@@ -140,6 +145,24 @@ class StepResult:
 
 
 @dataclass(frozen=True)
+class Peer:
+    """Another robot of the fleet in this world: a disc that moves as its own world says."""
+
+    id: int  # [-] its tracker id (>= 0, apart from the scenario's movers' ids)
+    name: str  # [-] its namespace, in a collision's ``robot:<name>``
+    x: float  # [m] ENU centre
+    y: float  # [m] ENU centre
+    vx: float  # [m/s] ENU velocity
+    vy: float  # [m/s] ENU velocity
+    radius: float  # [m] > 0
+
+    def __post_init__(self) -> None:
+        values = (self.x, self.y, self.vx, self.vy, self.radius)
+        if not all(math.isfinite(v) for v in values) or not self.radius > 0 or self.id < 0:
+            raise ValueError(f"a peer needs finite numbers, radius > 0 and id >= 0, got {self}")
+
+
+@dataclass(frozen=True)
 class WorldSnapshot:
     """What of a :class:`World` changes as it runs (the rest is its scenario's): enough to
     resume it exactly where it was (:meth:`World.restore`)."""
@@ -203,6 +226,8 @@ class World:
         self._discs_t = math.nan
         self._discs = np.empty((0, 3))
         self._states: list[tuple[tuple[float, float], tuple[float, float]]] = []
+        self._peers: tuple[Peer, ...] = ()
+        self._peer_discs = np.empty((0, 3))
         hit = self.collision_at(self._state, 0.0)
         if hit is not None:
             raise WorldError(f"the start state {self._state} collides with {hit}")
@@ -271,6 +296,19 @@ class World:
         self._state, self._time = state, float(t)
         return self.collision_at(state, self._time)
 
+    @property
+    def peers(self) -> tuple[Peer, ...]:
+        return self._peers
+
+    def set_peers(self, peers: Sequence[Peer]) -> None:
+        """The fleet's other robots, as their worlds last reported them (replaces the last)."""
+        ids = [p.id for p in peers] + [ob.id for ob in self.moving]
+        if len(set(ids)) != len(ids):
+            raise WorldError(f"peer ids must be unique and apart from the movers', got {ids}")
+        self._peers = tuple(peers)
+        self._peer_discs = np.array([(p.x, p.y, p.radius) for p in peers], dtype=np.float64)
+        self._peer_discs = self._peer_discs.reshape(-1, 3)
+
     def collision_at(self, state: RobotState, t: float) -> str | None:
         """What the robot's disc at ``state``'s position overlaps at time t [s], or None."""
         ox, oy = self.known.origin
@@ -283,6 +321,9 @@ class World:
         for ob, (x, y, radius) in zip(self.moving, self._discs_at(t), strict=True):
             if math.hypot(x - state.x, y - state.y) < r + radius:
                 return f"moving:{ob.id}"
+        for p in self._peers:
+            if math.hypot(p.x - state.x, p.y - state.y) < r + p.radius:
+                return f"robot:{p.name}"
         return None
 
     def _discs_at(self, t: float) -> FloatArray:
@@ -309,7 +350,7 @@ class World:
     def mover_clearance(self, state: RobotState, t: float) -> float:
         """[m] :meth:`clearance` to the moving obstacles alone (inf without any)."""
         d = math.inf
-        for x, y, radius in self._discs_at(t):
+        for x, y, radius in (*self._discs_at(t), *self._peer_discs):
             d = min(d, math.hypot(x - state.x, y - state.y) - radius)
         return d - self.robot.radius
 
@@ -318,5 +359,13 @@ class World:
         at the current time and pose."""
         t = self.time
         s = self._state
-        ranges = self.scanner.scan(self.true_grid, (s.x, s.y), s.yaw, self._discs_at(t))
-        return ranges, self.tracker.track((s.x, s.y), self.moving, t, self._states)
+        discs = self._discs_at(t)
+        if len(self._peers):
+            discs = np.concatenate([discs, self._peer_discs])
+        ranges = self.scanner.scan(self.true_grid, (s.x, s.y), s.yaw, discs)
+        tracked = self.tracker.track((s.x, s.y), self.moving, t, self._states)
+        r2 = self.tracker.max_range**2
+        for p in self._peers:  # in range as the tracker's movers are
+            if (p.x - s.x) ** 2 + (p.y - s.y) ** 2 <= r2:
+                tracked.append(TrackedObstacle(p.id, p.x, p.y, p.vx, p.vy, p.radius))
+        return ranges, tracked

@@ -28,6 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
         record_cmd,
         recover_cmd,
         replay_cmd,
+        router_cmd,
         security_cmd,
         status_cmd,
         topics_cmd,
@@ -55,6 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     view_cmd.add_parser(sub)
     replay_cmd.add_parser(sub)
     security_cmd.add_parser(sub)
+    router_cmd.add_parser(sub)
     return parser
 
 

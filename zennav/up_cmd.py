@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import importlib.util
 import json
 import logging
@@ -85,7 +86,7 @@ from common.messages import (
     VehicleStatus,
 )
 from common.node import ServiceSpec, service_config
-from common.stack import UP, LoadedStack, load_stack, local_endpoints, mesh
+from common.stack import UP, LoadedStack, links, load_stack, local_endpoints, mesh
 from common.topics import Topics
 from services.recorder.mcap_file import fresh_out, split_name
 from services.recorder.node import out_path
@@ -111,6 +112,7 @@ STABLE_AFTER = 30.0  # [s] up this long: the backoff starts over
 STOP_GRACE = 5.0  # [s] for the children to exit on SIGTERM before they are killed
 GOAL_ACK = 3.0  # [s] wall, no status of our goal this long: ask the holder whether it has it
 PROGRESS = 1.0  # [s] wall, between progress lines
+FLEET_GO = "go"  # in a fleet's --fleet-sync folder: every member is ready, send the goals
 
 
 def add_parser(sub: Any) -> None:
@@ -143,6 +145,55 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--out", type=Path, default=None, help="folder for logs and summary.json")
     p.add_argument("--check", action="store_true", help="validate the config only, start nothing")
     p.add_argument("--json", action="store_true", help="one JSON line on stdout at the end")
+    p.add_argument(
+        "--namespace", default=None, help="the robot's namespace (default: the config's)"
+    )
+    p.add_argument(
+        "--router",
+        default=None,
+        metavar="ENDPOINT",
+        help="every process joins the bus as a client of this Zenoh router (zennav router), "
+        "instead of the config's endpoints",
+    )
+    p.add_argument(
+        "--goal",
+        nargs=2,
+        type=float,
+        default=None,
+        metavar=("X", "Y"),
+        help="[m] ENU, the goal to send (default: the config's, else the scenario's)",
+    )
+    p.add_argument(
+        "--robots",
+        type=int,
+        default=None,
+        metavar="N",
+        help="a fleet: N robots, each its own stack and namespace, in one shared world "
+        "through a Zenoh router (zennav/fleet.py)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="with --robots: the seed of the robots' places"
+    )
+    p.add_argument(
+        "--start",
+        nargs=3,
+        type=float,
+        default=None,
+        metavar=("X", "Y", "YAW"),
+        help="[m, m, rad] ENU, where world_sim starts this robot (a fleet's member; default: "
+        "the scenario's start)",
+    )
+    p.add_argument(
+        "--fleet",
+        action="append",
+        default=[],
+        metavar="ROBOT",
+        help="another robot's namespace in the same world: world_sim makes it an obstacle "
+        "where its world says it is (repeat for each; a fleet over several machines)",
+    )
+    # A member of `up --robots` (zennav/fleet.py passes these): no observers, a shared start.
+    p.add_argument("--no-observers", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--fleet-sync", type=Path, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=run_cmd)
 
 
@@ -210,6 +261,30 @@ def validate(loaded: LoadedStack) -> Plan:
         if grid.is_blocked(*grid.world_to_cell(*goal)):
             raise ConfigError(f"{where}: goal: {goal} is in a blocked cell or off the map")
     return Plan(loaded, sections, scenario, goal)
+
+
+def with_flags(loaded: LoadedStack, args: argparse.Namespace) -> LoadedStack:
+    """The stack config as up's flags change it: the namespace, a router instead of the
+    endpoints, the goal, and a fleet's member without the observers."""
+    cfg = loaded.config
+    changes: dict[str, Any] = {}
+    if args.namespace is not None:
+        changes["namespace"] = args.namespace
+    if args.router is not None:
+        changes.update(router=args.router, endpoints={})
+    if args.goal is not None:
+        changes["goal"] = tuple(args.goal)
+    if args.no_observers:
+        robot = [n for n in cfg.services if n not in BY_NAME or BY_NAME[n].role == "robot"]
+        changes["services"] = tuple(robot)
+    if not changes:
+        return loaded
+    try:
+        cfg = dataclasses.replace(cfg, **changes)
+    except ValueError as exc:
+        raise CliError(f"{loaded.path}: with the command line's flags: {exc}") from None
+    sections = {n: v for n, v in loaded.sections.items() if n in cfg.services}
+    return dataclasses.replace(loaded, config=cfg, sections=sections)
 
 
 def _load(loaded: LoadedStack, key: str, relative: str, loader: Callable[[Path], T]) -> T:
@@ -434,7 +509,11 @@ class RunTrace:
 def run_cmd(args: argparse.Namespace) -> int:
     started = time.monotonic()  # the start-up's times count from here
     path: Path = args.config if args.config is not None else DEFAULT_CONFIG
-    loaded = load_stack(path)  # ConfigError: one line, exit 2 (cli.main)
+    loaded = with_flags(load_stack(path), args)  # ConfigError: one line, exit 2 (cli.main)
+    if args.robots is not None:
+        from zennav.fleet import run_fleet
+
+        return run_fleet(args, loaded)
     plan = validate(loaded)
     if loaded.config.security.enabled:
         from common.identity import check_identity  # cryptography: the secure profile's only
@@ -462,9 +541,10 @@ def run_cmd(args: argparse.Namespace) -> int:
         from zennav.security import write_configs
 
         write_configs(loaded, (*cfg.services, UP))  # SecurityError: one line, exit 2
-    picked = not cfg.endpoints
+    picked = not cfg.endpoints and cfg.router is None
     scheme = "tls" if cfg.security.enabled else "tcp"
     endpoints = local_endpoints(cfg.services, scheme) if picked else dict(cfg.endpoints)
+    up_links = links(endpoints, cfg.router, UP)
     topics = Topics(cfg.namespace)
     recording = recording_path(plan, out)
     children: dict[str, Child] = {}
@@ -481,6 +561,12 @@ def run_cmd(args: argparse.Namespace) -> int:
         where = out if out is not None else scratch
         overrides[WORLD_SIM.name] = {"checkpoint": str((where / CHECKPOINT).absolute())}
         (where / CHECKPOINT).unlink(missing_ok=True)
+        if args.start is not None:  # a fleet's member: its place in the shared world
+            overrides[WORLD_SIM.name]["start"] = json.dumps(args.start)
+            assert plan.goal is not None
+            overrides[WORLD_SIM.name]["goal"] = json.dumps(list(plan.goal))
+        if args.fleet:
+            overrides[WORLD_SIM.name]["fleet"] = json.dumps(args.fleet)
     rerun = plan.section(RERUN_SINK)
     if rerun is not None:
         overrides[RERUN_SINK.name], rerun_where = rerun_args(args.headless, rerun, out)
@@ -488,6 +574,10 @@ def run_cmd(args: argparse.Namespace) -> int:
         argv = [sys.executable, "-m", f"services.{name}", "--config", str(loaded.path)]
         argv += BY_NAME[name].argv(overrides.get(name, {}))
         argv += [a for p in producers(name, cfg.stack_services) for a in ("--peer", p)]
+        if args.namespace is not None:
+            argv += ["--namespace", cfg.namespace]
+        if args.router is not None:
+            argv += ["--router", args.router]
         if picked:
             listen, connect = mesh(endpoints, name)
             argv += [a for ep in listen for a in ("--listen", ep)]
@@ -519,12 +609,17 @@ def run_cmd(args: argparse.Namespace) -> int:
             quiet = logging.getLogger("zennav.up.bus")
             quiet.setLevel(logging.ERROR)
             bus = ZenohBus.open(
-                *mesh(endpoints, UP), logger=quiet, config_file=loaded.zenoh_config_for(UP)
+                up_links.listen,
+                up_links.connect,
+                up_links.mode,
+                logger=quiet,
+                config_file=loaded.zenoh_config_for(UP),
             )
         except BusError as exc:
             raise CliError(str(exc)) from None
         # where `zennav status` / `zennav goal` find this stack's mesh (ports may be picked now)
-        runtime = write_runtime(cfg.namespace, list(endpoints.values()), loaded.path)
+        reach = [cfg.router] if cfg.router is not None else list(endpoints.values())
+        runtime = write_runtime(cfg.namespace, reach, loaded.path)
         listen_stack(bus, topics, heard, trace)
         for c in children.values():
             c.start()
@@ -603,6 +698,7 @@ class Supervisor:
         self.plan_goal = plan.goal  # [m] the goal the run is following, for its figure
         self.back: dict[str, int | None] = {}  # the restarted process said to be back, by name
         self.deadlines = {n: deadline(self.cfg, n) for n in self.services}  # [s] by role
+        self.hold_goal: Path | None = None  # a fleet's member: the goal waits for this file
 
     # -- the goal ----------------------------------------------------------------------------
 
@@ -723,10 +819,14 @@ class Supervisor:
                     others = len(self.services) - n
                     but = f" ({len(ready) - n} of {others} observers)" if others else ""
                     _say(f"the robot's {n} services ready in {now - t0:.1f} s{but}")
-                    if self.plan.goal is not None:
-                        self.send_goal(bus)
-                    else:
+                    if self.plan.goal is None:
                         _say("no goal in the config: send one with `zennav goal X Y`")
+                    elif args.fleet_sync is None:
+                        self.send_goal(bus)
+                    else:  # a fleet's member: the goal goes when the whole fleet is ready
+                        sync: Path = args.fleet_sync
+                        (sync / f"{self.cfg.namespace}.ready").touch()
+                        self.hold_goal = sync / FLEET_GO
                 elif now > ready_deadline:
                     _say(
                         f"not ready after {self.cfg.ready_timeout:g} s: "
@@ -741,6 +841,9 @@ class Supervisor:
                         f"{self.not_ready_text(ready)}"
                     )
                 continue
+            if self.hold_goal is not None and self.hold_goal.exists():
+                self.hold_goal = None
+                self.send_goal(bus)
             self.check_holder(ready)
             gs = self.goal_status()
             with self.heard.lock:

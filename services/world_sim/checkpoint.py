@@ -38,10 +38,12 @@ class Checkpoint:
     d0: float  # [m] the start-goal distance progress is measured over
 
 
-def fingerprint(scenario_file: Path, robot: RobotParams) -> str:
-    """What a checkpoint must match to be resumed: the scenario file's bytes and the robot."""
+def fingerprint(scenario_file: Path, robot: RobotParams, placed: str = "") -> str:
+    """What a checkpoint must match to be resumed: the scenario file's bytes, the robot, and
+    ``placed``: where the section puts it (a fleet's robot has its own start and goal)."""
     h = hashlib.sha256(scenario_file.read_bytes())
     h.update(repr(robot).encode())
+    h.update(placed.encode())
     return h.hexdigest()
 
 

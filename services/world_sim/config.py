@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from common.clock import TimeBase
 from common.config import ConfigError
 from common.kinematics import Response
+from common.topics import check_name
 
 
 @dataclass(frozen=True)
@@ -27,6 +29,13 @@ class WorldSimConfig:
     # goal is active reports the run lost (it never starts the world over silently).
     checkpoint: str | None = None  # [-] file, relative to the config
     goal_timeout: float = 1.0  # [s] wall, at start: the holder's answer of the active goal
+    # A fleet on one bus (`zennav up --robots N`): this robot's own start and goal instead of
+    # the scenario's, and the other robots' namespaces. Each of them is a disc in this world
+    # where its own world_sim last put it (its pose and odometry on the bus): scanned, tracked
+    # as a mover, and a collision with ``robot:<name>`` when this robot overlaps it.
+    start: tuple[float, float, float] | None = None  # [m, m, rad] ENU x, y, yaw; None: scenario's
+    goal: tuple[float, float] | None = None  # [m] ENU; None: the scenario's
+    fleet: tuple[str, ...] = ()  # [-] the other robots' namespaces
     # The sim's robot answering its commands late, as a vehicle does (a measured one's:
     # `zennav experiment vehicle`); all 0: at once, within the acceleration limits.
     response: Response = field(default_factory=Response)
@@ -38,6 +47,13 @@ class WorldSimConfig:
             raise ValueError("stale_after, paused_period must be > 0, max_catch_up >= 1")
         if not self.goal_timeout > 0:
             raise ValueError(f"goal_timeout must be > 0 s, got {self.goal_timeout!r}")
+        for v in (*(self.start or ()), *(self.goal or ())):
+            if not math.isfinite(v):
+                raise ValueError(f"start and goal must be finite, got {self.start}, {self.goal}")
+        for name in self.fleet:
+            check_name("fleet robot", name)  # TopicError is a ValueError
+        if len(set(self.fleet)) != len(self.fleet):
+            raise ValueError(f"fleet must name each robot once, got {list(self.fleet)}")
         if not self.pose_max_age > 0:
             raise ValueError(f"pose_max_age must be > 0 s, got {self.pose_max_age!r}")
 

@@ -34,9 +34,12 @@ and keeps no checkpoint: a restart during a goal is a lost run.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -56,11 +59,14 @@ from common.messages import (
     Twist,
 )
 from common.node import Node, NodeContext
+from common.topics import Topics
 from services.world_sim import checkpoint
 from services.world_sim.config import WorldSimConfig
 from sim.scenario import Scenario, build_world, load_scenario
 from sim.sensors import RangeScanner
-from sim.world import FloatArray, World
+from sim.world import FloatArray, Peer, World, WorldError
+
+PEER_ID = 10_000  # [-] the tracker id of the fleet's first other robot (the movers' are below)
 
 
 def load(ctx: NodeContext[WorldSimConfig]) -> Scenario:
@@ -80,8 +86,16 @@ class _World(Node):
         self.cfg: WorldSimConfig = ctx.config
         self.cfg.check_time_base(ctx.time_base, "world_sim")
         sc = scenario if scenario is not None else load(ctx)
+        c = self.cfg
+        if c.start is not None or c.goal is not None:  # a fleet's robot: its own start, goal
+            start = c.start if c.start is not None else (*sc.start, sc.start_yaw)
+            goal = c.goal if c.goal is not None else sc.goal
+            sc = dataclasses.replace(sc, start=start[:2], start_yaw=start[2], goal=goal)
         self.scenario = sc
-        self.world = build_world(sc, ctx.robot, self.cfg.response)
+        try:
+            self.world = build_world(sc, ctx.robot, self.cfg.response)
+        except WorldError as exc:
+            raise ConfigError(f"world_sim: {exc}") from None
         self.timeout = sc.timeout(ctx.robot)
         self.goal_tol = sc.spec.goal_tolerance
         self.goal = sc.goal
@@ -89,6 +103,39 @@ class _World(Node):
         self.state = SimState.PAUSED if self.cfg.start_on_goal else SimState.RUNNING
         self.hit = ""
         self.lost = ""  # why the run is lost ("" unless it is)
+
+    def watch_fleet(self) -> None:
+        """Hear the fleet's other robots: the pose and odometry their worlds publish."""
+        self.peer_poses: dict[str, PoseStamped] = {}
+        self.peer_odom: dict[str, Twist] = {}
+        for name in self.cfg.fleet:
+            tp = Topics(name)
+            self.subscribe(
+                tp.pose, PoseStamped, functools.partial(self._on_peer, self.peer_poses, name)
+            )
+            self.subscribe(tp.odom, Twist, functools.partial(self._on_peer, self.peer_odom, name))
+
+    def _on_peer(self, into: dict[str, Any], name: str, msg: Any) -> None:
+        with self.lock:
+            into[name] = msg
+
+    def place_peers(self) -> None:
+        """The other robots into the world where they last were (a robot heard of once stays
+        there: a robot whose world went quiet has stopped, it has not vanished)."""
+        if not self.cfg.fleet:
+            return
+        peers = []
+        with self.lock:
+            for i, name in enumerate(self.cfg.fleet):
+                pose = self.peer_poses.get(name)
+                if pose is None:
+                    continue
+                odom = self.peer_odom.get(name)
+                v = odom.v if odom is not None else 0.0
+                p = pose.pose
+                vx, vy = v * math.cos(p.yaw), v * math.sin(p.yaw)
+                peers.append(Peer(PEER_ID + i, name, p.x, p.y, vx, vy, self.ctx.robot.radius))
+        self.world.set_peers(peers)
 
     def follow_holder(self) -> None:
         """Hear the goal holder's goal status (asked for at once: a late joiner's answer)."""
@@ -166,7 +213,9 @@ class WorldSimNode(_World):
         cp = self.cfg.checkpoint
         self.checkpoint = ctx.resolve(cp) if cp is not None else None
         self.world_of = (
-            checkpoint.fingerprint(ctx.resolve(self.cfg.scenario), ctx.robot)
+            checkpoint.fingerprint(
+                ctx.resolve(self.cfg.scenario), ctx.robot, f"{self.cfg.start}{self.cfg.goal}"
+            )
             if self.checkpoint is not None
             else ""
         )
@@ -175,6 +224,7 @@ class WorldSimNode(_World):
         self.cmd = self.latest("cmd_vel", self.topics.cmd_vel, Twist, self.cfg.stale_after)
         self.subscribe(self.topics.goal, Goal, self._on_goal)
         self.follow_holder()
+        self.watch_fleet()
         if not self.resume_checkpoint():
             self.check_goal()
         self.publish_frame()
@@ -229,6 +279,7 @@ class WorldSimNode(_World):
 
     def tick(self) -> None:
         now = self.wall()
+        self.place_peers()
         if not self.running:
             if now - self.last_pub >= self.cfg.paused_period:
                 self.publish_frame()
@@ -277,6 +328,7 @@ class SensorsOnlyNode(_World):
         self.pose = self.latest("pose", self.topics.pose, PoseStamped, self.cfg.pose_max_age)
         self.subscribe(self.topics.goal, Goal, self._on_goal)
         self.follow_holder()
+        self.watch_fleet()
         self.check_goal()
 
     def waiting_for(self) -> list[str]:
@@ -302,6 +354,7 @@ class SensorsOnlyNode(_World):
             return  # nothing new to sense around
         p = msg.pose  # finite: the codec drops a message that is not
         self.detail = ""
+        self.place_peers()
         self.last_sense, self.sensed = now, (msg.header.stamp, msg.header.seq)
         with self.lock:
             t = max(self.world_time(now), self.world.time)

@@ -14,6 +14,11 @@ SPEC = ServiceSpec(
     inputs=("cmd_vel", "goal", "goal_status"),
     outputs=("clock", "obstacles", "scan", "odom", "pose", "sim_outcome"),
     files=(FileKey("scenario", "scenario", goal=True),),
-    overrides=(Override("--checkpoint", "checkpoint"),),
+    overrides=(
+        Override("--checkpoint", "checkpoint"),
+        Override("--start", "start"),
+        Override("--goal", "goal"),
+        Override("--fleet", "fleet"),
+    ),
     check=WorldSimConfig.check_time_base,
 )

@@ -6,7 +6,7 @@ from typing import Any
 
 
 def add_parser(sub: Any) -> None:
-    from zennav.lab.bench import astar, bridge, bus, dwa, record
+    from zennav.lab.bench import astar, bridge, bus, dwa, record, scale
 
     p = sub.add_parser("bench", help="measure speed")
     b = p.add_subparsers(dest="bench", required=True, parser_class=type(p))
@@ -15,3 +15,4 @@ def add_parser(sub: Any) -> None:
     bus.add_parser(b)
     record.add_parser(b)
     bridge.add_parser(b)
+    scale.add_parser(b)
