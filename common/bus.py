@@ -821,6 +821,10 @@ def zenoh_config(
     if mode == "client":  # wait for the router, however late it comes (zenoh's default: fail)
         config.insert_json5("connect/timeout_ms", "-1")
         config.insert_json5("connect/exit_on_failure", "false")
+        # and once it is back, find it within a second (zenoh's retries grow to 4 s apart): a
+        # router restarted under a fleet leaves every client silent for as long as it retries
+        retry = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
+        config.insert_json5("connect/retry", json.dumps(retry))
     # Room for a burst: a node publishes several express samples at once (world_sim's clock,
     # pose, odom, scan, obstacles each step), each its own batch; with zenoh's 2 batches a
     # link, a subscriber of them all (local_planner, the recorder) lost some (DROP after 1 ms)

@@ -19,12 +19,14 @@ itself). Each member's run goes into ``--out``/<name>/ (its logs, summary.json, 
 Progress goes to stderr once a second: robots reached, driving, collided. With --until-goal it
 ends when every member has ended: exit 0 when every robot reached its goal. --json prints one
 line: {"robots", "reached", "collisions": {"robot", "other"}, "real_time", "closest_m", "saw":
-{name: robots it tracked}, "pose_to_cmd_ms": {"median", "p99", "samples"}, "members": {name:
-its summary}}; "closest_m" is the least distance between two robots' centres as heard here,
-and "real_time" is the slowest robot's sim
-seconds per wall second over its drive divided by the speedup (1.0: it kept real time), and
-"pose_to_cmd_ms" is the time from a pose to the command of the same stamp, both as this
-process hears them through the router, over every robot.
+{name: robots it tracked}, "pose_to_cmd_ms": {"median", "p99", "samples"}, "router":
+{"restarts"} (null with --router), "members": {name: its summary}}:
+
+- "closest_m": the least distance between two robots' centres, as heard here;
+- "real_time": the slowest robot's sim seconds per wall second over its drive, over the
+  speedup (1.0: it kept real time);
+- "pose_to_cmd_ms": from a pose to the command of the same stamp, both as this process hears
+  them through the router, over every robot.
 """
 
 from __future__ import annotations
@@ -334,6 +336,9 @@ class Fleet:
                 if lat_ms
                 else None,
                 "samples": len(lat_ms),
+            },
+            "router": {
+                "restarts": self.children["router"].restarts if "router" in self.children else None
             },
             "members": members,
         }

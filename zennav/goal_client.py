@@ -109,6 +109,17 @@ class Heard:
             return f"stuck in its work for {st.busy + silent:.1f} s"
         return None
 
+    def all_silent(self, longer_than: float) -> float | None:
+        """[s] since the newest heartbeat of any service, when that is over ``longer_than``
+        (every one silent at once: the listener is cut off from the bus, or they all are from
+        it, and no single service can be judged hung); else None."""
+        with self.lock:
+            newest = max(self.status_at.values(), default=None)
+        if newest is None:
+            return None
+        silent = time.monotonic() - newest
+        return silent if silent > longer_than else None
+
     def speed(self) -> float | None:
         """[m/s] over the poses of the last ~second of their own stamps; None when no pose
         came for a second (a sim that stopped after the goal, a vehicle gone): not known."""

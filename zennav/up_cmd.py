@@ -699,6 +699,8 @@ class Supervisor:
         self.back: dict[str, int | None] = {}  # the restarted process said to be back, by name
         self.deadlines = {n: deadline(self.cfg, n) for n in self.services}  # [s] by role
         self.hold_goal: Path | None = None  # a fleet's member: the goal waits for this file
+        self.cut_off = False  # every heartbeat missing at once (said once)
+        self.linked_since: float | None = time.monotonic()  # [s] this bus linked since; None: cut
 
     # -- the goal ----------------------------------------------------------------------------
 
@@ -761,7 +763,23 @@ class Supervisor:
 
     def kill_hung(self) -> None:
         """SIGKILL a child whose heartbeat misses its deadline (stopped, or stuck in its
-        work); the supervision restarts it as any that died."""
+        work); the supervision restarts it as any that died. Not while every heartbeat is
+        missing at once: then it is this process that hears nothing (a router restarting, a
+        link cut), and killing the services would only lose their state."""
+        if self.linked_since is None or time.monotonic() - self.linked_since < self.cfg.hang_after:
+            return  # silence is evidence only once this process has heard the bus that long
+        silent = self.heard.all_silent(self.cfg.hang_after)
+        if silent is not None:
+            if not self.cut_off:
+                _say(
+                    f"no heartbeat from any service for {silent:.1f} s: cut off from the bus "
+                    "(no service is judged hung until they are heard again)"
+                )
+            self.cut_off = True
+            return
+        if self.cut_off:
+            self.cut_off = False
+            _say("the services are heard again")
         for name, c in self.children.items():
             if c.proc is None or c.restart_at is not None or c.proc.poll() is not None:
                 continue
@@ -809,6 +827,12 @@ class Supervisor:
         n = len(gating)
         while not self.stop.wait(0.05):
             now = time.monotonic()
+            if bus.health.isolated:
+                if self.linked_since is not None:
+                    _say("cut off from the bus: every link is down")
+                self.linked_since = None
+            elif self.linked_since is None:
+                self.linked_since = now
             self.kill_hung()
             supervise_children(self.children, now)
             ready = self.heard.ready(self.services, self.pids(), self.deadlines)

@@ -17,6 +17,9 @@ class KeypointManagerConfig(KeypointConfig):
     scan_pose_gap: float = 0.25  # [s] widest gap between the poses a scan is placed between
     obstacles_max_age: float = 0.5  # [s] tracked movers older than this are not used
     status_period: float = 1.0  # [s] the goal status again, unchanged
+    # An open goal with no path (nor a failed plan) this long asks the planner again: a path
+    # or its request can be lost on the way (a router restarting drops what it carries).
+    path_timeout: float = 3.0  # [s]
     vehicle_wait: float = 0.0  # [s] an open goal whose vehicle cannot drive this long (the
     # bridge's VehicleStatus: not GUIDED and armed, rebooting, the pilot's) is aborted with
     # the bridge's reason; 0: it waits. Without a bridge nothing is aborted.
@@ -28,5 +31,10 @@ class KeypointManagerConfig(KeypointConfig):
         if not self.request_period >= 0:
             raise ValueError(f"request_period must be >= 0, got {self.request_period!r}")
         require_positive(
-            self, "pose_max_age", "scan_pose_gap", "obstacles_max_age", "status_period"
+            self,
+            "pose_max_age",
+            "scan_pose_gap",
+            "obstacles_max_age",
+            "status_period",
+            "path_timeout",
         )

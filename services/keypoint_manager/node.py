@@ -64,6 +64,7 @@ class KeypointManagerNode(Node):
         self.last_request = -math.inf
         self.state: FollowState | None = None  # the last one logged
         self.held_since: float | None = None  # [s] since when the vehicle cannot drive
+        self.path_asked: float | None = None  # [s] an open goal has waited for a path since
 
     def start(self) -> None:
         t = self.topics
@@ -157,6 +158,28 @@ class KeypointManagerNode(Node):
             self.last_status = now
             self.bus.publish(self.topics.goal_status, msg)
 
+    def _ask_for_a_path(self) -> None:
+        """An open goal still without a path (and no failed plan): ask the planner again every
+        ``path_timeout``, since a path (or the goal status it plans from) can be lost."""
+        with self.lock:
+            g = self.goal
+            waiting = g is not None and g.open and self.pending is None and self.failed is None
+        if not waiting or self.manager is not None:
+            self.path_asked = None
+            return
+        assert g is not None
+        now = self.clock.now()
+        if self.path_asked is None or now < self.path_asked:  # (a sim that restarted)
+            self.path_asked = now
+            return
+        if now - self.path_asked >= self.cfg.path_timeout:
+            self.path_asked = now
+            why = f"no path heard for goal {g.id} in {self.cfg.path_timeout:g} s"
+            self.log.warning("%s: asking again", why)
+            self.bus.publish(
+                self.topics.replan, ReplanRequest(self.header(self.topics.replan), why)
+            )
+
     def _adopt_path(self) -> bool:
         with self.lock:
             path, self.pending = self.pending, None
@@ -225,6 +248,7 @@ class KeypointManagerNode(Node):
         self._watch_vehicle()
         seen = self._new_obstacles()
         self.publish_status()
+        self._ask_for_a_path()
         pose = self.sensors.pose.fresh()
         new_pose = self.sensors.pose.count != self.poses_used
         self.poses_used = self.sensors.pose.count

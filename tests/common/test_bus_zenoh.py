@@ -322,6 +322,13 @@ def test_config_has_explicit_endpoints_and_no_multicast() -> None:
         zenoh_config([], [], mode="bridge")
 
 
+def test_a_client_waits_for_its_router_however_late_it_comes() -> None:
+    config = zenoh_config([], ["tcp/127.0.0.1:7447"], mode="client")
+    assert json.loads(config.get_json("mode")) == "client"
+    assert json.loads(config.get_json("connect/timeout_ms")) == -1
+    assert json.loads(config.get_json("connect/exit_on_failure")) is False
+
+
 def test_open_fails_cleanly_on_a_taken_port() -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))

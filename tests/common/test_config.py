@@ -11,7 +11,7 @@ from typing import Any, Literal
 
 import pytest
 
-from common.config import ConfigError, build, load, load_yaml
+from common.config import ConfigError, build, from_text, load, load_yaml
 from common.kinematics import RobotParams
 
 
@@ -297,3 +297,23 @@ def test_unreadable_file(tmp_path: Path) -> None:
         load_yaml(p)
     assert str(info.value).startswith(f"{p}: cannot read: ")
     assert "\n" not in str(info.value)
+
+
+@dataclass(frozen=True)
+class Placed:
+    start: tuple[float, float, float] | None = None
+    names: tuple[str, ...] = ()
+    path: str | None = None
+    mode: Literal["a", "b"] = "a"
+
+
+def test_a_command_lines_text_is_read_as_the_fields_type() -> None:
+    assert from_text(Placed, "start", "[1.5, 2, -0.5]", "x") == (1.5, 2.0, -0.5)
+    assert from_text(Placed, "start", "null", "x") is None
+    assert from_text(Placed, "names", "[robot1, robot2]", "x") == ("robot1", "robot2")
+    assert from_text(Placed, "path", "null", "x") == "null"  # a string field takes it as is
+    assert from_text(Placed, "mode", "b", "x") == "b"
+    with pytest.raises(ConfigError, match=r"^w\.start: expected 3 items, got 2$"):
+        from_text(Placed, "start", "[1, 2]", "w.start")
+    with pytest.raises(ConfigError, match=r"^w: '\[1, 2' is not a value$"):
+        from_text(Placed, "start", "[1, 2", "w")

@@ -16,6 +16,7 @@ from common.stack import (
     StackConfig,
     endpoint,
     free_port_base,
+    links,
     load_stack,
     local_endpoints,
     mesh,
@@ -258,3 +259,42 @@ def test_the_shipped_stack_config_loads_and_every_section_builds() -> None:
         assert isinstance(service_config(loaded, name, cls), cls)
     scenario = yaml.safe_load(path.read_text())["world_sim"]["scenario"]
     assert loaded.resolve(scenario).is_file()
+
+
+ROUTED = """\
+namespace: robot3
+time_base: sim
+services: [map_server]
+router: tcp/10.0.0.1:7447
+robot: {}
+map_server: {map: maps/office.yaml}
+"""
+
+
+def test_with_a_router_every_process_is_its_client(tmp_path: Path) -> None:
+    cfg = load_stack(write(tmp_path, ROUTED)).config
+    assert cfg.router == "tcp/10.0.0.1:7447"
+    assert cfg.endpoints == {}
+    for name in ("map_server", UP):
+        how = links(cfg.endpoints, cfg.router, name)
+        assert (how.mode, how.listen, how.connect) == ("client", [], ["tcp/10.0.0.1:7447"])
+    eps = {UP: "tcp/127.0.0.1:7447", "map_server": "tcp/127.0.0.1:7448"}
+    how = links(eps, None, "map_server")  # no router: the mesh
+    assert (how.mode, how.listen, how.connect) == ("peer", [eps["map_server"]], [eps[UP]])
+
+
+@pytest.mark.parametrize(
+    ("extra", "why"),
+    [
+        ("router: 10.0.0.1\n", "router: '10.0.0.1' is not a Zenoh endpoint"),
+        (
+            "endpoints: {map_server: tcp/127.0.0.1:7448}\n",
+            "router and endpoints are two ways to connect: give one",
+        ),
+    ],
+)
+def test_a_bad_router(tmp_path: Path, extra: str, why: str) -> None:
+    text = ROUTED.replace("router: tcp/10.0.0.1:7447\n", "") + extra
+    if "endpoints" in extra:
+        text += "router: tcp/10.0.0.1:7447\n"
+    assert why in error(tmp_path, text)

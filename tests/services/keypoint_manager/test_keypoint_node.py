@@ -130,6 +130,23 @@ def test_a_goal_is_accepted_published_and_served(rig: Rig) -> None:
     assert rig.kps == []  # no path yet: nothing to follow
 
 
+def test_a_goal_with_no_path_asks_the_planner_again_every_path_timeout(rig: Rig) -> None:
+    rig.goal(5)
+    rig.step(0.1, 1.5)
+    rig.step(2.8, 1.5)  # 2.9 s: not yet
+    assert rig.replans == []
+    rig.step(0.2, 1.5)
+    (asked,) = rig.replans
+    assert asked.reason == "no path heard for goal 5 in 3 s"
+    rig.step(3.1, 1.5)
+    assert len(rig.replans) == 2  # and again, until a path comes
+    rig.path(5)
+    rig.step(0.1, 1.5)
+    rig.step(5.0, 1.5)
+    assert len(rig.replans) == 2  # following it: no more asking
+    assert rig.states()[-1] == "active"
+
+
 def test_a_path_for_the_goal_makes_it_active_and_key_points_flow(rig: Rig) -> None:
     rig.goal(5)
     rig.node.tick()

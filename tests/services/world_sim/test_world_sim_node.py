@@ -19,6 +19,7 @@ from common.messages import (
     GoalStatus,
     Header,
     Message,
+    Pose2D,
     PoseStamped,
     Scan,
     SimOutcome,
@@ -29,7 +30,7 @@ from common.messages import (
 from common.node import NodeContext, make_clock
 from common.topics import Topics
 from services.world_sim.config import WorldSimConfig
-from services.world_sim.node import WorldSimNode
+from services.world_sim.node import PEER_ID, WorldSimNode
 from tests.common import bad_payloads
 
 T = Topics()
@@ -377,3 +378,35 @@ def test_a_non_finite_command_never_reaches_the_world(tmp_path: Path) -> None:
         rig.advance(0.05)
     assert rig.node.world.state.v == 0.0
     assert rig.node.bus.dropped_total == len(bad) + 60
+
+
+def test_the_fleets_other_robots_are_obstacles_where_their_worlds_put_them(
+    tmp_path: Path,
+) -> None:
+    rig = Rig(tmp_path, fleet=("robot1",))
+    other = Topics("robot1")
+    rig.stack.publish(other.pose, PoseStamped(Header(7.0, 1), Pose2D(3.5, 1.5, math.pi / 2)))
+    rig.stack.publish(other.odom, Twist(Header(7.0, 1), 0.5, 0.0))
+    rig.goal()
+    rig.advance(0.125)
+    tracked = [m for k, m in rig.frames if isinstance(m, TrackedObstacles)][-1].obstacles
+    assert [(o.id, o.x, o.y, o.radius) for o in tracked] == [(PEER_ID, 3.5, 1.5, 0.25)]
+    assert tracked[0].vx == pytest.approx(0.0, abs=1e-12)
+    assert tracked[0].vy == pytest.approx(0.5)
+    for _ in range(100):  # straight at it: the discs touch at x = 3.0
+        rig.cmd(1.0)
+        rig.advance(0.125)
+        if not rig.node.running:
+            break
+    last = rig.outcomes()[-1]
+    assert (last.state, last.hit) == ("collision", "robot:robot1")
+    assert 3.0 < last.x <= 3.0 + 1.0 * DT  # the first step whose end pose overlaps it
+
+
+def test_a_fleets_robot_starts_where_its_section_says(tmp_path: Path) -> None:
+    rig = Rig(tmp_path, start=(5.5, 6.5, 1.0), goal=(9.5, 9.5))
+    pose = rig.poses()[-1].pose
+    assert (pose.x, pose.y, pose.yaw) == (5.5, 6.5, 1.0)
+    assert rig.outcomes()[-1].distance_to_goal == pytest.approx(math.dist((5.5, 6.5), (9.5, 9.5)))
+    with pytest.raises(ConfigError, match="world_sim: the start state"):
+        Rig(tmp_path, grid=WALLED, start=(4.5, 1.5, 0.0))
