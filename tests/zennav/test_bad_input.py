@@ -382,6 +382,14 @@ BAD_VALUES: list[tuple[str, list[str], str]] = [
     ("simulate --seed -1", ["simulate", str(SCENARIO), "--seed", "-1"], "--seed"),
     ("unknown command", ["fly"], "fly"),
     ("unknown flag", ["up", "--speed", "3"], "--speed"),
+    *[
+        (f"up --robots {v}", ["up", "--config", str(STACK), "--robots", v], "--robots")
+        for v in ("0", "-2", "65", "two")
+    ],
+    ("up --robots with --goal", ["up", "--robots", "2", "--goal", "5", "5"], "--robots"),
+    ("up --router not an endpoint", ["up", "--check", "--router", "here"], "router"),
+    ("router --listen not an endpoint", ["router", "--listen", "7447"], "--listen"),
+    ("up --start of two numbers", ["up", "--start", "1", "2"], "--start"),
 ]
 
 
