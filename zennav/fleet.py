@@ -35,6 +35,7 @@ import argparse
 import json
 import logging
 import math
+import signal
 import statistics
 import subprocess
 import sys
@@ -169,6 +170,11 @@ def run_fleet(args: argparse.Namespace, loaded: LoadedStack) -> int:
     )
     fleet = Fleet(args, robots, members, children, sync, timeout, world.speedup)
     bus: ZenohBus | None = None
+
+    def on_signal(_signum: int, _frame: object) -> None:
+        fleet.stop.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         for c in children.values():
             c.start()
@@ -193,6 +199,8 @@ def run_fleet(args: argparse.Namespace, loaded: LoadedStack) -> int:
         for c in (*members.values(), *children.values()):
             if c.log is not None:
                 c.log.close()
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
     summary = fleet.summary(out)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     _say(
@@ -226,6 +234,7 @@ class Fleet:
         self.sync = sync
         self.timeout = timeout
         self.speedup = speedup
+        self.stop = threading.Event()  # Ctrl-C or SIGTERM: stop every member
         self.go_at = math.nan  # [s] monotonic, when the goals went out
         self.closest = math.inf  # [m] the closest two robots' centres came, as heard
 
@@ -248,8 +257,7 @@ class Fleet:
         waiting = list(self.members)
         last = -math.inf
         go = self.sync / FLEET_GO
-        while True:
-            time.sleep(0.05)
+        while not self.stop.wait(0.05):
             now = time.monotonic()
             supervise_children(self.children, now)  # the router
             starting = [
@@ -278,6 +286,8 @@ class Fleet:
             if not math.isnan(self.go_at) and now - self.go_at > self.timeout:
                 _say(f"timeout after {self.timeout:g} s")
                 return 1
+        _say("stopped: stopping every robot")
+        return 130 if self.args.until_goal else 0
 
     def states(self) -> dict[str, SimState | None]:
         out: dict[str, SimState | None] = {}

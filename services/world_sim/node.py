@@ -103,11 +103,12 @@ class _World(Node):
         self.state = SimState.PAUSED if self.cfg.start_on_goal else SimState.RUNNING
         self.hit = ""
         self.lost = ""  # why the run is lost ("" unless it is)
+        self.held: GoalStatus | None = None  # the goal holder's newest word
+        self.peer_poses: dict[str, PoseStamped] = {}  # the fleet's other robots, by namespace
+        self.peer_odom: dict[str, Twist] = {}
 
     def watch_fleet(self) -> None:
         """Hear the fleet's other robots: the pose and odometry their worlds publish."""
-        self.peer_poses: dict[str, PoseStamped] = {}
-        self.peer_odom: dict[str, Twist] = {}
         for name in self.cfg.fleet:
             tp = Topics(name)
             self.subscribe(
@@ -139,7 +140,6 @@ class _World(Node):
 
     def follow_holder(self) -> None:
         """Hear the goal holder's goal status (asked for at once: a late joiner's answer)."""
-        self.held: GoalStatus | None = None  # the goal holder's newest word
         key = self.topics.goal_status
         self.follow(key, GoalStatus, self._on_goal_status, timeout=self.cfg.goal_timeout)
 
