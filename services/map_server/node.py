@@ -6,12 +6,15 @@ For every new scan, paired with the pose nearest its stamp, it first clears the 
 each beam passed through (never the known map), then marks the cells of the static hit points
 (not on a tracked mover, when a tracker runs) that no blocked cell explains yet, within
 ``mark_range`` of the robot. Each change bumps the map's version; the updated grid goes out at
-most every ``publish_period`` s, and again every ``republish_period`` s of wall time
-unchanged. ``get`` always answers with the newest layer.
+most every ``publish_period`` s of the node's clock, and the last published grid goes out
+again every ``republish_period`` s of wall time, even while a change waits for that clock (a
+paused sim's is still: a late joiner must not wait for it). ``get`` always answers with the
+newest layer.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -54,6 +57,7 @@ class MapServerNode(Node):
         self.published_version = -1
         self.last_pub = -math.inf  # [s] node clock
         self.last_pub_wall = -math.inf  # [s] wall
+        self.last_msg: MapMsg | None = None  # the grid last published, for the repeats
         self.marked = 0
 
     def grid(self) -> OccupancyGrid:
@@ -82,13 +86,16 @@ class MapServerNode(Node):
         self.publish()
 
     def publish(self, change: bool = True) -> None:
-        """The grid on ``map``; ``change``: a new version, which starts the node-clock wait
-        for the next (a repeat only restarts the wall-time one)."""
-        msg = self.map_msg()
-        self.bus.publish(self.topics.map, msg)
-        self.published_version = msg.version
-        if change:
+        """The newest grid on ``map``, which starts the node-clock wait for the next; without
+        ``change``, the last published grid again, which restarts only the wall-time wait."""
+        if change or self.last_msg is None:
+            msg = self.map_msg()
             self.last_pub = self.clock.now()
+        else:
+            msg = dataclasses.replace(self.last_msg, header=self.header(self.topics.map))
+        self.bus.publish(self.topics.map, msg)
+        self.last_msg = msg
+        self.published_version = msg.version
         self.last_pub_wall = time.monotonic()
 
     def update_layer(self) -> None:
@@ -132,7 +139,7 @@ class MapServerNode(Node):
         # The wall-time republish repeats the published grid for whoever missed it; a change
         # waits for its time on the node's clock, so what is published when depends on the
         # node's clock alone (a lockstep run is the same on a loaded machine as on an idle one).
-        again = not changed and time.monotonic() - self.last_pub_wall >= self.cfg.republish_period
+        again = time.monotonic() - self.last_pub_wall >= self.cfg.republish_period
         if due:
             self.log.info("obstacle layer v%d: %d sensed cells", self.version, self.marked)
         if due or again:

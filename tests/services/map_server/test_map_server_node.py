@@ -331,3 +331,22 @@ def test_an_untracked_movers_ghost_is_cleared_within_a_second_of_it_leaving(rig:
     assert rig.published[-1].header.stamp <= left_at + 1.0 + 1e-9
     latest = rig.published[-1].to_grid().blocked & ~rig.node.known.blocked
     assert not latest.any()  # ... and is gone from what was published within a second
+
+
+def test_the_last_published_grid_goes_out_again_while_a_change_waits_for_the_clock(
+    tmp_path: Path,
+) -> None:
+    # A paused sim's clock stands still: a change cannot go out, but a subscriber that missed
+    # the first grid must still get one (every tick is a republish here).
+    rig = Rig(tmp_path, republish_period=1e-9)
+    rig.pose(0.0, 1.5, 1.5)
+    rig.scan(0.0, [2.0, FREE, FREE, FREE])
+    rig.node.tick()
+    assert rig.served().version == 1
+    assert [m.version for m in rig.published] == [0, 0]  # the repeat, not the waiting change
+    assert rig.published[1].header.seq == rig.published[0].header.seq + 1
+    assert not rig.published[1].to_grid().blocked[8, 3]
+    rig.at(1.0)  # publish_period since the first
+    rig.node.tick()
+    assert [m.version for m in rig.published] == [0, 0, 1]
+    assert rig.published[-1].to_grid().blocked[8, 3]
