@@ -13,6 +13,7 @@ class KeypointManagerConfig(KeypointConfig):
     """These defaults are the only defaults (KeypointConfig's fields come first)."""
 
     request_period: float = 0.2  # [s] between replan requests while blocked
+    path_wait: float = 2.0  # [s] an open goal without a path this long asks for one again
     pose_max_age: float = 0.5  # [s] the robot's pose older than this is not used
     scan_pose_gap: float = 0.25  # [s] widest gap between the poses a scan is placed between
     obstacles_max_age: float = 0.5  # [s] tracked movers older than this are not used
@@ -28,5 +29,10 @@ class KeypointManagerConfig(KeypointConfig):
         if not self.request_period >= 0:
             raise ValueError(f"request_period must be >= 0, got {self.request_period!r}")
         require_positive(
-            self, "pose_max_age", "scan_pose_gap", "obstacles_max_age", "status_period"
+            self,
+            "pose_max_age",
+            "scan_pose_gap",
+            "obstacles_max_age",
+            "status_period",
+            "path_wait",
         )

@@ -62,6 +62,7 @@ class KeypointManagerNode(Node):
         self.failed: PlanResult | None = None
         self.poses_used = 0
         self.last_request = -math.inf
+        self.no_path_since: float | None = None  # [s] node clock: the open goal has no path
         self.state: FollowState | None = None  # the last one logged
         self.held_since: float | None = None  # [s] since when the vehicle cannot drive
 
@@ -184,6 +185,26 @@ class KeypointManagerNode(Node):
         self.log.info("new path on map v%d: %d key points", path.map_version, len(kps))
         return True
 
+    def _ask_for_a_path(self) -> None:
+        """An accepted goal with no path for ``path_wait`` asks the planner again (a replan
+        request), every ``path_wait``: its path can be lost on the way, as when the router it
+        went through restarted just then, and a planner that sent it plans again only when
+        asked."""
+        with self.lock:
+            g = self.goal
+        t = self.clock.now()
+        if g is None or g.state != "accepted":
+            self.no_path_since = None
+        elif self.no_path_since is None or t < self.no_path_since:  # or the sim restarted
+            self.no_path_since = t
+        elif t - self.no_path_since >= self.cfg.path_wait:
+            self.no_path_since = t
+            self.log.info("goal %d: no path after %.1f s; asking again", g.id, self.cfg.path_wait)
+            reason = f"no path for goal {g.id}"
+            self.bus.publish(
+                self.topics.replan, ReplanRequest(self.header(self.topics.replan), reason)
+            )
+
     def _watch_vehicle(self) -> None:
         """Abort an open goal once its vehicle has not been able to drive for vehicle_wait."""
         st = self.vehicle.last()
@@ -230,6 +251,7 @@ class KeypointManagerNode(Node):
         self.poses_used = self.sensors.pose.count
         if self.manager is None:
             self.detail = ""
+            self._ask_for_a_path()
             return
         if pose is None:
             self.detail = f"not following: {self.sensors.pose.why_not()}"

@@ -44,6 +44,7 @@ SPEEDUP = 3.0  # [-] sim seconds per wall second
 TRACKER_RANGE = 6.0  # [m] the scenario scanner's max_range: the tracker's range
 UP_TIMEOUT = 240.0  # [s] wall, each up's --timeout; only reached on failure
 READY_TIMEOUT = 120.0  # [s] wall, for each up's services (a loaded machine, numba's first load)
+UNDER_WAY = 1.0  # [m] from its start: the robot is driving its path (mid-run)
 SAME_TIME = 0.2  # [s] wall, two poses heard this close together count as simultaneous
 WAIT = 90.0  # [s] wall, for anything else to happen; only reached on failure
 # robot0 as the scenario has it (it sets off north along the west wall); robot1 4 m east of it
@@ -169,10 +170,25 @@ class Fleet:
             for n in ROBOTS
         )
 
+    def under_way(self) -> bool:
+        """Whether the probe has heard each robot UNDER_WAY from its start."""
+        for p in self.places:
+            poses = self.rec.all("pose", p.name)
+            if not poses or math.dist(p.start[:2], (poses[-1]["x"], poses[-1]["y"])) < UNDER_WAY:
+                return False
+        return True
+
+    def routing(self) -> float | None:
+        """The time by which the newest router has said it routes (its log's last line)."""
+        lines = self.log("router").read_text().strip().splitlines()
+        return time.monotonic() if lines and "routing on" in lines[-1] else None
+
     def kill_router(self) -> None:
         proc = self.procs["router"]
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=WAIT)
+        with self.log("router").open("a") as log:
+            log.write("(killed)\n")  # so routing() waits for the new one's line
 
 
 ROBOTS = ("robot0", "robot1")
@@ -311,13 +327,14 @@ def test_the_robots_go_on_when_the_router_is_killed_and_started_again(
     each other again, and both robots reach their goals with no collision."""
     with fleet(two_hosts, tmp_path) as f:
         f.wait_for(
-            "both robots driving, each tracking the other",
-            lambda: f.driving() and all(map(f.peers_seen, ROBOTS)),
+            "both robots under way, each tracking the other",
+            lambda: f.under_way() and all(map(f.peers_seen, ROBOTS)),
         )
         f.kill_router()
         killed = time.monotonic()
         f.start_router()
         restarted = time.monotonic()
+        routing = f.wait_for("the new router routing", f.routing, may_end=ROBOTS) - restarted
         # the probe hears both worlds again: their poses came through the new router
         f.wait_for("both robots heard again", lambda: f.driving(since=restarted), may_end=ROBOTS)
         heard = time.monotonic() - restarted
@@ -327,7 +344,8 @@ def test_the_robots_go_on_when_the_router_is_killed_and_started_again(
             n: sum(v["restarts"] for v in s["services"].values()) for n, s in summaries.items()
         }
         print(
-            f"router killed and restarted {restarted - killed:.2f} s later: both robots heard "
-            f"through the new one {heard:.2f} s after its start; services restarted {restarts}",
+            f"router killed and restarted {restarted - killed:.2f} s later, routing "
+            f"{routing:.2f} s after its start: both robots heard through it {heard:.2f} s after "
+            f"its start; services restarted {restarts}",
             flush=True,
         )

@@ -360,3 +360,22 @@ def test_a_vehicle_that_drives_again_in_time_keeps_the_goal() -> None:
     for _ in range(100):
         waits.step(1.0, 1.5)
     assert changes(waits) == ["accepted", "active"]
+
+
+def test_an_accepted_goal_without_a_path_asks_for_one_every_path_wait(rig: Rig) -> None:
+    # the path went out while the router between them restarted: nobody sends it again unasked
+    rig.goal(7)
+    rig.step(0.0, 1.5)
+    rig.step(1.9, 1.5)
+    assert rig.replans == []
+    rig.step(0.1, 1.5)  # path_wait (2 s) since the goal
+    assert [r.reason for r in rig.replans] == ["no path for goal 7"]
+    rig.step(1.0, 1.5)
+    assert len(rig.replans) == 1
+    rig.step(1.0, 1.5)  # path_wait again
+    assert len(rig.replans) == 2
+    rig.path(7)
+    rig.step(0.1, 1.5)
+    rig.step(5.0, 1.6)
+    assert rig.states()[-1] == "active"
+    assert len(rig.replans) == 2  # a goal with its path asks no more
