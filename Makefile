@@ -74,8 +74,10 @@ docs: $(STAMP)
 clean:
 	rm -rf $(VENV) $(LATEST) out .pytest_cache .mypy_cache .ruff_cache
 
-# docker-compose.yml for real, to the goal (dockerd, a debootstrapped base, no registry):
-# see scripts/compose_test.sh. Skips (exit 0, one line) where dockerd cannot start.
+# docker-compose.yml for real, to the goal (dockerd, a debootstrapped base, no registry), on
+# one image: plain; plain with world_sim and then local_planner SIGKILLed mid-run (compose's
+# restart policy brings them back); the secure profile, with the same kills. See
+# scripts/compose_test.sh. Skips (exit 0, one line) where dockerd cannot start.
 .PHONY: compose-test
 compose-test: $(STAMP)
-	PYTHON=$(CURDIR)/$(BIN)/python scripts/compose_test.sh
+	PYTHON=$(CURDIR)/$(BIN)/python scripts/compose_test.sh plain plain+kill secure+kill

@@ -418,6 +418,9 @@ class Heartbeat:
         self.peers = set(peers) - {ctx.name}
         self.seen: set[str] = set()
         self.lock = threading.Lock()  # seen, and what is published (state, detail, seq, last)
+        # one status at a time, from the loop or the pulse: seq order is then wire order (a
+        # receiver counts a seq that goes back as a restart, and the skipped one as missed)
+        self.publishing = threading.Lock()
         self.state: ServiceState = "starting"
         self.detail = ""
         self.last = -math.inf
@@ -479,25 +482,26 @@ class Heartbeat:
             self.publish(state, detail)
 
     def publish(self, state: ServiceState, detail: str = "") -> None:
-        with self.lock:
-            self.state, self.detail = state, detail
-            self.last = time.monotonic()
-            self.seq += 1
-            seq = self.seq
-        msg = ServiceStatus(
-            Header(max(0.0, self.ctx.clock.now()), seq),
-            self.ctx.name,
-            os.getpid(),
-            socket.gethostname(),
-            state,
-            time.monotonic() - self.t0,
-            # every payload refused, another release's too (the bus keeps those apart)
-            self.ctx.bus.dropped_total + self.ctx.bus.other_release_total,
-            detail[:200],
-            self.busy(),
-        )
-        with contextlib.suppress(BusError):
-            self.ctx.bus.publish(self.ctx.topics.status(self.ctx.name), msg)
+        with self.publishing:
+            with self.lock:
+                self.state, self.detail = state, detail
+                self.last = time.monotonic()
+                self.seq += 1
+                seq = self.seq
+            msg = ServiceStatus(
+                Header(max(0.0, self.ctx.clock.now()), seq),
+                self.ctx.name,
+                os.getpid(),
+                socket.gethostname(),
+                state,
+                time.monotonic() - self.t0,
+                # every payload refused, another release's too (the bus keeps those apart)
+                self.ctx.bus.dropped_total + self.ctx.bus.other_release_total,
+                detail[:200],
+                self.busy(),
+            )
+            with contextlib.suppress(BusError):
+                self.ctx.bus.publish(self.ctx.topics.status(self.ctx.name), msg)
 
     def close(self) -> None:
         self._stop.set()

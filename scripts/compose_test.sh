@@ -11,20 +11,31 @@
 #     robot may have no internet). Cached: only the project's own wheel is rebuilt (offline)
 #     while pyproject.toml and .venv's versions are unchanged.
 #  4. the image zennav:latest (Dockerfile, BASE_IMAGE=zennav-base:bookworm).
-#  5. `docker-compose up -d`: one container per service, host network, the explicit loopback
-#     endpoints of configs/compose.yaml; a one-off container from the same image joins the
-#     mesh as the supervisor ("up", port 7447), waits for every service to be ready, sends the
-#     scenario's goal (zennav/goal_client.py), follows its GoalStatus and world_sim's SimOutcome:
-#     exit 0 when the goal succeeded (or the sim says reached), 1 otherwise.
-#  6. `docker-compose down`, always; the services' logs are kept in build/compose-test/. After a
-#     run that reached the goal, the recorder's file (build/recordings/, the recorder
+#  5. each run named on the command line, in turn, on that one image (default: plain, or
+#     secure with ZENNAV_SECURE=1):
+#       plain   docker-compose.yml with configs/compose.yaml;
+#       secure  the secure profile: fresh keys in build/keys (zennav keys), docker-compose.secure.yml
+#               over docker-compose.yml, configs/compose-secure.yaml (TLS, mutual auth, the ACL);
+#       +kill   (plain+kill, secure+kill) mid-run, each service of ZENNAV_KILL (default
+#               world_sim,local_planner) in turn has its container's main process SIGKILLed from
+#               the host, as a crash would; compose's `restart: on-failure` restarts it, the
+#               supervisor waits until the service's own status says it is back (world_sim:
+#               resumed from its checkpoint at the sim time it died), and the robot still
+#               reaches the goal; the container's RestartCount must be 1.
+#     `docker-compose up -d`: one container per service, host network, the explicit loopback
+#     endpoints of the config; a one-off container from the same image joins the mesh as the
+#     supervisor ("up", port 7447), waits for every service to be ready, sends the scenario's
+#     goal (zennav/goal_client.py), follows its GoalStatus and world_sim's SimOutcome: exit 0
+#     when the goal succeeded (or the sim says reached), 1 otherwise.
+#  6. `docker-compose down`, always; the services' logs are kept in build/compose-test/<run>/.
+#     After a run that reached the goal, the recorder's file (build/recordings/, the recorder
 #     container's volume) is checked: finished, every key of the drive, nothing missed.
 #
-# Bounded: every step has its own timeout and the whole run gives up after COMPOSE_TEST_TIMEOUT
-# seconds (default 600). Environment: PYTHON (the venv's python, for pip), COMPOSE (the compose
-# command; default docker-compose, else `docker compose`), DEBIAN_MIRROR (overrides the mirror
-# read from /etc/apt), COMPOSE_TEST_TIMEOUT, ZENNAV_SECURE=1 (the secure profile: fresh keys in
-# build/keys, docker-compose.secure.yml over docker-compose.yml, configs/compose-secure.yaml).
+# Bounded: every step has its own timeout and the whole test gives up after COMPOSE_TEST_TIMEOUT
+# seconds (default 600, and 300 more for each run after the first). Environment: PYTHON (the
+# venv's python, for pip), COMPOSE (the compose command; default docker-compose, else
+# `docker compose`), DEBIAN_MIRROR (overrides the mirror read from /etc/apt),
+# COMPOSE_TEST_TIMEOUT, ZENNAV_SECURE=1 (no runs named: the secure run), ZENNAV_KILL.
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
@@ -33,18 +44,27 @@ PYTHON=${PYTHON:-$ROOT/.venv/bin/python}
 BASE_IMAGE=zennav-base:bookworm
 IMAGE=zennav:latest
 PROJECT=zennav
-CONFIG_IN_IMAGE=/opt/zennav/configs/compose.yaml
-SECURE=${ZENNAV_SECURE:-0}
-KEYS=$ROOT/build/keys # the secure profile's, mounted at /keys in every container
-KEYS_MOUNT=()
-if ((SECURE)); then
-    CONFIG_IN_IMAGE=/opt/zennav/configs/compose-secure.yaml
-    KEYS_MOUNT=(-v "$KEYS:/keys")
+RUNS=("$@")
+if ((${#RUNS[@]} == 0)); then
+    RUNS=(plain)
+    ((${ZENNAV_SECURE:-0})) && RUNS=(secure)
 fi
+for spec in "${RUNS[@]}"; do
+    case $spec in
+    plain | secure | plain+kill | secure+kill) ;;
+    *)
+        echo "compose-test: unknown run '$spec' (plain, secure, plain+kill or secure+kill)" >&2
+        exit 2
+        ;;
+    esac
+done
+KILL=${ZENNAV_KILL:-world_sim,local_planner} # the services a +kill run SIGKILLs, in turn
+KEYS=$ROOT/build/keys # the secure profile's, mounted at /keys in every container
 PORTS=(7447 7448 7449 7450 7451 7452 7453 7454)
 WHEELHOUSE=$ROOT/build/wheelhouse
-OUT=$ROOT/build/compose-test
-TOTAL=${COMPOSE_TEST_TIMEOUT:-600}
+BUILD_OUT=$ROOT/build/compose-test
+OUT=$BUILD_OUT # build/compose-test/<run> during a run
+TOTAL=${COMPOSE_TEST_TIMEOUT:-$((600 + 300 * (${#RUNS[@]} - 1)))}
 READY_TIMEOUT=180 # [s] wall, for every container's service to report ready
 RUN_TIMEOUT=240   # [s] wall, from the goal to the outcome
 T0=$SECONDS
@@ -75,7 +95,8 @@ bounded() { # bounded SECONDS CMD...: CMD within min(SECONDS, what is left)
 }
 
 COMPOSE_CMD=() # set below: docker-compose (1.29) or docker compose (v2), with -p and -f
-compose() { "${COMPOSE_CMD[@]}" "$@"; }
+RUN_CMD=()     # COMPOSE_CMD with the files of the run under way
+compose() { "${RUN_CMD[@]}" "$@"; }
 
 cleanup() {
     local rc=$?
@@ -84,7 +105,7 @@ cleanup() {
         mkdir -p "$OUT"
         compose logs --no-color >"$OUT/services.log" 2>&1
         if ((rc != 0)); then
-            say "the services' last log lines (all of them in build/compose-test/services.log):"
+            say "the services' last log lines (all of them in ${OUT#"$ROOT"/}/services.log):"
             tail -n 40 "$OUT/services.log" >&2
         fi
         bounded 60 docker rm -f zennav-supervisor >/dev/null 2>&1
@@ -117,7 +138,6 @@ else
     COMPOSE_CMD=(docker compose)
 fi
 COMPOSE_CMD+=(-p "$PROJECT" -f "$ROOT/docker-compose.yml")
-((SECURE)) && COMPOSE_CMD+=(-f "$ROOT/docker-compose.secure.yml")
 [[ -x $PYTHON ]] || die "no $PYTHON (make install)"
 ((EUID == 0)) || die "needs root (dockerd, debootstrap)"
 
@@ -210,16 +230,60 @@ say "wheelhouse: $(find "$WHEELHOUSE" -name '*.whl' | wc -l) wheels, $(du -sh "$
 
 # -- 4. the image -----------------------------------------------------------------------------
 say "image $IMAGE on $BASE_IMAGE (log: build/compose-test/build.log)"
-bounded 400 docker build --build-arg BASE_IMAGE="$BASE_IMAGE" -t "$IMAGE" . \
+bounded 600 docker build --build-arg BASE_IMAGE="$BASE_IMAGE" -t "$IMAGE" . \
     >"$OUT/build.log" 2>&1 || die "docker build failed (build/compose-test/build.log):
 $(tail -n 15 "$OUT/build.log")"
 size=$(docker image inspect -f '{{.Size}}' "$IMAGE")
 say "image $IMAGE: $((size / 1000000)) MB"
 
-# -- 5. the stack -----------------------------------------------------------------------------
-COMPOSE_DOWN=("${COMPOSE_CMD[@]}" down --remove-orphans -t 5)
-# the ports must be free on the host's loopback (host network)
-"$PYTHON" - "${PORTS[@]}" <<'PY' || die "a stack port is taken on 127.0.0.1; stop what uses it"
+# -- 5. the runs ------------------------------------------------------------------------------
+KILLED=() # the killed services' containers, "name id"
+kill_service() { # kill_service NAME: its container's main process, SIGKILLed from the host
+    # as a crash would; never `docker kill`, which docker counts as a manual stop and so never
+    # restarts
+    local name=$1 id pid
+    id=$(docker ps -q --filter "label=com.docker.compose.project=$PROJECT" \
+        --filter "label=com.docker.compose.service=$name") && [[ -n $id ]] || {
+        say "no container of $name to kill"
+        return 1
+    }
+    pid=$(docker inspect -f '{{.State.Pid}}' "$id") && ((pid > 0)) || {
+        say "no process in $name's container"
+        return 1
+    }
+    kill -KILL "$pid" || return 1
+    echo "$name $id $(date +%s.%N)" >>"$OUT/kills"
+    say "SIGKILLed $name's process (pid $pid on the host)"
+}
+watch_supervisor() { # the supervisor's stderr, passed on; its "kill <name>" lines done
+    set +e
+    local line
+    while IFS= read -r line; do
+        printf '%s\n' "$line" >&2
+        if [[ $line =~ ^compose-test:\ supervisor:\ kill\ ([a-z_]+)\  ]]; then
+            kill_service "${BASH_REMATCH[1]}"
+        fi
+    done
+}
+
+run_stack() { # run_stack SPEC: one run (plain, secure, plain+kill, secure+kill)
+    local spec=$1 secure=0 kill="" config_in_image keys_mount=() t_run=$SECONDS
+    [[ $spec == secure* ]] && secure=1
+    [[ $spec == *+kill ]] && kill=$KILL
+    OUT=$BUILD_OUT/$spec
+    rm -rf "$OUT"
+    mkdir -p "$OUT"
+    RUN_CMD=("${COMPOSE_CMD[@]}")
+    CONFIG_IN_IMAGE=/opt/zennav/configs/compose.yaml
+    if ((secure)); then
+        RUN_CMD+=(-f "$ROOT/docker-compose.secure.yml")
+        CONFIG_IN_IMAGE=/opt/zennav/configs/compose-secure.yaml
+        keys_mount=(-v "$KEYS:/keys")
+    fi
+    COMPOSE_DOWN=("${RUN_CMD[@]}" down --remove-orphans -t 5)
+    say "run $spec${kill:+ (killing $kill)}"
+    # the ports must be free on the host's loopback (host network)
+    "$PYTHON" - "${PORTS[@]}" <<'PY' || die "a stack port is taken on 127.0.0.1; stop what uses it"
 import socket, sys
 busy = []
 for p in sys.argv[1:]:
@@ -234,40 +298,56 @@ if busy:
     print(f"compose-test: ports in use: {' '.join(busy)}", file=sys.stderr)
     sys.exit(1)
 PY
-STACK_UP=1
-export ZENNAV_IMAGE=$IMAGE
-RECORDINGS=$ROOT/build/recordings # the recorder container's /recordings
-rm -rf "$RECORDINGS"
-mkdir -p "$RECORDINGS"
-bounded 60 "${COMPOSE_DOWN[@]}" >/dev/null 2>&1 || true
-if ((SECURE)); then # fresh test keys for every run: never a committed or a stale one
-    rm -rf "$KEYS"
-    "$PYTHON" -m zennav keys --out "$KEYS" --config "$ROOT/configs/compose-secure.yaml" >&2 ||
-        die "zennav keys failed"
-fi
-say "docker-compose up: $(compose config --services | tr '\n' ' ')"
-bounded 120 "${COMPOSE_CMD[@]}" up -d --no-build >"$OUT/up.log" 2>&1 ||
-    die "docker-compose up failed: $(tail -n 5 "$OUT/up.log")"
+    STACK_UP=1
+    export ZENNAV_IMAGE=$IMAGE
+    RECORDINGS=$ROOT/build/recordings # the recorder container's /recordings
+    rm -rf "$RECORDINGS"
+    mkdir -p "$RECORDINGS"
+    bounded 60 "${COMPOSE_DOWN[@]}" >/dev/null 2>&1 || true
+    if ((secure)); then # fresh test keys for every run: never a committed or a stale one
+        rm -rf "$KEYS"
+        "$PYTHON" -m zennav keys --out "$KEYS" --config "$ROOT/configs/compose-secure.yaml" >&2 ||
+            die "zennav keys failed"
+    fi
+    say "docker-compose up: $(compose config --services | tr '\n' ' ')"
+    bounded 120 "${RUN_CMD[@]}" up -d --no-build >"$OUT/up.log" 2>&1 ||
+        die "docker-compose up failed: $(tail -n 5 "$OUT/up.log")"
 
-budget=$(left)
-((budget > 20)) || die "no time left for the run"
-# The supervisor: joins the mesh as "up" (7447), like `zennav up` without starting anything.
-set +e
-bounded $((READY_TIMEOUT + RUN_TIMEOUT + 30)) docker run --rm -i --network host \
-    "${KEYS_MOUNT[@]}" --name zennav-supervisor "$IMAGE" python - "$CONFIG_IN_IMAGE" "$READY_TIMEOUT" \
-    "$RUN_TIMEOUT" <<'PY'
-"""Wait until every service is ready, send the goal, follow its GoalStatus and the sim."""
+    budget=$(left)
+    ((budget > 20)) || die "no time left for the run"
+    # The supervisor: joins the mesh as "up" (7447), like `zennav up` without starting anything.
+    : >"$OUT/kills"
+    mkfifo "$OUT/supervisor.stderr"
+    watch_supervisor <"$OUT/supervisor.stderr" &
+    local watcher=$!
+    set +e
+    bounded $((READY_TIMEOUT + RUN_TIMEOUT + 30)) docker run --rm -i --network host \
+        "${keys_mount[@]}" --name zennav-supervisor "$IMAGE" python - "$CONFIG_IN_IMAGE" \
+        "$READY_TIMEOUT" "$RUN_TIMEOUT" "$kill" 2>"$OUT/supervisor.stderr" <<'PY'
+"""Wait until every service is ready, send the goal, follow its GoalStatus and the sim.
+
+argv: config, ready timeout [s], run timeout [s] and, optionally, the services to kill mid-run
+(comma-separated): for each in turn, once the sim is KILL_AFTER into the run (or past the one
+before), the line "kill <name>" asks the host to SIGKILL its container's process; the next
+comes once the service's own status says it is back (a new process: its uptime is younger than
+the kill). world_sim must resume where it died, not from the start."""
 import math
 import sys
+import threading
 import time
+from dataclasses import dataclass, field
 
 from common.bus import ZenohBus
+from common.messages import SimOutcome
 from common.stack import UP, load_stack, mesh
 from common.topics import Topics
 from zennav.goal_client import GOAL_HOLDER, GoalClient, Heard, Resent, listen
 from zennav.up_cmd import stack_goal
 
 config, ready_timeout, run_timeout = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+to_kill = [n for n in (sys.argv[4] if len(sys.argv) > 4 else "").split(",") if n]
+KILL_AFTER = 10.0  # [s] sim time into the run, or after the last killed one was back
+BACK_TIMEOUT = 90.0  # [s] wall, from asking for a kill to the service's status saying ready
 loaded = load_stack(config)
 cfg = loaded.config
 goal = stack_goal(loaded)
@@ -287,6 +367,29 @@ if cfg.security.enabled:  # its own Zenoh config, with this container's paths
     write_configs(loaded, [UP])
 bus = ZenohBus.open(*mesh(cfg.endpoints, UP), config_file=loaded.zenoh_config_for(UP))
 listen(bus, topics, heard)
+
+
+@dataclass
+class Restarts:
+    """world_sim's outcomes across its restarts: a new process counts its seq from 1 again."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    last: tuple[int, float] = (0, 0.0)  # (seq, stamp [s]) of the newest outcome
+    # (the old process's last stamp [s], the new one's first) at each restart
+    gaps: list[tuple[float, float]] = field(default_factory=list)
+
+
+restarts = Restarts()
+
+
+def on_outcome(msg: SimOutcome) -> None:
+    with restarts.lock:
+        if msg.header.seq < restarts.last[0]:
+            restarts.gaps.append((restarts.last[1], msg.header.stamp))
+        restarts.last = (msg.header.seq, msg.header.stamp)
+
+
+bus.subscribe(topics.sim_outcome, SimOutcome, on_outcome)
 
 
 def ready() -> set[str]:
@@ -319,15 +422,46 @@ client = GoalClient(bus, topics, heard, 3.0, lambda: 0.0)
 say(f"goal {client.send(goal[0], goal[1])} sent")
 t1 = time.monotonic()
 last = -math.inf
+next_kill = KILL_AFTER  # [s] sim time
+killing: tuple[str, float, float] | None = None  # (service, wall [s] asked, sim t [s] then)
 while True:
     now = time.monotonic()
+    with heard.lock:
+        o = heard.outcome
+    if killing is None and to_kill and o is not None and o.state == "running":
+        if o.header.stamp >= next_kill:
+            killing = (to_kill.pop(0), now, o.header.stamp)
+            with restarts.lock:
+                seen = len(restarts.gaps)
+            say(f"kill {killing[0]} at sim t={o.header.stamp:.2f} s")
+    elif killing is not None:
+        name, asked, t_kill = killing
+        with heard.lock:
+            st = heard.status.get(name)
+            st_at = heard.status_at.get(name, -math.inf)
+        with restarts.lock:
+            gaps = restarts.gaps[seen:]
+        new = st is not None and st_at > asked and st.uptime < now - asked
+        if new and name in ready() and (gaps or name != "world_sim"):
+            line = f"{name} is back: ready {now - asked:.1f} s after the kill"
+            if name == "world_sim":  # its outcomes: where the old process stopped, the new began
+                died, resumed = gaps[0]
+                line += f"; the sim died at t={died:.2f} s and resumed at t={resumed:.2f} s"
+                if resumed < died - 1.0:  # the checkpoint is saved every step
+                    say(f"{line}: it started over")
+                    sys.exit(1)
+            say(line)
+            next_kill = (o.header.stamp if o is not None else t_kill) + KILL_AFTER
+            killing = None
+        elif now - asked > BACK_TIMEOUT:
+            why = "no outcome of a new world_sim" if new and name in ready() else "not ready"
+            say(f"{name} not back within {BACK_TIMEOUT:.0f} s of the kill: {why}")
+            sys.exit(1)
     if GOAL_HOLDER in ready():  # it restarted, or never confirmed our goal: again
         again = client.confirm()
         if isinstance(again, Resent):
             say(f"goal {client.goal_id} sent again ({GOAL_HOLDER} {again.why})")
     gs = client.status()
-    with heard.lock:
-        o = heard.outcome
     state = gs.state if gs is not None else "sent"
     sim = o.state if o is not None else "?"
     if now - last >= 5:
@@ -336,6 +470,9 @@ while True:
         d = o.distance_to_goal if o is not None else math.nan
         say(f"t={t:6.1f} s  dist {d:5.2f} m  goal {state}  sim {sim}  "
             f"ready {len(ready())}/{len(services)}")
+    if (state == "succeeded" or sim == "reached") and (killing or to_kill):
+        say(f"the robot reached the goal before every kill: {killing or to_kill} left")
+        sys.exit(1)
     if state == "succeeded" or sim == "reached":
         t = o.header.stamp if o is not None else math.nan
         say(f"the robot reached the goal (goal {state}, sim {sim}, sim t={t:.1f} s, "
@@ -353,19 +490,58 @@ while True:
         sys.exit(1)
     time.sleep(0.05)
 PY
-rc=$?
-set -e
-case $rc in
-0) say "the robot reached the goal in containers" ;;
-124 | 137) die "the supervisor ran out of time" ;;
-*) die "the robot did not reach the goal (supervisor exit $rc)" ;;
-esac
+    rc=$?
+    wait "$watcher" # done with the supervisor's last line
+    rm -f "$OUT/supervisor.stderr"
+    set -e
+    case $rc in
+    0) say "the robot reached the goal in containers" ;;
+    124 | 137) die "the supervisor ran out of time" ;;
+    *) die "the robot did not reach the goal (supervisor exit $rc)" ;;
+    esac
+    if ((secure)); then # every container ran under the profile: the Zenoh config it wrote
+        # shellcheck disable=SC2046 # one word per service
+        "$PYTHON" - "$KEYS/zenoh" $(compose config --services) <<'PY' || die "not every service was secure"
+"""Each service's Zenoh config: TLS only, mutual, a password, the access list denying by default."""
+import json
+import sys
+from pathlib import Path
 
-# -- 6. the recording: down first (SIGTERM: the recorder finishes its file), then read it --------
-compose logs --no-color >"$OUT/services.log" 2>&1 || true
-bounded 90 "${COMPOSE_DOWN[@]}" >/dev/null 2>&1 || die "docker-compose down failed"
-STACK_UP=0
-"$PYTHON" - "$RECORDINGS" <<'PY' || die "the recording in build/recordings is not complete"
+for name in sys.argv[2:]:
+    z = json.loads((Path(sys.argv[1]) / f"{name}.json5").read_text())
+    link, acl = z["transport"]["link"], z["access_control"]
+    assert link["protocols"] == ["tls"] and link["tls"]["enable_mtls"] is True, name
+    assert link["tls"]["listen_certificate"] == f"/keys/{name}.crt", name
+    assert z["transport"]["auth"]["usrpwd"]["user"] == name, name
+    assert acl["enabled"] is True and acl["default_permission"] == "deny", name
+print(f"compose-test: {len(sys.argv) - 2} services, each over mutual TLS with its own "
+      "certificate, a password and the access list (deny by default)", file=sys.stderr)
+PY
+    fi
+    if [[ -n $kill ]]; then # each killed container restarted by docker, once, and by nothing else
+        local name id at n started back resumed
+        while read -r name id at; do
+            read -r n started < <(docker inspect -f '{{.RestartCount}} {{.State.StartedAt}}' "$id")
+            ((n == 1)) || die "$name's container restarted $n times, not once"
+            back=$(awk -v a="$at" -v b="$(date -d "$started" +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
+            say "$name's container: restarted by docker (restart: on-failure), running again $back s after the kill"
+        done <"$OUT/kills"
+        [[ $(wc -l <"$OUT/kills") -eq $(tr ',' '\n' <<<"$kill" | wc -l) ]] ||
+            die "not every service of $kill was killed"
+        if [[ ,$kill, == *,world_sim,* ]]; then
+            resumed=$(compose logs --no-color world_sim 2>&1 |
+                grep -o 'resumed from /tmp/world_sim.checkpoint.json at t=[0-9.]* s: running') ||
+                die "world_sim's log says no resume from its checkpoint"
+            say "world_sim's log: $resumed"
+        fi
+    fi
+
+    # -- 6. the recording: down first (SIGTERM: the recorder finishes its file), then read it ----
+    compose logs --no-color >"$OUT/services.log" 2>&1 || true
+    bounded 90 "${COMPOSE_DOWN[@]}" >/dev/null 2>&1 || die "docker-compose down failed"
+    STACK_UP=0
+    "$PYTHON" - "$RECORDINGS" <<'PY' || die "the recording in build/recordings is not complete"
+
 """The recorder container's file: finished, every key of the drive, nothing missed."""
 import json
 import subprocess
@@ -389,4 +565,10 @@ total = sum(c["count"] for c in channels.values())
 print(f"compose-test: recording {files[0].name}: {len(channels)} channels, {total} messages, "
       "none missed", file=sys.stderr)
 PY
-say "PASSED: the robot reached the goal in containers, recorded whole ($((SECONDS - T0)) s in all)"
+    say "run $spec PASSED: the robot reached the goal in containers, recorded whole ($((SECONDS - t_run)) s)"
+}
+
+for spec in "${RUNS[@]}"; do
+    run_stack "$spec"
+done
+say "PASSED: ${RUNS[*]}: the robot reached the goal in containers each time ($((SECONDS - T0)) s in all)"

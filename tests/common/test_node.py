@@ -7,6 +7,7 @@ import argparse
 import dataclasses
 import logging
 import math
+import threading
 import time
 from pathlib import Path
 from typing import Any, Literal
@@ -342,6 +343,29 @@ def test_the_heartbeat_repeats_itself_from_its_own_thread_and_says_how_long_a_ti
     n = len(statuses)
     time.sleep(1.5 * STATUS_PERIOD)
     assert len(statuses) == n  # closed: no more
+
+
+def test_two_threads_publishing_the_status_keep_its_seq_in_wire_order() -> None:
+    """The loop's status and the pulse's at once: the one numbered second is never sent
+    first (a receiver would count a restart and a missed message)."""
+    net = MemoryNetwork()
+    bus, viewer = MemoryBus(net), MemoryBus(net)
+    c = ctx(bus, SimClock())
+    hb = Heartbeat(c, Node(c), [])
+    seqs: list[int] = []
+    other = threading.Thread(target=hb.publish, args=("ready",))
+
+    def on_status(msg: ServiceStatus) -> None:
+        if msg.header.seq == 1:  # still sending the first: the other thread publishes now
+            other.start()
+            other.join(timeout=0.2)  # done by then if nothing holds it back
+        seqs.append(msg.header.seq)
+
+    viewer.subscribe(TOPICS.status("svc"), ServiceStatus, on_status)
+    hb.publish("ready")
+    other.join(timeout=10.0)
+    assert seqs == [1, 2]
+    hb.close()
 
 
 # ---------------------------------------------------------------- service_config

@@ -178,10 +178,30 @@ def test_the_build_context_holds_only_what_the_dockerfile_copies() -> None:
 
 def test_make_compose_test_runs_the_script() -> None:
     makefile = (REPO_ROOT / "Makefile").read_text()
-    assert re.search(r"^compose-test: \$\(STAMP\)\n\t.*scripts/compose_test\.sh$", makefile, re.M)
+    rule = r"^compose-test: \$\(STAMP\)\n\t.*scripts/compose_test\.sh (.*)$"
+    runs = re.search(rule, makefile, re.M)
+    assert runs is not None
+    # plain, then the restart policy under kills, then the secure profile (with the kills)
+    assert runs.group(1).split() == ["plain", "plain+kill", "secure+kill"]
     assert os.access(SCRIPT, os.X_OK)
     r = subprocess.run(["bash", "-n", str(SCRIPT)], capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
+    # a run it does not know: one line, exit 2, before any docker
+    r = subprocess.run([str(SCRIPT), "plain", "kill"], capture_output=True, text=True, check=False)
+    assert (r.returncode, r.stdout) == (2, "")
+    assert r.stderr == (
+        "compose-test: unknown run 'kill' (plain, secure, plain+kill or secure+kill)\n"
+    )
+
+
+def test_a_kill_run_crashes_the_service_so_that_compose_restarts_it() -> None:
+    """`docker kill` counts as a manual stop, which no restart policy restarts: the script
+    SIGKILLs the container's main process from the host, as a crash would (exit 137)."""
+    assert all(svc["restart"] == "on-failure" for svc in compose()["services"].values())
+    text = SCRIPT.read_text()
+    assert "docker kill" not in text.replace("never `docker kill`", "")
+    assert 'kill -KILL "$pid"' in text
+    assert "docker inspect -f '{{.State.Pid}}'" in text
 
 
 def test_ci_runs_compose_test_after_make_test() -> None:

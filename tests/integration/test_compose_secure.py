@@ -1,6 +1,6 @@
 """docker-compose.secure.yml and configs/compose-secure.yaml: the compose stack under the
-secure profile. `ZENNAV_SECURE=1 make compose-test` runs it in containers; these checks need
-no docker (the last one runs the override's commands and the compose test's supervisor as
+secure profile. `make compose-test` runs it in containers (its secure+kill run); these checks
+need no docker (the last one runs the override's commands and the compose test's supervisor as
 plain processes, with keys made in tmp_path)."""
 
 from __future__ import annotations
