@@ -155,6 +155,9 @@ class Peer:
     vx: float  # [m/s] ENU velocity
     vy: float  # [m/s] ENU velocity
     radius: float  # [m] > 0
+    # At rest a while (its goal reached, or waiting): no longer a mover, so the tracker leaves
+    # it out and it is a static obstacle to this robot's map (scanned, and collided with).
+    parked: bool = False
 
     def __post_init__(self) -> None:
         values = (self.x, self.y, self.vx, self.vy, self.radius)
@@ -365,7 +368,7 @@ class World:
         ranges = self.scanner.scan(self.true_grid, (s.x, s.y), s.yaw, discs)
         tracked = self.tracker.track((s.x, s.y), self.moving, t, self._states)
         r2 = self.tracker.max_range**2
-        for p in self._peers:  # in range as the tracker's movers are
-            if (p.x - s.x) ** 2 + (p.y - s.y) ** 2 <= r2:
+        for p in self._peers:  # in range as the tracker's movers are; a parked one is none
+            if not p.parked and (p.x - s.x) ** 2 + (p.y - s.y) ** 2 <= r2:
                 tracked.append(TrackedObstacle(p.id, p.x, p.y, p.vx, p.vy, p.radius))
         return ranges, tracked

@@ -36,6 +36,9 @@ class WorldSimConfig:
     start: tuple[float, float, float] | None = None  # [m, m, rad] ENU x, y, yaw; None: scenario's
     goal: tuple[float, float] | None = None  # [m] ENU; None: the scenario's
     fleet: tuple[str, ...] = ()  # [-] the other robots' namespaces
+    # A robot of the fleet at rest this long (by its own odometry's stamps) is parked: no
+    # longer tracked as a mover, so the map marks it and the global planner goes round it.
+    parked_after: float = 2.0  # [s]
     # The sim's robot answering its commands late, as a vehicle does (a measured one's:
     # `zennav experiment vehicle`); all 0: at once, within the acceleration limits.
     response: Response = field(default_factory=Response)
@@ -52,6 +55,8 @@ class WorldSimConfig:
                 raise ValueError(f"start and goal must be finite, got {self.start}, {self.goal}")
         for name in self.fleet:
             check_name("fleet robot", name)  # TopicError is a ValueError
+        if not self.parked_after > 0:
+            raise ValueError(f"parked_after must be > 0 s, got {self.parked_after!r}")
         if len(set(self.fleet)) != len(self.fleet):
             raise ValueError(f"fleet must name each robot once, got {list(self.fleet)}")
         if not self.pose_max_age > 0:

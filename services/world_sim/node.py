@@ -67,6 +67,7 @@ from sim.sensors import RangeScanner
 from sim.world import FloatArray, Peer, World, WorldError
 
 PEER_ID = 10_000  # [-] the tracker id of the fleet's first other robot (the movers' are below)
+REST_SPEED = 0.02  # [m/s] and [rad/s]: a robot of the fleet slower than this is at rest
 
 
 def load(ctx: NodeContext[WorldSimConfig]) -> Scenario:
@@ -106,6 +107,7 @@ class _World(Node):
         self.held: GoalStatus | None = None  # the goal holder's newest word
         self.peer_poses: dict[str, PoseStamped] = {}  # the fleet's other robots, by namespace
         self.peer_odom: dict[str, Twist] = {}
+        self.peer_still: dict[str, float] = {}  # [s] its stamp since when it has been at rest
 
     def watch_fleet(self) -> None:
         """Hear the fleet's other robots: the pose and odometry their worlds publish."""
@@ -114,11 +116,20 @@ class _World(Node):
             self.subscribe(
                 tp.pose, PoseStamped, functools.partial(self._on_peer, self.peer_poses, name)
             )
-            self.subscribe(tp.odom, Twist, functools.partial(self._on_peer, self.peer_odom, name))
+            self.subscribe(tp.odom, Twist, functools.partial(self._on_peer_odom, name))
 
     def _on_peer(self, into: dict[str, Any], name: str, msg: Any) -> None:
         with self.lock:
             into[name] = msg
+
+    def _on_peer_odom(self, name: str, msg: Twist) -> None:
+        at_rest = abs(msg.v) < REST_SPEED and abs(msg.w) < REST_SPEED
+        with self.lock:
+            self.peer_odom[name] = msg
+            if not at_rest:
+                self.peer_still.pop(name, None)
+            else:
+                self.peer_still.setdefault(name, msg.header.stamp)
 
     def place_peers(self) -> None:
         """The other robots into the world where they last were (a robot heard of once stays
@@ -133,9 +144,16 @@ class _World(Node):
                     continue
                 odom = self.peer_odom.get(name)
                 v = odom.v if odom is not None else 0.0
+                still = self.peer_still.get(name)
+                parked = (
+                    odom is not None
+                    and still is not None
+                    and odom.header.stamp - still >= self.cfg.parked_after
+                )
                 p = pose.pose
                 vx, vy = v * math.cos(p.yaw), v * math.sin(p.yaw)
-                peers.append(Peer(PEER_ID + i, name, p.x, p.y, vx, vy, self.ctx.robot.radius))
+                r = self.ctx.robot.radius
+                peers.append(Peer(PEER_ID + i, name, p.x, p.y, vx, vy, r, parked))
         self.world.set_peers(peers)
 
     def follow_holder(self) -> None:

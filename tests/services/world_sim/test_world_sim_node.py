@@ -410,3 +410,24 @@ def test_a_fleets_robot_starts_where_its_section_says(tmp_path: Path) -> None:
     assert rig.outcomes()[-1].distance_to_goal == pytest.approx(math.dist((5.5, 6.5), (9.5, 9.5)))
     with pytest.raises(ConfigError, match="world_sim: the start state"):
         Rig(tmp_path, grid=WALLED, start=(4.5, 1.5, 0.0))
+
+
+def test_a_robot_of_the_fleet_at_rest_parked_after_is_no_longer_tracked(tmp_path: Path) -> None:
+    rig = Rig(tmp_path, fleet=("robot1",))
+    other = Topics("robot1")
+    rig.stack.publish(other.pose, PoseStamped(Header(7.0, 1), Pose2D(3.5, 1.5, 0.0)))
+
+    def tracked_after(stamp: float, v: float) -> list[int]:
+        rig.stack.publish(other.odom, Twist(Header(stamp, 1), v, 0.0))
+        rig.wall += 0.1
+        rig.node.tick()
+        rig.node.publish_frame()
+        last = [m for k, m in rig.frames if isinstance(m, TrackedObstacles)][-1]
+        return [o.id for o in last.obstacles]
+
+    assert tracked_after(7.0, 0.0) == [PEER_ID]  # at rest since 7.0 s of its clock
+    assert tracked_after(8.9, 0.0) == [PEER_ID]
+    assert tracked_after(9.0, 0.0) == []  # parked_after (2 s): a static obstacle now
+    assert rig.node.world.collision_at(rig.node.world.state, 0.0) is None
+    assert rig.node.world.peers[0].parked
+    assert tracked_after(9.1, 0.3) == [PEER_ID]  # it moves again: a mover again
