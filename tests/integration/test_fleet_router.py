@@ -296,40 +296,22 @@ def check_runs(f: Fleet, summaries: dict[str, dict[str, Any]]) -> None:
         assert seen, f"{name}'s world tracked no other robot\n{f.texts()}"
 
 
-def test_two_robots_on_two_hosts_meet_only_through_the_router(
+def test_two_robots_on_two_hosts_meet_only_through_the_router_and_outlive_it(
     two_hosts: Any, tmp_path: Path
 ) -> None:
+    """Both worlds track the other robot through the router only; then the router is
+    SIGKILLed while both drive and started again on the same endpoint: every client (both
+    stacks, both ups, the probe) reconnects by itself, no service is restarted, and both
+    robots reach their goals with no collision."""
     with fleet(two_hosts, tmp_path) as f:
         t0 = time.monotonic()
-        # both worlds running, each tracking the other: robot1's world (in b) tracks robot0
-        # only from poses that came from a through the router
-        f.wait_for("both worlds tracking the other robot", lambda: all(map(f.peers_seen, ROBOTS)))
-        wrong = only_through_the_router(f)
-        assert not wrong, f"{wrong}\n{f.texts()}"
-        summaries = {name: f.result(name) for name in ROBOTS}
-        done = time.monotonic() - t0
-        check_runs(f, summaries)
-        closest = f.closest()
-        assert closest < TRACKER_RANGE, f"the robots came no closer than {closest:.2f} m"
-        sims = ", ".join(f"{n} {s['time_s']:.1f} s" for n, s in summaries.items())
-        print(
-            f"two hosts through a router: both reached in {done:.1f} s wall from the start "
-            f"(sim {sims}), closest {closest:.2f} m",
-            flush=True,
-        )
-
-
-def test_the_robots_go_on_when_the_router_is_killed_and_started_again(
-    two_hosts: Any, tmp_path: Path
-) -> None:
-    """The router SIGKILLed while both robots drive and started again on the same endpoint:
-    every client (both stacks, both ups, the probe) reconnects by itself, the worlds track
-    each other again, and both robots reach their goals with no collision."""
-    with fleet(two_hosts, tmp_path) as f:
+        # robot1's world (in b) tracks robot0 only from poses that came from a via the router
         f.wait_for(
             "both robots under way, each tracking the other",
             lambda: f.under_way() and all(map(f.peers_seen, ROBOTS)),
         )
+        wrong = only_through_the_router(f)
+        assert not wrong, f"{wrong}\n{f.texts()}"
         f.kill_router()
         killed = time.monotonic()
         f.start_router()
@@ -339,13 +321,19 @@ def test_the_robots_go_on_when_the_router_is_killed_and_started_again(
         f.wait_for("both robots heard again", lambda: f.driving(since=restarted), may_end=ROBOTS)
         heard = time.monotonic() - restarted
         summaries = {name: f.result(name) for name in ROBOTS}
+        done = time.monotonic() - t0
         check_runs(f, summaries)
         restarts = {
             n: sum(v["restarts"] for v in s["services"].values()) for n, s in summaries.items()
         }
+        assert restarts == dict.fromkeys(ROBOTS, 0), f"{restarts}\n{f.texts()}"
+        closest = f.closest()
+        assert closest < TRACKER_RANGE, f"the robots came no closer than {closest:.2f} m"
+        sims = ", ".join(f"{n} {s['time_s']:.1f} s" for n, s in summaries.items())
         print(
-            f"router killed and restarted {restarted - killed:.2f} s later, routing "
-            f"{routing:.2f} s after its start: both robots heard through it {heard:.2f} s after "
-            f"its start; services restarted {restarts}",
+            f"two hosts through a router: both reached in {done:.1f} s wall from the start "
+            f"(sim {sims}), closest {closest:.2f} m; the router killed and restarted "
+            f"{restarted - killed:.2f} s later, routing {routing:.2f} s after its start, both "
+            f"robots heard through it {heard:.2f} s after its start",
             flush=True,
         )
