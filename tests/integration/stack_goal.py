@@ -17,7 +17,7 @@ from common.messages import Goal, Header, ServiceStatus, SimOutcome
 from common.stack import UP, load_stack, mesh
 from common.topics import Topics
 
-TIMEOUT = 240.0  # [s] wall, for the whole run; only reached on failure
+TIMEOUT = 600.0  # [s] wall, for the whole run; only reached on failure
 
 
 def main(config: str, x: float, y: float) -> int:

@@ -3,7 +3,8 @@
 The robot host runs world_sim and local_planner and has only the scenario; the compute host
 runs map_server, global_planner and keypoint_manager and has only a ROS map_server map of the
 known world. Each host's services start by hand from that host's own config file, as
-`python -m services.<name> --config FILE`; nothing else is shared. The robot reaches the goal.
+`python -m services.<name> --config FILE`; nothing else is shared. The robot reaches the goal
+(in the scenario's own sim time, leaving out the time the cuts held it).
 
 With the link cut mid-run (the veth down, a drop rule both ways, or one way only: a half-open
 link), the robot's chain from the compute host (its key point) goes stale: the robot host's
@@ -44,9 +45,12 @@ COMPUTE_SERVICES = ["map_server", "global_planner", "keypoint_manager"]
 PORTS = {"up": 7447, "map_server": 7448, "global_planner": 7449, "keypoint_manager": 7450}
 PORTS |= {"local_planner": 7451, "world_sim": 7452}
 SPEEDUP = 3.0  # [-] sim seconds per wall second
-GOAL_TIMEOUT = 300.0  # [s] wall, for stack_goal.py; only reached on failure
+GOAL_TIMEOUT = 600.0  # [s] wall, for stack_goal.py; only reached on failure
 WAIT = 60.0  # [s] wall, for anything else to happen; only reached on failure
+APART_WAIT = 180.0  # [s] wall, for every session across a cut link to close; only on failure
 CRUISING = 0.3  # [m/s] a robot this fast is under way (a cut starts only then)
+# [m] from the goal, the robot past it before each cut in turn: the cuts spread over the course
+CUT_WITHIN = [20.0, 15.0, 10.0, 6.0]
 HELD = 1.0  # [s] sim at rest before a robot counts as stopped
 STOP_LIMIT = 0.5  # [s] sim, from its chain's last command to the robot's stop command
 LONG_RUN = 900.0  # [s] sim, the scenario's timeout: the cuts' sim time must not end the run
@@ -153,15 +157,6 @@ def goal_argv(s: Stack) -> list[str]:
     return [sys.executable, script, str(s.compute_cfg), *map(str, s.goal)]
 
 
-def test_robot_and_compute_hosts_reach_the_goal(two_hosts: Any, tmp_path: Path) -> None:
-    with stack(two_hosts, tmp_path) as s:
-        sender = two_hosts.b.run(goal_argv(s), timeout=GOAL_TIMEOUT, env=child_env())
-        out = sender.stdout.strip().splitlines()
-        result = json.loads(out[-1]) if out else {}
-        assert result.get("state") == "reached", f"{sender.stdout}\n{sender.stderr}\n{s.texts()}"
-        assert not s.dead(), f"a service died: {s.dead()}\n{s.texts()}"
-
-
 # --- the link cut ------------------------------------------------------------------------------
 
 
@@ -228,18 +223,14 @@ def undrop(h: Any) -> None:
     h.undrop(h.a)
 
 
-# Two runs of the stack, each cut twice: the link gone (down, or dropped both ways), and the
-# link half-open (dropped one way only).
-FAULTS = {
-    "link": [
-        Fault("veth down", lambda h: h.set_link(False), lambda h: h.set_link(True), True),
-        Fault("drop both ways", drop(True, True), undrop, False),
-    ],
-    "half_open": [
-        Fault("drop robot to compute", drop(False, True), undrop, False),
-        Fault("drop compute to robot", drop(True, False), undrop, True),
-    ],
-}
+# One run of the stack, cut four times: the link gone (down, or dropped both ways), and the
+# link half-open (dropped one way, then the other).
+FAULTS = [
+    Fault("veth down", lambda h: h.set_link(False), lambda h: h.set_link(True), True),
+    Fault("drop both ways", drop(True, True), undrop, False),
+    Fault("drop robot to compute", drop(False, True), undrop, False),
+    Fault("drop compute to robot", drop(True, False), undrop, True),
+]
 
 
 @dataclass(frozen=True)
@@ -287,15 +278,17 @@ def waits_for(rec: Records, services: list[str], others: list[str]) -> bool:
     return all(all(f"service {o}" in newest.get(n, "") for o in others) for n in services)
 
 
-def cruising(rec: Records) -> bool:
-    odom = rec.all("odom")
-    return bool(odom) and odom[-1]["v"] >= CRUISING
+def cruising(rec: Records, goal: tuple[float, float], within: float) -> bool:
+    """Whether the robot is under way, within ``within`` [m] of the goal."""
+    odom, pose = rec.all("odom"), rec.all("pose")
+    near = bool(pose) and math.dist((pose[-1]["x"], pose[-1]["y"]), goal) < within
+    return near and bool(odom) and odom[-1]["v"] >= CRUISING
 
 
-def under_way(rec: Records, since: float) -> float | None:
-    """The wall time of the first odometry at CRUISING speed since ``since``."""
+def under_way(rec: Records, since: float) -> dict[str, Any] | None:
+    """The first odometry at CRUISING speed since wall ``since``."""
     fast = [r for r in rec.all("odom", since=since) if r["v"] >= CRUISING]
-    return fast[0]["wall"] if fast else None
+    return fast[0] if fast else None
 
 
 def tokens_back(rec: Records, since: float) -> float | None:
@@ -327,20 +320,21 @@ class Healed:
         )
 
 
-@pytest.mark.parametrize("faults", list(FAULTS))
 def test_the_robot_stops_when_the_link_is_cut_and_goes_on_when_it_is_back(
-    two_hosts: Any, tmp_path: Path, faults: str
+    two_hosts: Any, tmp_path: Path
 ) -> None:
-    """One run, the cuts of FAULTS[faults] in turn, each while the robot is under way. In
-    each the robot is commanded to stop within STOP_LIMIT of its last key point, brakes at
-    the profile's rate to rest and stays there; once healed the stack reconnects and drives
-    on. The run then reaches the goal with every process alive (none was restarted). The
-    figures go to stdout (pytest -s)."""
+    """One run, the cuts of FAULTS in turn, each while the robot is under way. In each the
+    robot is commanded to stop within STOP_LIMIT of its last key point, brakes at the
+    profile's rate to rest and stays there; once healed the stack reconnects and drives on.
+    The run then reaches the goal with every process alive (none was restarted), within the
+    scenario's own timeout once the sim time the cuts held it (from each cut to under way
+    again) is left out. The figures go to stdout (pytest -s)."""
     if two_hosts.packet_filter() is None:
         pytest.skip("no packet filter (nft or iptables) to drop the link's traffic with")
     robot, compute = two_hosts.a, two_hosts.b
     rec = Records(tmp_path / "probe.jsonl")
     report, problems = [], []
+    held = 0.0  # [s] sim, from each cut to the robot under way again
     profile = RobotParams()  # the configs' robot: {}
     with stack(two_hosts, tmp_path, timeout=LONG_RUN) as s, ExitStack() as files:
         script = str(Path(__file__).with_name("robot_probe.py"))
@@ -372,22 +366,25 @@ def test_the_robot_stops_when_the_link_is_cut_and_goes_on_when_it_is_back(
             stderr=subprocess.STDOUT,
             env=child_env(),
         )
-        for fault in FAULTS[faults]:
-            wait_for("the robot under way", partial(cruising, rec), s, GOAL_TIMEOUT)
+        for fault, within in zip(FAULTS, CUT_WITHIN, strict=True):
+            going_on = partial(cruising, rec, s.goal, within)
+            wait_for(f"the robot under way, {within:g} m from the goal", going_on, s, GOAL_TIMEOUT)
             fault.cut(two_hosts)
             cut = time.monotonic()  # the link is surely cut by now
             stop = wait_for(f"the robot at rest ({fault.name})", partial(stopped, rec, cut), s)
             if fault.long:
-                wait_for(f"every session across the link closed ({fault.name})", apart, s)
+                # each session's lease runs out in its turn: seen to take over a minute
+                closed = f"every session across the link closed ({fault.name})"
+                wait_for(closed, apart, s, APART_WAIT)
             lost = sorted(set(COMPUTE_SERVICES) - rec.alive())
             moved = [r for r in rec.all("odom") if r["t"] > stop.at_rest and (r["v"] or r["w"])]
             healed = time.monotonic()
             fault.heal(two_hosts)
-            back = Healed(
-                wait_for("the tokens back", partial(tokens_back, rec, healed), s) - healed,
-                wait_for("key points again", partial(first_kp, rec, healed), s) - healed,
-                wait_for("the robot under way again", partial(under_way, rec, healed), s) - healed,
-            )
+            tokens = wait_for("the tokens back", partial(tokens_back, rec, healed), s)
+            kp = wait_for("key points again", partial(first_kp, rec, healed), s)
+            going = wait_for("the robot under way again", partial(under_way, rec, healed), s)
+            back = Healed(tokens - healed, kp - healed, going["wall"] - healed)
+            held += going["t"] - stop.cut
             report.append(f"{fault.name}: {stop}; tokens lost {lost}; {back}")
             print(report[-1], flush=True)
             if moved:
@@ -403,3 +400,9 @@ def test_the_robot_stops_when_the_link_is_cut_and_goes_on_when_it_is_back(
         assert code == 0, f"{result}\n{s.texts()}"
         assert not s.dead(), f"a process died: {s.dead()}\n{s.texts()}"
         assert not problems, "\n".join([*problems, *report])
+        reached = json.loads(result.strip().splitlines()[-1])
+        assert reached["state"] == "reached", result
+        driving = reached["time_s"] - held  # [s] sim the run took, the cuts left out
+        print(f"reached at {reached['time_s']:.1f} s sim, {held:.1f} s of it held by the cuts")
+        timeout = load_scenario(SCENARIO).timeout(profile)
+        assert driving <= timeout, (driving, timeout, report)
