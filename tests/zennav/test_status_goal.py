@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+import yaml
 
 from common.bus import MemoryBus, MemoryNetwork
 from common.messages import Header, ServiceStatus
@@ -28,6 +29,7 @@ SCENARIO = REPO_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
 PAPER_MAP = REPO_ROOT / "maps" / "paper_fusion.yaml"  # its known map
 SERVICES = {"map_server", "global_planner", "keypoint_manager", "local_planner", "world_sim"}
 ROBOT = "stest"
+LONG_RUN = 3600.0  # [s] sim, the shared stack's scenario timeout: never the verdict here
 
 
 def zennav(
@@ -66,8 +68,17 @@ class Stack:
     pids: list[int] = field(default_factory=list)  # the services', for the cleanup
 
 
-@pytest.fixture
-def stack(tmp_path: Path, runtime_env: dict[str, str]) -> Iterator[Stack]:
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
+    """One `zennav up` for the module's tests (each works whatever the others did to it)."""
+    tmp_path = tmp_path_factory.mktemp("stack")
+    run = tmp_path / "run"
+    run.mkdir()
+    runtime_env = {**os.environ, "XDG_RUNTIME_DIR": str(run)}
+    # the world's clock runs from the first test's goal on: no scenario timeout for the rest
+    scenario = tmp_path / "scenario.yaml"
+    doc = yaml.safe_load(SCENARIO.read_text())
+    scenario.write_text(yaml.safe_dump({**doc, "timeout": LONG_RUN}, sort_keys=False))
     cfg = tmp_path / "stack.yaml"
     cfg.write_text(
         f"namespace: {ROBOT}\n"
@@ -78,7 +89,7 @@ def stack(tmp_path: Path, runtime_env: dict[str, str]) -> Iterator[Stack]:
         "global_planner: {}\n"
         "keypoint_manager: {}\n"
         "local_planner: {}\n"
-        f"world_sim: {{scenario: {SCENARIO}, speedup: 5.0}}\n"
+        f"world_sim: {{scenario: {scenario}, speedup: 5.0}}\n"
     )
     log = (tmp_path / "up.log").open("wb")
     up = subprocess.Popen(
