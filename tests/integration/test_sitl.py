@@ -240,15 +240,17 @@ def test_a_pilots_hold_then_a_sitl_killed_and_started_again_and_the_rover_drives
     run = SitlRun(loopback_host, tmp_path, "skid", {"resume_after_pilot": True})
     run.start_sitl()
     run.start_up()
-    wait_for(lambda: run.distance_left() < 17.0, "the robot under way")
+    # early in the course: the restart sends the rover back to home, to drive it all again
+    wait_for(lambda: run.distance_left() < 22.0, "the robot under way")
     hold = run.gcs("mode", str(PILOT_PORT), "HOLD")
     assert hold["result"] == 0  # accepted
     held = "the pilot has it (mode HOLD"
     wait_for(lambda: run.progress().count(held) >= 3, "three progress lines with the pilot's")
     run.gcs("mode", str(PILOT_PORT), "GUIDED")
     back = run.progress().count("dist")
+    left = run.distance_left()
     wait_for(lambda: run.progress().count("dist") > back + 3, "the drive going on")
-    wait_for(lambda: run.distance_left() < 12.0, "the robot under way again")
+    wait_for(lambda: run.distance_left() < left - 1.0, "the robot under way again")
     run.kill_sitl()
     wait_for(lambda: "no heartbeat" in run.progress()[-2000:], "up to say the vehicle is gone")
     run.start_sitl()  # the same port, the same eeprom
