@@ -19,8 +19,9 @@ itself). Each member's run goes into ``--out``/<name>/ (its logs, summary.json, 
 Progress goes to stderr once a second: robots reached, driving, collided. With --until-goal it
 ends when every member has ended: exit 0 when every robot reached its goal. --json prints one
 line: {"robots", "reached", "collisions": {"robot", "other"}, "real_time", "closest_m", "saw":
-{name: robots it tracked}, "pose_to_cmd_ms": {"median", "p99", "samples"}, "router":
-{"restarts"} (null with --router), "members": {name: its summary}}:
+{name: robots it tracked}, "pose_to_cmd_ms": {"median", "p99", "samples"}, "not_started":
+[members that ended before the fleet was ready], "router": {"restarts"} (null with
+--router), "members": {name: its summary}}:
 
 - "closest_m": the least distance between two robots' centres, as heard here;
 - "real_time": the slowest robot's sim seconds per wall second over its drive, over the
@@ -158,7 +159,9 @@ def run_fleet(args: argparse.Namespace, loaded: LoadedStack) -> int:
         argv += ["--namespace", p.name, "--router", router, "--fleet-sync", str(sync)]
         argv += ["--goal", *map(repr, p.goal), "--start", *map(repr, p.start)]
         argv += [a for q in places if q is not p for a in ("--fleet", q.name)]
-        argv += ["--timeout", repr(timeout + cfg.ready_timeout * n)]
+        # a member starting beside many running robots shares the CPU with them all
+        ready = cfg.ready_timeout * max(1.0, n / 4)
+        argv += ["--ready-timeout", repr(ready), "--timeout", repr(timeout + ready * n)]
         if args.until_goal:
             argv.append("--until-goal")
         (out / p.name).mkdir(exist_ok=True)
@@ -237,6 +240,7 @@ class Fleet:
         self.stop = threading.Event()  # Ctrl-C or SIGTERM: stop every member
         self.go_at = math.nan  # [s] monotonic, when the goals went out
         self.closest = math.inf  # [m] the closest two robots' centres came, as heard
+        self.not_started: list[str] = []  # members that ended before the fleet was ready
 
     def nearest_pair(self) -> float:
         """[m] between the two nearest robots' newest poses now (inf with fewer than two)."""
@@ -273,8 +277,9 @@ class Fleet:
                 self.go_at = now
                 _say(f"every robot ready in {now - t0:.1f} s: the goals go out")
             elif not go.exists() and any(c is not None for c in ended.values()):
-                dead = [n for n, c in ended.items() if c is not None]
-                _say(f"{', '.join(dead)} ended before the fleet was ready (see its log)")
+                self.not_started = [n for n, c in ended.items() if c is not None]
+                names = ", ".join(self.not_started)
+                _say(f"{names} ended before the fleet was ready (see its log)")
                 return 1
             self.closest = min(self.closest, self.nearest_pair())
             if now - last >= 1.0:
@@ -347,6 +352,7 @@ class Fleet:
                 else None,
                 "samples": len(lat_ms),
             },
+            "not_started": self.not_started,
             "router": {
                 "restarts": self.children["router"].restarts if "router" in self.children else None
             },

@@ -142,6 +142,12 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--timeout", type=float, default=None, help="[s] wall, in all (default: the config's)"
     )
+    p.add_argument(
+        "--ready-timeout",
+        type=float,
+        default=None,
+        help="[s] wall, for every service to be ready (default: the config's ready_timeout)",
+    )
     p.add_argument("--out", type=Path, default=None, help="folder for logs and summary.json")
     p.add_argument("--check", action="store_true", help="validate the config only, start nothing")
     p.add_argument("--json", action="store_true", help="one JSON line on stdout at the end")
@@ -274,6 +280,8 @@ def with_flags(loaded: LoadedStack, args: argparse.Namespace) -> LoadedStack:
         changes.update(router=args.router, endpoints={})
     if args.goal is not None:
         changes["goal"] = tuple(args.goal)
+    if args.ready_timeout is not None:
+        changes["ready_timeout"] = args.ready_timeout
     if args.no_observers:
         robot = [n for n in cfg.services if n not in BY_NAME or BY_NAME[n].role == "robot"]
         changes["services"] = tuple(robot)

@@ -386,6 +386,10 @@ BAD_VALUES: list[tuple[str, list[str], str]] = [
         (f"up --robots {v}", ["up", "--config", str(STACK), "--robots", v], "--robots")
         for v in ("0", "-2", "65", "two")
     ],
+    *[
+        (f"up --ready-timeout {v}", ["up", "--check", "--ready-timeout", v], "ready_timeout")
+        for v in ("0", "nan", "-5")
+    ],
     ("up --robots with --goal", ["up", "--robots", "2", "--goal", "5", "5"], "--robots"),
     ("up --router not an endpoint", ["up", "--check", "--router", "here"], "router"),
     ("router --listen not an endpoint", ["router", "--listen", "7447"], "--listen"),

@@ -148,6 +148,12 @@ def run(args: argparse.Namespace) -> int:
             f"{r['collisions']['other']} | {_f(r['real_time'], 3)} | {_f(lat['median'], 2)} | "
             f"{_f(lat['p99'], 2)} | {_f(r['cpu_per_robot'], 3)} | {_f(r['pss_mb_per_robot'], 0)} |"
         )
+    for r in rows:
+        if r["not_started"]:
+            print(
+                f"{r['robots']} robots: {', '.join(r['not_started'])} not ready in time: the "
+                "fleet never started (see its logs)"
+            )
     print(f"real time (>= {REAL_TIME}) up to {doc['real_time_up_to']} robots")
     return 0
 
