@@ -56,6 +56,7 @@ from services.world_sim.node import PEER_ID
 from sim.fleet import FleetError, Placement, fleet_names, place_fleet
 from zennav.errors import CliError
 from zennav.registry import WORLD_SIM
+from zennav.stats import percentile
 from zennav.up_cmd import FLEET_GO, STOP_GRACE, Child, supervise_children, validate
 
 STARTING_AT_ONCE = 2  # [-] members starting up at a time
@@ -347,9 +348,7 @@ class Fleet:
             "saw": {name: len(r.saw) for name, r in self.robots.items()},
             "pose_to_cmd_ms": {
                 "median": round(statistics.median(lat_ms), 3) if lat_ms else None,
-                "p99": round(lat_ms[min(len(lat_ms) - 1, int(0.99 * len(lat_ms)))], 3)
-                if lat_ms
-                else None,
+                "p99": round(percentile(lat_ms, 0.99), 3) if lat_ms else None,
                 "samples": len(lat_ms),
             },
             "not_started": self.not_started,

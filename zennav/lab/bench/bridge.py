@@ -56,6 +56,7 @@ from services.mavlink_bridge.node import encode
 from sim.rover_emulator import EmulatorConfig, EmulatorServer, RoverModel
 from zennav.errors import CliError
 from zennav.lab.bench.process import stop
+from zennav.stats import percentile
 
 READY_TIMEOUT = 60.0  # [s] for the bridge to start and the vehicle to be GUIDED and armed
 TAP_TIMEOUT = 10.0  # [s] for the tap's port to accept
@@ -134,10 +135,6 @@ def _say(text: str) -> None:
     sys.stderr.flush()
 
 
-def _pct(sorted_values: list[float], q: float) -> float:
-    return sorted_values[min(len(sorted_values) - 1, int(q * len(sorted_values)))]
-
-
 def _f32(x: float) -> float:
     return float(struct.unpack("<f", struct.pack("<f", x))[0])
 
@@ -146,7 +143,7 @@ def _stats(values: list[float]) -> dict[str, float]:
     s = sorted(values)
     return {
         "median": round(statistics.median(s), 4),
-        "p99": round(_pct(s, 0.99), 4),
+        "p99": round(percentile(s, 0.99), 4),
         "max": round(s[-1], 4),
     }
 
@@ -296,7 +293,10 @@ def run(args: argparse.Namespace) -> int:
         "vehicle_to_pose_ms": _stats(lat_ms),
         # a real vehicle does not say when a target arrived: measured at the emulator only
         "command_interval_ms": _stats(intervals) if intervals else None,
-        "command_jitter_ms": {"p99": round(_pct(jitter, 0.99), 4), "max": round(jitter[-1], 4)}
+        "command_jitter_ms": {
+            "p99": round(percentile(jitter, 0.99), 4),
+            "max": round(jitter[-1], 4),
+        }
         if jitter
         else None,
     }

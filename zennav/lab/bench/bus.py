@@ -52,6 +52,7 @@ from common.node import delivery
 from common.topics import Topics
 from zennav.errors import CliError
 from zennav.lab.bench.process import stop
+from zennav.stats import percentile
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "paper_fusion.yaml"
 READY_TIMEOUT = 60.0  # [s] for the worker to load, warm up and subscribe
@@ -86,10 +87,6 @@ def add_parser(sub: Any) -> None:
 def _say(text: str) -> None:
     sys.stderr.write(f"zennav bench bus: {text}\n")
     sys.stderr.flush()
-
-
-def _pct(sorted_ms: list[float], q: float) -> float:
-    return sorted_ms[min(len(sorted_ms) - 1, int(q * len(sorted_ms)))]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -263,7 +260,7 @@ class Loop:
             "lost": lost,
             "pose_to_cmd_ms": {
                 "median": round(statistics.median(lat_ms), 4),
-                "p99": round(_pct(lat_ms, 0.99), 4),
+                "p99": round(percentile(lat_ms, 0.99), 4),
                 "max": round(lat_ms[-1], 4),
             },
             "late_fraction": round(late / n_cycles, 6),

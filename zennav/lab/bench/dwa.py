@@ -26,6 +26,7 @@ from common.scan import beam_ends
 from services.local_planner.config import DwaConfig, Evaluation
 from services.local_planner.controller import LocalPlanner
 from sim.sensors import RangeScanner
+from zennav.stats import percentile
 
 
 def scene(seed: int = 0) -> tuple[OccupancyGrid, list[TrackedObstacle]]:
@@ -109,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
         "steps": len(times),
         "step_ms": {
             "median": round(statistics.median(times), 4),
-            "p99": round(times[min(len(times) - 1, int(0.99 * len(times)))], 4),
+            "p99": round(percentile(times, 0.99), 4),
         },
     }
     if args.json:
