@@ -38,7 +38,6 @@ import logging
 import math
 import signal
 import statistics
-import subprocess
 import sys
 import tempfile
 import threading
@@ -57,7 +56,7 @@ from sim.fleet import FleetError, Placement, fleet_names, place_fleet
 from zennav.errors import CliError
 from zennav.registry import WORLD_SIM
 from zennav.stats import percentile
-from zennav.up_cmd import FLEET_GO, STOP_GRACE, Child, supervise_children, validate
+from zennav.up_cmd import FLEET_GO, STOP_GRACE, Child, stop_all, supervise_children, validate
 
 STARTING_AT_ONCE = 2  # [-] members starting up at a time
 MAX_ROBOTS = 64  # [-] a sanity bound: 64 robots are ~400 processes
@@ -196,8 +195,8 @@ def run_fleet(args: argparse.Namespace, loaded: LoadedStack) -> int:
             bus.subscribe(tp.obstacles, TrackedObstacles, r.on_obstacles)
         code = fleet.run()
     finally:
-        _stop_all(list(members.values()), 3 * STOP_GRACE)  # a member stops its services first
-        _stop_all(list(children.values()), STOP_GRACE)
+        stop_all(members, 3 * STOP_GRACE)  # a member stops its own services first
+        stop_all(children)
         if bus is not None:
             bus.close()
         for c in (*members.values(), *children.values()):
@@ -357,22 +356,6 @@ class Fleet:
             },
             "members": members,
         }
-
-
-def _stop_all(children: list[Child], grace: float) -> None:
-    """SIGTERM them all, wait ``grace`` [s] in all, then SIGKILL what still runs."""
-    running = [c for c in children if c.proc is not None and c.proc.poll() is None]
-    for c in running:
-        assert c.proc is not None
-        c.proc.terminate()
-    end = time.monotonic() + grace
-    for c in running:
-        assert c.proc is not None
-        try:
-            c.proc.wait(max(0.0, end - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            c.proc.kill()
-            c.proc.wait()
 
 
 def _say(text: str) -> None:

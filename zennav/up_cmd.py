@@ -423,13 +423,13 @@ def supervise_children(children: Mapping[str, Child], now: float) -> None:
             c.backoff = min(BACKOFF_MAX, 2 * c.backoff)
 
 
-def _stop_all(children: Mapping[str, Child]) -> None:
-    """SIGTERM every child, wait STOP_GRACE for all, SIGKILL what is left."""
+def stop_all(children: Mapping[str, Child], grace: float = STOP_GRACE) -> None:
+    """SIGTERM every child, wait ``grace`` [s] for all, SIGKILL what is left."""
     procs = [c.proc for c in children.values() if c.proc is not None and c.proc.poll() is None]
     for p in procs:
         with contextlib.suppress(ProcessLookupError):
             p.send_signal(signal.SIGTERM)
-    end = time.monotonic() + STOP_GRACE
+    end = time.monotonic() + grace
     for p in procs:
         try:
             p.wait(max(0.1, end - time.monotonic()))
@@ -637,7 +637,7 @@ def run_cmd(args: argparse.Namespace) -> int:
         summary = sup.summary()  # the services' states before they are stopped
     finally:
         remove_runtime(runtime)
-        _stop_all(children)
+        stop_all(children)
         shutil.rmtree(scratch, ignore_errors=True)
         if bus is not None:
             bus.close()
