@@ -290,6 +290,7 @@ class WorldSimNode(_World):
 
     def step_once(self) -> None:
         v, w = self.command()
+        self.place_peers()  # where the others are now, for this step's collision and senses
         res = self.world.step(v, w)
         self.judge(str(res.hit or "") if res.collided else None, res.time)
         self.publish_frame()
@@ -297,9 +298,9 @@ class WorldSimNode(_World):
 
     def tick(self) -> None:
         now = self.wall()
-        self.place_peers()
         if not self.running:
             if now - self.last_pub >= self.cfg.paused_period:
+                self.place_peers()
                 self.publish_frame()
             return
         due = self.steps0 + int((now - self.wall0) * self.speedup / self.world.dt)

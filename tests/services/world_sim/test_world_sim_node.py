@@ -419,9 +419,8 @@ def test_a_robot_of_the_fleet_at_rest_parked_after_is_no_longer_tracked(tmp_path
 
     def tracked_after(stamp: float, v: float) -> list[int]:
         rig.stack.publish(other.odom, Twist(Header(stamp, 1), v, 0.0))
-        rig.wall += 0.1
+        rig.wall += 0.2  # over paused_period: the paused world publishes a frame
         rig.node.tick()
-        rig.node.publish_frame()
         last = [m for k, m in rig.frames if isinstance(m, TrackedObstacles)][-1]
         return [o.id for o in last.obstacles]
 
