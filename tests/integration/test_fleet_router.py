@@ -33,7 +33,7 @@ from typing import Any
 import yaml
 
 from sim.fleet import Placement
-from tests.integration.test_two_host_stack import CODE_ROOT, child_env
+from tests.integration.test_two_host_stack import CODE_ROOT, ProbeLines, child_env
 from zennav.up_cmd import FLEET_GO
 
 SCENARIO = CODE_ROOT / "zennav" / "scenarios" / "paper_fusion.yaml"
@@ -60,26 +60,13 @@ HANG_AFTER = 10.0  # [s] wall
 STUCK_AFTER = 30.0  # [s] wall
 
 
-class Records:
-    """What fleet_probe.py has written so far (a line still being written is left for later),
-    read as it grows."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self._recs: list[dict[str, Any]] = []
-        self._done = 0  # bytes parsed so far
+class Records(ProbeLines):
+    """What fleet_probe.py has written so far."""
 
     def all(self, kind: str, robot: str | None = None, since: float = -math.inf) -> list[Any]:
-        if self.path.exists():
-            with self.path.open("rb") as f:
-                f.seek(self._done)
-                chunk = f.read()
-            whole = chunk[: chunk.rfind(b"\n") + 1]
-            self._done += len(whole)
-            self._recs += [json.loads(line) for line in whole.splitlines()]
         return [
             r
-            for r in self._recs
+            for r in self.records()
             if r["k"] == kind and (robot is None or r["robot"] == robot) and r["wall"] >= since
         ]
 

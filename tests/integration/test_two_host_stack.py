@@ -160,16 +160,16 @@ def goal_argv(s: Stack) -> list[str]:
 # --- the link cut ------------------------------------------------------------------------------
 
 
-class Records:
-    """What robot_probe.py has written so far (a line still being written is left for later),
-    read as it grows."""
+class ProbeLines:
+    """The JSON lines a probe script has written so far (a line still being written is left
+    for later), read as the file grows."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
         self._recs: list[dict[str, Any]] = []
         self._done = 0  # bytes parsed so far
 
-    def all(self, kind: str | None = None, since: float = -math.inf) -> list[dict[str, Any]]:
+    def records(self) -> list[dict[str, Any]]:
         if self.path.exists():
             with self.path.open("rb") as f:
                 f.seek(self._done)
@@ -177,7 +177,16 @@ class Records:
             whole = chunk[: chunk.rfind(b"\n") + 1]
             self._done += len(whole)
             self._recs += [json.loads(line) for line in whole.splitlines()]
-        return [r for r in self._recs if (kind is None or r["k"] == kind) and r["wall"] >= since]
+        return self._recs
+
+
+class Records(ProbeLines):
+    """What robot_probe.py has written so far."""
+
+    def all(self, kind: str | None = None, since: float = -math.inf) -> list[dict[str, Any]]:
+        return [
+            r for r in self.records() if (kind is None or r["k"] == kind) and r["wall"] >= since
+        ]
 
     def alive(self, until: float = math.inf) -> set[str]:
         """The services whose token the robot host sees, as of wall time ``until``."""
