@@ -43,6 +43,7 @@ __all__ = [
     "deadline",
     "lockstep_order",
     "markdown",
+    "of_the_robot",
     "producers",
 ]
 
@@ -88,6 +89,13 @@ def producers(name: str, services: Sequence[str]) -> tuple[str, ...]:
     return tuple(
         s for s in services if s != name and s in BY_NAME and wants & set(BY_NAME[s].outputs)
     )
+
+
+def of_the_robot(name: str) -> bool:
+    """Whether ``name`` is part of the robot's loop (it gates the goal), not an observer; a
+    service zennav does not know (a remote one of ``endpoints``) counts as the robot's."""
+    spec = BY_NAME.get(name)
+    return spec is None or spec.role == "robot"
 
 
 def deadline(cfg: StackConfig, name: str) -> Deadline:

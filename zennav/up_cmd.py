@@ -95,7 +95,16 @@ from sim.scenario import Scenario, load_scenario
 from zennav.drive_figure import DriveTrace, draw_drive
 from zennav.errors import CliError
 from zennav.goal_client import GOAL_HOLDER, GoalClient, Heard, Resent, listen
-from zennav.registry import BY_NAME, RECORDER, RERUN_SINK, SPECS, WORLD_SIM, deadline, producers
+from zennav.registry import (
+    BY_NAME,
+    RECORDER,
+    RERUN_SINK,
+    SPECS,
+    WORLD_SIM,
+    deadline,
+    of_the_robot,
+    producers,
+)
 from zennav.status_cmd import remove_runtime, write_runtime
 
 T = TypeVar("T")
@@ -283,8 +292,7 @@ def with_flags(loaded: LoadedStack, args: argparse.Namespace) -> LoadedStack:
     if args.ready_timeout is not None:
         changes["ready_timeout"] = args.ready_timeout
     if args.no_observers:
-        robot = [n for n in cfg.services if n not in BY_NAME or BY_NAME[n].role == "robot"]
-        changes["services"] = tuple(robot)
+        changes["services"] = tuple(n for n in cfg.services if of_the_robot(n))
     if not changes:
         return loaded
     try:
@@ -831,7 +839,7 @@ class Supervisor:
         all_ready_once = False
         last_progress = -math.inf
         # The robot's services gate the goal; the observers (a recorder, a viewer) never do.
-        gating = {n for n in self.services if n not in BY_NAME or BY_NAME[n].role == "robot"}
+        gating = {n for n in self.services if of_the_robot(n)}
         n = len(gating)
         while not self.stop.wait(0.05):
             now = time.monotonic()
